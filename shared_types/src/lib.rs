@@ -1,0 +1,13 @@
+//! Types every process of the space-robot inertia-parameter estimator shares:
+//! fixed size limits, the robot model and its TOML form (`../shared/INTERFACE.md`),
+//! the parameter layout of the paper's modular regressor, and the sample log format.
+
+pub mod limits;
+pub mod model;
+pub mod params;
+pub mod sample_log;
+
+pub use limits::*;
+pub use model::*;
+pub use params::*;
+pub use sample_log::*;

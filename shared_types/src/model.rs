@@ -1,0 +1,589 @@
+//! The robot model (constant description of the robot) and its TOML form, as fixed by
+//! `INTERFACE.md`: a planar free-floating base plus a serial chain of revolute links.
+//!
+//! Parsing is two-staged: serde reads the raw file (unknown keys are rejected), then
+//! [`RobotModel::from_raw`] / [`ModelFile::parse`] validate every value and name the
+//! offending field in the error.
+
+use crate::limits::{BASE_DOF, MAX_BODIES, MAX_LINKS};
+use crate::params::{BodyParam, ParamId, ParamName, PARAMS_PER_BODY};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// Largest accepted magnitudes: anything beyond is a unit or typing error, not a robot.
+pub const MAX_ABS_MASS: f64 = 1.0e8;
+pub const MAX_ABS_IZZ: f64 = 1.0e12;
+pub const MAX_ABS_LENGTH: f64 = 1.0e3;
+
+/// One rigid body of the chain (base or link).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Body {
+    pub name: String,
+    /// kg
+    pub mass: f64,
+    /// kg m^2, about the body's own centre of mass
+    pub izz: f64,
+    /// centre of mass in the body frame (m)
+    pub com: [f64; 2],
+    /// where the next joint (or, on the last body, the tool point) sits in this body's frame (m)
+    pub joint: [f64; 2],
+}
+
+impl Body {
+    pub fn param(&self, p: BodyParam) -> f64 {
+        match p {
+            BodyParam::Mass => self.mass,
+            BodyParam::Izz => self.izz,
+        }
+    }
+
+    pub fn set_param(&mut self, p: BodyParam, value: f64) {
+        match p {
+            BodyParam::Mass => self.mass = value,
+            BodyParam::Izz => self.izz = value,
+        }
+    }
+}
+
+/// Geometry of the chain in a fixed-size, `Copy` form for the per-sample path.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Geometry {
+    pub n_links: usize,
+    pub com: [[f64; 2]; MAX_BODIES],
+    pub joint: [[f64; 2]; MAX_BODIES],
+}
+
+impl Geometry {
+    pub const fn n_bodies(&self) -> usize {
+        self.n_links + 1
+    }
+    pub const fn n_dof(&self) -> usize {
+        BASE_DOF + self.n_links
+    }
+}
+
+/// The validated robot: base first, then link1..linkn in chain order.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RobotModel {
+    pub name: String,
+    pub bodies: Vec<Body>,
+}
+
+impl RobotModel {
+    pub fn n_links(&self) -> usize {
+        self.bodies.len() - 1
+    }
+    pub fn n_bodies(&self) -> usize {
+        self.bodies.len()
+    }
+    pub fn n_dof(&self) -> usize {
+        BASE_DOF + self.n_links()
+    }
+    pub fn n_params(&self) -> usize {
+        self.n_bodies() * PARAMS_PER_BODY
+    }
+
+    pub fn body_index(&self, name: &str) -> Option<usize> {
+        self.bodies.iter().position(|b| b.name == name)
+    }
+
+    pub fn geometry(&self) -> Geometry {
+        let mut g = Geometry {
+            n_links: self.n_links(),
+            com: [[0.0; 2]; MAX_BODIES],
+            joint: [[0.0; 2]; MAX_BODIES],
+        };
+        for (k, b) in self.bodies.iter().enumerate() {
+            g.com[k] = b.com;
+            g.joint[k] = b.joint;
+        }
+        g
+    }
+
+    /// The full parameter vector theta in regressor column order (paper eq. 26).
+    pub fn theta(&self, out: &mut [f64]) {
+        for (k, b) in self.bodies.iter().enumerate() {
+            for p in BodyParam::ALL {
+                out[ParamId::new(k, p).index()] = b.param(p);
+            }
+        }
+    }
+
+    pub fn param_name(&self, id: ParamId) -> ParamName<'_> {
+        ParamName {
+            body_name: &self.bodies[id.body].name,
+            param: id.param,
+        }
+    }
+
+    /// Parses `body.param` (e.g. `link4.izz`).
+    pub fn parse_param(&self, name: &str) -> Result<ParamId, String> {
+        let (body, param) = name
+            .split_once('.')
+            .ok_or_else(|| format!("parameter \"{name}\" is not of the form <body>.<param>"))?;
+        let body = self.body_index(body).ok_or_else(|| {
+            format!(
+                "parameter \"{name}\": unknown body \"{body}\" (bodies: {})",
+                self.body_names()
+            )
+        })?;
+        let param = BodyParam::from_name(param).ok_or_else(|| {
+            let known: Vec<_> = BodyParam::ALL.iter().map(|p| p.name()).collect();
+            format!(
+                "parameter \"{name}\": unknown parameter \"{param}\" (known: {})",
+                known.join(", ")
+            )
+        })?;
+        Ok(ParamId::new(body, param))
+    }
+
+    fn body_names(&self) -> String {
+        self.bodies
+            .iter()
+            .map(|b| b.name.as_str())
+            .collect::<Vec<_>>()
+            .join(", ")
+    }
+
+    /// Validates raw bodies; `context` is prefixed to every error (e.g. `bodies` or `robot.bodies`).
+    pub fn from_raw(name: String, raw: &[RawBody], context: &str) -> Result<RobotModel, String> {
+        if raw.len() < 2 {
+            return Err(format!(
+                "{context}: {} bod{} given; need the base and at least 1 link",
+                raw.len(),
+                if raw.len() == 1 { "y" } else { "ies" }
+            ));
+        }
+        if raw.len() > MAX_BODIES {
+            return Err(format!(
+                "{context}: {} links given; at most {MAX_LINKS} are supported",
+                raw.len() - 1
+            ));
+        }
+        let mut bodies = Vec::with_capacity(raw.len());
+        for (k, rb) in raw.iter().enumerate() {
+            let at = format!("{context}[{k}] ({})", rb.name);
+            if rb.name.is_empty() || rb.name.contains('.') || rb.name.contains(',') {
+                return Err(format!(
+                    "{at}: name \"{}\" must be non-empty without '.' or ','",
+                    rb.name
+                ));
+            }
+            if bodies.iter().any(|b: &Body| b.name == rb.name) {
+                return Err(format!("{at}: duplicate body name \"{}\"", rb.name));
+            }
+            check_positive(&at, "mass", rb.mass, MAX_ABS_MASS)?;
+            check_positive(&at, "izz", rb.izz, MAX_ABS_IZZ)?;
+            check_vector(&at, "com", rb.com)?;
+            let last = k + 1 == raw.len();
+            let joint = match rb.joint {
+                Some(j) => {
+                    check_vector(&at, "joint", j)?;
+                    j
+                }
+                None if last => [0.0, 0.0],
+                None => {
+                    return Err(format!(
+                        "{at}: missing \"joint\" (where the next body's joint sits)"
+                    ))
+                }
+            };
+            bodies.push(Body {
+                name: rb.name.clone(),
+                mass: rb.mass,
+                izz: rb.izz,
+                com: rb.com,
+                joint,
+            });
+        }
+        Ok(RobotModel { name, bodies })
+    }
+}
+
+fn check_positive(at: &str, field: &str, v: f64, max: f64) -> Result<(), String> {
+    if !v.is_finite() {
+        return Err(format!("{at}.{field} = {v}: must be a finite number"));
+    }
+    if v <= 0.0 {
+        return Err(format!("{at}.{field} = {v}: must be positive"));
+    }
+    if v > max {
+        return Err(format!(
+            "{at}.{field} = {v}: implausibly large (limit {max:e})"
+        ));
+    }
+    Ok(())
+}
+
+fn check_vector(at: &str, field: &str, v: [f64; 2]) -> Result<(), String> {
+    for (i, x) in v.iter().enumerate() {
+        if !x.is_finite() {
+            return Err(format!("{at}.{field}[{i}] = {x}: must be a finite number"));
+        }
+        if x.abs() > MAX_ABS_LENGTH {
+            return Err(format!(
+                "{at}.{field}[{i}] = {x} m: implausibly large (limit {MAX_ABS_LENGTH} m)"
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// A body as written in TOML.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawBody {
+    pub name: String,
+    pub mass: f64,
+    pub izz: f64,
+    pub com: [f64; 2],
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub joint: Option<[f64; 2]>,
+}
+
+impl From<&Body> for RawBody {
+    fn from(b: &Body) -> Self {
+        RawBody {
+            name: b.name.clone(),
+            mass: b.mass,
+            izz: b.izz,
+            com: b.com,
+            joint: Some(b.joint),
+        }
+    }
+}
+
+/// `[estimator.post_capture]` as written in TOML.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawPostCapture {
+    pub estimate: Vec<String>,
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub initial: BTreeMap<String, f64>,
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub com: BTreeMap<String, [f64; 2]>,
+}
+
+/// `[estimator]` as written in TOML.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawEstimator {
+    pub estimate: Vec<String>,
+    pub p0: f64,
+    pub forgetting: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub post_capture: Option<RawPostCapture>,
+}
+
+/// The whole model file as written in TOML.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawModelFile {
+    pub name: String,
+    pub bodies: Vec<RawBody>,
+    pub estimator: RawEstimator,
+}
+
+/// What changes when the gripper closes (INTERFACE.md `[estimator.post_capture]`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct PostCaptureConfig {
+    /// Unknowns from capture on; every other parameter is held at its current estimate.
+    pub estimate: Vec<ParamId>,
+    /// Restart values applied at capture.
+    pub initial: Vec<(ParamId, f64)>,
+    /// A-priori CoM of bodies whose CoM changed (arm + debris), body frame.
+    pub com: Vec<(usize, [f64; 2])>,
+}
+
+/// Validated `[estimator]` section.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EstimatorConfig {
+    /// The unknown IPs (paper eq. 31); all else is known.
+    pub estimate: Vec<ParamId>,
+    /// Initial covariance P0 = p0 * I.
+    pub p0: f64,
+    /// RLS forgetting factor lambda.
+    pub forgetting: f64,
+    pub post_capture: Option<PostCaptureConfig>,
+}
+
+impl EstimatorConfig {
+    /// Every parameter estimated in any phase, in the order of the estimates CSV header:
+    /// `[estimator] estimate`, then the new ones of `[estimator.post_capture] estimate`.
+    pub fn reported_params(&self) -> Vec<ParamId> {
+        let mut out = self.estimate.clone();
+        if let Some(pc) = &self.post_capture {
+            for id in &pc.estimate {
+                if !out.contains(id) {
+                    out.push(*id);
+                }
+            }
+        }
+        out
+    }
+}
+
+/// A validated model file: the a-priori robot and how to estimate it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ModelFile {
+    pub robot: RobotModel,
+    pub estimator: EstimatorConfig,
+}
+
+/// Failure to load a model file; the message names the file and the offending field and value.
+#[derive(Debug, thiserror::Error)]
+pub enum ModelError {
+    #[error("model file {path}: cannot read: {source}")]
+    Read {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("model file {path}: {message}")]
+    Syntax { path: PathBuf, message: String },
+    #[error("model file {path}: {message}")]
+    Invalid { path: PathBuf, message: String },
+}
+
+impl ModelFile {
+    pub fn load(path: &Path) -> Result<ModelFile, ModelError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ModelError::Read {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        ModelFile::parse(&text, path)
+    }
+
+    /// Parses and validates TOML text; `path` is only used in error messages.
+    pub fn parse(text: &str, path: &Path) -> Result<ModelFile, ModelError> {
+        let raw: RawModelFile = toml::from_str(text).map_err(|e| ModelError::Syntax {
+            path: path.to_path_buf(),
+            message: e.to_string().trim_end().to_string(),
+        })?;
+        ModelFile::from_raw(raw).map_err(|message| ModelError::Invalid {
+            path: path.to_path_buf(),
+            message,
+        })
+    }
+
+    pub fn from_raw(raw: RawModelFile) -> Result<ModelFile, String> {
+        let robot = RobotModel::from_raw(raw.name, &raw.bodies, "bodies")?;
+        let e = &raw.estimator;
+        let estimate = parse_param_list(&robot, &e.estimate, "estimator.estimate")?;
+        if !e.p0.is_finite() || e.p0 <= 0.0 {
+            return Err(format!(
+                "estimator.p0 = {}: must be a positive finite number",
+                e.p0
+            ));
+        }
+        if !e.forgetting.is_finite() || e.forgetting <= 0.0 || e.forgetting > 1.0 {
+            return Err(format!(
+                "estimator.forgetting = {}: must be in (0, 1]",
+                e.forgetting
+            ));
+        }
+        let post_capture = match &e.post_capture {
+            None => None,
+            Some(pc) => {
+                let estimate =
+                    parse_param_list(&robot, &pc.estimate, "estimator.post_capture.estimate")?;
+                let mut initial = Vec::new();
+                for (name, &v) in &pc.initial {
+                    let at = format!("estimator.post_capture.initial.\"{name}\"");
+                    let id = robot.parse_param(name).map_err(|m| format!("{at}: {m}"))?;
+                    let max = match id.param {
+                        BodyParam::Mass => MAX_ABS_MASS,
+                        BodyParam::Izz => MAX_ABS_IZZ,
+                    };
+                    check_positive(&at, "value", v, max)?;
+                    initial.push((id, v));
+                }
+                let mut com = Vec::new();
+                for (name, &c) in &pc.com {
+                    let at = format!("estimator.post_capture.com.\"{name}\"");
+                    let body = robot
+                        .body_index(name)
+                        .ok_or_else(|| format!("{at}: unknown body \"{name}\""))?;
+                    check_vector(&at, "value", c)?;
+                    com.push((body, c));
+                }
+                Some(PostCaptureConfig {
+                    estimate,
+                    initial,
+                    com,
+                })
+            }
+        };
+        Ok(ModelFile {
+            robot,
+            estimator: EstimatorConfig {
+                estimate,
+                p0: e.p0,
+                forgetting: e.forgetting,
+                post_capture,
+            },
+        })
+    }
+
+    /// The TOML form (INTERFACE.md), e.g. for the model the simulator hands the estimator.
+    pub fn to_raw(&self) -> RawModelFile {
+        let name = |id: &ParamId| self.robot.param_name(*id).to_string();
+        RawModelFile {
+            name: self.robot.name.clone(),
+            bodies: self.robot.bodies.iter().map(RawBody::from).collect(),
+            estimator: RawEstimator {
+                estimate: self.estimator.estimate.iter().map(name).collect(),
+                p0: self.estimator.p0,
+                forgetting: self.estimator.forgetting,
+                post_capture: self
+                    .estimator
+                    .post_capture
+                    .as_ref()
+                    .map(|pc| RawPostCapture {
+                        estimate: pc.estimate.iter().map(name).collect(),
+                        initial: pc.initial.iter().map(|(id, v)| (name(id), *v)).collect(),
+                        com: pc
+                            .com
+                            .iter()
+                            .map(|(b, c)| (self.robot.bodies[*b].name.clone(), *c))
+                            .collect(),
+                    }),
+            },
+        }
+    }
+
+    pub fn to_toml(&self) -> String {
+        toml::to_string(&self.to_raw()).expect("a validated model always serializes")
+    }
+}
+
+fn parse_param_list(
+    robot: &RobotModel,
+    names: &[String],
+    at: &str,
+) -> Result<Vec<ParamId>, String> {
+    if names.is_empty() {
+        return Err(format!("{at}: empty; name at least one parameter"));
+    }
+    let mut out: Vec<ParamId> = Vec::with_capacity(names.len());
+    for (i, n) in names.iter().enumerate() {
+        let id = robot
+            .parse_param(n)
+            .map_err(|m| format!("{at}[{i}]: {m}"))?;
+        if out.contains(&id) {
+            return Err(format!("{at}[{i}]: \"{n}\" listed twice"));
+        }
+        out.push(id);
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const PAPER: &str = r#"
+name = "paper"
+[[bodies]]
+name = "base"
+mass = 2552.0
+izz = 7087.0
+com = [0.0, 0.0]
+joint = [0.85, 0.0]
+[[bodies]]
+name = "link1"
+mass = 15.2
+izz = 2.7
+com = [1.0, 0.0]
+joint = [2.0, 0.0]
+[[bodies]]
+name = "link2"
+mass = 15.2
+izz = 2.7
+com = [1.0, 0.0]
+[estimator]
+estimate = ["base.mass", "link2.izz"]
+p0 = 1.0e6
+forgetting = 0.99
+[estimator.post_capture]
+estimate = ["base.mass", "link2.mass"]
+initial = { "link2.mass" = 22.45 }
+com = { "link2" = [2.5, 0.8] }
+"#;
+
+    fn parse(text: &str) -> Result<ModelFile, ModelError> {
+        ModelFile::parse(text, Path::new("m.toml"))
+    }
+
+    #[test]
+    fn parses_interface_example_and_round_trips() {
+        let m = parse(PAPER).unwrap();
+        assert_eq!(m.robot.n_links(), 2);
+        assert_eq!(m.robot.bodies[2].joint, [0.0, 0.0]);
+        assert_eq!(
+            m.estimator.reported_params(),
+            vec![
+                ParamId::new(0, BodyParam::Mass),
+                ParamId::new(2, BodyParam::Izz),
+                ParamId::new(2, BodyParam::Mass)
+            ]
+        );
+        let again = parse(&m.to_toml()).unwrap();
+        assert_eq!(again, m);
+    }
+
+    fn error_of(text: &str) -> String {
+        parse(text).unwrap_err().to_string()
+    }
+
+    #[test]
+    fn rejects_bad_values_naming_field_and_value() {
+        let e = error_of(&PAPER.replace(
+            "mass = 15.2\nizz = 2.7\ncom = [1.0, 0.0]\njoint",
+            "mass = -1.0\nizz = 2.7\ncom = [1.0, 0.0]\njoint",
+        ));
+        assert!(
+            e.contains("m.toml") && e.contains("bodies[1] (link1).mass = -1"),
+            "{e}"
+        );
+        let e = error_of(&PAPER.replace("izz = 7087.0", "izz = nan"));
+        assert!(e.contains("bodies[0] (base).izz = NaN"), "{e}");
+        let e = error_of(&PAPER.replace("\"link2.izz\"]", "\"link2.ixx\"]"));
+        assert!(e.contains("unknown parameter \"ixx\""), "{e}");
+        let e = error_of(&PAPER.replace("\"base.mass\", \"link2.izz\"", "\"arm.mass\""));
+        assert!(e.contains("unknown body \"arm\""), "{e}");
+        let e = error_of(&PAPER.replace("forgetting = 0.99", "forgetting = 1.5"));
+        assert!(e.contains("estimator.forgetting = 1.5"), "{e}");
+        let e = error_of(&PAPER.replace("p0 = 1.0e6", "p0 = 0.0"));
+        assert!(e.contains("estimator.p0 = 0"), "{e}");
+        let e = error_of(&PAPER.replace("izz = 7087.0", "izz = 7087.0\ncolour = 1"));
+        assert!(e.contains("colour"), "{e}");
+        let e = error_of(&PAPER.replace("\"link2.mass\" = 22.45", "\"link9.mass\" = 22.45"));
+        assert!(e.contains("unknown body \"link9\""), "{e}");
+        let e = error_of(&PAPER.replace("joint = [0.85, 0.0]", ""));
+        assert!(e.contains("bodies[0] (base): missing \"joint\""), "{e}");
+        let e = error_of(&PAPER.replace("mass = 2552.0", "mass = 2552.0e9"));
+        assert!(e.contains("implausibly large"), "{e}");
+        let e = error_of("name = \"x\"\nbodies = [");
+        assert!(e.contains("m.toml"), "{e}");
+    }
+
+    #[test]
+    fn rejects_wrong_body_counts() {
+        let one = PAPER
+            .split("[[bodies]]\nname = \"link1\"")
+            .next()
+            .unwrap()
+            .to_string()
+            + "[estimator]\nestimate = [\"base.mass\"]\np0 = 1.0\nforgetting = 1.0\n";
+        assert!(error_of(&one).contains("need the base and at least 1 link"));
+        let mut many = String::from("name = \"x\"\n");
+        for k in 0..10 {
+            many += &format!(
+                "[[bodies]]\nname = \"b{k}\"\nmass = 1.0\nizz = 1.0\ncom = [0.0, 0.0]\njoint = [1.0, 0.0]\n"
+            );
+        }
+        many += "[estimator]\nestimate = [\"b0.mass\"]\np0 = 1.0\nforgetting = 1.0\n";
+        assert!(error_of(&many).contains("9 links given; at most 8"));
+    }
+}
