@@ -1,0 +1,1 @@
+//! Estimator core (placeholder until the core lands in this commit series).
