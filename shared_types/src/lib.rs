@@ -3,9 +3,11 @@
 //! the parameter layout of the paper's modular regressor, and the sample log format.
 
 pub mod limits;
+pub mod messages;
 pub mod model;
 pub mod params;
 pub mod sample_log;
+pub mod services;
 
 pub use limits::*;
 pub use model::*;
