@@ -2,11 +2,13 @@
 //! fixed size limits, the robot model and its TOML form (`../shared/INTERFACE.md`),
 //! the parameter layout of the paper's modular regressor, and the sample log format.
 
+pub mod estimates_csv;
 pub mod limits;
 pub mod model;
 pub mod params;
 pub mod sample_log;
 
+pub use estimates_csv::*;
 pub use limits::*;
 pub use model::*;
 pub use params::*;

@@ -216,6 +216,11 @@ impl<R: BufRead> SampleLogReader<R> {
         self.n_links
     }
 
+    /// Line number (1-based) of the row read last.
+    pub fn line(&self) -> usize {
+        self.line
+    }
+
     /// Whether the log has a `gripper` column.
     pub fn has_gripper(&self) -> bool {
         self.gripper.is_some()

@@ -1,0 +1,252 @@
+//! The estimation process of the paper's Fig. 2: pre-capture refinement of all IPs, then at
+//! capture (gripper closes) the unknown set switches, restart values and the new CoM apply and
+//! the covariance of the unknowns is reset; post-capture estimation of the changed IPs.
+
+use crate::regressor::{KnownUnknownSplit, Regressor, RegressorMatrix};
+use crate::rls::Rls;
+use shared_types::{
+    column_name, Geometry, ModelFile, ParamId, PostCaptureConfig, Quantity, RobotModel, Sample,
+    MAX_DOF, MAX_PARAMS,
+};
+use std::fmt;
+
+/// Where the estimation process stands.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Phase {
+    PreCapture,
+    PostCapture,
+}
+
+impl fmt::Display for Phase {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            Phase::PreCapture => "pre-capture",
+            Phase::PostCapture => "post-capture",
+        })
+    }
+}
+
+/// The model cannot be estimated as configured.
+#[derive(Debug, thiserror::Error)]
+pub enum EstimatorError {
+    #[error("{0} unknowns requested; at most {MAX_PARAMS} supported")]
+    TooManyUnknowns(usize),
+}
+
+/// A sample was rejected; the estimator state is untouched.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum StepError {
+    #[error("sample has {got} links but the model has {expected}")]
+    LinkCount { got: usize, expected: usize },
+    #[error("sample time t = {0} is not finite")]
+    NonFiniteTime(f64),
+    #[error("{} = {value} is not finite", column_name(*quantity, *dof))]
+    NonFinite {
+        quantity: Quantity,
+        dof: usize,
+        value: f64,
+    },
+    #[error("the gripper closed (capture) but the model has no [estimator.post_capture] section")]
+    CaptureWithoutPostCapture,
+}
+
+/// What one accepted sample did.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepReport {
+    /// Norm of the a-priori prediction error of eq. 31 before the update.
+    pub residual_norm: f64,
+    /// This sample was the capture.
+    pub captured_now: bool,
+}
+
+/// Online estimator: the constant model plus its per-step workspace; `step` never allocates.
+#[derive(Debug, Clone)]
+pub struct Estimator {
+    robot: RobotModel,
+    geometry: Geometry,
+    p0: f64,
+    post_capture: Option<PostCaptureConfig>,
+    phase: Phase,
+    /// every parameter's value in use: known values and current estimates (paper eq. 30)
+    theta: [f64; MAX_PARAMS],
+    split: KnownUnknownSplit,
+    rls: Rls,
+    regressor: Regressor,
+    y_u: RegressorMatrix,
+    rhs: [f64; MAX_DOF],
+    reported: Vec<ParamId>,
+    estimates: Vec<f64>,
+    sigmas: Vec<f64>,
+}
+
+impl Estimator {
+    pub fn new(model: &ModelFile) -> Result<Estimator, EstimatorError> {
+        let cfg = &model.estimator;
+        let most = cfg
+            .estimate
+            .len()
+            .max(cfg.post_capture.as_ref().map_or(0, |pc| pc.estimate.len()));
+        if most > MAX_PARAMS {
+            return Err(EstimatorError::TooManyUnknowns(most));
+        }
+        let mut theta = [0.0; MAX_PARAMS];
+        model.robot.theta(&mut theta);
+        let split = KnownUnknownSplit::new(&cfg.estimate);
+        let mut theta_u = [0.0; MAX_PARAMS];
+        for (j, &c) in split.unknown().iter().enumerate() {
+            theta_u[j] = theta[c];
+        }
+        let reported = cfg.reported_params();
+        let mut est = Estimator {
+            robot: model.robot.clone(),
+            geometry: model.robot.geometry(),
+            p0: cfg.p0,
+            post_capture: cfg.post_capture.clone(),
+            phase: Phase::PreCapture,
+            theta,
+            rls: Rls::new(&theta_u[..split.unknown().len()], cfg.p0, cfg.forgetting),
+            split,
+            regressor: Regressor::new(),
+            y_u: RegressorMatrix::zeros(),
+            rhs: [0.0; MAX_DOF],
+            estimates: vec![0.0; reported.len()],
+            sigmas: vec![0.0; reported.len()],
+            reported,
+        };
+        est.publish();
+        Ok(est)
+    }
+
+    /// The a-priori robot model.
+    pub fn robot(&self) -> &RobotModel {
+        &self.robot
+    }
+
+    /// The geometry in use (the CoM of a body changes at capture).
+    pub fn geometry(&self) -> &Geometry {
+        &self.geometry
+    }
+
+    pub fn phase(&self) -> Phase {
+        self.phase
+    }
+
+    /// Every parameter estimated in any phase (estimates.csv column order).
+    pub fn reported_params(&self) -> &[ParamId] {
+        &self.reported
+    }
+
+    /// Value in use for each reported parameter.
+    pub fn estimates(&self) -> &[f64] {
+        &self.estimates
+    }
+
+    /// Standard deviation from P for each reported parameter (0 while it is held known).
+    pub fn sigmas(&self) -> &[f64] {
+        &self.sigmas
+    }
+
+    /// Every parameter's value in use, in regressor column order.
+    pub fn theta(&self) -> &[f64] {
+        &self.theta[..self.robot.n_params()]
+    }
+
+    /// The RLS state of the current unknowns.
+    pub fn rls(&self) -> &Rls {
+        &self.rls
+    }
+
+    /// Takes in one sample (paper eq. 31 + RLS). A rejected sample leaves the state untouched.
+    pub fn step(&mut self, s: &Sample) -> Result<StepReport, StepError> {
+        self.validate(s)?;
+        let mut captured_now = false;
+        if s.gripper && self.phase == Phase::PreCapture {
+            if self.post_capture.is_none() {
+                return Err(StepError::CaptureWithoutPostCapture);
+            }
+            self.capture();
+            captured_now = true;
+        }
+        self.regressor.build(&self.geometry, s);
+        self.split.apply(
+            &self.regressor,
+            &self.theta,
+            &s.tau,
+            &mut self.y_u,
+            &mut self.rhs,
+        );
+        let update = self
+            .rls
+            .update(&self.y_u, &self.rhs, self.regressor.n_dof());
+        for (j, &c) in self.split.unknown().iter().enumerate() {
+            self.theta[c] = self.rls.theta()[j];
+        }
+        self.publish();
+        Ok(StepReport {
+            residual_norm: update.innovation_norm,
+            captured_now,
+        })
+    }
+
+    fn validate(&self, s: &Sample) -> Result<(), StepError> {
+        let expected = self.robot.n_links();
+        if s.n_links != expected {
+            return Err(StepError::LinkCount {
+                got: s.n_links,
+                expected,
+            });
+        }
+        if !s.t.is_finite() {
+            return Err(StepError::NonFiniteTime(s.t));
+        }
+        for (quantity, values) in [
+            (Quantity::Position, &s.q),
+            (Quantity::Rate, &s.dq),
+            (Quantity::Acceleration, &s.ddq),
+            (Quantity::Force, &s.tau),
+        ] {
+            for (dof, &value) in values.iter().enumerate().take(s.n_dof()) {
+                if !value.is_finite() {
+                    return Err(StepError::NonFinite {
+                        quantity,
+                        dof,
+                        value,
+                    });
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The gripper closed: switch unknowns, apply restart values and CoMs, reset P = p0 I.
+    fn capture(&mut self) {
+        let Some(pc) = &self.post_capture else {
+            return;
+        };
+        for &(body, com) in &pc.com {
+            self.geometry.com[body] = com;
+        }
+        for &(id, v) in &pc.initial {
+            self.theta[id.index()] = v;
+        }
+        self.split = KnownUnknownSplit::new(&pc.estimate);
+        let mut theta_u = [0.0; MAX_PARAMS];
+        let n = self.split.unknown().len();
+        for (j, &c) in self.split.unknown().iter().enumerate() {
+            theta_u[j] = self.theta[c];
+        }
+        self.rls.reset(&theta_u[..n], self.p0);
+        self.phase = Phase::PostCapture;
+    }
+
+    fn publish(&mut self) {
+        for (i, id) in self.reported.iter().enumerate() {
+            let c = id.index();
+            self.estimates[i] = self.theta[c];
+            self.sigmas[i] = match self.split.unknown().iter().position(|&u| u == c) {
+                Some(j) => self.rls.sigma(j),
+                None => 0.0,
+            };
+        }
+    }
+}

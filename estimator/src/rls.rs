@@ -1,0 +1,233 @@
+//! Recursive Least Squares with a forgetting factor (paper section 4):
+//!
+//! ```text
+//! K = P Y' (lambda I + Y P Y')^-1
+//! theta += K (rhs - Y theta)
+//! P = (P - K Y P) / lambda
+//! ```
+//!
+//! Implemented without any matrix inverse: with `P~ = P / lambda` the update is the
+//! unit-weight RLS update from `P~`, which is exactly the sequence of scalar updates over
+//! the rows of Y. Each scalar update subtracts the outer product `(P y)(P y)' / s`, so P stays
+//! bit-for-bit symmetric.
+
+use crate::regressor::RegressorMatrix;
+use nalgebra::SMatrix;
+use shared_types::MAX_PARAMS;
+
+pub type Covariance = SMatrix<f64, MAX_PARAMS, MAX_PARAMS>;
+
+/// RLS state over the unknown IPs (leading `n` entries / block are in use).
+#[derive(Debug, Clone)]
+pub struct Rls {
+    n: usize,
+    theta: [f64; MAX_PARAMS],
+    p: Covariance,
+    forgetting: f64,
+    py: [f64; MAX_PARAMS],
+    /// forgetting-weighted mean square of the a-posteriori residual per equation
+    residual_variance: f64,
+    weight: f64,
+}
+
+/// What one update saw.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RlsUpdate {
+    /// Norm of the a-priori prediction error `rhs - Y theta` before the update.
+    pub innovation_norm: f64,
+    /// Norm of the a-posteriori residual after the update.
+    pub residual_norm: f64,
+}
+
+impl Rls {
+    /// P0 = p0 * I (paper: "initial covariance"), theta0 the initial guesses.
+    pub fn new(theta0: &[f64], p0: f64, forgetting: f64) -> Self {
+        let mut rls = Rls {
+            n: 0,
+            theta: [0.0; MAX_PARAMS],
+            p: Covariance::zeros(),
+            forgetting,
+            py: [0.0; MAX_PARAMS],
+            residual_variance: 0.0,
+            weight: 0.0,
+        };
+        rls.reset(theta0, p0);
+        rls
+    }
+
+    /// Restarts from new guesses with P = p0 * I (e.g. at capture).
+    pub fn reset(&mut self, theta0: &[f64], p0: f64) {
+        self.n = theta0.len();
+        self.theta = [0.0; MAX_PARAMS];
+        self.theta[..self.n].copy_from_slice(theta0);
+        self.p = Covariance::zeros();
+        for i in 0..self.n {
+            self.p[(i, i)] = p0;
+        }
+        self.residual_variance = 0.0;
+        self.weight = 0.0;
+    }
+
+    pub fn len(&self) -> usize {
+        self.n
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.n == 0
+    }
+
+    pub fn theta(&self) -> &[f64] {
+        &self.theta[..self.n]
+    }
+
+    pub fn covariance(&self) -> &Covariance {
+        &self.p
+    }
+
+    /// Standard deviation of estimate i: sqrt(P_ii * sigma_e^2), with sigma_e^2 the
+    /// forgetting-weighted residual variance per equation.
+    pub fn sigma(&self, i: usize) -> f64 {
+        (self.p[(i, i)].max(0.0) * self.residual_variance).sqrt()
+    }
+
+    /// One RLS step with the `rows` equations `y_u[r, ..n] theta = rhs[r]`.
+    pub fn update(&mut self, y_u: &RegressorMatrix, rhs: &[f64], rows: usize) -> RlsUpdate {
+        let n = self.n;
+        let inv_lambda = 1.0 / self.forgetting;
+        for j in 0..n {
+            for i in 0..n {
+                self.p[(i, j)] *= inv_lambda;
+            }
+        }
+        let innovation2 = self.residual2(y_u, rhs, rows);
+        for (r, &target) in rhs.iter().enumerate().take(rows) {
+            // py = P y ; s = 1 + y' P y
+            let mut s = 1.0;
+            for i in 0..n {
+                let v: f64 = (0..n).map(|j| self.p[(i, j)] * y_u[(r, j)]).sum();
+                self.py[i] = v;
+                s += y_u[(r, i)] * v;
+            }
+            // the a-priori error of this row given the rows already taken in
+            let e: f64 = target - (0..n).map(|j| y_u[(r, j)] * self.theta[j]).sum::<f64>();
+            let gain = e / s;
+            let inv_s = 1.0 / s;
+            for i in 0..n {
+                self.theta[i] += self.py[i] * gain;
+            }
+            // P -= (P y)(P y)' / s, upper triangle mirrored so P stays exactly symmetric
+            for j in 0..n {
+                let pyj = self.py[j] * inv_s;
+                for i in 0..=j {
+                    let v = self.p[(i, j)] - self.py[i] * pyj;
+                    self.p[(i, j)] = v;
+                    self.p[(j, i)] = v;
+                }
+            }
+        }
+        let residual2 = self.residual2(y_u, rhs, rows);
+        let kept = self.forgetting * self.weight;
+        self.weight = kept + rows as f64;
+        self.residual_variance = (self.residual_variance * kept + residual2) / self.weight;
+        RlsUpdate {
+            innovation_norm: innovation2.sqrt(),
+            residual_norm: residual2.sqrt(),
+        }
+    }
+
+    /// Sum of squared errors `rhs - Y theta` at the current theta.
+    fn residual2(&self, y_u: &RegressorMatrix, rhs: &[f64], rows: usize) -> f64 {
+        let mut sum = 0.0;
+        for (r, &target) in rhs.iter().enumerate().take(rows) {
+            let e = target
+                - (0..self.n)
+                    .map(|j| y_u[(r, j)] * self.theta[j])
+                    .sum::<f64>();
+            sum += e * e;
+        }
+        sum
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{DMatrix, DVector};
+
+    struct Lcg(u64);
+    impl Lcg {
+        fn next(&mut self) -> f64 {
+            self.0 = self
+                .0
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((self.0 >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+        }
+    }
+
+    /// RLS with forgetting against its batch definition: theta_N minimises
+    /// sum_i lambda^(N-i) |r_i - Y_i theta|^2 + lambda^N (theta - theta0)' P0^-1 (theta - theta0),
+    /// and P_N is the inverse of that quadratic form's Hessian / 2.
+    #[test]
+    fn recursive_update_equals_weighted_batch_least_squares() {
+        let (n, rows, steps, lambda, p0) = (5, 3, 40, 0.95, 10.0);
+        let mut rng = Lcg(3);
+        let theta0: Vec<f64> = (0..n).map(|_| rng.next()).collect();
+        let mut rls = Rls::new(&theta0, p0, lambda);
+        let mut a = DMatrix::<f64>::identity(n, n) / p0;
+        let mut b = DVector::from_column_slice(&theta0) / p0;
+        for _ in 0..steps {
+            let mut y = RegressorMatrix::zeros();
+            let mut rhs = [0.0; shared_types::MAX_DOF];
+            for r in 0..rows {
+                for j in 0..n {
+                    y[(r, j)] = rng.next();
+                }
+                rhs[r] = 3.0 * rng.next();
+            }
+            rls.update(&y, &rhs, rows);
+            a *= lambda;
+            b *= lambda;
+            for r in 0..rows {
+                let yr = DVector::from_iterator(n, (0..n).map(|j| y[(r, j)]));
+                a += &yr * yr.transpose();
+                b += &yr * rhs[r];
+            }
+        }
+        let batch = a.clone().lu().solve(&b).unwrap();
+        let p_batch = a.try_inverse().unwrap();
+        for i in 0..n {
+            assert!((rls.theta()[i] - batch[i]).abs() < 1e-10, "theta[{i}]");
+            for j in 0..n {
+                assert!((rls.covariance()[(i, j)] - p_batch[(i, j)]).abs() < 1e-10);
+                assert_eq!(rls.covariance()[(i, j)], rls.covariance()[(j, i)]);
+            }
+        }
+    }
+
+    #[test]
+    fn exact_data_is_recovered_and_residual_vanishes() {
+        let truth = [2552.0, 7087.0, 22.45, 3.75];
+        let mut rls = Rls::new(&[2000.0, 6000.0, 15.0, 2.0], 1e6, 0.99);
+        let mut rng = Lcg(11);
+        let mut last = RlsUpdate {
+            innovation_norm: 0.0,
+            residual_norm: 0.0,
+        };
+        for _ in 0..3000 {
+            let mut y = RegressorMatrix::zeros();
+            let mut rhs = [0.0; shared_types::MAX_DOF];
+            for r in 0..7 {
+                for j in 0..4 {
+                    y[(r, j)] = rng.next() * [1e-3, 1e-3, 1e-1, 1e-1][j];
+                }
+                rhs[r] = (0..4).map(|j| y[(r, j)] * truth[j]).sum();
+            }
+            last = rls.update(&y, &rhs, 7);
+        }
+        for (e, t) in rls.theta().iter().zip(truth) {
+            assert!(((e - t) / t).abs() < 1e-9, "{e} vs {t}");
+        }
+        assert!(last.residual_norm < 1e-9, "{last:?}");
+    }
+}

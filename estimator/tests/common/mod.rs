@@ -1,0 +1,95 @@
+//! Synthetic sample streams for estimator-level tests: an arbitrary smooth trajectory with the
+//! generalized forces of the true robot (inverse dynamics through the regressor, which
+//! `regressor_vs_lagrange` checks against the Lagrange equations).
+
+#![allow(dead_code)]
+
+use estimator::regressor::Regressor;
+use shared_types::{ModelFile, Sample, BASE_DOF, MAX_PARAMS};
+use std::path::Path;
+
+pub const MODEL: &str = r#"
+name = "three-link test robot"
+[[bodies]]
+name = "base"
+mass = 900.0
+izz = 800.0
+com = [0.05, -0.02]
+joint = [0.6, 0.2]
+[[bodies]]
+name = "link1"
+mass = 15.0
+izz = 2.0
+com = [0.8, 0.05]
+joint = [1.6, 0.0]
+[[bodies]]
+name = "link2"
+mass = 12.0
+izz = 1.5
+com = [0.7, -0.1]
+joint = [1.4, 0.1]
+[[bodies]]
+name = "link3"
+mass = 8.0
+izz = 1.0
+com = [0.5, 0.0]
+joint = [1.0, 0.0]
+[estimator]
+estimate = ["base.mass", "base.izz", "link1.mass", "link1.izz", "link2.mass", "link2.izz", "link3.mass", "link3.izz"]
+p0 = 1.0e6
+forgetting = 0.99
+[estimator.post_capture]
+estimate = ["base.mass", "base.izz", "link3.mass", "link3.izz"]
+initial = { "link3.mass" = 8.0, "link3.izz" = 1.0 }
+com = { "link3" = [0.9, 0.3] }
+"#;
+
+pub fn model() -> ModelFile {
+    ModelFile::parse(MODEL, Path::new("test.toml")).unwrap()
+}
+
+/// True parameters before and after capture (link3 becomes arm + payload).
+pub fn truth(captured: bool) -> [f64; MAX_PARAMS] {
+    let mut t = [0.0; MAX_PARAMS];
+    let pre = [1000.0, 950.0, 16.5, 2.3, 11.0, 1.2, 9.0, 1.1];
+    t[..8].copy_from_slice(&pre);
+    if captured {
+        t[0] = 980.0;
+        t[1] = 930.0;
+        t[6] = 120.0;
+        t[7] = 30.0;
+    }
+    t
+}
+
+/// Samples every 10 ms on a sum-of-sines trajectory; the gripper closes at `capture_at`.
+pub fn samples(count: usize, capture_at: Option<usize>) -> Vec<Sample> {
+    let m = model();
+    let mut g = m.robot.geometry();
+    let mut reg = Regressor::new();
+    (0..count)
+        .map(|i| {
+            let captured = capture_at.is_some_and(|c| i >= c);
+            if captured {
+                g.com[3] = [0.9, 0.3];
+            }
+            let t = i as f64 * 0.01;
+            let mut s = Sample::zeroed(3);
+            s.t = t;
+            for d in 0..BASE_DOF + 3 {
+                let (a, w, ph) = (
+                    0.3 / (1.0 + d as f64),
+                    0.7 + 0.31 * d as f64,
+                    0.4 * d as f64,
+                );
+                s.q[d] = a * (w * t + ph).sin() + 0.1 * d as f64;
+                s.dq[d] = a * w * (w * t + ph).cos();
+                s.ddq[d] = -a * w * w * (w * t + ph).sin();
+            }
+            s.gripper = captured;
+            reg.build(&g, &s);
+            reg.generalized_forces(&truth(captured), &mut s.tau);
+            s
+        })
+        .collect()
+}

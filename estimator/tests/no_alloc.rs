@@ -1,0 +1,50 @@
+//! The per-sample path (regressor + known/unknown split + RLS + capture switch) allocates
+//! nothing: counted with a global allocator over thousands of samples.
+
+mod common;
+
+use estimator::Estimator;
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+struct Counting;
+static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+#[test]
+fn estimator_step_allocates_nothing_over_thousands_of_samples() {
+    let samples = common::samples(6000, Some(3000));
+    let mut est = Estimator::new(&common::model()).unwrap();
+    let mut poisoned = samples[10];
+    poisoned.ddq[4] = f64::NAN;
+
+    let before = ALLOCATIONS.load(Ordering::SeqCst);
+    let mut captures = 0;
+    let mut rejected = 0;
+    for s in &samples {
+        captures += usize::from(est.step(s).unwrap().captured_now);
+        rejected += usize::from(est.step(&poisoned).is_err());
+    }
+    let allocations = ALLOCATIONS.load(Ordering::SeqCst) - before;
+
+    assert_eq!(allocations, 0, "allocations in the per-sample path");
+    assert_eq!(captures, 1);
+    assert_eq!(rejected, samples.len());
+    assert_eq!(est.phase(), estimator::Phase::PostCapture);
+}

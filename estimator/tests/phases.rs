@@ -1,0 +1,92 @@
+//! The estimation process (paper Fig. 2) on an exactly consistent sample stream: pre-capture
+//! convergence of all IPs, the switch at capture, post-capture re-convergence, and rejected
+//! samples leaving the state untouched.
+
+mod common;
+
+use estimator::{Estimator, Phase, StepError};
+
+fn rel_err(est: &Estimator, truth: &[f64]) -> Vec<f64> {
+    est.reported_params()
+        .iter()
+        .zip(est.estimates())
+        .map(|(id, e)| ((e - truth[id.index()]) / truth[id.index()]).abs())
+        .collect()
+}
+
+#[test]
+fn converges_before_and_after_capture() {
+    let samples = common::samples(6000, Some(3000));
+    let mut est = Estimator::new(&common::model()).unwrap();
+    for s in &samples[..3000] {
+        est.step(s).unwrap();
+    }
+    assert_eq!(est.phase(), Phase::PreCapture);
+    let pre = rel_err(&est, &common::truth(false));
+    assert!(pre.iter().all(|e| *e < 1e-6), "pre-capture errors {pre:?}");
+
+    let report = est.step(&samples[3000]).unwrap();
+    assert!(report.captured_now);
+    assert_eq!(est.phase(), Phase::PostCapture);
+    assert_eq!(est.geometry().com[3], [0.9, 0.3]);
+    for s in &samples[3001..] {
+        assert!(!est.step(s).unwrap().captured_now);
+    }
+    let post = rel_err(&est, &common::truth(true));
+    // link1 and link2 were held at their refined pre-capture values
+    assert!(
+        post.iter().all(|e| *e < 1e-6),
+        "post-capture errors {post:?}"
+    );
+    let held = est
+        .reported_params()
+        .iter()
+        .position(|id| id.index() == 2)
+        .unwrap();
+    assert_eq!(est.sigmas()[held], 0.0);
+}
+
+#[test]
+fn rejected_sample_leaves_state_untouched() {
+    let samples = common::samples(200, None);
+    let mut clean = Estimator::new(&common::model()).unwrap();
+    let mut poisoned = clean.clone();
+    for (i, s) in samples.iter().enumerate() {
+        clean.step(s).unwrap();
+        if i % 10 == 3 {
+            let mut bad = *s;
+            bad.tau[3] = f64::INFINITY;
+            let err = poisoned.step(&bad).unwrap_err();
+            assert!(matches!(err, StepError::NonFinite { dof: 3, .. }));
+            assert_eq!(err.to_string(), "tau1 = inf is not finite");
+            let mut wrong = *s;
+            wrong.n_links = 2;
+            assert!(matches!(
+                poisoned.step(&wrong),
+                Err(StepError::LinkCount {
+                    got: 2,
+                    expected: 3
+                })
+            ));
+        }
+        poisoned.step(s).unwrap();
+    }
+    assert_eq!(clean.estimates(), poisoned.estimates());
+    assert_eq!(clean.sigmas(), poisoned.sigmas());
+}
+
+#[test]
+fn capture_without_post_capture_config_is_an_error() {
+    let mut model = common::model();
+    model.estimator.post_capture = None;
+    let mut est = Estimator::new(&model).unwrap();
+    let samples = common::samples(20, Some(10));
+    for s in &samples[..10] {
+        est.step(s).unwrap();
+    }
+    assert_eq!(
+        est.step(&samples[10]),
+        Err(StepError::CaptureWithoutPostCapture)
+    );
+    assert_eq!(est.phase(), Phase::PreCapture);
+}
