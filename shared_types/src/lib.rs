@@ -2,6 +2,7 @@
 //! fixed size limits, the robot model and its TOML form (`../shared/INTERFACE.md`),
 //! the parameter layout of the paper's modular regressor, and the sample log format.
 
+pub mod estimates_csv;
 pub mod limits;
 pub mod messages;
 pub mod model;
@@ -9,6 +10,7 @@ pub mod params;
 pub mod sample_log;
 pub mod services;
 
+pub use estimates_csv::*;
 pub use limits::*;
 pub use model::*;
 pub use params::*;
