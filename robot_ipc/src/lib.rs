@@ -1,0 +1,17 @@
+//! iceoryx2 plumbing shared by the space-robot processes (`sensor_sim`, `estimator`,
+//! `ground_monitor`, the launcher): per-run configuration, typed channels with layout-version
+//! checks, an allocation-free wait set, signal handling and stale-resource cleanup.
+//! The numerical crates' library cores stay free of IPC; only their binaries use this.
+
+pub mod channel;
+pub mod cleanup;
+pub mod config;
+pub mod signals;
+pub mod waitset;
+
+pub use channel::{monotonic_ns, Qos, ReceiveError, Receiver, SendError, Sender, SetupError};
+pub use config::{create_node, init_logging, ConfigError, IpcSettings};
+pub use waitset::{AttachmentId, FixedWaitSet, WaitEvent, WaitOutcome, WaitSetError};
+
+pub use iceoryx2::config::Config as IoxConfig;
+pub use iceoryx2::prelude::{ipc, Node};
