@@ -1,0 +1,356 @@
+//! Assembles one complete measurement per tick from the five sensor streams.
+//!
+//! Each stream is in order (one publisher, FIFO), so once tick T is complete every earlier
+//! tick still open can never complete: those with some data count as incomplete, those with
+//! none as gaps. A message for a tick already passed, or a second message of one sensor for a
+//! tick, is a duplicate. Storage is a fixed ring: no allocation after construction.
+
+use shared_types::messages::{
+    Accelerometer, Actuator, BaseNav, MergeError, Resolver, Sensor, Tachometer,
+};
+use shared_types::{Sample, MAX_ABS_SAMPLE_VALUE};
+
+/// Open ticks the assembler holds at once (must exceed the lockstep window).
+pub const RING: usize = 256;
+
+/// One sensor message, as received.
+#[derive(Debug, Clone, Copy)]
+pub enum SensorMsg {
+    Resolver(Resolver),
+    Tachometer(Tachometer),
+    Accelerometer(Accelerometer),
+    BaseNav(BaseNav),
+    Actuator(Actuator),
+}
+
+impl SensorMsg {
+    pub fn sensor(&self) -> Sensor {
+        match self {
+            SensorMsg::Resolver(_) => Sensor::Resolver,
+            SensorMsg::Tachometer(_) => Sensor::Tachometer,
+            SensorMsg::Accelerometer(_) => Sensor::Accelerometer,
+            SensorMsg::BaseNav(_) => Sensor::BaseNav,
+            SensorMsg::Actuator(_) => Sensor::Actuator,
+        }
+    }
+    fn merge_into(&self, s: &mut Sample) -> Result<(), MergeError> {
+        match self {
+            SensorMsg::Resolver(m) => m.merge_into(s),
+            SensorMsg::Tachometer(m) => m.merge_into(s),
+            SensorMsg::Accelerometer(m) => m.merge_into(s),
+            SensorMsg::BaseNav(m) => {
+                m.merge_into(s);
+                Ok(())
+            }
+            SensorMsg::Actuator(m) => m.merge_into(s),
+        }
+    }
+}
+
+/// Why a message was not taken in.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum AssembleError {
+    #[error("tick {tick}: {source}")]
+    Merge { tick: u64, source: MergeError },
+    #[error("tick {tick}: {sensor} message time t = {t} differs from the tick's t = {expected}")]
+    TimeMismatch {
+        tick: u64,
+        sensor: &'static str,
+        t: f64,
+        expected: f64,
+    },
+    #[error("tick {tick}: {sensor} value {value} is not finite or implausibly large")]
+    BadValue {
+        tick: u64,
+        sensor: &'static str,
+        value: f64,
+    },
+}
+
+/// What happened to the stream so far.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct AssemblerCounters {
+    /// Complete measurements handed out.
+    pub complete: u64,
+    /// Ticks abandoned with some but not all sensors.
+    pub incomplete: u64,
+    /// Messages dropped: already have that sensor for that tick, or the tick has passed.
+    pub duplicates: u64,
+    /// Ticks never seen by any sensor.
+    pub gaps: u64,
+    /// Messages refused (wrong link count, non-finite values, time mismatch).
+    pub invalid: u64,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Slot {
+    tick: u64,
+    mask: u8,
+    sample: Sample,
+}
+
+/// The per-tick assembler.
+#[derive(Debug, Clone)]
+pub struct Assembler {
+    n_links: usize,
+    slots: Box<[Slot; RING]>,
+    /// first tick not yet emitted or abandoned
+    next: u64,
+    /// last tick seen per sensor (stream order check)
+    last_seen: [Option<u64>; Sensor::ALL.len()],
+    counters: AssemblerCounters,
+}
+
+impl Assembler {
+    /// For a robot of `n_links` links; the only allocation happens here.
+    pub fn new(n_links: usize) -> Assembler {
+        let empty = Slot {
+            tick: u64::MAX,
+            mask: 0,
+            sample: Sample::zeroed(n_links),
+        };
+        Assembler {
+            n_links,
+            slots: Box::new([empty; RING]),
+            next: 0,
+            last_seen: [None; Sensor::ALL.len()],
+            counters: AssemblerCounters::default(),
+        }
+    }
+
+    pub fn counters(&self) -> AssemblerCounters {
+        self.counters
+    }
+
+    /// First tick not yet emitted or abandoned.
+    pub fn next_tick(&self) -> u64 {
+        self.next
+    }
+
+    /// Takes in one message; returns the tick's complete measurement when this completed it.
+    pub fn accept(
+        &mut self,
+        tick: u64,
+        t: f64,
+        msg: &SensorMsg,
+    ) -> Result<Option<(u64, Sample)>, AssembleError> {
+        let sensor = msg.sensor();
+        let si = sensor as usize;
+        if tick < self.next || self.last_seen[si].is_some_and(|last| tick <= last) {
+            self.counters.duplicates += 1;
+            return Ok(None);
+        }
+        if let Err(e) = check_values(tick, sensor, t, msg) {
+            self.counters.invalid += 1;
+            return Err(e);
+        }
+        self.last_seen[si] = Some(tick);
+        // make room: ticks RING or more behind this one can no longer be held
+        while tick - self.next >= RING as u64 {
+            self.abandon_next();
+        }
+        let slot = &mut self.slots[(tick % RING as u64) as usize];
+        if slot.tick != tick {
+            *slot = Slot {
+                tick,
+                mask: 0,
+                sample: Sample::zeroed(self.n_links),
+            };
+            slot.sample.t = t;
+        } else if slot.sample.t.to_bits() != t.to_bits() {
+            self.counters.invalid += 1;
+            return Err(AssembleError::TimeMismatch {
+                tick,
+                sensor: sensor.name(),
+                t,
+                expected: slot.sample.t,
+            });
+        }
+        if let Err(source) = msg.merge_into(&mut slot.sample) {
+            self.counters.invalid += 1;
+            return Err(AssembleError::Merge { tick, source });
+        }
+        slot.mask |= sensor.bit();
+        if slot.mask != Sensor::ALL_MASK {
+            return Ok(None);
+        }
+        let sample = slot.sample;
+        slot.tick = u64::MAX;
+        while self.next < tick {
+            self.abandon_next();
+        }
+        self.next = tick + 1;
+        self.counters.complete += 1;
+        Ok(Some((tick, sample)))
+    }
+
+    /// The stream has ended at `last_tick` (inclusive): every tick still open is abandoned.
+    pub fn finish(&mut self, last_tick: u64) {
+        while self.next <= last_tick {
+            self.abandon_next();
+        }
+    }
+
+    fn abandon_next(&mut self) {
+        let slot = &mut self.slots[(self.next % RING as u64) as usize];
+        if slot.tick == self.next {
+            self.counters.incomplete += 1;
+            slot.tick = u64::MAX;
+        } else {
+            self.counters.gaps += 1;
+        }
+        self.next += 1;
+    }
+}
+
+fn check_values(tick: u64, sensor: Sensor, t: f64, msg: &SensorMsg) -> Result<(), AssembleError> {
+    let ok = |v: f64| v.is_finite() && v.abs() <= MAX_ABS_SAMPLE_VALUE;
+    let bad = |value: f64| AssembleError::BadValue {
+        tick,
+        sensor: sensor.name(),
+        value,
+    };
+    if !ok(t) {
+        return Err(bad(t));
+    }
+    let values: &[&[f64]] = match msg {
+        SensorMsg::Resolver(m) => &[&m.angle],
+        SensorMsg::Tachometer(m) => &[&m.rate],
+        SensorMsg::Accelerometer(m) => &[&m.joint, &m.base],
+        SensorMsg::BaseNav(m) => &[&m.pose, &m.rate],
+        SensorMsg::Actuator(m) => &[&m.joint_torque, &m.base_force],
+    };
+    for v in values.iter().flat_map(|a| a.iter()) {
+        if !ok(*v) {
+            return Err(bad(*v));
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use shared_types::messages::split_sample;
+
+    fn sample(tick: u64) -> Sample {
+        let mut s = Sample::zeroed(2);
+        s.t = tick as f64 * 0.01;
+        for i in 0..s.n_dof() {
+            s.q[i] = tick as f64 + i as f64;
+            s.dq[i] = -(i as f64);
+            s.ddq[i] = 0.5 * i as f64;
+            s.tau[i] = i as f64;
+        }
+        s.gripper = tick >= 3;
+        s
+    }
+
+    fn msgs(tick: u64) -> [SensorMsg; 5] {
+        let f = split_sample(&sample(tick));
+        [
+            SensorMsg::Resolver(f.resolver),
+            SensorMsg::Tachometer(f.tachometer),
+            SensorMsg::Accelerometer(f.accelerometer),
+            SensorMsg::BaseNav(f.base_nav),
+            SensorMsg::Actuator(f.actuator),
+        ]
+    }
+
+    fn feed(a: &mut Assembler, tick: u64, which: &[usize]) -> Option<(u64, Sample)> {
+        let m = msgs(tick);
+        let mut out = None;
+        for &i in which {
+            if let Some(done) = a.accept(tick, tick as f64 * 0.01, &m[i]).unwrap() {
+                out = Some(done);
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn complete_ticks_come_out_bit_exact_in_any_sensor_order() {
+        let mut a = Assembler::new(2);
+        assert_eq!(feed(&mut a, 0, &[4, 2, 0, 1, 3]), Some((0, sample(0))));
+        assert_eq!(feed(&mut a, 1, &[0, 1, 2, 3, 4]), Some((1, sample(1))));
+        assert_eq!(
+            a.counters(),
+            AssemblerCounters {
+                complete: 2,
+                ..Default::default()
+            }
+        );
+    }
+
+    #[test]
+    fn interleaved_streams_complete_in_tick_order() {
+        let mut a = Assembler::new(2);
+        // sensor-major delivery (one stream drained before the next), as after a wake-up
+        let mut done = Vec::new();
+        for s in 0..5 {
+            for tick in 0..100 {
+                if let Some((t, _)) = feed(&mut a, tick, &[s]) {
+                    done.push(t);
+                }
+            }
+        }
+        assert_eq!(done, (0..100).collect::<Vec<_>>());
+        assert_eq!(a.counters().complete, 100);
+    }
+
+    #[test]
+    fn missing_sensor_counts_incomplete_and_missing_tick_counts_gap() {
+        let mut a = Assembler::new(2);
+        feed(&mut a, 0, &[0, 1, 2, 3, 4]);
+        feed(&mut a, 1, &[0, 1, 2, 3]); // actuator lost
+                                        // tick 2 lost entirely
+        assert_eq!(feed(&mut a, 3, &[0, 1, 2, 3, 4]).map(|d| d.0), Some(3));
+        let c = a.counters();
+        assert_eq!((c.complete, c.incomplete, c.gaps), (2, 1, 1));
+    }
+
+    #[test]
+    fn duplicates_and_late_messages_are_dropped_and_counted() {
+        let mut a = Assembler::new(2);
+        feed(&mut a, 0, &[0, 1, 2, 3, 4]);
+        feed(&mut a, 0, &[2]); // late: tick 0 already emitted
+        feed(&mut a, 1, &[0]);
+        feed(&mut a, 1, &[0]); // same sensor twice
+        assert_eq!(feed(&mut a, 1, &[1, 2, 3, 4]).map(|d| d.0), Some(1));
+        assert_eq!(a.counters().duplicates, 2);
+        assert_eq!(a.counters().complete, 2);
+    }
+
+    #[test]
+    fn a_silent_sensor_does_not_hold_more_than_the_ring() {
+        let mut a = Assembler::new(2);
+        for tick in 0..(RING as u64 + 10) {
+            assert!(feed(&mut a, tick, &[0, 1, 2, 3]).is_none());
+        }
+        assert_eq!(a.counters().incomplete, 10);
+        a.finish(RING as u64 + 9);
+        assert_eq!(a.counters().incomplete, RING as u64 + 10);
+        assert_eq!(a.next_tick(), RING as u64 + 10);
+    }
+
+    #[test]
+    fn bad_messages_are_refused_with_tick_and_sensor() {
+        let mut a = Assembler::new(2);
+        let mut m = msgs(0);
+        if let SensorMsg::Tachometer(t) = &mut m[1] {
+            t.rate[1] = f64::NAN;
+        }
+        let e = a.accept(0, 0.0, &m[1]).unwrap_err().to_string();
+        assert!(e.contains("tick 0") && e.contains("tachometer"), "{e}");
+        let m3 = split_sample(&Sample::zeroed(3));
+        let e = a
+            .accept(0, 0.0, &SensorMsg::Resolver(m3.resolver))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("n_links = 3"), "{e}");
+        a.accept(1, 0.01, &msgs(1)[0]).unwrap();
+        let e = a.accept(1, 0.02, &msgs(1)[1]).unwrap_err().to_string();
+        assert!(e.contains("differs"), "{e}");
+        assert_eq!(a.counters().invalid, 3);
+    }
+}
