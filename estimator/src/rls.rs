@@ -10,6 +10,13 @@
 //! unit-weight RLS update from `P~`, which is exactly the sequence of scalar updates over
 //! the rows of Y. Each scalar update subtracts the outer product `(P y)(P y)' / s`, so P stays
 //! bit-for-bit symmetric.
+//!
+//! Covariance windup guard: with forgetting and poor excitation, `P / lambda` grows without
+//! bound in the directions no data informs, and the next noisy sample then throws the
+//! estimates about. After the inflation, every variance P_ii is therefore capped at that of
+//! the first inflated prior, `p0 / lambda` (never more uncertain than at the first sample), by
+//! the congruence `P <- D P D`, `D_ii = min(1, sqrt(cap / P_ii))`: P stays symmetric positive
+//! definite, informed directions keep forgetting at lambda, uninformed ones stop growing.
 
 use crate::regressor::RegressorMatrix;
 use nalgebra::SMatrix;
@@ -24,6 +31,9 @@ pub struct Rls {
     theta: [f64; MAX_PARAMS],
     p: Covariance,
     forgetting: f64,
+    /// windup guard: bound on every variance P_ii, p0 / lambda
+    variance_cap: f64,
+    scale: [f64; MAX_PARAMS],
     py: [f64; MAX_PARAMS],
     /// forgetting-weighted mean square of the a-posteriori residual per equation
     residual_variance: f64,
@@ -47,6 +57,8 @@ impl Rls {
             theta: [0.0; MAX_PARAMS],
             p: Covariance::zeros(),
             forgetting,
+            variance_cap: 0.0,
+            scale: [1.0; MAX_PARAMS],
             py: [0.0; MAX_PARAMS],
             residual_variance: 0.0,
             weight: 0.0,
@@ -64,6 +76,7 @@ impl Rls {
         for i in 0..self.n {
             self.p[(i, i)] = p0;
         }
+        self.variance_cap = p0 / self.forgetting;
         self.residual_variance = 0.0;
         self.weight = 0.0;
     }
@@ -94,9 +107,26 @@ impl Rls {
     pub fn update(&mut self, y_u: &RegressorMatrix, rhs: &[f64], rows: usize) -> RlsUpdate {
         let n = self.n;
         let inv_lambda = 1.0 / self.forgetting;
+        let mut capped = false;
+        for i in 0..n {
+            let v = self.p[(i, i)] * inv_lambda;
+            self.scale[i] = if v > self.variance_cap {
+                capped = true;
+                (self.variance_cap / v).sqrt()
+            } else {
+                1.0
+            };
+        }
         for j in 0..n {
-            for i in 0..n {
-                self.p[(i, j)] *= inv_lambda;
+            for i in 0..=j {
+                let f = if capped {
+                    inv_lambda * (self.scale[i] * self.scale[j])
+                } else {
+                    inv_lambda
+                };
+                let v = self.p[(i, j)] * f;
+                self.p[(i, j)] = v;
+                self.p[(j, i)] = v;
             }
         }
         let innovation2 = self.residual2(y_u, rhs, rows);
@@ -203,6 +233,48 @@ mod tests {
                 assert_eq!(rls.covariance()[(i, j)], rls.covariance()[(j, i)]);
             }
         }
+    }
+
+    #[test]
+    fn covariance_stays_bounded_without_excitation_and_estimates_hold() {
+        let mut rls = Rls::new(&[1.0, 2.0, 3.0], 1e4, 0.99);
+        let mut y = RegressorMatrix::zeros();
+        let mut rhs = [0.0; shared_types::MAX_DOF];
+        // some information first, then a long hold with nothing to learn from
+        y[(0, 0)] = 1.0;
+        y[(1, 1)] = 0.5;
+        rhs[0] = 1.5;
+        rhs[1] = 1.0;
+        for _ in 0..100 {
+            rls.update(&y, &rhs, 2);
+        }
+        let informed = rls.theta().to_vec();
+        let zero = RegressorMatrix::zeros();
+        for _ in 0..60_000 {
+            rls.update(&zero, &[0.0; shared_types::MAX_DOF], 2);
+        }
+        for i in 0..3 {
+            let v = rls.covariance()[(i, i)];
+            assert!(
+                v > 0.0 && v <= 1e4 / 0.99 * (1.0 + 1e-12),
+                "P[{i},{i}] = {v}"
+            );
+        }
+        assert!(rls
+            .covariance()
+            .fixed_view::<3, 3>(0, 0)
+            .cholesky()
+            .is_some());
+        assert_eq!(rls.theta(), &informed[..]);
+        // and it learns again afterwards
+        for _ in 0..1000 {
+            rls.update(&y, &rhs, 2);
+        }
+        assert!(
+            (rls.theta()[0] - 1.5).abs() < 1e-9 && (rls.theta()[1] - 2.0).abs() < 1e-9,
+            "{:?} {informed:?}",
+            rls.theta()
+        );
     }
 
     #[test]
