@@ -25,10 +25,84 @@ enum Command {
         #[arg(long)]
         output: PathBuf,
     },
+    /// Run as the flight process: subscribe to the sensor services, publish estimates.
+    Run {
+        #[arg(long)]
+        model: PathBuf,
+        /// iceoryx2 resource prefix of this run (default: $SPACE_ROBOT_IOX_PREFIX)
+        #[arg(long)]
+        iox_prefix: Option<String>,
+        /// iceoryx2 config file (default: $SPACE_ROBOT_IOX_CONFIG, else built-in defaults)
+        #[arg(long)]
+        iox_config: Option<PathBuf>,
+        /// a sensor silent this long (ms) is reported in the status
+        #[arg(long, default_value_t = 500)]
+        sensor_deadline_ms: u64,
+    },
+}
+
+fn run(
+    model: PathBuf,
+    iox_prefix: Option<String>,
+    iox_config: Option<PathBuf>,
+    sensor_deadline_ms: u64,
+) -> ExitCode {
+    use estimator::runtime::{RunOptions, Runtime};
+    robot_ipc::init_logging();
+    if let Err(e) = robot_ipc::signals::install() {
+        eprintln!("estimator: error: cannot install signal handlers: {e}");
+        return ExitCode::FAILURE;
+    }
+    let opts = RunOptions {
+        model,
+        ipc: robot_ipc::IpcSettings::resolve(iox_prefix, iox_config),
+        sensor_deadline: std::time::Duration::from_millis(sensor_deadline_ms.max(1)),
+        status_every: 100,
+    };
+    let mut runtime = match Runtime::new(opts) {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("estimator: error: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    eprintln!(
+        "estimator: running, estimating {} parameters of \"{}\"",
+        runtime.info().n_params,
+        runtime.info().model_name.as_str()
+    );
+    match runtime.run(|_| {}) {
+        Ok(s) => {
+            let c = s.counters;
+            eprintln!(
+                "estimator: {} ticks processed, {} incomplete, {} duplicates, {} gaps, {} invalid, \
+                 {} rejected, {} deadline misses{}",
+                c.complete,
+                c.incomplete,
+                c.duplicates,
+                c.gaps,
+                c.invalid,
+                s.rejected,
+                s.deadline_misses,
+                if s.terminated { " (terminated by signal)" } else { "" }
+            );
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("estimator: error: {e}");
+            ExitCode::FAILURE
+        }
+    }
 }
 
 fn main() -> ExitCode {
     match Cli::parse().command {
+        Command::Run {
+            model,
+            iox_prefix,
+            iox_config,
+            sensor_deadline_ms,
+        } => run(model, iox_prefix, iox_config, sensor_deadline_ms),
         Command::Offline {
             model,
             input,

@@ -1,0 +1,352 @@
+//! `estimator run`: the flight loop. Subscribes to the five sensor services through an
+//! allocation-free wait set (event-driven, a deadline per sensor), assembles one measurement
+//! per tick, runs the same core as `estimator offline`, and publishes estimates and status.
+//!
+//! After [`Runtime::new`] the loop allocates nothing (`tests/` counts it over 10 000 ticks).
+//! Estimates go out on a safe-overflow service: a slow or dead monitor never blocks it.
+
+use crate::assembler::{Assembler, AssemblerCounters, SensorMsg};
+use crate::phases::{Estimator, EstimatorError, Phase};
+use robot_ipc::{
+    create_node, AttachmentId, ConfigError, FixedWaitSet, IpcSettings, Node, Qos, ReceiveError,
+    Receiver, SendError, Sender, SetupError, WaitEvent, WaitOutcome, WaitSetError,
+};
+use shared_types::messages::{
+    estimate_flags, Accelerometer, Actuator, BaseNav, Estimates, EstimatorInfo, MsgHeader, Name,
+    ProcessKind, ProcessState, Resolver, Sensor, Status, Tachometer, WirePhase,
+};
+use shared_types::services as names;
+use shared_types::{ModelError, ModelFile};
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+/// How to run.
+#[derive(Debug, Clone)]
+pub struct RunOptions {
+    pub model: PathBuf,
+    pub ipc: IpcSettings,
+    /// A sensor silent for longer than this is reported in the status.
+    pub sensor_deadline: Duration,
+    /// Publish a status heartbeat every this many ticks.
+    pub status_every: u64,
+}
+
+/// The flight loop could not start or stopped on an error.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    #[error(transparent)]
+    Model(#[from] ModelError),
+    #[error("model file {path}: {source}")]
+    Estimator {
+        path: PathBuf,
+        source: EstimatorError,
+    },
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    #[error(transparent)]
+    Setup(#[from] SetupError),
+    #[error(transparent)]
+    Wait(#[from] WaitSetError),
+    #[error(transparent)]
+    Send(#[from] SendError),
+    #[error(transparent)]
+    Receive(#[from] ReceiveError),
+}
+
+/// How a run ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RunSummary {
+    pub counters: AssemblerCounters,
+    /// Core step rejections (sample refused by the estimator).
+    pub rejected: u64,
+    pub deadline_misses: u64,
+    /// SIGINT / SIGTERM ended the run before the simulator finished.
+    pub terminated: bool,
+}
+
+struct Sensors {
+    resolver: Receiver<Resolver>,
+    tachometer: Receiver<Tachometer>,
+    accelerometer: Receiver<Accelerometer>,
+    base_nav: Receiver<BaseNav>,
+    actuator: Receiver<Actuator>,
+}
+
+/// The estimator process: model, core, assembler and its iceoryx2 ports.
+pub struct Runtime {
+    opts: RunOptions,
+    estimator: Estimator,
+    assembler: Assembler,
+    sensors: Sensors,
+    sim_status: Receiver<Status>,
+    estimates_tx: Sender<Estimates>,
+    status_tx: Sender<Status>,
+    info_tx: Sender<EstimatorInfo>,
+    info: EstimatorInfo,
+    status: Status,
+    estimates: Estimates,
+    rejected: u64,
+    deadline_misses: u64,
+    last_t: f64,
+    _node: Node<robot_ipc::ipc::Service>,
+}
+
+impl Runtime {
+    /// Loads the model, creates the core and every port. All allocation happens here.
+    pub fn new(opts: RunOptions) -> Result<Runtime, RunError> {
+        let model = ModelFile::load(&opts.model)?;
+        let estimator = Estimator::new(&model).map_err(|source| RunError::Estimator {
+            path: opts.model.clone(),
+            source,
+        })?;
+        let config = opts.ipc.config()?;
+        let node = create_node(&config, ProcessKind::Estimator)?;
+        let sensors = Sensors {
+            resolver: Receiver::new(&node, names::sensor_service(Sensor::Resolver), Qos::SENSOR)?,
+            tachometer: Receiver::new(
+                &node,
+                names::sensor_service(Sensor::Tachometer),
+                Qos::SENSOR,
+            )?,
+            accelerometer: Receiver::new(
+                &node,
+                names::sensor_service(Sensor::Accelerometer),
+                Qos::SENSOR,
+            )?,
+            base_nav: Receiver::new(&node, names::sensor_service(Sensor::BaseNav), Qos::SENSOR)?,
+            actuator: Receiver::new(&node, names::sensor_service(Sensor::Actuator), Qos::SENSOR)?,
+        };
+        let sim_status = Receiver::new(&node, names::SIM_STATUS_SERVICE, Qos::STATUS)?;
+        let src = ProcessKind::Estimator;
+        let estimates_tx = Sender::new(&node, names::ESTIMATES_SERVICE, Qos::ESTIMATES, src)?;
+        let status_tx = Sender::new(&node, names::ESTIMATOR_STATUS_SERVICE, Qos::STATUS, src)?;
+        let info_tx = Sender::new(&node, names::ESTIMATOR_INFO_SERVICE, Qos::INFO, src)?;
+        let robot = &model.robot;
+        let info = EstimatorInfo::new(
+            &robot.name,
+            robot.n_links(),
+            estimator.reported_params(),
+            |p| robot.param_name(p).to_string(),
+        );
+        let mut estimates = Estimates::zeroed();
+        estimates.n_params = info.n_params;
+        Ok(Runtime {
+            assembler: Assembler::new(robot.n_links()),
+            estimator,
+            sensors,
+            sim_status,
+            estimates_tx,
+            status_tx,
+            info_tx,
+            info,
+            status: Status::new(ProcessKind::Estimator),
+            estimates,
+            rejected: 0,
+            deadline_misses: 0,
+            last_t: 0.0,
+            opts,
+            _node: node,
+        })
+    }
+
+    /// What is estimated (names in estimates.csv order).
+    pub fn info(&self) -> &EstimatorInfo {
+        &self.info
+    }
+
+    /// Runs until the simulator reports its end and every tick is processed, or a termination
+    /// signal. `on_tick(tick)` is called after each processed tick (tests use it).
+    pub fn run(&mut self, mut on_tick: impl FnMut(u64)) -> Result<RunSummary, RunError> {
+        let mut ws = FixedWaitSet::<8>::new();
+        let deadline = Some(self.opts.sensor_deadline);
+        let ids: [AttachmentId; 5] = [
+            ws.attach(&self.sensors.resolver, deadline)?,
+            ws.attach(&self.sensors.tachometer, deadline)?,
+            ws.attach(&self.sensors.accelerometer, deadline)?,
+            ws.attach(&self.sensors.base_nav, deadline)?,
+            ws.attach(&self.sensors.actuator, deadline)?,
+        ];
+        let sim_id = ws.attach(&self.sim_status, None)?;
+        self.info_tx.send(0, 0.0, &self.info)?;
+        self.status.state = ProcessState::Running as u8;
+        self.publish_status()?;
+
+        let mut started = false;
+        let mut sim_last: Option<Option<u64>> = None;
+        let mut terminated = false;
+        // events of one wake-up, fixed storage
+        let mut events = [None::<WaitEvent>; 8];
+        loop {
+            let mut n = 0;
+            let outcome = ws.wait(None, |e| {
+                if n < events.len() {
+                    events[n] = Some(e);
+                    n += 1;
+                }
+            })?;
+            if outcome == WaitOutcome::TerminationRequested {
+                terminated = true;
+                break;
+            }
+            let mut status_dirty = false;
+            for e in events[..n].iter().flatten() {
+                match *e {
+                    WaitEvent::Notified(id) if id == sim_id => {
+                        self.sim_status.drain_events()?;
+                        while let Some((_, st)) = self.sim_status.receive()? {
+                            match st.state() {
+                                Some(ProcessState::Finished) => sim_last = Some(st.last()),
+                                Some(ProcessState::Failed) => sim_last = Some(st.last()),
+                                _ => {}
+                            }
+                        }
+                    }
+                    WaitEvent::Notified(id) => {
+                        if let Some(k) = ids.iter().position(|x| *x == id) {
+                            if !started {
+                                started = true;
+                                ws.reset_deadlines();
+                            }
+                            let sensor = Sensor::ALL[k];
+                            if self.status.silent_sensors & sensor.bit() != 0 {
+                                self.status.silent_sensors &= !sensor.bit();
+                                eprintln!("estimator: {} is back", sensor.name());
+                                status_dirty = true;
+                            }
+                            self.drain_sensor(sensor, &mut on_tick)?;
+                        }
+                    }
+                    WaitEvent::MissedDeadline(id) => {
+                        if let Some(k) = ids.iter().position(|x| *x == id) {
+                            let sensor = Sensor::ALL[k];
+                            if started && sim_last.is_none() {
+                                self.deadline_misses += 1;
+                                if self.status.silent_sensors & sensor.bit() == 0 {
+                                    self.status.silent_sensors |= sensor.bit();
+                                    eprintln!(
+                                        "estimator: sensor {} silent for more than {:?}",
+                                        sensor.name(),
+                                        self.opts.sensor_deadline
+                                    );
+                                }
+                                status_dirty = true;
+                            }
+                        }
+                    }
+                }
+            }
+            if status_dirty {
+                self.publish_status()?;
+            }
+            if let Some(last) = sim_last {
+                // the simulator sent everything before its final status: drain and finish
+                for sensor in Sensor::ALL {
+                    self.drain_sensor(sensor, &mut on_tick)?;
+                }
+                if let Some(last) = last {
+                    self.assembler.finish(last);
+                }
+                break;
+            }
+        }
+        self.status.state = ProcessState::Finished as u8;
+        if terminated {
+            self.status.message = Name::new("terminated by signal");
+        }
+        self.publish_status()?;
+        Ok(RunSummary {
+            counters: self.assembler.counters(),
+            rejected: self.rejected,
+            deadline_misses: self.deadline_misses,
+            terminated,
+        })
+    }
+
+    fn drain_sensor(
+        &mut self,
+        sensor: Sensor,
+        on_tick: &mut impl FnMut(u64),
+    ) -> Result<(), RunError> {
+        macro_rules! drain {
+            ($rx:expr, $variant:ident) => {{
+                $rx.drain_events()?;
+                while let Some((h, m)) = $rx.receive()? {
+                    self.take(h, SensorMsg::$variant(m), on_tick)?;
+                }
+            }};
+        }
+        match sensor {
+            Sensor::Resolver => drain!(self.sensors.resolver, Resolver),
+            Sensor::Tachometer => drain!(self.sensors.tachometer, Tachometer),
+            Sensor::Accelerometer => drain!(self.sensors.accelerometer, Accelerometer),
+            Sensor::BaseNav => drain!(self.sensors.base_nav, BaseNav),
+            Sensor::Actuator => drain!(self.sensors.actuator, Actuator),
+        }
+        Ok(())
+    }
+
+    fn take(
+        &mut self,
+        h: MsgHeader,
+        msg: SensorMsg,
+        on_tick: &mut impl FnMut(u64),
+    ) -> Result<(), RunError> {
+        let (tick, sample) = match self.assembler.accept(h.tick, h.t, &msg) {
+            Ok(Some(done)) => done,
+            Ok(None) => return Ok(()),
+            Err(_) => return Ok(()), // counted as invalid in the assembler's counters
+        };
+        let start = Instant::now();
+        let step = self.estimator.step(&sample);
+        let compute_ns = start.elapsed().as_nanos() as u64;
+        let e = &mut self.estimates;
+        match step {
+            Ok(report) => {
+                let n = self.estimator.estimates().len();
+                e.value[..n].copy_from_slice(self.estimator.estimates());
+                e.sigma[..n].copy_from_slice(self.estimator.sigmas());
+                e.residual_norm = report.residual_norm;
+                e.flags = if report.captured_now {
+                    estimate_flags::CAPTURED_NOW
+                } else {
+                    0
+                };
+            }
+            Err(_) => {
+                self.rejected += 1;
+                e.flags = estimate_flags::STEP_REJECTED;
+                e.residual_norm = f64::NAN;
+            }
+        }
+        if self.status.silent_sensors != 0 {
+            e.flags |= estimate_flags::SENSOR_SILENT;
+        }
+        e.phase = match self.estimator.phase() {
+            Phase::PreCapture => WirePhase::PreCapture as u8,
+            Phase::PostCapture => WirePhase::PostCapture as u8,
+        };
+        e.compute_ns = compute_ns;
+        self.estimates_tx.send(tick, sample.t, &self.estimates)?;
+        self.status.has_tick = 1;
+        self.status.last_tick = tick;
+        self.status.ticks += 1;
+        self.last_t = sample.t;
+        if self.status.ticks % self.opts.status_every.max(1) == 0 {
+            self.publish_status()?;
+        }
+        on_tick(tick);
+        Ok(())
+    }
+
+    fn publish_status(&mut self) -> Result<(), RunError> {
+        let c = self.assembler.counters();
+        let s = &mut self.status;
+        s.incomplete = c.incomplete;
+        s.duplicates = c.duplicates;
+        s.gaps = c.gaps;
+        s.invalid = c.invalid + self.rejected;
+        s.deadline_misses = self.deadline_misses;
+        self.status_tx.send(s.last_tick, self.last_t, s)?;
+        Ok(())
+    }
+}
