@@ -289,6 +289,17 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Sender<T> {
         Ok(())
     }
 
+    /// Connects subscribers that came up since the last send and hands them the history.
+    pub fn update_connections(&self) -> Result<(), SendError> {
+        use iceoryx2::port::update_connections::UpdateConnections;
+        self.publisher
+            .update_connections()
+            .map_err(|e| SendError::Send {
+                service: self.service,
+                reason: format!("{e:?}"),
+            })
+    }
+
     /// Subscribers currently connected to this channel's service.
     pub fn subscribers(&self) -> usize {
         self.factory.dynamic_config().number_of_subscribers()

@@ -6,6 +6,8 @@
 pub mod capture;
 pub mod dynamics;
 pub mod forcing;
+pub mod live;
+pub mod publisher;
 pub mod scenario;
 pub mod sensors;
 pub mod simulate;

@@ -1,7 +1,8 @@
 //! `sensor_sim simulate --scenario S.toml --output-dir DIR`: runs a scenario and writes
 //! `samples.csv`, `truth.csv` and `model.toml`.
 
-use clap::{Parser, Subcommand};
+use clap::{Args, Parser, Subcommand};
+use sensor_sim::publisher::{Mode, PublishOptions};
 use sensor_sim::{simulate_to_dir, Scenario};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -26,11 +27,120 @@ enum Command {
         #[arg(long)]
         output_dir: PathBuf,
     },
+    /// Simulate a scenario live and publish it on the sensor services.
+    Run {
+        #[arg(long)]
+        scenario: PathBuf,
+        /// write the scenario's prior model (what the estimator loads) here first
+        #[arg(long)]
+        model_out: Option<PathBuf>,
+        #[command(flatten)]
+        live: LiveArgs,
+    },
+    /// Publish a recorded sample log on the sensor services.
+    Replay {
+        #[arg(long)]
+        input: PathBuf,
+        #[command(flatten)]
+        live: LiveArgs,
+    },
+}
+
+#[derive(Args)]
+struct LiveArgs {
+    /// realtime: ticks on the wall clock; lockstep: as fast as possible, lossless
+    #[arg(long, value_enum, default_value_t = Mode::Realtime)]
+    mode: Mode,
+    /// ticks per second in realtime mode
+    #[arg(long, default_value_t = 100.0)]
+    rate: f64,
+    /// lockstep: also wait for the ground monitor's acknowledgements
+    #[arg(long)]
+    ack_monitor: bool,
+    /// write every published sample to this sample log
+    #[arg(long)]
+    samples_out: Option<PathBuf>,
+    /// seconds to wait for the estimator (and monitor) to come up
+    #[arg(long, default_value_t = 30.0)]
+    startup_timeout: f64,
+    /// iceoryx2 resource prefix of this run (default: $SPACE_ROBOT_IOX_PREFIX)
+    #[arg(long)]
+    iox_prefix: Option<String>,
+    /// iceoryx2 config file (default: $SPACE_ROBOT_IOX_CONFIG, else built-in defaults)
+    #[arg(long)]
+    iox_config: Option<PathBuf>,
+}
+
+impl LiveArgs {
+    fn options(self) -> PublishOptions {
+        PublishOptions {
+            ipc: robot_ipc::IpcSettings::resolve(self.iox_prefix, self.iox_config),
+            mode: self.mode,
+            rate_hz: self.rate,
+            ack_monitor: self.ack_monitor,
+            samples_out: self.samples_out,
+            startup_timeout: std::time::Duration::from_secs_f64(self.startup_timeout.max(0.0)),
+        }
+    }
+}
+
+fn live(
+    result: Result<sensor_sim::publisher::PublishSummary, sensor_sim::live::LiveError>,
+) -> ExitCode {
+    match result {
+        Ok(s) => {
+            eprintln!(
+                "sensor_sim: published {} ticks in {:.3} s ({:.0} ticks/s){}",
+                s.ticks,
+                s.wall.as_secs_f64(),
+                s.ticks as f64 / s.wall.as_secs_f64().max(1e-9),
+                if s.monitor_dropped {
+                    " (monitor dropped from the ack set)"
+                } else {
+                    ""
+                }
+            );
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("sensor_sim: error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn install_signals() -> bool {
+    robot_ipc::init_logging();
+    if let Err(e) = robot_ipc::signals::install() {
+        eprintln!("sensor_sim: error: cannot install signal handlers: {e}");
+        return false;
+    }
+    true
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.command {
+        Command::Run {
+            scenario,
+            model_out,
+            live: args,
+        } => {
+            if !install_signals() {
+                return ExitCode::FAILURE;
+            }
+            live(sensor_sim::live::run_scenario(
+                &scenario,
+                args.options(),
+                model_out.as_deref(),
+            ))
+        }
+        Command::Replay { input, live: args } => {
+            if !install_signals() {
+                return ExitCode::FAILURE;
+            }
+            live(sensor_sim::live::replay_log(&input, args.options()))
+        }
         Command::Simulate {
             scenario,
             output_dir,

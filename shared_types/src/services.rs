@@ -41,3 +41,7 @@ pub const MAX_NODES: usize = 12;
 
 /// Event id a publisher notifies after sending a message.
 pub const EVENT_SENT: usize = 1;
+
+/// Every process republishes its status at least this often (ms): its heartbeat, which also
+/// hands the status and info history to subscribers that came up late.
+pub const HEARTBEAT_MS: u64 = 200;

@@ -171,6 +171,8 @@ impl Runtime {
         self.status.state = ProcessState::Running as u8;
         self.publish_status()?;
 
+        let heartbeat = Duration::from_millis(names::HEARTBEAT_MS);
+        let mut last_status = Instant::now();
         let mut started = false;
         let mut sim_last: Option<Option<u64>> = None;
         let mut terminated = false;
@@ -178,7 +180,7 @@ impl Runtime {
         let mut events = [None::<WaitEvent>; 8];
         loop {
             let mut n = 0;
-            let outcome = ws.wait(None, |e| {
+            let outcome = ws.wait(Some(heartbeat), |e| {
                 if n < events.len() {
                     events[n] = Some(e);
                     n += 1;
@@ -235,8 +237,11 @@ impl Runtime {
                     }
                 }
             }
-            if status_dirty {
+            if status_dirty || last_status.elapsed() >= heartbeat {
+                self.info_tx.update_connections()?;
+                self.status_tx.update_connections()?;
                 self.publish_status()?;
+                last_status = Instant::now();
             }
             if let Some(last) = sim_last {
                 // the simulator sent everything before its final status: drain and finish

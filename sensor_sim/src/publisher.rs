@@ -1,0 +1,398 @@
+//! Live publication of samples on the sensor services (`sensor_sim run` / `sensor_sim replay`).
+//!
+//! Two pacing modes:
+//! - realtime: one tick per period of the wall clock (100 Hz for the paper's scenarios), like a
+//!   hardware-in-the-loop rig; consumers that fall behind lose the oldest messages.
+//! - lockstep: as fast as possible and lossless. The publisher runs at most
+//!   [`LOCKSTEP_WINDOW`] ticks ahead of the slowest acknowledging consumer (the estimator's
+//!   estimates, and the monitor's status when `ack_monitor`); every subscriber buffer is larger
+//!   than that window, so no message is ever overwritten and no publisher ever blocks. A
+//!   monitor that stops acknowledging for [`MONITOR_ACK_TIMEOUT`] is dropped from the ack set
+//!   (the run goes on); an estimator that stops for [`ESTIMATOR_ACK_TIMEOUT`] is an error.
+
+use crate::truth::Truth;
+use robot_ipc::{
+    create_node, ConfigError, FixedWaitSet, IpcSettings, Node, Qos, ReceiveError, Receiver,
+    SendError, Sender, SetupError, WaitOutcome, WaitSetError,
+};
+use shared_types::messages::{
+    self, Accelerometer, Actuator, BaseNav, Estimates, Name, ProcessKind, ProcessState, Resolver,
+    Sensor, Status, Tachometer,
+};
+use shared_types::services::{self as names, LOCKSTEP_WINDOW};
+use shared_types::{Sample, SampleLogWriter, MAX_BODIES};
+use std::io::BufWriter;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+/// A monitor silent this long while the publisher waits for it is dropped from the ack set.
+pub const MONITOR_ACK_TIMEOUT: Duration = Duration::from_secs(2);
+/// An estimator silent this long while the publisher waits for it ends the run with an error.
+pub const ESTIMATOR_ACK_TIMEOUT: Duration = Duration::from_secs(20);
+
+/// How ticks are paced.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Mode {
+    Realtime,
+    Lockstep,
+}
+
+/// Publication settings.
+#[derive(Debug, Clone)]
+pub struct PublishOptions {
+    pub ipc: IpcSettings,
+    pub mode: Mode,
+    /// Ticks per second of wall time in realtime mode.
+    pub rate_hz: f64,
+    /// Lockstep: also wait for the ground monitor's acknowledgements.
+    pub ack_monitor: bool,
+    /// Write every published sample here (INTERFACE.md sample log).
+    pub samples_out: Option<PathBuf>,
+    /// How long to wait for the consumers to come up.
+    pub startup_timeout: Duration,
+}
+
+/// Publication failed.
+#[derive(Debug, thiserror::Error)]
+pub enum PublishError {
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    #[error(transparent)]
+    Setup(#[from] SetupError),
+    #[error(transparent)]
+    Send(#[from] SendError),
+    #[error(transparent)]
+    Receive(#[from] ReceiveError),
+    #[error(transparent)]
+    Wait(#[from] WaitSetError),
+    #[error("no {0} came up within {1:?}")]
+    StartupTimeout(&'static str, Duration),
+    #[error("the estimator stopped acknowledging at tick {0:?} (waited {1:?})")]
+    EstimatorStalled(Option<u64>, Duration),
+    #[error("samples file {path}: cannot write: {source}")]
+    Write {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("interrupted by signal")]
+    Terminated,
+}
+
+/// What a publication did.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PublishSummary {
+    pub ticks: u64,
+    pub wall: Duration,
+    /// Lockstep: the monitor stopped acknowledging and was dropped from the ack set.
+    pub monitor_dropped: bool,
+}
+
+struct Acker {
+    rx_est: Receiver<Estimates>,
+    rx_mon: Receiver<Status>,
+    est: Option<u64>,
+    mon: Option<u64>,
+    mon_active: bool,
+}
+
+/// The simulator's publishing side: one sender per sensor, truth and status.
+pub struct SamplePublisher {
+    opts: PublishOptions,
+    resolver: Sender<Resolver>,
+    tachometer: Sender<Tachometer>,
+    accelerometer: Sender<Accelerometer>,
+    base_nav: Sender<BaseNav>,
+    actuator: Sender<Actuator>,
+    truth: Sender<messages::Truth>,
+    status_tx: Sender<Status>,
+    est_status: Receiver<Status>,
+    acker: Acker,
+    status: Status,
+    log: Option<SampleLogWriter<BufWriter<std::fs::File>>>,
+    started: Option<Instant>,
+    next_due: Option<Instant>,
+    monitor_dropped: bool,
+    _node: Node<robot_ipc::ipc::Service>,
+}
+
+impl SamplePublisher {
+    /// Opens every service; `n_links` and `with_gripper` shape the samples log.
+    pub fn new(
+        opts: PublishOptions,
+        n_links: usize,
+        with_gripper: bool,
+    ) -> Result<SamplePublisher, PublishError> {
+        let config = opts.ipc.config()?;
+        let node = create_node(&config, ProcessKind::SensorSim)?;
+        let src = ProcessKind::SensorSim;
+        let svc = names::sensor_service;
+        let log = match &opts.samples_out {
+            None => None,
+            Some(path) => {
+                let err = |source| PublishError::Write {
+                    path: path.clone(),
+                    source,
+                };
+                let f = std::fs::File::create(path).map_err(err)?;
+                Some(SampleLogWriter::new(BufWriter::new(f), n_links, with_gripper).map_err(err)?)
+            }
+        };
+        let mut status = Status::new(ProcessKind::SensorSim);
+        status.lockstep = u8::from(opts.mode == Mode::Lockstep);
+        Ok(SamplePublisher {
+            resolver: Sender::new(&node, svc(Sensor::Resolver), Qos::SENSOR, src)?,
+            tachometer: Sender::new(&node, svc(Sensor::Tachometer), Qos::SENSOR, src)?,
+            accelerometer: Sender::new(&node, svc(Sensor::Accelerometer), Qos::SENSOR, src)?,
+            base_nav: Sender::new(&node, svc(Sensor::BaseNav), Qos::SENSOR, src)?,
+            actuator: Sender::new(&node, svc(Sensor::Actuator), Qos::SENSOR, src)?,
+            truth: Sender::new(&node, names::TRUTH_SERVICE, Qos::ESTIMATES, src)?,
+            status_tx: Sender::new(&node, names::SIM_STATUS_SERVICE, Qos::STATUS, src)?,
+            est_status: Receiver::new(&node, names::ESTIMATOR_STATUS_SERVICE, Qos::STATUS)?,
+            acker: Acker {
+                rx_est: Receiver::new(&node, names::ESTIMATES_SERVICE, Qos::ESTIMATES)?,
+                rx_mon: Receiver::new(&node, names::MONITOR_STATUS_SERVICE, Qos::STATUS)?,
+                est: None,
+                mon: None,
+                mon_active: opts.ack_monitor,
+            },
+            status,
+            log,
+            started: None,
+            next_due: None,
+            monitor_dropped: false,
+            opts,
+            _node: node,
+        })
+    }
+
+    /// Blocks (event-driven) until the estimator, and the monitor if acknowledging, run.
+    pub fn wait_for_consumers(&mut self) -> Result<(), PublishError> {
+        let deadline = Instant::now() + self.opts.startup_timeout;
+        let mut ws = FixedWaitSet::<2>::new();
+        ws.attach(&self.est_status, None)?;
+        ws.attach(&self.acker.rx_mon, None)?;
+        let heartbeat = Duration::from_millis(names::HEARTBEAT_MS);
+        let mut est_up = false;
+        let mut mon_up = !self.opts.ack_monitor;
+        loop {
+            while let Some((_, s)) = self.est_status.receive()? {
+                est_up |= s.state() == Some(ProcessState::Running);
+            }
+            while let Some((_, s)) = self.acker.rx_mon.receive()? {
+                mon_up |= s.state() == Some(ProcessState::Running);
+            }
+            // the estimator's subscribers exist once it says it runs; check they are connected
+            if est_up && mon_up && self.resolver.subscribers() > 0 {
+                break;
+            }
+            let now = Instant::now();
+            if now >= deadline {
+                let who = if est_up {
+                    "ground_monitor"
+                } else {
+                    "estimator"
+                };
+                return Err(PublishError::StartupTimeout(who, self.opts.startup_timeout));
+            }
+            self.status_tx.send(0, 0.0, &self.status)?;
+            let wait = (deadline - now).min(heartbeat);
+            if ws.wait(Some(wait), |_| {})? == WaitOutcome::TerminationRequested {
+                return Err(PublishError::Terminated);
+            }
+            self.est_status.drain_events()?;
+            self.acker.rx_mon.drain_events()?;
+        }
+        self.status.state = ProcessState::Running as u8;
+        self.status_tx.send(0, 0.0, &self.status)?;
+        Ok(())
+    }
+
+    fn drain_acks(&mut self) -> Result<bool, PublishError> {
+        let a = &mut self.acker;
+        let mut progress = false;
+        a.rx_est.drain_events()?;
+        while let Some((h, _)) = a.rx_est.receive()? {
+            a.est = Some(h.tick);
+            progress = true;
+        }
+        a.rx_mon.drain_events()?;
+        while let Some((_, s)) = a.rx_mon.receive()? {
+            if let Some(t) = s.last() {
+                if a.mon.is_none_or(|m| t > m) {
+                    progress = true;
+                }
+                a.mon = Some(t);
+            }
+            if matches!(
+                s.state(),
+                Some(ProcessState::Finished) | Some(ProcessState::Failed)
+            ) && a.mon_active
+            {
+                a.mon_active = false;
+                eprintln!("sensor_sim: the ground monitor stopped; no longer waiting for it");
+            }
+        }
+        Ok(progress)
+    }
+
+    /// Lowest tick acknowledged by every active acker (None: nothing yet).
+    fn acked(&self) -> Option<u64> {
+        let a = &self.acker;
+        if a.mon_active {
+            match (a.est, a.mon) {
+                (Some(e), Some(m)) => Some(e.min(m)),
+                _ => None,
+            }
+        } else {
+            a.est
+        }
+    }
+
+    fn pace(&mut self, tick: u64) -> Result<(), PublishError> {
+        let mut ws = FixedWaitSet::<2>::new();
+        ws.attach(&self.acker.rx_est, None)?;
+        ws.attach(&self.acker.rx_mon, None)?;
+        match self.opts.mode {
+            Mode::Realtime => {
+                let period = Duration::from_secs_f64(1.0 / self.opts.rate_hz.max(1e-3));
+                let due = *self.next_due.get_or_insert_with(Instant::now);
+                loop {
+                    let now = Instant::now();
+                    if now >= due {
+                        break;
+                    }
+                    if ws.wait(Some(due - now), |_| {})? == WaitOutcome::TerminationRequested {
+                        return Err(PublishError::Terminated);
+                    }
+                    self.drain_acks()?;
+                }
+                self.next_due = Some(due + period);
+            }
+            Mode::Lockstep => {
+                let mut waited_since = Instant::now();
+                loop {
+                    self.drain_acks()?;
+                    let next_unacked = self.acked().map_or(0, |a| a + 1);
+                    if tick < next_unacked + LOCKSTEP_WINDOW {
+                        break;
+                    }
+                    let stalled = waited_since.elapsed();
+                    let a = &self.acker;
+                    if a.mon_active && stalled >= MONITOR_ACK_TIMEOUT && a.est >= a.mon {
+                        self.acker.mon_active = false;
+                        self.monitor_dropped = true;
+                        eprintln!(
+                            "sensor_sim: ground monitor silent for {MONITOR_ACK_TIMEOUT:?}; \
+                             continuing on the estimator's acknowledgements"
+                        );
+                        waited_since = Instant::now();
+                        continue;
+                    }
+                    if stalled >= ESTIMATOR_ACK_TIMEOUT {
+                        return Err(PublishError::EstimatorStalled(
+                            self.acker.est,
+                            ESTIMATOR_ACK_TIMEOUT,
+                        ));
+                    }
+                    let outcome = ws.wait(Some(Duration::from_millis(250)), |_| {})?;
+                    if outcome == WaitOutcome::TerminationRequested {
+                        return Err(PublishError::Terminated);
+                    }
+                    if self.drain_acks()? {
+                        waited_since = Instant::now();
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Publishes one tick on every sensor service (and its truth), after pacing.
+    pub fn publish(
+        &mut self,
+        tick: u64,
+        sample: &Sample,
+        truth: Option<&Truth>,
+    ) -> Result<(), PublishError> {
+        self.started.get_or_insert_with(Instant::now);
+        self.pace(tick)?;
+        let f = messages::split_sample(sample);
+        let t = sample.t;
+        self.resolver.send(tick, t, &f.resolver)?;
+        self.tachometer.send(tick, t, &f.tachometer)?;
+        self.accelerometer.send(tick, t, &f.accelerometer)?;
+        self.base_nav.send(tick, t, &f.base_nav)?;
+        self.actuator.send(tick, t, &f.actuator)?;
+        if let Some(tr) = truth {
+            let n = tr.n_bodies().min(MAX_BODIES);
+            let mut m = messages::Truth {
+                n_bodies: n as u32,
+                captured: u8::from(sample.gripper),
+                _pad: [0; 3],
+                mass: [0.0; MAX_BODIES],
+                izz: [0.0; MAX_BODIES],
+            };
+            m.mass[..n].copy_from_slice(&tr.mass[..n]);
+            m.izz[..n].copy_from_slice(&tr.izz[..n]);
+            self.truth.send(tick, t, &m)?;
+        }
+        if let (Some(log), Some(path)) = (&mut self.log, &self.opts.samples_out) {
+            log.write(sample).map_err(|source| PublishError::Write {
+                path: path.clone(),
+                source,
+            })?;
+        }
+        self.status.has_tick = 1;
+        self.status.last_tick = tick;
+        self.status.ticks += 1;
+        if self.status.ticks % 100 == 0 {
+            self.status_tx.send(tick, t, &self.status)?;
+        }
+        Ok(())
+    }
+
+    /// Ends the stream: flushes the samples log and announces the last tick.
+    pub fn finish(mut self, failure: Option<&str>) -> Result<PublishSummary, PublishError> {
+        if let (Some(log), Some(path)) = (self.log.take(), &self.opts.samples_out) {
+            log.finish().map_err(|source| PublishError::Write {
+                path: path.clone(),
+                source,
+            })?;
+        }
+        self.status.state = match failure {
+            None => ProcessState::Finished as u8,
+            Some(_) => ProcessState::Failed as u8,
+        };
+        if let Some(m) = failure {
+            self.status.message = Name::new(m);
+        }
+        self.status_tx
+            .send(self.status.last_tick, 0.0, &self.status)?;
+        Ok(PublishSummary {
+            ticks: self.status.ticks,
+            wall: self.started.map_or(Duration::ZERO, |s| s.elapsed()),
+            monitor_dropped: self.monitor_dropped,
+        })
+    }
+}
+
+/// Number of links of a sample log, from its header (`q1..qn` columns).
+pub fn links_in_log(path: &std::path::Path) -> Result<usize, String> {
+    use std::io::BufRead;
+    let f = std::fs::File::open(path).map_err(|e| format!("sample log {}: {e}", path.display()))?;
+    let mut first = String::new();
+    std::io::BufReader::new(f)
+        .read_line(&mut first)
+        .map_err(|e| format!("sample log {}: {e}", path.display()))?;
+    let cols: Vec<&str> = first.trim().split(',').map(str::trim).collect();
+    let n = (1..=shared_types::MAX_LINKS)
+        .take_while(|k| cols.contains(&format!("q{k}").as_str()))
+        .count();
+    if n == 0 {
+        return Err(format!(
+            "sample log {}: header has no joint column q1",
+            path.display()
+        ));
+    }
+    Ok(n)
+}
