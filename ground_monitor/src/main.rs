@@ -1,0 +1,437 @@
+//! `ground_monitor`: subscribes to estimates, truth and status, shows a console view while the
+//! run goes, and at the end prints a summary and writes `estimates.csv` (INTERFACE.md format)
+//! and `run_record.postcard`. It only subscribes (safe-overflow services): a slow or stopped
+//! monitor never blocks the estimator. Its status doubles as the lockstep acknowledgement.
+
+mod record;
+
+use clap::Parser;
+use hdrhistogram::Histogram;
+use record::{error_pct, Row, RunRecord};
+use robot_ipc::{
+    create_node, monotonic_ns, FixedWaitSet, IpcSettings, Qos, Receiver, Sender, WaitOutcome,
+};
+use shared_types::messages::{
+    estimate_flags, Estimates, EstimatorInfo, ProcessKind, ProcessState, Status, Truth, WirePhase,
+    LAYOUT_VERSION,
+};
+use shared_types::services as names;
+use shared_types::EstimatesCsvWriter;
+use std::collections::BTreeMap;
+use std::io::{BufWriter, IsTerminal, Write};
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::{Duration, Instant};
+
+#[derive(Parser)]
+#[command(
+    name = "ground_monitor",
+    version,
+    about = "Ground console of the inertia estimator"
+)]
+struct Cli {
+    /// directory for estimates.csv, run_record.postcard and summary.txt
+    #[arg(long, default_value = ".")]
+    out_dir: PathBuf,
+    /// console refresh period, ms
+    #[arg(long, default_value_t = 250)]
+    refresh_ms: u64,
+    /// plain appended lines even on a terminal
+    #[arg(long)]
+    plain: bool,
+    /// after the estimator finished, stop waiting for missing estimates after this long, ms
+    #[arg(long, default_value_t = 1000)]
+    grace_ms: u64,
+    /// iceoryx2 resource prefix of this run (default: $SPACE_ROBOT_IOX_PREFIX)
+    #[arg(long)]
+    iox_prefix: Option<String>,
+    /// iceoryx2 config file (default: $SPACE_ROBOT_IOX_CONFIG, else built-in defaults)
+    #[arg(long)]
+    iox_config: Option<PathBuf>,
+}
+
+/// The monitor stopped on an error.
+#[derive(Debug, thiserror::Error)]
+enum MonitorError {
+    #[error(transparent)]
+    Config(#[from] robot_ipc::ConfigError),
+    #[error(transparent)]
+    Setup(#[from] robot_ipc::SetupError),
+    #[error(transparent)]
+    Receive(#[from] robot_ipc::ReceiveError),
+    #[error(transparent)]
+    Send(#[from] robot_ipc::SendError),
+    #[error(transparent)]
+    Wait(#[from] robot_ipc::WaitSetError),
+    #[error("{path}: cannot write: {source}")]
+    Write {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+}
+
+fn write_err(path: &Path) -> impl Fn(std::io::Error) -> MonitorError + '_ {
+    move |source| MonitorError::Write {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+struct Monitor {
+    cli: Cli,
+    tty: bool,
+    info: Option<EstimatorInfo>,
+    record: RunRecord,
+    /// truth by tick, until its estimate arrives
+    truth: BTreeMap<u64, Truth>,
+    csv: Option<EstimatesCsvWriter<BufWriter<std::fs::File>>>,
+    compute: Histogram<u64>,
+    latency: Histogram<u64>,
+    last_tick: Option<u64>,
+    est_status: Option<Status>,
+    sim_status: Option<Status>,
+    rate_mark: (Instant, usize),
+    rate: f64,
+    started: Instant,
+}
+
+impl Monitor {
+    fn csv_path(&self) -> PathBuf {
+        self.cli.out_dir.join("estimates.csv")
+    }
+
+    fn on_info(&mut self, info: EstimatorInfo) -> Result<(), MonitorError> {
+        if self.info.is_some() {
+            return Ok(());
+        }
+        self.record.names = info.names().map(str::to_string).collect();
+        self.record.model_name = info.model_name.as_str().to_string();
+        let path = self.csv_path();
+        let f = std::fs::File::create(&path).map_err(write_err(&path))?;
+        let mut w = EstimatesCsvWriter::new(BufWriter::new(f), &self.record.names)
+            .map_err(write_err(&path))?;
+        // rows that arrived before the names
+        for r in &self.record.rows {
+            if r.flags & estimate_flags::STEP_REJECTED == 0 {
+                w.write(r.t, &r.values).map_err(write_err(&path))?;
+            }
+        }
+        self.csv = Some(w);
+        self.info = Some(info);
+        Ok(())
+    }
+
+    fn on_estimates(
+        &mut self,
+        tick: u64,
+        t: f64,
+        sent_ns: u64,
+        e: &Estimates,
+    ) -> Result<(), MonitorError> {
+        if let Some(last) = self.last_tick {
+            if tick > last + 1 {
+                self.record.monitor_gaps += tick - last - 1;
+            }
+        }
+        self.last_tick = Some(tick);
+        let latency_ns = monotonic_ns().saturating_sub(sent_ns);
+        let _ = self.compute.record(e.compute_ns.max(1));
+        let _ = self.latency.record(latency_ns.max(1));
+        // truth of earlier ticks is no longer needed
+        let truth = self.truth.get(&tick).copied();
+        while let Some((&k, _)) = self.truth.first_key_value() {
+            if k > tick {
+                break;
+            }
+            self.truth.remove(&k);
+        }
+        let truth_values = match (&self.info, truth) {
+            (Some(info), Some(tr)) => (0..info.n_params as usize)
+                .map(|i| info.param(i).and_then(|p| tr.value(p)))
+                .collect::<Option<Vec<f64>>>(),
+            _ => None,
+        };
+        if e.flags & estimate_flags::CAPTURED_NOW != 0 {
+            self.record.capture_t = Some(t);
+        }
+        let row = Row {
+            tick,
+            t,
+            phase: e.phase,
+            flags: e.flags,
+            values: e.values().to_vec(),
+            sigmas: e.sigmas().to_vec(),
+            truth: truth_values,
+            residual_norm: e.residual_norm,
+            compute_ns: e.compute_ns,
+            latency_ns,
+        };
+        if let Some(w) = &mut self.csv {
+            if row.flags & estimate_flags::STEP_REJECTED == 0 {
+                let path = self.cli.out_dir.join("estimates.csv");
+                w.write(row.t, &row.values).map_err(write_err(&path))?;
+            }
+        }
+        self.record.rows.push(row);
+        Ok(())
+    }
+
+    fn view(&mut self) -> String {
+        let now = Instant::now();
+        let dt = now.duration_since(self.rate_mark.0).as_secs_f64();
+        if dt > 0.0 {
+            self.rate = (self.record.rows.len() - self.rate_mark.1) as f64 / dt;
+        }
+        self.rate_mark = (now, self.record.rows.len());
+        let q = |h: &Histogram<u64>, p: f64| h.value_at_quantile(p) as f64 / 1000.0;
+        let mut s = String::new();
+        let Some(last) = self.record.rows.last() else {
+            return format!(
+                "ground_monitor: waiting for estimates ({:.1} s)\n",
+                self.started.elapsed().as_secs_f64()
+            );
+        };
+        let phase = WirePhase::from_u8(last.phase).map_or("?", WirePhase::name);
+        let est = self
+            .est_status
+            .unwrap_or(Status::new(ProcessKind::Estimator));
+        if !self.tty {
+            let mut line = format!(
+                "tick {} t={:.2}s {} rate={:.0}/s gaps={} incomplete={} dup={} silent={:#04x} compute p50={:.1}us p99={:.1}us max={:.1}us",
+                last.tick, last.t, phase, self.rate, self.record.monitor_gaps + est.gaps,
+                est.incomplete, est.duplicates, est.silent_sensors,
+                q(&self.compute, 0.5), q(&self.compute, 0.99), self.compute.max() as f64 / 1000.0,
+            );
+            for (j, name) in self.record.names.iter().enumerate() {
+                let err = last
+                    .truth
+                    .as_ref()
+                    .and_then(|tr| error_pct(last.values[j], tr[j]));
+                match err {
+                    Some(e) => line.push_str(&format!(" {name}={:.6}({e:+.3}%)", last.values[j])),
+                    None => line.push_str(&format!(" {name}={:.6}", last.values[j])),
+                }
+            }
+            line.push('\n');
+            return line;
+        }
+        s.push_str("\x1b[H\x1b[2J");
+        s.push_str(&format!(
+            "space-robot inertia estimator — {}   tick {}  t = {:.2} s  phase: {}\n",
+            self.record.model_name, last.tick, last.t, phase
+        ));
+        let sim = self
+            .sim_status
+            .map_or("?", |s| s.state().map_or("?", ProcessState::name));
+        s.push_str(&format!(
+            "rate {:.0} ticks/s   sim: {}   estimator: {}   silent sensors: {:#04x}\n",
+            self.rate,
+            sim,
+            est.state().map_or("?", ProcessState::name),
+            est.silent_sensors
+        ));
+        s.push_str(&format!(
+            "missing at monitor {}   estimator: incomplete {}  duplicates {}  gaps {}  invalid {}  deadline misses {}\n",
+            self.record.monitor_gaps, est.incomplete, est.duplicates, est.gaps, est.invalid, est.deadline_misses
+        ));
+        s.push_str(&format!(
+            "compute p50 {:.1} us  p99 {:.1} us  max {:.1} us    delivery latency p50 {:.1} us  p99 {:.1} us\n\n",
+            q(&self.compute, 0.5), q(&self.compute, 0.99), self.compute.max() as f64 / 1000.0,
+            q(&self.latency, 0.5), q(&self.latency, 0.99),
+        ));
+        s.push_str(&format!(
+            "{:<14} {:>16} {:>16} {:>10} {:>14}\n",
+            "parameter", "estimate", "truth", "error %", "sigma"
+        ));
+        for (j, name) in self.record.names.iter().enumerate() {
+            let tr = last.truth.as_ref().map(|t| t[j]);
+            s.push_str(&format!(
+                "{:<14} {:>16.6} {:>16} {:>10} {:>14.4e}\n",
+                name,
+                last.values[j],
+                tr.map_or("-".into(), |t| format!("{t:.6}")),
+                tr.and_then(|t| error_pct(last.values[j], t))
+                    .map_or("-".into(), |e| format!("{e:+.4}")),
+                last.sigmas[j],
+            ));
+        }
+        s
+    }
+
+    fn finish(mut self) -> Result<(), MonitorError> {
+        let path = self.csv_path();
+        if self.csv.is_none() && !self.record.rows.is_empty() {
+            eprintln!("ground_monitor: no estimator info received; estimates.csv has no names");
+        }
+        if let Some(w) = self.csv.take() {
+            w.finish()
+                .and_then(|mut w| w.flush())
+                .map_err(write_err(&path))?;
+        }
+        if let Some(st) = self.est_status {
+            self.record.estimator_counters = [
+                st.incomplete,
+                st.duplicates,
+                st.gaps,
+                st.invalid,
+                st.deadline_misses,
+            ];
+        }
+        self.record.layout_version = LAYOUT_VERSION;
+        let summary = self.record.summary_text();
+        let compute = format!(
+            "estimator compute time: p50 {:.1} us, p99 {:.1} us, max {:.1} us; delivery latency p50 {:.1} us, p99 {:.1} us\n",
+            self.compute.value_at_quantile(0.5) as f64 / 1000.0,
+            self.compute.value_at_quantile(0.99) as f64 / 1000.0,
+            self.compute.max() as f64 / 1000.0,
+            self.latency.value_at_quantile(0.5) as f64 / 1000.0,
+            self.latency.value_at_quantile(0.99) as f64 / 1000.0,
+        );
+        print!("{summary}{compute}");
+        let sp = self.cli.out_dir.join("summary.txt");
+        std::fs::write(&sp, format!("{summary}{compute}")).map_err(write_err(&sp))?;
+        let rp = self.cli.out_dir.join("run_record.postcard");
+        let bytes = postcard::to_stdvec(&self.record).map_err(|e| MonitorError::Write {
+            path: rp.clone(),
+            source: std::io::Error::other(e.to_string()),
+        })?;
+        std::fs::write(&rp, bytes).map_err(write_err(&rp))?;
+        Ok(())
+    }
+}
+
+fn run(cli: Cli) -> Result<(), MonitorError> {
+    std::fs::create_dir_all(&cli.out_dir).map_err(write_err(&cli.out_dir))?;
+    let settings = IpcSettings::resolve(cli.iox_prefix.clone(), cli.iox_config.clone());
+    let node = create_node(&settings.config()?, ProcessKind::GroundMonitor)?;
+    let estimates = Receiver::<Estimates>::new(&node, names::ESTIMATES_SERVICE, Qos::ESTIMATES)?;
+    let info_rx = Receiver::<EstimatorInfo>::new(&node, names::ESTIMATOR_INFO_SERVICE, Qos::INFO)?;
+    let truth_rx = Receiver::<Truth>::new(&node, names::TRUTH_SERVICE, Qos::ESTIMATES)?;
+    let est_status_rx =
+        Receiver::<Status>::new(&node, names::ESTIMATOR_STATUS_SERVICE, Qos::STATUS)?;
+    let sim_status_rx = Receiver::<Status>::new(&node, names::SIM_STATUS_SERVICE, Qos::STATUS)?;
+    let status_tx = Sender::<Status>::new(
+        &node,
+        names::MONITOR_STATUS_SERVICE,
+        Qos::STATUS,
+        ProcessKind::GroundMonitor,
+    )?;
+    let mut ws = FixedWaitSet::<8>::new();
+    ws.attach(&estimates, None)?;
+    ws.attach(&info_rx, None)?;
+    ws.attach(&truth_rx, None)?;
+    ws.attach(&est_status_rx, None)?;
+    ws.attach(&sim_status_rx, None)?;
+
+    let tty = !cli.plain && std::io::stdout().is_terminal();
+    let refresh = Duration::from_millis(cli.refresh_ms.max(20));
+    let grace = Duration::from_millis(cli.grace_ms);
+    let heartbeat = Duration::from_millis(names::HEARTBEAT_MS);
+    let mut m = Monitor {
+        tty,
+        info: None,
+        record: RunRecord::default(),
+        truth: BTreeMap::new(),
+        csv: None,
+        compute: Histogram::new(3).expect("3 significant figures is valid"),
+        latency: Histogram::new(3).expect("3 significant figures is valid"),
+        last_tick: None,
+        est_status: None,
+        sim_status: None,
+        rate_mark: (Instant::now(), 0),
+        rate: 0.0,
+        started: Instant::now(),
+        cli,
+    };
+    let mut status = Status::new(ProcessKind::GroundMonitor);
+    status.state = ProcessState::Running as u8;
+    status_tx.send(0, 0.0, &status)?;
+    let mut last_view = Instant::now();
+    let mut last_status = Instant::now();
+    let mut estimator_done: Option<(Option<u64>, Instant)> = None;
+    let mut out = std::io::stdout();
+    loop {
+        let wait = refresh.min(heartbeat);
+        if ws.wait(Some(wait), |_| {})? == WaitOutcome::TerminationRequested {
+            eprintln!("ground_monitor: interrupted; writing what was received");
+            break;
+        }
+        info_rx.drain_events()?;
+        while let Some((_, info)) = info_rx.receive()? {
+            m.on_info(info)?;
+        }
+        truth_rx.drain_events()?;
+        while let Some((h, tr)) = truth_rx.receive()? {
+            m.truth.insert(h.tick, tr);
+        }
+        estimates.drain_events()?;
+        let mut got = false;
+        while let Some((h, e)) = estimates.receive()? {
+            // truth may still be in flight: take what has arrived
+            while let Some((th, tr)) = truth_rx.receive()? {
+                m.truth.insert(th.tick, tr);
+            }
+            m.on_estimates(h.tick, h.t, h.sent_ns, &e)?;
+            got = true;
+        }
+        est_status_rx.drain_events()?;
+        while let Some((_, st)) = est_status_rx.receive()? {
+            if st.state() == Some(ProcessState::Finished) && estimator_done.is_none() {
+                estimator_done = Some((st.last(), Instant::now()));
+            }
+            m.est_status = Some(st);
+        }
+        sim_status_rx.drain_events()?;
+        while let Some((_, st)) = sim_status_rx.receive()? {
+            m.sim_status = Some(st);
+        }
+        if got || last_status.elapsed() >= heartbeat {
+            if let Some(t) = m.last_tick {
+                status.has_tick = 1;
+                status.last_tick = t;
+            }
+            status.ticks = m.record.rows.len() as u64;
+            status.gaps = m.record.monitor_gaps;
+            status_tx.update_connections()?;
+            status_tx.send(status.last_tick, 0.0, &status)?;
+            last_status = Instant::now();
+        }
+        if last_view.elapsed() >= refresh {
+            let text = m.view();
+            let _ = out.write_all(text.as_bytes()).and_then(|_| out.flush());
+            last_view = Instant::now();
+        }
+        if let Some((last, since)) = estimator_done {
+            let all_in = match (last, m.last_tick) {
+                (None, _) => true,
+                (Some(l), Some(t)) => t >= l,
+                (Some(_), None) => false,
+            };
+            if all_in || since.elapsed() >= grace {
+                break;
+            }
+        }
+    }
+    let text = m.view();
+    let _ = out.write_all(text.as_bytes()).and_then(|_| out.flush());
+    status.state = ProcessState::Finished as u8;
+    m.finish()?;
+    status_tx.send(status.last_tick, 0.0, &status)?;
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    robot_ipc::init_logging();
+    if let Err(e) = robot_ipc::signals::install() {
+        eprintln!("ground_monitor: error: cannot install signal handlers: {e}");
+        return ExitCode::FAILURE;
+    }
+    match run(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("ground_monitor: error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
