@@ -1,0 +1,116 @@
+//! Runs every scenario of deploy/scenarios (simulator -> estimator, in memory) and prints the
+//! results table of docs/RESULTS.md: per scenario, the worst final error over the estimated
+//! IPs and, per parameter, the time after which its error stays below 1% and 0.2%.
+//!
+//! `cargo run --release -p estimator --example paper_runs [--forgetting L] [scenario.toml ...]`
+//! (`--forgetting` overrides the scenario's lambda, pre- and post-capture).
+
+use estimator::Estimator;
+use sensor_sim::{Scenario, Simulator};
+use shared_types::BodyParam;
+use std::path::PathBuf;
+
+struct Row {
+    name: String,
+    params: Vec<String>,
+    final_err: Vec<f64>,
+    settle_1: Vec<Option<f64>>,
+    settle_02: Vec<Option<f64>>,
+}
+
+/// Time from which the error stays below `tol`, measured from `origin`.
+fn settle(t: &[f64], err: &[f64], tol: f64, origin: f64) -> Option<f64> {
+    let last_bad = err.iter().rposition(|e| *e >= tol);
+    match last_bad {
+        None => Some(t[0] - origin),
+        Some(i) if i + 1 < t.len() => Some(t[i + 1] - origin),
+        Some(_) => None,
+    }
+}
+
+fn run(path: &PathBuf, forgetting: Option<f64>) -> Result<Row, Box<dyn std::error::Error>> {
+    let sc = Scenario::load(path)?;
+    let mut model = sc.prior_model();
+    if let Some(l) = forgetting {
+        model.estimator.forgetting = l;
+    }
+    let mut est = Estimator::new(&model)?;
+    let ids = est.reported_params().to_vec();
+    let (mut t, mut errs) = (Vec::new(), vec![Vec::new(); ids.len()]);
+    let mut capture = None;
+    for o in Simulator::new(&sc)? {
+        let o = o?;
+        if est.step(&o.sample)?.captured_now {
+            capture = Some(o.sample.t);
+            // settling is measured after capture: forget the pre-capture history
+            t.clear();
+            errs.iter_mut().for_each(Vec::clear);
+        }
+        t.push(o.sample.t);
+        for (j, id) in ids.iter().enumerate() {
+            let truth = match id.param {
+                BodyParam::Mass => o.truth.mass[id.body],
+                BodyParam::Izz => o.truth.izz[id.body],
+            };
+            errs[j].push(((est.estimates()[j] - truth) / truth).abs());
+        }
+    }
+    let origin = capture.unwrap_or(0.0);
+    Ok(Row {
+        name: path.file_stem().unwrap().to_string_lossy().into_owned(),
+        params: ids
+            .iter()
+            .map(|id| model.robot.param_name(*id).to_string())
+            .collect(),
+        final_err: errs.iter().map(|e| *e.last().unwrap()).collect(),
+        settle_1: errs.iter().map(|e| settle(&t, e, 0.01, origin)).collect(),
+        settle_02: errs.iter().map(|e| settle(&t, e, 0.002, origin)).collect(),
+    })
+}
+
+fn fmt_time(t: Option<f64>) -> String {
+    t.map_or("never".into(), |t| format!("{t:.2}"))
+}
+
+fn main() {
+    let mut args: Vec<String> = std::env::args().skip(1).collect();
+    let mut forgetting = None;
+    if let Some(i) = args.iter().position(|a| a == "--forgetting") {
+        let value = args.get(i + 1).and_then(|v| v.parse::<f64>().ok());
+        let Some(l) = value.filter(|l| *l > 0.0 && *l <= 1.0) else {
+            eprintln!("--forgetting needs a value in (0, 1]");
+            std::process::exit(2);
+        };
+        forgetting = Some(l);
+        args.drain(i..i + 2);
+    }
+    let mut paths: Vec<PathBuf> = args.into_iter().map(PathBuf::from).collect();
+    if paths.is_empty() {
+        let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../deploy/scenarios");
+        paths = std::fs::read_dir(&dir)
+            .expect("deploy/scenarios")
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+            .collect();
+        paths.sort();
+    }
+    println!("| scenario | parameter | final error % | stays < 1% from (s) | stays < 0.2% from (s) |");
+    println!("|---|---|---|---|---|");
+    for p in &paths {
+        match run(p, forgetting) {
+            Ok(r) => {
+                for j in 0..r.params.len() {
+                    println!(
+                        "| {} | {} | {:.4} | {} | {} |",
+                        if j == 0 { r.name.as_str() } else { "" },
+                        r.params[j],
+                        r.final_err[j] * 100.0,
+                        fmt_time(r.settle_1[j]),
+                        fmt_time(r.settle_02[j])
+                    );
+                }
+            }
+            Err(e) => eprintln!("{}: {e}", p.display()),
+        }
+    }
+}
