@@ -94,7 +94,9 @@ fn main() {
             .collect();
         paths.sort();
     }
-    println!("| scenario | parameter | final error % | stays < 1% from (s) | stays < 0.2% from (s) |");
+    println!(
+        "| scenario | parameter | final error % | stays < 1% from (s) | stays < 0.2% from (s) |"
+    );
     println!("|---|---|---|---|---|");
     for p in &paths {
         match run(p, forgetting) {

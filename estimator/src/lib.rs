@@ -3,6 +3,7 @@
 //! RLS with forgetting, and the pre-/post-capture estimation process (Fig. 2).
 //! No IPC in here: the same core runs in tests, offline and in the flight process.
 
+pub mod checkpoint;
 pub mod kinematics;
 pub mod offline;
 pub mod phases;

@@ -151,6 +151,27 @@ impl Estimator {
         &self.theta[..self.robot.n_params()]
     }
 
+    /// Column indices (into theta) of the current unknowns.
+    pub fn unknown(&self) -> &[usize] {
+        self.split.unknown()
+    }
+
+    /// Puts a decoded checkpoint's state in place (validated by the caller).
+    pub(crate) fn restore_state(&mut self, c: &crate::checkpoint::Checkpoint) {
+        self.theta[..c.theta.len()].copy_from_slice(&c.theta);
+        self.geometry.com[..c.com.len()].copy_from_slice(&c.com);
+        let ids: Vec<ParamId> = c.unknown.iter().map(|&u| ParamId::from_index(u)).collect();
+        self.split = KnownUnknownSplit::new(&ids);
+        self.rls
+            .restore(&c.rls_theta, &c.rls_p, c.residual_variance, c.weight);
+        self.phase = if c.post_capture {
+            Phase::PostCapture
+        } else {
+            Phase::PreCapture
+        };
+        self.publish();
+    }
+
     /// The RLS state of the current unknowns.
     pub fn rls(&self) -> &Rls {
         &self.rls

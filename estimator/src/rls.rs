@@ -40,6 +40,16 @@ pub struct Rls {
     weight: f64,
 }
 
+/// A borrowed view of the RLS state for checkpoints.
+pub struct RlsState<'a> {
+    pub theta: &'a [f64],
+    /// the whole fixed-size P, column-major with `stride` rows
+    pub p: &'a [f64],
+    pub stride: usize,
+    pub residual_variance: f64,
+    pub weight: f64,
+}
+
 /// What one update saw.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RlsUpdate {
@@ -163,6 +173,33 @@ impl Rls {
             innovation_norm: innovation2.sqrt(),
             residual_norm: residual2.sqrt(),
         }
+    }
+
+    /// The state a checkpoint must carry: theta, the leading n x n block of P (column-major),
+    /// and the residual statistics.
+    pub fn state(&self) -> RlsState<'_> {
+        RlsState {
+            theta: &self.theta[..self.n],
+            p: self.p.as_slice(),
+            stride: MAX_PARAMS,
+            residual_variance: self.residual_variance,
+            weight: self.weight,
+        }
+    }
+
+    /// Restores a state written by [`Rls::state`] (same number of unknowns).
+    pub fn restore(&mut self, theta: &[f64], p: &[f64], residual_variance: f64, weight: f64) {
+        let n = theta.len();
+        self.n = n;
+        self.theta[..n].copy_from_slice(theta);
+        self.p = Covariance::zeros();
+        for j in 0..n {
+            for i in 0..n {
+                self.p[(i, j)] = p[j * n + i];
+            }
+        }
+        self.residual_variance = residual_variance;
+        self.weight = weight;
     }
 
     /// Sum of squared errors `rhs - Y theta` at the current theta.

@@ -1,5 +1,6 @@
 //! The per-sample path (regressor + known/unknown split + RLS + capture switch) allocates
-//! nothing: counted with a global allocator over thousands of samples.
+//! nothing, and neither does encoding a checkpoint: counted with a global allocator over
+//! thousands of samples.
 
 mod common;
 
@@ -34,17 +35,28 @@ fn estimator_step_allocates_nothing_over_thousands_of_samples() {
     let mut poisoned = samples[10];
     poisoned.ddq[4] = f64::NAN;
 
+    let fingerprint = estimator::checkpoint::model_fingerprint(&common::model());
+    let mut checkpoint = vec![0u8; estimator::checkpoint::CHECKPOINT_CAPACITY];
+
     let before = ALLOCATIONS.load(Ordering::SeqCst);
     let mut captures = 0;
     let mut rejected = 0;
-    for s in &samples {
+    let mut checkpoint_bytes = 0;
+    for (tick, s) in samples.iter().enumerate() {
         captures += usize::from(est.step(s).unwrap().captured_now);
         rejected += usize::from(est.step(&poisoned).is_err());
+        if tick % 100 == 0 {
+            checkpoint_bytes = est
+                .encode_checkpoint(fingerprint, tick as u64, s.t, &mut checkpoint)
+                .unwrap()
+                .len();
+        }
     }
     let allocations = ALLOCATIONS.load(Ordering::SeqCst) - before;
 
     assert_eq!(allocations, 0, "allocations in the per-sample path");
     assert_eq!(captures, 1);
+    assert!(checkpoint_bytes > 100);
     assert_eq!(rejected, samples.len());
     assert_eq!(est.phase(), estimator::Phase::PostCapture);
 }

@@ -1,0 +1,193 @@
+//! Checkpoints of the estimator state, so a restarted estimator process resumes where it
+//! stopped: postcard bytes, serialized into a buffer sized once (no allocation per checkpoint),
+//! written atomically (write to a temporary file, then rename).
+//!
+//! A checkpoint is bound to its model by a fingerprint of the model's canonical TOML: a
+//! checkpoint is never restored into an estimator of a different robot or configuration.
+
+use crate::phases::{Estimator, Phase};
+use serde::ser::{SerializeSeq, Serializer};
+use serde::{Deserialize, Serialize};
+use shared_types::{ModelFile, MAX_PARAMS};
+use std::path::Path;
+
+/// Bump when the checkpoint layout changes.
+pub const CHECKPOINT_VERSION: u32 = 1;
+/// A buffer this large holds the checkpoint of the largest robot.
+pub const CHECKPOINT_CAPACITY: usize = 8 * 1024;
+
+/// FNV-1a over the canonical TOML form of the model: stable across builds and platforms.
+pub fn model_fingerprint(model: &ModelFile) -> u64 {
+    model.to_toml().bytes().fold(0xcbf29ce484222325u64, |h, b| {
+        (h ^ u64::from(b)).wrapping_mul(0x100000001b3)
+    })
+}
+
+/// The leading n x n block of P, serialized column by column without copying.
+struct Block<'a> {
+    p: &'a [f64],
+    stride: usize,
+    n: usize,
+}
+
+impl Serialize for Block<'_> {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        let mut seq = s.serialize_seq(Some(self.n * self.n))?;
+        for j in 0..self.n {
+            for i in 0..self.n {
+                seq.serialize_element(&self.p[j * self.stride + i])?;
+            }
+        }
+        seq.end()
+    }
+}
+
+#[derive(Serialize)]
+struct CheckpointRef<'a> {
+    version: u32,
+    model_fingerprint: u64,
+    tick: u64,
+    t: f64,
+    post_capture: bool,
+    theta: &'a [f64],
+    com: &'a [[f64; 2]],
+    unknown: &'a [usize],
+    rls_theta: &'a [f64],
+    rls_p: Block<'a>,
+    residual_variance: f64,
+    weight: f64,
+}
+
+/// A decoded checkpoint.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+pub struct Checkpoint {
+    pub version: u32,
+    pub model_fingerprint: u64,
+    /// the tick of the last sample taken in
+    pub tick: u64,
+    pub t: f64,
+    pub post_capture: bool,
+    pub theta: Vec<f64>,
+    pub com: Vec<[f64; 2]>,
+    pub unknown: Vec<usize>,
+    pub rls_theta: Vec<f64>,
+    pub rls_p: Vec<f64>,
+    pub residual_variance: f64,
+    pub weight: f64,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum CheckpointError {
+    #[error("checkpoint buffer too small: {0}")]
+    Encode(postcard::Error),
+    #[error("checkpoint {path}: cannot read: {source}")]
+    Read {
+        path: std::path::PathBuf,
+        source: std::io::Error,
+    },
+    #[error("checkpoint: not a valid checkpoint: {0}")]
+    Decode(postcard::Error),
+    #[error("checkpoint: layout version {found}, this build reads version {CHECKPOINT_VERSION}")]
+    Version { found: u32 },
+    #[error("checkpoint: written for another model (fingerprint {found:016x}, this model {expected:016x})")]
+    WrongModel { found: u64, expected: u64 },
+    #[error("checkpoint: inconsistent: {0}")]
+    Inconsistent(String),
+}
+
+impl Estimator {
+    /// Serializes the state after the sample of `tick` (time `t`) into `buf`; returns the bytes
+    /// used. `fingerprint` is [`model_fingerprint`] of the model this estimator was built from.
+    pub fn encode_checkpoint<'b>(
+        &self,
+        fingerprint: u64,
+        tick: u64,
+        t: f64,
+        buf: &'b mut [u8],
+    ) -> Result<&'b mut [u8], CheckpointError> {
+        let rls = self.rls().state();
+        let n_bodies = self.robot().n_bodies();
+        let c = CheckpointRef {
+            version: CHECKPOINT_VERSION,
+            model_fingerprint: fingerprint,
+            tick,
+            t,
+            post_capture: self.phase() == Phase::PostCapture,
+            theta: self.theta(),
+            com: &self.geometry().com[..n_bodies],
+            unknown: self.unknown(),
+            rls_theta: rls.theta,
+            rls_p: Block {
+                p: rls.p,
+                stride: rls.stride,
+                n: rls.theta.len(),
+            },
+            residual_variance: rls.residual_variance,
+            weight: rls.weight,
+        };
+        postcard::to_slice(&c, buf).map_err(CheckpointError::Encode)
+    }
+
+    /// Rebuilds an estimator for `model` from checkpoint bytes.
+    pub fn from_checkpoint(
+        model: &ModelFile,
+        bytes: &[u8],
+    ) -> Result<(Estimator, Checkpoint), CheckpointError> {
+        let c: Checkpoint = postcard::from_bytes(bytes).map_err(CheckpointError::Decode)?;
+        if c.version != CHECKPOINT_VERSION {
+            return Err(CheckpointError::Version { found: c.version });
+        }
+        let expected = model_fingerprint(model);
+        if c.model_fingerprint != expected {
+            return Err(CheckpointError::WrongModel {
+                found: c.model_fingerprint,
+                expected,
+            });
+        }
+        let n_params = model.robot.n_params();
+        let n = c.unknown.len();
+        let consistent = c.theta.len() == n_params
+            && c.com.len() == model.robot.n_bodies()
+            && n <= MAX_PARAMS
+            && c.unknown.iter().all(|&u| u < n_params)
+            && c.rls_theta.len() == n
+            && c.rls_p.len() == n * n
+            && c.theta
+                .iter()
+                .chain(&c.rls_theta)
+                .chain(&c.rls_p)
+                .all(|v| v.is_finite());
+        if !consistent {
+            return Err(CheckpointError::Inconsistent(format!(
+                "{} parameters, {} bodies, {} unknowns for a model of {n_params} parameters",
+                c.theta.len(),
+                c.com.len(),
+                n
+            )));
+        }
+        let mut est =
+            Estimator::new(model).map_err(|e| CheckpointError::Inconsistent(e.to_string()))?;
+        est.restore_state(&c);
+        Ok((est, c))
+    }
+}
+
+/// Writes `bytes` to `path` atomically: a reader sees the old file or the new one, never half.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    use std::io::Write;
+    let mut tmp = path.as_os_str().to_owned();
+    tmp.push(".tmp");
+    let tmp = std::path::PathBuf::from(tmp);
+    let mut f = std::fs::File::create(&tmp)?;
+    f.write_all(bytes)?;
+    f.sync_data()?;
+    std::fs::rename(&tmp, path)
+}
+
+/// Reads a checkpoint file.
+pub fn read(path: &Path) -> Result<Vec<u8>, CheckpointError> {
+    std::fs::read(path).map_err(|source| CheckpointError::Read {
+        path: path.to_path_buf(),
+        source,
+    })
+}
