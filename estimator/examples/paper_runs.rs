@@ -8,7 +8,7 @@
 use estimator::Estimator;
 use sensor_sim::{Scenario, Simulator};
 use shared_types::BodyParam;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 struct Row {
     name: String,
@@ -28,7 +28,7 @@ fn settle(t: &[f64], err: &[f64], tol: f64, origin: f64) -> Option<f64> {
     }
 }
 
-fn run(path: &PathBuf, forgetting: Option<f64>) -> Result<Row, Box<dyn std::error::Error>> {
+fn run(path: &Path, forgetting: Option<f64>) -> Result<Row, Box<dyn std::error::Error>> {
     let sc = Scenario::load(path)?;
     let mut model = sc.prior_model();
     if let Some(l) = forgetting {
