@@ -57,6 +57,11 @@ pub struct StepReport {
     pub residual_norm: f64,
     /// This sample was the capture.
     pub captured_now: bool,
+    /// Numerical breakdown of P: the update was dropped and P reset to p0 I (see `rls`).
+    pub covariance_reset: bool,
+    /// Number of current unknowns outside their physical bounds (mass or izz <= 0): such
+    /// estimates must not be used as valid.
+    pub non_physical: usize,
 }
 
 /// Online estimator: the constant model plus its per-step workspace; `step` never allocates.
@@ -151,6 +156,15 @@ impl Estimator {
         &self.theta[..self.robot.n_params()]
     }
 
+    /// Number of current unknowns that are not physical (every IP here must be > 0).
+    pub fn non_physical(&self) -> usize {
+        self.split
+            .unknown()
+            .iter()
+            .filter(|&&c| self.theta[c].is_nan() || self.theta[c] <= 0.0)
+            .count()
+    }
+
     /// Column indices (into theta) of the current unknowns.
     pub fn unknown(&self) -> &[usize] {
         self.split.unknown()
@@ -206,6 +220,8 @@ impl Estimator {
         Ok(StepReport {
             residual_norm: update.innovation_norm,
             captured_now,
+            covariance_reset: update.covariance_reset,
+            non_physical: self.non_physical(),
         })
     }
 

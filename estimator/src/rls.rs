@@ -33,6 +33,10 @@ pub struct Rls {
     forgetting: f64,
     /// windup guard: bound on every variance P_ii, p0 / lambda
     variance_cap: f64,
+    p0: f64,
+    /// theta before the update in progress, restored if the update goes non-finite
+    theta_before: [f64; MAX_PARAMS],
+    covariance_resets: u64,
     scale: [f64; MAX_PARAMS],
     py: [f64; MAX_PARAMS],
     /// forgetting-weighted mean square of the a-posteriori residual per equation
@@ -57,6 +61,9 @@ pub struct RlsUpdate {
     pub innovation_norm: f64,
     /// Norm of the a-posteriori residual after the update.
     pub residual_norm: f64,
+    /// P had lost positive definiteness (or the update went non-finite): the update was
+    /// abandoned, theta kept, and P reset to p0 I.
+    pub covariance_reset: bool,
 }
 
 impl Rls {
@@ -68,6 +75,9 @@ impl Rls {
             p: Covariance::zeros(),
             forgetting,
             variance_cap: 0.0,
+            p0,
+            theta_before: [0.0; MAX_PARAMS],
+            covariance_resets: 0,
             scale: [1.0; MAX_PARAMS],
             py: [0.0; MAX_PARAMS],
             residual_variance: 0.0,
@@ -87,6 +97,7 @@ impl Rls {
             self.p[(i, i)] = p0;
         }
         self.variance_cap = p0 / self.forgetting;
+        self.p0 = p0;
         self.residual_variance = 0.0;
         self.weight = 0.0;
     }
@@ -105,6 +116,36 @@ impl Rls {
 
     pub fn covariance(&self) -> &Covariance {
         &self.p
+    }
+
+    /// How often a numerical breakdown forced P back to p0 I.
+    pub fn covariance_resets(&self) -> u64 {
+        self.covariance_resets
+    }
+
+    /// Whether the leading block of P is positive definite (a Cholesky factorisation exists).
+    pub fn is_positive_definite(&self) -> bool {
+        let n = self.n;
+        let mut l = Covariance::zeros();
+        for j in 0..n {
+            let mut d = self.p[(j, j)];
+            for k in 0..j {
+                d -= l[(j, k)] * l[(j, k)];
+            }
+            if !(d > 0.0 && d.is_finite()) {
+                return false;
+            }
+            let d = d.sqrt();
+            l[(j, j)] = d;
+            for i in j + 1..n {
+                let mut v = self.p[(i, j)];
+                for k in 0..j {
+                    v -= l[(i, k)] * l[(j, k)];
+                }
+                l[(i, j)] = v / d;
+            }
+        }
+        true
     }
 
     /// Standard deviation of estimate i: sqrt(P_ii * sigma_e^2), with sigma_e^2 the
@@ -140,6 +181,8 @@ impl Rls {
             }
         }
         let innovation2 = self.residual2(y_u, rhs, rows);
+        self.theta_before[..n].copy_from_slice(&self.theta[..n]);
+        let mut healthy = true;
         for (r, &target) in rhs.iter().enumerate().take(rows) {
             // py = P y ; s = 1 + y' P y
             let mut s = 1.0;
@@ -147,6 +190,11 @@ impl Rls {
                 let v: f64 = (0..n).map(|j| self.p[(i, j)] * y_u[(r, j)]).sum();
                 self.py[i] = v;
                 s += y_u[(r, i)] * v;
+            }
+            // y' P y >= 0 for a positive semi-definite P: anything else is numerical breakdown
+            if !(s >= 1.0 && s.is_finite()) {
+                healthy = false;
+                break;
             }
             // the a-priori error of this row given the rows already taken in
             let e: f64 = target - (0..n).map(|j| y_u[(r, j)] * self.theta[j]).sum::<f64>();
@@ -165,6 +213,18 @@ impl Rls {
                 }
             }
         }
+        healthy = healthy
+            && (0..n).all(|i| {
+                self.theta[i].is_finite() && self.p[(i, i)] > 0.0 && self.p[(i, i)].is_finite()
+            });
+        if !healthy {
+            self.theta[..n].copy_from_slice(&self.theta_before[..n]);
+            self.p = Covariance::zeros();
+            for i in 0..n {
+                self.p[(i, i)] = self.p0;
+            }
+            self.covariance_resets += 1;
+        }
         let residual2 = self.residual2(y_u, rhs, rows);
         let kept = self.forgetting * self.weight;
         self.weight = kept + rows as f64;
@@ -172,6 +232,7 @@ impl Rls {
         RlsUpdate {
             innovation_norm: innovation2.sqrt(),
             residual_norm: residual2.sqrt(),
+            covariance_reset: !healthy,
         }
     }
 
@@ -315,6 +376,24 @@ mod tests {
     }
 
     #[test]
+    fn indefinite_covariance_is_detected_and_reset_keeping_theta() {
+        let mut rls = Rls::new(&[1.0, 2.0], 10.0, 1.0);
+        assert!(rls.is_positive_definite());
+        rls.p[(0, 1)] = 50.0; // |P01| > sqrt(P00 P11): indefinite
+        rls.p[(1, 0)] = 50.0;
+        assert!(!rls.is_positive_definite());
+        let mut y = RegressorMatrix::zeros();
+        y[(0, 0)] = 1.0;
+        y[(0, 1)] = -1.0;
+        let u = rls.update(&y, &[5.0; shared_types::MAX_DOF], 1);
+        assert!(u.covariance_reset);
+        assert_eq!(rls.theta(), &[1.0, 2.0]);
+        assert_eq!(rls.covariance_resets(), 1);
+        assert!(rls.is_positive_definite());
+        assert_eq!(rls.covariance()[(0, 0)], 10.0);
+    }
+
+    #[test]
     fn exact_data_is_recovered_and_residual_vanishes() {
         let truth = [2552.0, 7087.0, 22.45, 3.75];
         let mut rls = Rls::new(&[2000.0, 6000.0, 15.0, 2.0], 1e6, 0.99);
@@ -322,6 +401,7 @@ mod tests {
         let mut last = RlsUpdate {
             innovation_norm: 0.0,
             residual_norm: 0.0,
+            covariance_reset: false,
         };
         for _ in 0..3000 {
             let mut y = RegressorMatrix::zeros();

@@ -90,3 +90,25 @@ fn capture_without_post_capture_config_is_an_error() {
     );
     assert_eq!(est.phase(), Phase::PreCapture);
 }
+
+#[test]
+fn non_physical_estimates_are_counted() {
+    // tau of the wrong sign makes every mass and inertia come out negative
+    let mut samples = common::samples(400, None);
+    for s in &mut samples {
+        for v in &mut s.tau {
+            *v = -*v;
+        }
+    }
+    let mut est = Estimator::new(&common::model()).unwrap();
+    let mut last = None;
+    for s in &samples {
+        last = Some(est.step(s).unwrap());
+    }
+    let last = last.unwrap();
+    assert_eq!(last.non_physical, 8);
+    assert!(!last.covariance_reset);
+    assert!(est.rls().is_positive_definite());
+    let clean = Estimator::new(&common::model()).unwrap();
+    assert_eq!(clean.non_physical(), 0);
+}
