@@ -112,3 +112,42 @@ fn non_physical_estimates_are_counted() {
     let clean = Estimator::new(&common::model()).unwrap();
     assert_eq!(clean.non_physical(), 0);
 }
+
+/// Ten minutes at rest with no torque (no excitation at all) between two excited phases,
+/// lambda = 0.99: P stays bounded (each variance <= p0 / lambda, positive definite), the
+/// estimates do not move, and estimation resumes normally afterwards.
+#[test]
+fn ten_minute_zero_excitation_hold_neither_winds_up_nor_moves_estimates() {
+    let model = common::model();
+    let cap = model.estimator.p0 / model.estimator.forgetting;
+    let moving = common::samples(3000, None);
+    let mut est = Estimator::new(&model).unwrap();
+    for s in &moving[..1500] {
+        est.step(s).unwrap();
+    }
+    let before = est.estimates().to_vec();
+    let mut rest = moving[1499];
+    rest.dq = [0.0; shared_types::MAX_DOF];
+    rest.ddq = [0.0; shared_types::MAX_DOF];
+    rest.tau = [0.0; shared_types::MAX_DOF];
+    for i in 0..60_000 {
+        rest.t = 15.0 + i as f64 * 0.01;
+        est.step(&rest).unwrap();
+    }
+    assert_eq!(est.estimates(), &before[..]);
+    let p = est.rls().covariance();
+    for i in 0..est.rls().len() {
+        assert!(
+            p[(i, i)] <= cap * (1.0 + 1e-12),
+            "P[{i},{i}] = {:e}",
+            p[(i, i)]
+        );
+    }
+    assert!(est.rls().is_positive_definite());
+    assert_eq!(est.rls().covariance_resets(), 0);
+    for s in &moving[1500..] {
+        est.step(s).unwrap();
+    }
+    let err = rel_err(&est, &common::truth(false));
+    assert!(err.iter().all(|e| *e < 1e-6), "after the hold: {err:?}");
+}
