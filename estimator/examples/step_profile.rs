@@ -1,0 +1,23 @@
+//! Runs `Estimator::step` in a loop for profiling (callgrind / perf):
+//! `step_profile [links] [steps]`, paper robot with 10 unknowns (all for fewer than 5 bodies).
+//! `valgrind --tool=callgrind target/release/examples/step_profile 4 20000`
+
+#[path = "../benches/support/baselines.rs"]
+mod baselines;
+
+use baselines::{robot, samples, Unknowns};
+use estimator::Estimator;
+use std::hint::black_box;
+
+fn main() {
+    let mut args = std::env::args().skip(1);
+    let links: usize = args.next().map_or(4, |a| a.parse().expect("links"));
+    let steps: usize = args.next().map_or(20_000, |a| a.parse().expect("steps"));
+    let model = robot(links, Unknowns::Ten);
+    let stream = samples(&model, 1000);
+    let mut est = Estimator::new(&model).unwrap();
+    for i in 0..steps {
+        black_box(est.step(black_box(&stream[i % stream.len()])).unwrap());
+    }
+    println!("{:?}", est.estimates());
+}
