@@ -83,6 +83,11 @@ fn best_of<T>(runs: usize, mut f: impl FnMut() -> T) -> (Duration, T) {
 }
 
 fn main() {
+    // `cargo bench` passes --bench; under `cargo test --all-targets` do not write a 565 MB log
+    if !std::env::args().any(|a| a == "--bench") {
+        println!("offline throughput: skipped (run it with `cargo bench --bench offline`)");
+        return;
+    }
     let dir = PathBuf::from(
         std::env::var("BENCH_DIR").unwrap_or_else(|_| "/tmp/estimator-bench".to_string()),
     );
