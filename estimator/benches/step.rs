@@ -85,10 +85,15 @@ fn criterion_home() -> PathBuf {
     if let Some(h) = std::env::var_os("CRITERION_HOME") {
         return h.into();
     }
-    match std::env::var_os("CARGO_TARGET_DIR") {
-        Some(t) => PathBuf::from(t).join("criterion"),
-        None => PathBuf::from("target/criterion"),
+    if let Some(t) = std::env::var_os("CARGO_TARGET_DIR") {
+        return PathBuf::from(t).join("criterion");
     }
+    // otherwise criterion asks cargo for the target directory: this executable sits in
+    // <target>/<profile>/deps/
+    std::env::current_exe()
+        .ok()
+        .and_then(|exe| Some(exe.parent()?.parent()?.parent()?.join("criterion")))
+        .unwrap_or_else(|| PathBuf::from("target/criterion"))
 }
 
 /// Median (ns) of a benchmark, if this run (started at `since`) measured it.
