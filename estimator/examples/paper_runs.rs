@@ -2,12 +2,31 @@
 //! results table of docs/RESULTS.md: per scenario, the worst final error over the estimated
 //! IPs and, per parameter, the time after which its error stays below 1% and 0.2%.
 //!
-//! `cargo run --release -p estimator --example paper_runs [--forgetting L] [scenario.toml ...]`
-//! (`--forgetting` overrides the scenario's lambda, pre- and post-capture).
+//! `cargo run --release -p estimator --example paper_runs [--forgetting L] [--prefilter HZ] [scenario.toml ...]`
+//! (`--forgetting` overrides the scenario's lambda, `--prefilter` adds the regressor low-pass).
 
 use estimator::Estimator;
 use sensor_sim::{Scenario, Simulator};
-use shared_types::BodyParam;
+use shared_types::{BodyParam, PrefilterConfig};
+
+/// Estimator settings that override the scenario's.
+#[derive(Default)]
+struct Overrides {
+    forgetting: Option<f64>,
+    prefilter_hz: Option<f64>,
+}
+
+/// Removes `--name VALUE` from `args` and parses VALUE.
+fn take_flag(args: &mut Vec<String>, name: &str, valid: impl Fn(f64) -> bool) -> Option<f64> {
+    let i = args.iter().position(|a| a == name)?;
+    let value = args.get(i + 1).and_then(|v| v.parse::<f64>().ok());
+    let Some(v) = value.filter(|v| valid(*v)) else {
+        eprintln!("{name}: missing or out-of-range value");
+        std::process::exit(2);
+    };
+    args.drain(i..i + 2);
+    Some(v)
+}
 use std::path::{Path, PathBuf};
 
 struct Row {
@@ -28,11 +47,17 @@ fn settle(t: &[f64], err: &[f64], tol: f64, origin: f64) -> Option<f64> {
     }
 }
 
-fn run(path: &Path, forgetting: Option<f64>) -> Result<Row, Box<dyn std::error::Error>> {
+fn run(path: &Path, o: &Overrides) -> Result<Row, Box<dyn std::error::Error>> {
     let sc = Scenario::load(path)?;
     let mut model = sc.prior_model();
-    if let Some(l) = forgetting {
+    if let Some(l) = o.forgetting {
         model.estimator.forgetting = l;
+    }
+    if let Some(cutoff_hz) = o.prefilter_hz {
+        model.estimator.prefilter = Some(PrefilterConfig {
+            cutoff_hz,
+            sample_rate_hz: sc.output_rate,
+        });
     }
     let mut est = Estimator::new(&model)?;
     let ids = est.reported_params().to_vec();
@@ -74,16 +99,10 @@ fn fmt_time(t: Option<f64>) -> String {
 
 fn main() {
     let mut args: Vec<String> = std::env::args().skip(1).collect();
-    let mut forgetting = None;
-    if let Some(i) = args.iter().position(|a| a == "--forgetting") {
-        let value = args.get(i + 1).and_then(|v| v.parse::<f64>().ok());
-        let Some(l) = value.filter(|l| *l > 0.0 && *l <= 1.0) else {
-            eprintln!("--forgetting needs a value in (0, 1]");
-            std::process::exit(2);
-        };
-        forgetting = Some(l);
-        args.drain(i..i + 2);
-    }
+    let overrides = Overrides {
+        forgetting: take_flag(&mut args, "--forgetting", |l| l > 0.0 && l <= 1.0),
+        prefilter_hz: take_flag(&mut args, "--prefilter", |f| f > 0.0),
+    };
     let mut paths: Vec<PathBuf> = args.into_iter().map(PathBuf::from).collect();
     if paths.is_empty() {
         let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../deploy/scenarios");
@@ -99,7 +118,7 @@ fn main() {
     );
     println!("|---|---|---|---|---|");
     for p in &paths {
-        match run(p, forgetting) {
+        match run(p, &overrides) {
             Ok(r) => {
                 for j in 0..r.params.len() {
                     println!(

@@ -12,9 +12,10 @@ use shared_types::{ModelFile, MAX_PARAMS};
 use std::path::Path;
 
 /// Bump when the checkpoint layout changes.
-pub const CHECKPOINT_VERSION: u32 = 1;
-/// A buffer this large holds the checkpoint of the largest robot.
-pub const CHECKPOINT_CAPACITY: usize = 8 * 1024;
+pub const CHECKPOINT_VERSION: u32 = 2;
+/// A buffer this large holds the checkpoint of the largest robot (P: 18 x 18, prefilter
+/// states: 2 x 11 x 19 values, at most 10 bytes each in postcard).
+pub const CHECKPOINT_CAPACITY: usize = 16 * 1024;
 
 /// FNV-1a over the canonical TOML form of the model: stable across builds and platforms.
 pub fn model_fingerprint(model: &ModelFile) -> u64 {
@@ -42,8 +43,24 @@ impl Serialize for Block<'_> {
     }
 }
 
+/// Any sequence of f64 serialized without collecting it first.
+struct Values<I>(std::cell::RefCell<Option<I>>, usize);
+
+impl<I: Iterator<Item = f64>> Serialize for Values<I> {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        let mut seq = s.serialize_seq(Some(self.1))?;
+        if let Some(it) = self.0.borrow_mut().take() {
+            for v in it {
+                seq.serialize_element(&v)?;
+            }
+        }
+        seq.end()
+    }
+}
+
 #[derive(Serialize)]
-struct CheckpointRef<'a> {
+#[serde(bound(serialize = ""))]
+struct CheckpointRef<'a, I: Iterator<Item = f64>> {
     version: u32,
     model_fingerprint: u64,
     tick: u64,
@@ -56,6 +73,8 @@ struct CheckpointRef<'a> {
     rls_p: Block<'a>,
     residual_variance: f64,
     weight: f64,
+    prefilter_primed: bool,
+    prefilter: Values<I>,
 }
 
 /// A decoded checkpoint.
@@ -74,6 +93,9 @@ pub struct Checkpoint {
     pub rls_p: Vec<f64>,
     pub residual_variance: f64,
     pub weight: f64,
+    pub prefilter_primed: bool,
+    /// the regressor prefilter's state (empty without a prefilter)
+    pub prefilter: Vec<f64>,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -107,6 +129,15 @@ impl Estimator {
     ) -> Result<&'b mut [u8], CheckpointError> {
         let rls = self.rls().state();
         let n_bodies = self.robot().n_bodies();
+        let (n_dof, n_params) = (self.robot().n_dof(), self.robot().n_params());
+        let (primed, filter_len) = match self.prefilter() {
+            Some(f) => (f.primed(), 2 * n_dof * (n_params + 1)),
+            None => (false, 0),
+        };
+        let filter_values = self
+            .prefilter()
+            .into_iter()
+            .flat_map(move |f| f.state(n_dof, n_params));
         let c = CheckpointRef {
             version: CHECKPOINT_VERSION,
             model_fingerprint: fingerprint,
@@ -124,6 +155,8 @@ impl Estimator {
             },
             residual_variance: rls.residual_variance,
             weight: rls.weight,
+            prefilter_primed: primed,
+            prefilter: Values(std::cell::RefCell::new(Some(filter_values)), filter_len),
         };
         postcard::to_slice(&c, buf).map_err(CheckpointError::Encode)
     }
@@ -152,6 +185,11 @@ impl Estimator {
             && c.unknown.iter().all(|&u| u < n_params)
             && c.rls_theta.len() == n
             && c.rls_p.len() == n * n
+            && c.prefilter.len()
+                == model
+                    .estimator
+                    .prefilter
+                    .map_or(0, |_| 2 * model.robot.n_dof() * (n_params + 1))
             && c.theta
                 .iter()
                 .chain(&c.rls_theta)

@@ -7,6 +7,7 @@ pub mod checkpoint;
 pub mod kinematics;
 pub mod offline;
 pub mod phases;
+pub mod prefilter;
 pub mod regressor;
 pub mod rls;
 

@@ -2,6 +2,7 @@
 //! capture (gripper closes) the unknown set switches, restart values and the new CoM apply and
 //! the covariance of the unknowns is reset; post-capture estimation of the changed IPs.
 
+use crate::prefilter::Prefilter;
 use crate::regressor::{KnownUnknownSplit, Regressor, RegressorMatrix};
 use crate::rls::Rls;
 use shared_types::{
@@ -77,6 +78,8 @@ pub struct Estimator {
     split: KnownUnknownSplit,
     rls: Rls,
     regressor: Regressor,
+    prefilter: Option<Prefilter>,
+    tau: [f64; MAX_DOF],
     y_u: RegressorMatrix,
     rhs: [f64; MAX_DOF],
     reported: Vec<ParamId>,
@@ -112,6 +115,8 @@ impl Estimator {
             rls: Rls::new(&theta_u[..split.unknown().len()], cfg.p0, cfg.forgetting),
             split,
             regressor: Regressor::new(),
+            prefilter: cfg.prefilter.as_ref().map(Prefilter::new),
+            tau: [0.0; MAX_DOF],
             y_u: RegressorMatrix::zeros(),
             rhs: [0.0; MAX_DOF],
             estimates: vec![0.0; reported.len()],
@@ -165,6 +170,11 @@ impl Estimator {
             .count()
     }
 
+    /// The regressor prefilter, when the model asks for one.
+    pub fn prefilter(&self) -> Option<&Prefilter> {
+        self.prefilter.as_ref()
+    }
+
     /// Column indices (into theta) of the current unknowns.
     pub fn unknown(&self) -> &[usize] {
         self.split.unknown()
@@ -178,6 +188,10 @@ impl Estimator {
         self.split = KnownUnknownSplit::new(&ids);
         self.rls
             .restore(&c.rls_theta, &c.rls_p, c.residual_variance, c.weight);
+        let (n_dof, n_params) = (self.robot.n_dof(), self.robot.n_params());
+        if let Some(f) = &mut self.prefilter {
+            f.restore(c.prefilter_primed, &c.prefilter, n_dof, n_params);
+        }
         self.phase = if c.post_capture {
             Phase::PostCapture
         } else {
@@ -203,10 +217,15 @@ impl Estimator {
             captured_now = true;
         }
         self.regressor.build(&self.geometry, s);
+        self.tau = s.tau;
+        if let Some(f) = &mut self.prefilter {
+            let (n_dof, n_params) = (self.regressor.n_dof(), self.regressor.n_params());
+            f.apply(&mut self.regressor.y, &mut self.tau, n_dof, n_params);
+        }
         self.split.apply(
             &self.regressor,
             &self.theta,
-            &s.tau,
+            &self.tau,
             &mut self.y_u,
             &mut self.rhs,
         );
@@ -273,6 +292,9 @@ impl Estimator {
             theta_u[j] = self.theta[c];
         }
         self.rls.reset(&theta_u[..n], self.p0);
+        if let Some(f) = &mut self.prefilter {
+            f.reset();
+        }
         self.phase = Phase::PostCapture;
     }
 

@@ -8,7 +8,13 @@ use estimator::{Estimator, Phase};
 
 #[test]
 fn restored_estimator_continues_bit_identically_before_and_after_capture() {
-    let model = common::model();
+    for model in [common::model(), common::model_with_prefilter()] {
+        resume_bit_identically(&model);
+    }
+}
+
+fn resume_bit_identically(model: &shared_types::ModelFile) {
+    let model = model.clone();
     let fp = model_fingerprint(&model);
     let samples = common::samples(3000, Some(1500));
     for cut in [700, 2200] {

@@ -31,11 +31,12 @@ static GLOBAL: Counting = Counting;
 #[test]
 fn estimator_step_allocates_nothing_over_thousands_of_samples() {
     let samples = common::samples(6000, Some(3000));
-    let mut est = Estimator::new(&common::model()).unwrap();
+    // with the regressor prefilter, so its path is counted too
+    let mut est = Estimator::new(&common::model_with_prefilter()).unwrap();
     let mut poisoned = samples[10];
     poisoned.ddq[4] = f64::NAN;
 
-    let fingerprint = estimator::checkpoint::model_fingerprint(&common::model());
+    let fingerprint = estimator::checkpoint::model_fingerprint(&common::model_with_prefilter());
     let mut checkpoint = vec![0u8; estimator::checkpoint::CHECKPOINT_CAPACITY];
 
     let before = ALLOCATIONS.load(Ordering::SeqCst);

@@ -24,8 +24,13 @@ struct Run {
 }
 
 fn run(name: &str) -> Run {
+    run_with(name, |_| {})
+}
+
+fn run_with(name: &str, configure: impl Fn(&mut shared_types::ModelFile)) -> Run {
     let sc = scenario(name);
-    let model = sc.prior_model();
+    let mut model = sc.prior_model();
+    configure(&mut model);
     let mut est = Estimator::new(&model).unwrap();
     let ids = est.reported_params().to_vec();
     let mut out = Run {
@@ -146,4 +151,29 @@ fn estimates_are_bit_identical_run_to_run() {
     let bits =
         |r: &Run| -> Vec<u64> { r.estimates.iter().flatten().map(|v| v.to_bits()).collect() };
     assert_eq!(bits(&a), bits(&b));
+}
+
+/// Accelerometer noise (40 micro-g, the paper's Fig. 15 level with the *assumed* unit) biases
+/// least squares towards zero through the noisy regressor columns; the identical low-pass on
+/// both sides of eq. 31 removes most of that bias. Measured (seed of the scenario file):
+/// worst error 74% without, 2.7% with a 0.5 Hz prefilter (lambda = 1, docs/RESULTS.md).
+#[test]
+fn prefilter_removes_most_of_the_accelerometer_noise_bias() {
+    let worst = |r: &Run| {
+        r.worst(20.0, 20.0)
+            .into_iter()
+            .map(|(_, e)| e)
+            .fold(0.0, f64::max)
+    };
+    let plain = run_with("noise_accel_40ug", |m| m.estimator.forgetting = 1.0);
+    let filtered = run_with("noise_accel_40ug", |m| {
+        m.estimator.forgetting = 1.0;
+        m.estimator.prefilter = Some(shared_types::PrefilterConfig {
+            cutoff_hz: 0.5,
+            sample_rate_hz: 100.0,
+        });
+    });
+    let (plain, filtered) = (worst(&plain), worst(&filtered));
+    assert!(plain > 0.3, "without prefilter: {:.2}%", plain * 100.0);
+    assert!(filtered < 0.05, "with prefilter: {:.2}%", filtered * 100.0);
 }

@@ -46,6 +46,26 @@ fn converges_before_and_after_capture() {
     assert_eq!(est.sigmas()[held], 0.0);
 }
 
+/// F[tau] = F[Y] theta: the prefilter keeps noise-free data exact, through a capture.
+#[test]
+fn prefilter_keeps_exact_data_exact() {
+    let samples = common::samples(6000, Some(3000));
+    let mut est = Estimator::new(&common::model_with_prefilter()).unwrap();
+    for s in &samples[..3000] {
+        est.step(s).unwrap();
+    }
+    let pre = rel_err(&est, &common::truth(false));
+    assert!(pre.iter().all(|e| *e < 1e-6), "pre-capture errors {pre:?}");
+    for s in &samples[3000..] {
+        est.step(s).unwrap();
+    }
+    let post = rel_err(&est, &common::truth(true));
+    assert!(
+        post.iter().all(|e| *e < 1e-6),
+        "post-capture errors {post:?}"
+    );
+}
+
 #[test]
 fn rejected_sample_leaves_state_untouched() {
     let samples = common::samples(200, None);

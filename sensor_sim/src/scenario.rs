@@ -140,6 +140,7 @@ pub struct RawScenarioEstimator {
     pub estimate: Vec<String>,
     pub p0: f64,
     pub forgetting: f64,
+    pub prefilter: Option<shared_types::PrefilterConfig>,
     #[serde(default)]
     pub prior: BTreeMap<String, f64>,
     #[serde(default)]
@@ -628,6 +629,7 @@ fn prior_model(raw: &RawScenario, robot: &RobotModel) -> Result<ModelFile, Strin
             estimate: e.estimate.clone(),
             p0: e.p0,
             forgetting: e.forgetting,
+            prefilter: e.prefilter,
             post_capture: e.post_capture.clone(),
         },
     };

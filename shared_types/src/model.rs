@@ -265,6 +265,16 @@ pub struct RawPostCapture {
     pub com: BTreeMap<String, [f64; 2]>,
 }
 
+/// `[estimator.prefilter]` as written in TOML (an extension of INTERFACE.md: optional).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PrefilterConfig {
+    /// Cut-off of the low-pass applied to every regressor entry and generalized force (Hz).
+    pub cutoff_hz: f64,
+    /// Nominal sample rate of the log / sensor stream (Hz).
+    pub sample_rate_hz: f64,
+}
+
 /// `[estimator]` as written in TOML.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -272,6 +282,8 @@ pub struct RawEstimator {
     pub estimate: Vec<String>,
     pub p0: f64,
     pub forgetting: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub prefilter: Option<PrefilterConfig>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub post_capture: Option<RawPostCapture>,
 }
@@ -305,6 +317,8 @@ pub struct EstimatorConfig {
     pub p0: f64,
     /// RLS forgetting factor lambda.
     pub forgetting: f64,
+    /// Optional identical low-pass on both sides of eq. 31 (noise in the regressor).
+    pub prefilter: Option<PrefilterConfig>,
     pub post_capture: Option<PostCaptureConfig>,
 }
 
@@ -382,6 +396,24 @@ impl ModelFile {
                 e.forgetting
             ));
         }
+        if let Some(f) = &e.prefilter {
+            if !f.sample_rate_hz.is_finite() || f.sample_rate_hz <= 0.0 {
+                return Err(format!(
+                    "estimator.prefilter.sample_rate_hz = {}: must be a positive finite number",
+                    f.sample_rate_hz
+                ));
+            }
+            if !f.cutoff_hz.is_finite()
+                || f.cutoff_hz <= 0.0
+                || f.cutoff_hz >= 0.5 * f.sample_rate_hz
+            {
+                return Err(format!(
+                    "estimator.prefilter.cutoff_hz = {}: must be in (0, sample_rate_hz / 2 = {})",
+                    f.cutoff_hz,
+                    0.5 * f.sample_rate_hz
+                ));
+            }
+        }
         let post_capture = match &e.post_capture {
             None => None,
             Some(pc) => {
@@ -420,6 +452,7 @@ impl ModelFile {
                 estimate,
                 p0: e.p0,
                 forgetting: e.forgetting,
+                prefilter: e.prefilter,
                 post_capture,
             },
         })
@@ -435,6 +468,7 @@ impl ModelFile {
                 estimate: self.estimator.estimate.iter().map(name).collect(),
                 p0: self.estimator.p0,
                 forgetting: self.estimator.forgetting,
+                prefilter: self.estimator.prefilter,
                 post_capture: self
                     .estimator
                     .post_capture
@@ -554,6 +588,11 @@ com = { "link2" = [2.5, 0.8] }
         assert!(e.contains("unknown body \"arm\""), "{e}");
         let e = error_of(&PAPER.replace("forgetting = 0.99", "forgetting = 1.5"));
         assert!(e.contains("estimator.forgetting = 1.5"), "{e}");
+        let e = error_of(&PAPER.replace(
+            "forgetting = 0.99\n",
+            "forgetting = 0.99\nprefilter = { cutoff_hz = 60.0, sample_rate_hz = 100.0 }\n",
+        ));
+        assert!(e.contains("estimator.prefilter.cutoff_hz = 60"), "{e}");
         let e = error_of(&PAPER.replace("p0 = 1.0e6", "p0 = 0.0"));
         assert!(e.contains("estimator.p0 = 0"), "{e}");
         let e = error_of(&PAPER.replace("izz = 7087.0", "izz = 7087.0\ncolour = 1"));

@@ -48,6 +48,15 @@ pub fn model() -> ModelFile {
     ModelFile::parse(MODEL, Path::new("test.toml")).unwrap()
 }
 
+/// The same model with the regressor prefilter (1 Hz at the 100 Hz sample rate).
+pub fn model_with_prefilter() -> ModelFile {
+    let text = MODEL.replace(
+        "forgetting = 0.99\n",
+        "forgetting = 0.99\nprefilter = { cutoff_hz = 1.0, sample_rate_hz = 100.0 }\n",
+    );
+    ModelFile::parse(&text, Path::new("test-prefilter.toml")).unwrap()
+}
+
 /// True parameters before and after capture (link3 becomes arm + payload).
 pub fn truth(captured: bool) -> [f64; MAX_PARAMS] {
     let mut t = [0.0; MAX_PARAMS];
