@@ -5,9 +5,11 @@
 //! process, whose side is `assembler` (pure logic) and `runtime` (the iceoryx2 loop).
 
 pub mod assembler;
+pub mod checkpoint;
 pub mod kinematics;
 pub mod offline;
 pub mod phases;
+pub mod prefilter;
 pub mod regressor;
 pub mod rls;
 pub mod runtime;

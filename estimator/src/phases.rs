@@ -2,6 +2,7 @@
 //! capture (gripper closes) the unknown set switches, restart values and the new CoM apply and
 //! the covariance of the unknowns is reset; post-capture estimation of the changed IPs.
 
+use crate::prefilter::Prefilter;
 use crate::regressor::{KnownUnknownSplit, Regressor, RegressorMatrix};
 use crate::rls::Rls;
 use shared_types::{
@@ -57,6 +58,11 @@ pub struct StepReport {
     pub residual_norm: f64,
     /// This sample was the capture.
     pub captured_now: bool,
+    /// Numerical breakdown of P: the update was dropped and P reset to p0 I (see `rls`).
+    pub covariance_reset: bool,
+    /// Number of current unknowns outside their physical bounds (mass or izz <= 0): such
+    /// estimates must not be used as valid.
+    pub non_physical: usize,
 }
 
 /// Online estimator: the constant model plus its per-step workspace; `step` never allocates.
@@ -72,6 +78,8 @@ pub struct Estimator {
     split: KnownUnknownSplit,
     rls: Rls,
     regressor: Regressor,
+    prefilter: Option<Prefilter>,
+    tau: [f64; MAX_DOF],
     y_u: RegressorMatrix,
     rhs: [f64; MAX_DOF],
     reported: Vec<ParamId>,
@@ -107,6 +115,8 @@ impl Estimator {
             rls: Rls::new(&theta_u[..split.unknown().len()], cfg.p0, cfg.forgetting),
             split,
             regressor: Regressor::new(),
+            prefilter: cfg.prefilter.as_ref().map(Prefilter::new),
+            tau: [0.0; MAX_DOF],
             y_u: RegressorMatrix::zeros(),
             rhs: [0.0; MAX_DOF],
             estimates: vec![0.0; reported.len()],
@@ -151,6 +161,45 @@ impl Estimator {
         &self.theta[..self.robot.n_params()]
     }
 
+    /// Number of current unknowns that are not physical (every IP here must be > 0).
+    pub fn non_physical(&self) -> usize {
+        self.split
+            .unknown()
+            .iter()
+            .filter(|&&c| self.theta[c].is_nan() || self.theta[c] <= 0.0)
+            .count()
+    }
+
+    /// The regressor prefilter, when the model asks for one.
+    pub fn prefilter(&self) -> Option<&Prefilter> {
+        self.prefilter.as_ref()
+    }
+
+    /// Column indices (into theta) of the current unknowns.
+    pub fn unknown(&self) -> &[usize] {
+        self.split.unknown()
+    }
+
+    /// Puts a decoded checkpoint's state in place (validated by the caller).
+    pub(crate) fn restore_state(&mut self, c: &crate::checkpoint::Checkpoint) {
+        self.theta[..c.theta.len()].copy_from_slice(&c.theta);
+        self.geometry.com[..c.com.len()].copy_from_slice(&c.com);
+        let ids: Vec<ParamId> = c.unknown.iter().map(|&u| ParamId::from_index(u)).collect();
+        self.split = KnownUnknownSplit::new(&ids);
+        self.rls
+            .restore(&c.rls_theta, &c.rls_p, c.residual_variance, c.weight);
+        let (n_dof, n_params) = (self.robot.n_dof(), self.robot.n_params());
+        if let Some(f) = &mut self.prefilter {
+            f.restore(c.prefilter_primed, &c.prefilter, n_dof, n_params);
+        }
+        self.phase = if c.post_capture {
+            Phase::PostCapture
+        } else {
+            Phase::PreCapture
+        };
+        self.publish();
+    }
+
     /// The RLS state of the current unknowns.
     pub fn rls(&self) -> &Rls {
         &self.rls
@@ -168,10 +217,15 @@ impl Estimator {
             captured_now = true;
         }
         self.regressor.build(&self.geometry, s);
+        self.tau = s.tau;
+        if let Some(f) = &mut self.prefilter {
+            let (n_dof, n_params) = (self.regressor.n_dof(), self.regressor.n_params());
+            f.apply(&mut self.regressor.y, &mut self.tau, n_dof, n_params);
+        }
         self.split.apply(
             &self.regressor,
             &self.theta,
-            &s.tau,
+            &self.tau,
             &mut self.y_u,
             &mut self.rhs,
         );
@@ -185,6 +239,8 @@ impl Estimator {
         Ok(StepReport {
             residual_norm: update.innovation_norm,
             captured_now,
+            covariance_reset: update.covariance_reset,
+            non_physical: self.non_physical(),
         })
     }
 
@@ -236,6 +292,9 @@ impl Estimator {
             theta_u[j] = self.theta[c];
         }
         self.rls.reset(&theta_u[..n], self.p0);
+        if let Some(f) = &mut self.prefilter {
+            f.reset();
+        }
         self.phase = Phase::PostCapture;
     }
 

@@ -46,6 +46,26 @@ fn converges_before_and_after_capture() {
     assert_eq!(est.sigmas()[held], 0.0);
 }
 
+/// F[tau] = F[Y] theta: the prefilter keeps noise-free data exact, through a capture.
+#[test]
+fn prefilter_keeps_exact_data_exact() {
+    let samples = common::samples(6000, Some(3000));
+    let mut est = Estimator::new(&common::model_with_prefilter()).unwrap();
+    for s in &samples[..3000] {
+        est.step(s).unwrap();
+    }
+    let pre = rel_err(&est, &common::truth(false));
+    assert!(pre.iter().all(|e| *e < 1e-6), "pre-capture errors {pre:?}");
+    for s in &samples[3000..] {
+        est.step(s).unwrap();
+    }
+    let post = rel_err(&est, &common::truth(true));
+    assert!(
+        post.iter().all(|e| *e < 1e-6),
+        "post-capture errors {post:?}"
+    );
+}
+
 #[test]
 fn rejected_sample_leaves_state_untouched() {
     let samples = common::samples(200, None);
@@ -89,4 +109,65 @@ fn capture_without_post_capture_config_is_an_error() {
         Err(StepError::CaptureWithoutPostCapture)
     );
     assert_eq!(est.phase(), Phase::PreCapture);
+}
+
+#[test]
+fn non_physical_estimates_are_counted() {
+    // tau of the wrong sign makes every mass and inertia come out negative
+    let mut samples = common::samples(400, None);
+    for s in &mut samples {
+        for v in &mut s.tau {
+            *v = -*v;
+        }
+    }
+    let mut est = Estimator::new(&common::model()).unwrap();
+    let mut last = None;
+    for s in &samples {
+        last = Some(est.step(s).unwrap());
+    }
+    let last = last.unwrap();
+    assert_eq!(last.non_physical, 8);
+    assert!(!last.covariance_reset);
+    assert!(est.rls().is_positive_definite());
+    let clean = Estimator::new(&common::model()).unwrap();
+    assert_eq!(clean.non_physical(), 0);
+}
+
+/// Ten minutes at rest with no torque (no excitation at all) between two excited phases,
+/// lambda = 0.99: P stays bounded (each variance <= p0 / lambda, positive definite), the
+/// estimates do not move, and estimation resumes normally afterwards.
+#[test]
+fn ten_minute_zero_excitation_hold_neither_winds_up_nor_moves_estimates() {
+    let model = common::model();
+    let cap = model.estimator.p0 / model.estimator.forgetting;
+    let moving = common::samples(3000, None);
+    let mut est = Estimator::new(&model).unwrap();
+    for s in &moving[..1500] {
+        est.step(s).unwrap();
+    }
+    let before = est.estimates().to_vec();
+    let mut rest = moving[1499];
+    rest.dq = [0.0; shared_types::MAX_DOF];
+    rest.ddq = [0.0; shared_types::MAX_DOF];
+    rest.tau = [0.0; shared_types::MAX_DOF];
+    for i in 0..60_000 {
+        rest.t = 15.0 + i as f64 * 0.01;
+        est.step(&rest).unwrap();
+    }
+    assert_eq!(est.estimates(), &before[..]);
+    let p = est.rls().covariance();
+    for i in 0..est.rls().len() {
+        assert!(
+            p[(i, i)] <= cap * (1.0 + 1e-12),
+            "P[{i},{i}] = {:e}",
+            p[(i, i)]
+        );
+    }
+    assert!(est.rls().is_positive_definite());
+    assert_eq!(est.rls().covariance_resets(), 0);
+    for s in &moving[1500..] {
+        est.step(s).unwrap();
+    }
+    let err = rel_err(&est, &common::truth(false));
+    assert!(err.iter().all(|e| *e < 1e-6), "after the hold: {err:?}");
 }
