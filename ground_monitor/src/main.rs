@@ -9,7 +9,8 @@ use clap::Parser;
 use hdrhistogram::Histogram;
 use record::{error_pct, Row, RunRecord};
 use robot_ipc::{
-    create_node, monotonic_ns, FixedWaitSet, IpcSettings, Qos, Receiver, Sender, WaitOutcome,
+    create_node, monotonic_ns, FixedWaitSet, IpcSettings, Qos, Receiver, RingReader, Sender,
+    WaitOutcome,
 };
 use shared_types::messages::{
     estimate_flags, Estimates, EstimatorInfo, ProcessKind, ProcessState, Status, Truth, WirePhase,
@@ -42,6 +43,9 @@ struct Cli {
     /// after the estimator finished, stop waiting for missing estimates after this long, ms
     #[arg(long, default_value_t = 1000)]
     grace_ms: u64,
+    /// seconds to wait for the estimator to come up
+    #[arg(long, default_value_t = 30.0)]
+    startup_timeout: f64,
     /// iceoryx2 resource prefix of this run (default: $SPACE_ROBOT_IOX_PREFIX)
     #[arg(long)]
     iox_prefix: Option<String>,
@@ -304,11 +308,7 @@ fn run(cli: Cli) -> Result<(), MonitorError> {
     std::fs::create_dir_all(&cli.out_dir).map_err(write_err(&cli.out_dir))?;
     let settings = IpcSettings::resolve(cli.iox_prefix.clone(), cli.iox_config.clone());
     let node = create_node(&settings.config()?, ProcessKind::GroundMonitor)?;
-    let estimates = Receiver::<Estimates>::new(&node, names::ESTIMATES_SERVICE, Qos::ESTIMATES)?;
-    let info_rx = Receiver::<EstimatorInfo>::new(&node, names::ESTIMATOR_INFO_SERVICE, Qos::INFO)?;
     let truth_rx = Receiver::<Truth>::new(&node, names::TRUTH_SERVICE, Qos::ESTIMATES)?;
-    let est_status_rx =
-        Receiver::<Status>::new(&node, names::ESTIMATOR_STATUS_SERVICE, Qos::STATUS)?;
     let sim_status_rx = Receiver::<Status>::new(&node, names::SIM_STATUS_SERVICE, Qos::STATUS)?;
     let status_tx = Sender::<Status>::new(
         &node,
@@ -316,6 +316,21 @@ fn run(cli: Cli) -> Result<(), MonitorError> {
         Qos::STATUS,
         ProcessKind::GroundMonitor,
     )?;
+    // tell a waiting simulator we are up before waiting for the estimator's rings
+    let mut status = Status::new(ProcessKind::GroundMonitor);
+    status.state = ProcessState::Running as u8;
+    status_tx.send(0, 0.0, &status)?;
+    let startup = Duration::from_secs_f64(cli.startup_timeout.max(0.0));
+    let mut estimates = RingReader::<Estimates>::open(
+        &node,
+        names::ESTIMATES_SERVICE,
+        names::ESTIMATES_BUFFER,
+        startup,
+    )?;
+    let mut info_rx =
+        RingReader::<EstimatorInfo>::open(&node, names::ESTIMATOR_INFO_SERVICE, 1, startup)?;
+    let mut est_status_rx =
+        RingReader::<Status>::open(&node, names::ESTIMATOR_STATUS_SERVICE, 1, startup)?;
     let mut ws = FixedWaitSet::<8>::new();
     ws.attach(&estimates, None)?;
     ws.attach(&info_rx, None)?;
@@ -343,9 +358,6 @@ fn run(cli: Cli) -> Result<(), MonitorError> {
         started: Instant::now(),
         cli,
     };
-    let mut status = Status::new(ProcessKind::GroundMonitor);
-    status.state = ProcessState::Running as u8;
-    status_tx.send(0, 0.0, &status)?;
     let mut last_view = Instant::now();
     let mut last_status = Instant::now();
     let mut estimator_done: Option<(Option<u64>, Instant)> = None;
@@ -357,7 +369,7 @@ fn run(cli: Cli) -> Result<(), MonitorError> {
             break;
         }
         info_rx.drain_events()?;
-        while let Some((_, info)) = info_rx.receive()? {
+        if let Some((_, info)) = info_rx.latest() {
             m.on_info(info)?;
         }
         truth_rx.drain_events()?;
@@ -366,7 +378,7 @@ fn run(cli: Cli) -> Result<(), MonitorError> {
         }
         estimates.drain_events()?;
         let mut got = false;
-        while let Some((h, e)) = estimates.receive()? {
+        while let Some((h, e)) = estimates.take_next() {
             // truth may still be in flight: take what has arrived
             while let Some((th, tr)) = truth_rx.receive()? {
                 m.truth.insert(th.tick, tr);
@@ -375,7 +387,7 @@ fn run(cli: Cli) -> Result<(), MonitorError> {
             got = true;
         }
         est_status_rx.drain_events()?;
-        while let Some((_, st)) = est_status_rx.receive()? {
+        while let Some((_, st)) = est_status_rx.take_next() {
             if st.state() == Some(ProcessState::Finished) && estimator_done.is_none() {
                 estimator_done = Some((st.last(), Instant::now()));
             }
@@ -392,7 +404,6 @@ fn run(cli: Cli) -> Result<(), MonitorError> {
             }
             status.ticks = m.record.rows.len() as u64;
             status.gaps = m.record.monitor_gaps;
-            status_tx.update_connections()?;
             status_tx.send(status.last_tick, 0.0, &status)?;
             last_status = Instant::now();
         }

@@ -380,6 +380,18 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Receiver<T> {
         }
     }
 
+    /// Connects to publishers that came up since the last receive (this allocates: call it at
+    /// start-up, not in a steady-state loop).
+    pub fn update_connections(&self) -> Result<(), ReceiveError> {
+        use iceoryx2::port::update_connections::UpdateConnections;
+        self.subscriber
+            .update_connections()
+            .map_err(|e| ReceiveError::Receive {
+                service: self.service,
+                reason: format!("{e:?}"),
+            })
+    }
+
     /// Publishers currently connected to this channel's service.
     pub fn publishers(&self) -> usize {
         self.factory.dynamic_config().number_of_publishers()

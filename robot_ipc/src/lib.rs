@@ -6,11 +6,13 @@
 pub mod channel;
 pub mod cleanup;
 pub mod config;
+pub mod ring;
 pub mod signals;
 pub mod waitset;
 
 pub use channel::{monotonic_ns, Qos, ReceiveError, Receiver, SendError, Sender, SetupError};
 pub use config::{create_node, init_logging, ConfigError, IpcSettings};
+pub use ring::{RingReader, RingWriter, Stamped};
 pub use waitset::{AttachmentId, FixedWaitSet, WaitEvent, WaitOutcome, WaitSetError};
 
 pub use iceoryx2::config::Config as IoxConfig;

@@ -13,7 +13,7 @@
 use crate::truth::Truth;
 use robot_ipc::{
     create_node, ConfigError, FixedWaitSet, IpcSettings, Node, Qos, ReceiveError, Receiver,
-    SendError, Sender, SetupError, WaitOutcome, WaitSetError,
+    RingReader, SendError, Sender, SetupError, WaitOutcome, WaitSetError,
 };
 use shared_types::messages::{
     self, Accelerometer, Actuator, BaseNav, Estimates, Name, ProcessKind, ProcessState, Resolver,
@@ -88,7 +88,7 @@ pub struct PublishSummary {
 }
 
 struct Acker {
-    rx_est: Receiver<Estimates>,
+    rx_est: RingReader<Estimates>,
     rx_mon: Receiver<Status>,
     est: Option<u64>,
     mon: Option<u64>,
@@ -105,7 +105,7 @@ pub struct SamplePublisher {
     actuator: Sender<Actuator>,
     truth: Sender<messages::Truth>,
     status_tx: Sender<Status>,
-    est_status: Receiver<Status>,
+    est_status: RingReader<Status>,
     acker: Acker,
     status: Status,
     log: Option<SampleLogWriter<BufWriter<std::fs::File>>>,
@@ -147,9 +147,19 @@ impl SamplePublisher {
             actuator: Sender::new(&node, svc(Sensor::Actuator), Qos::SENSOR, src)?,
             truth: Sender::new(&node, names::TRUTH_SERVICE, Qos::ESTIMATES, src)?,
             status_tx: Sender::new(&node, names::SIM_STATUS_SERVICE, Qos::STATUS, src)?,
-            est_status: Receiver::new(&node, names::ESTIMATOR_STATUS_SERVICE, Qos::STATUS)?,
+            est_status: RingReader::open(
+                &node,
+                names::ESTIMATOR_STATUS_SERVICE,
+                1,
+                opts.startup_timeout,
+            )?,
             acker: Acker {
-                rx_est: Receiver::new(&node, names::ESTIMATES_SERVICE, Qos::ESTIMATES)?,
+                rx_est: RingReader::open(
+                    &node,
+                    names::ESTIMATES_SERVICE,
+                    names::ESTIMATES_BUFFER,
+                    opts.startup_timeout,
+                )?,
                 rx_mon: Receiver::new(&node, names::MONITOR_STATUS_SERVICE, Qos::STATUS)?,
                 est: None,
                 mon: None,
@@ -175,7 +185,7 @@ impl SamplePublisher {
         let mut est_up = false;
         let mut mon_up = !self.opts.ack_monitor;
         loop {
-            while let Some((_, s)) = self.est_status.receive()? {
+            if let Some((_, s)) = self.est_status.latest() {
                 est_up |= s.state() == Some(ProcessState::Running);
             }
             while let Some((_, s)) = self.acker.rx_mon.receive()? {
@@ -211,7 +221,7 @@ impl SamplePublisher {
         let a = &mut self.acker;
         let mut progress = false;
         a.rx_est.drain_events()?;
-        while let Some((h, _)) = a.rx_est.receive()? {
+        while let Some((h, _)) = a.rx_est.take_next() {
             a.est = Some(h.tick);
             progress = true;
         }

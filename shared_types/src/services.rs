@@ -29,8 +29,8 @@ pub const LOCKSTEP_WINDOW: u64 = 64;
 /// Subscriber buffer of every sensor service: larger than the lockstep window, so lockstep is
 /// lossless without ever blocking a publisher; in realtime it absorbs 1.28 s of stall at 100 Hz.
 pub const SENSOR_BUFFER: usize = 128;
-/// Subscriber buffer of the estimates and truth services (safe overflow: a slow monitor loses
-/// the oldest, never blocks the estimator).
+/// Entries of the estimator's estimates ring (a reader more than this far behind loses the
+/// oldest; the estimator never waits) and subscriber buffer of the truth service.
 pub const ESTIMATES_BUFFER: usize = 256;
 /// Subscriber buffer of the status services; history 1 so a late subscriber sees the state.
 pub const STATUS_BUFFER: usize = 16;

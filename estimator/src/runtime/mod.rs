@@ -3,13 +3,14 @@
 //! per tick, runs the same core as `estimator offline`, and publishes estimates and status.
 //!
 //! After [`Runtime::new`] the loop allocates nothing (`tests/` counts it over 10 000 ticks).
-//! Estimates go out on a safe-overflow service: a slow or dead monitor never blocks it.
+//! Estimates, status and info go out through [`RingWriter`]s (shared-memory rings written in
+//! place; iceoryx2 0.10's publisher allocates per loan): a slow or dead monitor never blocks it.
 
 use crate::assembler::{Assembler, AssemblerCounters, SensorMsg};
 use crate::phases::{Estimator, EstimatorError, Phase};
 use robot_ipc::{
     create_node, AttachmentId, ConfigError, FixedWaitSet, IpcSettings, Node, Qos, ReceiveError,
-    Receiver, SendError, Sender, SetupError, WaitEvent, WaitOutcome, WaitSetError,
+    Receiver, RingWriter, SendError, SetupError, WaitEvent, WaitOutcome, WaitSetError,
 };
 use shared_types::messages::{
     estimate_flags, Accelerometer, Actuator, BaseNav, Estimates, EstimatorInfo, MsgHeader, Name,
@@ -79,9 +80,9 @@ pub struct Runtime {
     assembler: Assembler,
     sensors: Sensors,
     sim_status: Receiver<Status>,
-    estimates_tx: Sender<Estimates>,
-    status_tx: Sender<Status>,
-    info_tx: Sender<EstimatorInfo>,
+    estimates_tx: RingWriter<Estimates>,
+    status_tx: RingWriter<Status>,
+    info_tx: RingWriter<EstimatorInfo>,
     info: EstimatorInfo,
     status: Status,
     estimates: Estimates,
@@ -118,10 +119,23 @@ impl Runtime {
         };
         let sim_status = Receiver::new(&node, names::SIM_STATUS_SERVICE, Qos::STATUS)?;
         let src = ProcessKind::Estimator;
-        let estimates_tx = Sender::new(&node, names::ESTIMATES_SERVICE, Qos::ESTIMATES, src)?;
-        let status_tx = Sender::new(&node, names::ESTIMATOR_STATUS_SERVICE, Qos::STATUS, src)?;
-        let info_tx = Sender::new(&node, names::ESTIMATOR_INFO_SERVICE, Qos::INFO, src)?;
         let robot = &model.robot;
+        let estimates_tx = RingWriter::create(
+            &node,
+            names::ESTIMATES_SERVICE,
+            names::ESTIMATES_BUFFER,
+            Estimates::zeroed(),
+            src,
+        )?;
+        let status_tx = RingWriter::create(
+            &node,
+            names::ESTIMATOR_STATUS_SERVICE,
+            1,
+            Status::new(src),
+            src,
+        )?;
+        let empty_info = EstimatorInfo::new("", 0, &[], |_| String::new());
+        let info_tx = RingWriter::create(&node, names::ESTIMATOR_INFO_SERVICE, 1, empty_info, src)?;
         let info = EstimatorInfo::new(
             &robot.name,
             robot.n_links(),
@@ -167,7 +181,7 @@ impl Runtime {
             ws.attach(&self.sensors.actuator, deadline)?,
         ];
         let sim_id = ws.attach(&self.sim_status, None)?;
-        self.info_tx.send(0, 0.0, &self.info)?;
+        self.info_tx.write(0, 0.0, &self.info)?;
         self.status.state = ProcessState::Running as u8;
         self.publish_status()?;
 
@@ -206,7 +220,10 @@ impl Runtime {
                     WaitEvent::Notified(id) => {
                         if let Some(k) = ids.iter().position(|x| *x == id) {
                             if !started {
+                                // the stream begins: connect to every publisher now (iceoryx2
+                                // allocates per new connection), not in the middle of the run
                                 started = true;
+                                self.connect_all()?;
                                 ws.reset_deadlines();
                             }
                             let sensor = Sensor::ALL[k];
@@ -238,8 +255,6 @@ impl Runtime {
                 }
             }
             if status_dirty || last_status.elapsed() >= heartbeat {
-                self.info_tx.update_connections()?;
-                self.status_tx.update_connections()?;
                 self.publish_status()?;
                 last_status = Instant::now();
             }
@@ -265,6 +280,16 @@ impl Runtime {
             deadline_misses: self.deadline_misses,
             terminated,
         })
+    }
+
+    fn connect_all(&self) -> Result<(), RunError> {
+        self.sensors.resolver.update_connections()?;
+        self.sensors.tachometer.update_connections()?;
+        self.sensors.accelerometer.update_connections()?;
+        self.sensors.base_nav.update_connections()?;
+        self.sensors.actuator.update_connections()?;
+        self.sim_status.update_connections()?;
+        Ok(())
     }
 
     fn drain_sensor(
@@ -331,7 +356,7 @@ impl Runtime {
             Phase::PostCapture => WirePhase::PostCapture as u8,
         };
         e.compute_ns = compute_ns;
-        self.estimates_tx.send(tick, sample.t, &self.estimates)?;
+        self.estimates_tx.write(tick, sample.t, &self.estimates)?;
         self.status.has_tick = 1;
         self.status.last_tick = tick;
         self.status.ticks += 1;
@@ -351,7 +376,7 @@ impl Runtime {
         s.gaps = c.gaps;
         s.invalid = c.invalid + self.rejected;
         s.deadline_misses = self.deadline_misses;
-        self.status_tx.send(s.last_tick, self.last_t, s)?;
+        self.status_tx.write(s.last_tick, self.last_t, s)?;
         Ok(())
     }
 }

@@ -1,0 +1,138 @@
+//! Helpers for the multi-process tests: where the real binaries are, a unique iceoryx2 prefix
+//! and scratch directory per test, short scenario variants, and child-process handling.
+//!
+//! The binaries are the workspace's own (`estimator`, `sensor_sim`, `ground_monitor`,
+//! `launcher`) from the same target directory as the test executable: `cargo test
+//! --workspace` builds them (each of those packages has an integration test).
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output};
+use std::time::{Duration, Instant};
+
+/// The workspace root.
+pub fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .expect("tests/ sits in the workspace")
+        .to_path_buf()
+}
+
+/// Path of a workspace binary next to the test executable (`target/<profile>/<name>`).
+pub fn bin(name: &str) -> PathBuf {
+    let exe = std::env::current_exe().expect("test executable path");
+    let dir = exe
+        .parent()
+        .and_then(Path::parent)
+        .expect("target/<profile>/deps/<test>");
+    let p = dir.join(name);
+    assert!(
+        p.is_file(),
+        "{} not built: run `cargo test --workspace` (or `cargo build --bins`) first",
+        p.display()
+    );
+    p
+}
+
+/// A prefix no other test or run uses.
+pub fn prefix(tag: &str) -> String {
+    format!("st{}_{tag}_", std::process::id())
+}
+
+/// A fresh scratch directory for one test.
+pub fn scratch(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("space_robot_st_{}_{tag}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).expect("create scratch dir");
+    d
+}
+
+/// A scenario of `deploy/scenarios/`.
+pub fn scenario(name: &str) -> PathBuf {
+    root().join("deploy/scenarios").join(format!("{name}.toml"))
+}
+
+/// Copies a scenario with another `duration` (s) into `dir`.
+pub fn scenario_with_duration(name: &str, duration: f64, dir: &Path) -> PathBuf {
+    let text = std::fs::read_to_string(scenario(name)).expect("read scenario");
+    let mut found = false;
+    let out: String = text
+        .lines()
+        .map(|l| {
+            if l.trim_start().starts_with("duration") && !found {
+                found = true;
+                format!("duration = {duration:?}")
+            } else {
+                l.to_string()
+            }
+        })
+        .collect::<Vec<_>>()
+        .join("\n");
+    assert!(found, "scenario {name} has no duration line");
+    let p = dir.join(format!("{name}_{duration}s.toml"));
+    std::fs::write(&p, out + "\n").expect("write scenario");
+    p
+}
+
+/// Runs a binary to completion and returns its output; panics with its stderr on failure.
+pub fn run_ok(cmd: &mut Command) -> Output {
+    let out = cmd.output().expect("spawn");
+    assert!(
+        out.status.success(),
+        "{cmd:?} failed: {}\nstdout:\n{}\nstderr:\n{}",
+        out.status,
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
+/// Waits for a child for at most `timeout`; kills it and panics past that.
+pub fn wait_for(child: &mut Child, what: &str, timeout: Duration) -> std::process::ExitStatus {
+    let until = Instant::now() + timeout;
+    loop {
+        if let Some(s) = child.try_wait().expect("try_wait") {
+            return s;
+        }
+        if Instant::now() >= until {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("{what} did not finish within {timeout:?}");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// Sends a signal to a child we own.
+pub fn signal(child: &Child, sig: libc::c_int) {
+    // SAFETY: kill(2) on the pid of a child we own and have not reaped.
+    unsafe { libc::kill(child.id() as libc::pid_t, sig) };
+}
+
+/// The iceoryx2 config of a prefix (for resource checks after a run).
+pub fn config(prefix: &str) -> robot_ipc::IoxConfig {
+    robot_ipc::IpcSettings {
+        prefix: prefix.to_string(),
+        config_file: None,
+    }
+    .config()
+    .expect("valid prefix")
+}
+
+/// Last data row of a CSV as numbers (header skipped).
+pub fn last_row(csv: &Path) -> (Vec<String>, Vec<f64>) {
+    let text = std::fs::read_to_string(csv).expect("read csv");
+    let mut lines = text.lines();
+    let header: Vec<String> = lines
+        .next()
+        .expect("header")
+        .split(',')
+        .map(str::to_string)
+        .collect();
+    let last = lines.last().expect("at least one row");
+    (
+        header,
+        last.split(',')
+            .map(|v| v.parse().expect("number"))
+            .collect(),
+    )
+}

@@ -1,0 +1,128 @@
+//! The estimator's flight loop allocates nothing after start-up: counted by a global allocator
+//! on the loop's thread over more than 10 000 ticks that arrive through real iceoryx2 services
+//! (shared memory + event listeners), published by the simulator's publisher on another thread.
+
+use estimator::runtime::{RunOptions, Runtime};
+use robot_ipc::IpcSettings;
+use sensor_sim::publisher::{Mode, PublishOptions, SamplePublisher};
+use sensor_sim::{Scenario, Simulator};
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::Duration;
+
+struct Counting;
+static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
+static TICK: AtomicU64 = AtomicU64::new(0);
+thread_local! {
+    static COUNTING: Cell<bool> = const { Cell::new(false) };
+}
+
+fn count() {
+    if COUNTING.with(Cell::get) {
+        let n = ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+        if (n < 2 || n == 60) && std::env::var_os("ALLOC_TRACE").is_some() {
+            COUNTING.with(|c| c.set(false));
+            eprintln!(
+                "at tick {}: {}",
+                TICK.load(Ordering::SeqCst),
+                std::backtrace::Backtrace::force_capture()
+            );
+            COUNTING.with(|c| c.set(true));
+        }
+    }
+}
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        count();
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
+        count();
+        unsafe { System.alloc_zeroed(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        count();
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+/// Ticks after which counting starts: start-up includes connecting to every publisher, and
+/// iceoryx2 maps a publisher's data segment (allocating) on the first message received from
+/// it; the simulator's status publisher first speaks at tick 99.
+const WARM_UP: u64 = 200;
+
+#[test]
+fn estimator_loop_allocates_nothing_over_10k_ticks_through_iceoryx2() {
+    let dir = system_tests::scratch("alloc");
+    // the paper's capture scenario, stretched to 110 s: 11 001 ticks, capture at 30 s
+    let scenario = system_tests::scenario_with_duration("full_capture_medium", 110.0, &dir);
+    let s = Scenario::load(&scenario).unwrap();
+    let model = dir.join("model.toml");
+    std::fs::write(&model, s.prior_model().to_toml()).unwrap();
+    let ipc = IpcSettings {
+        prefix: system_tests::prefix("alloc"),
+        config_file: None,
+    };
+
+    let mut runtime = Runtime::new(RunOptions {
+        model,
+        ipc: ipc.clone(),
+        sensor_deadline: Duration::from_millis(500),
+        status_every: 100,
+    })
+    .unwrap();
+
+    let publisher = std::thread::spawn(move || {
+        let mut sim = Simulator::new(&s).unwrap();
+        let opts = PublishOptions {
+            ipc,
+            mode: Mode::Lockstep,
+            rate_hz: 100.0,
+            ack_monitor: false,
+            samples_out: None,
+            startup_timeout: Duration::from_secs(30),
+        };
+        let mut p = SamplePublisher::new(opts, s.robot.n_links(), sim.with_gripper()).unwrap();
+        p.wait_for_consumers().unwrap();
+        let mut tick = 0;
+        while let Some(out) = sim.next_output().unwrap() {
+            p.publish(tick, &out.sample, Some(&out.truth)).unwrap();
+            tick += 1;
+        }
+        p.finish(None).unwrap();
+        tick
+    });
+
+    let mut counted_ticks = 0u64;
+    let summary = runtime
+        .run(|tick| {
+            TICK.store(tick, Ordering::SeqCst);
+            if tick == WARM_UP {
+                COUNTING.with(|c| c.set(true));
+            }
+            if tick > WARM_UP {
+                counted_ticks += 1;
+            }
+        })
+        .unwrap();
+    COUNTING.with(|c| c.set(false));
+    let published = publisher.join().unwrap();
+
+    let allocations = ALLOCATIONS.load(Ordering::SeqCst);
+    eprintln!(
+        "{counted_ticks} ticks counted, {allocations} heap allocations in the estimator loop"
+    );
+    assert_eq!(published, 11_001);
+    assert_eq!(summary.counters.complete, 11_001);
+    assert_eq!(summary.counters.incomplete + summary.counters.gaps, 0);
+    assert!(counted_ticks >= 10_000, "{counted_ticks}");
+    assert_eq!(allocations, 0, "the estimator loop allocated");
+}
