@@ -191,6 +191,7 @@ fn launch(cli: Cli) -> Result<(), LaunchError> {
     let model_path = out.join("model.toml");
     match (&cli.scenario, &cli.model) {
         (_, Some(m)) => {
+            shared_types::ModelFile::load(m).map_err(|e| LaunchError::Failed(e.to_string()))?;
             std::fs::copy(m, &model_path).map_err(io_err(m))?;
         }
         (Some(s), None) => {

@@ -102,6 +102,13 @@ fn live(
             );
             ExitCode::SUCCESS
         }
+        Err(sensor_sim::live::LiveError::Publish(
+            sensor_sim::publisher::PublishError::Terminated,
+        )) => {
+            // a requested stop (Ctrl-C, SIGTERM from the launcher or systemd) is a clean exit
+            eprintln!("sensor_sim: interrupted by signal; stopped");
+            ExitCode::SUCCESS
+        }
         Err(e) => {
             eprintln!("sensor_sim: error: {e}");
             ExitCode::FAILURE

@@ -1,0 +1,304 @@
+//! The three real binaries as separate processes over iceoryx2, each test under its own
+//! prefix: the paper's capture scenario end to end in lockstep (twice, in parallel, byte-equal
+//! and equal to `estimator offline`), replay, a monitor killed mid-run, Ctrl-C shutdown, and a
+//! failing process named by the launcher.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::Duration;
+use system_tests::{bin, config, prefix, run_ok, scenario, scratch, signal, wait_for};
+
+fn launcher(out: &Path, prefix: &str) -> Command {
+    let mut c = Command::new(bin("launcher"));
+    c.arg("--out")
+        .arg(out)
+        .arg("--iox-prefix")
+        .arg(prefix)
+        .arg("--plain")
+        .stdin(Stdio::null());
+    c
+}
+
+fn offline(model: &Path, input: &Path, output: &Path) {
+    run_ok(
+        Command::new(bin("estimator"))
+            .arg("offline")
+            .arg("--model")
+            .arg(model)
+            .arg("--input")
+            .arg(input)
+            .arg("--output")
+            .arg(output),
+    );
+}
+
+fn simulate(scenario: &Path, dir: &Path) {
+    run_ok(
+        Command::new(bin("sensor_sim"))
+            .arg("simulate")
+            .arg("--scenario")
+            .arg(scenario)
+            .arg("--output-dir")
+            .arg(dir),
+    );
+}
+
+fn read(p: &Path) -> Vec<u8> {
+    std::fs::read(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+}
+
+fn assert_no_resources_left(prefix: &str) {
+    let cfg = config(prefix);
+    robot_ipc::cleanup::remove_dead_nodes(&cfg).unwrap();
+    assert_eq!(
+        robot_ipc::cleanup::list_services(&cfg).unwrap(),
+        Vec::<String>::new()
+    );
+    assert_eq!(robot_ipc::cleanup::count_nodes(&cfg).unwrap(), 0);
+}
+
+#[test]
+fn lockstep_capture_runs_are_byte_identical_and_equal_offline() {
+    let dir = scratch("det");
+    let sc = scenario("full_capture_medium");
+    let outs: Vec<PathBuf> = (0..2).map(|i| dir.join(format!("run{i}"))).collect();
+    // two runs at once: per-run prefixes keep them apart
+    let mut children: Vec<_> = outs
+        .iter()
+        .enumerate()
+        .map(|(i, out)| {
+            launcher(out, &prefix(&format!("det{i}")))
+                .arg("--scenario")
+                .arg(&sc)
+                .arg("--mode")
+                .arg("lockstep")
+                .stdout(Stdio::null())
+                .stderr(Stdio::piped())
+                .spawn()
+                .unwrap()
+        })
+        .collect();
+    for c in &mut children {
+        let s = wait_for(c, "lockstep run", Duration::from_secs(300));
+        assert!(s.success(), "launcher failed: {s}");
+    }
+    for out in &outs {
+        for f in [
+            "estimates.csv",
+            "samples.csv",
+            "model.toml",
+            "run_record.postcard",
+            "summary.txt",
+            "iceoryx2.toml",
+            "launch.toml",
+            "estimator.log",
+            "sensor_sim.log",
+            "ground_monitor.log",
+        ] {
+            assert!(out.join(f).is_file(), "{} missing", out.join(f).display());
+        }
+        let launch = std::fs::read_to_string(out.join("launch.toml")).unwrap();
+        assert!(launch.contains("services_left = []"), "{launch}");
+    }
+    let e0 = read(&outs[0].join("estimates.csv"));
+    assert_eq!(
+        e0,
+        read(&outs[1].join("estimates.csv")),
+        "two lockstep runs differ"
+    );
+    // the published samples are the simulator's; the estimates are the offline core's
+    let sim = dir.join("sim");
+    simulate(&sc, &sim);
+    assert_eq!(
+        read(&outs[0].join("samples.csv")),
+        read(&sim.join("samples.csv"))
+    );
+    let off = dir.join("offline.csv");
+    offline(
+        &outs[0].join("model.toml"),
+        &outs[0].join("samples.csv"),
+        &off,
+    );
+    assert_eq!(
+        e0,
+        read(&off),
+        "lockstep estimates differ from estimator offline"
+    );
+    // 6001 rows + header; the paper's process converges: final errors < 0.2 %
+    assert_eq!(String::from_utf8(e0).unwrap().lines().count(), 6002);
+    let (names, est) = system_tests::last_row(&outs[0].join("estimates.csv"));
+    let (tnames, truth) = system_tests::last_row(&sim.join("truth.csv"));
+    for (j, name) in names.iter().enumerate().skip(1) {
+        let k = tnames.iter().position(|n| n == name).unwrap();
+        let err = (est[j] - truth[k]) / truth[k];
+        assert!(
+            err.abs() < 2e-3,
+            "{name}: {est:?} vs {truth:?}",
+            est = est[j],
+            truth = truth[k]
+        );
+    }
+    let summary = std::fs::read_to_string(outs[0].join("summary.txt")).unwrap();
+    assert!(summary.contains("capture at t = 30"), "{summary}");
+}
+
+#[test]
+fn replaying_a_recorded_log_gives_the_offline_result() {
+    let dir = scratch("replay");
+    let sim = dir.join("sim");
+    simulate(&scenario("case2_postcapture_medium"), &sim);
+    let out = dir.join("run");
+    let p = prefix("replay");
+    let o = launcher(&out, &p)
+        .arg("--replay")
+        .arg(sim.join("samples.csv"))
+        .arg("--model")
+        .arg(sim.join("model.toml"))
+        .arg("--mode")
+        .arg("lockstep")
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(
+        read(&out.join("samples.csv")),
+        read(&sim.join("samples.csv"))
+    );
+    assert_eq!(read(&out.join("model.toml")), read(&sim.join("model.toml")));
+    let off = dir.join("offline.csv");
+    offline(&sim.join("model.toml"), &sim.join("samples.csv"), &off);
+    assert_eq!(read(&out.join("estimates.csv")), read(&off));
+    assert_no_resources_left(&p);
+}
+
+/// Spawns the three processes by hand (the launcher would stop all when one dies).
+fn spawn_three(
+    dir: &Path,
+    p: &str,
+    model: &Path,
+    scenario: &Path,
+    sim_args: &[&str],
+) -> [std::process::Child; 3] {
+    let log = |n: &str| std::fs::File::create(dir.join(format!("{n}.log"))).unwrap();
+    let monitor = Command::new(bin("ground_monitor"))
+        .args(["--plain", "--iox-prefix", p, "--out-dir"])
+        .arg(dir.join("monitor"))
+        .stdout(log("monitor.out"))
+        .stderr(log("monitor"))
+        .spawn()
+        .unwrap();
+    let estimator = Command::new(bin("estimator"))
+        .args(["run", "--iox-prefix", p, "--model"])
+        .arg(model)
+        .stderr(log("estimator"))
+        .spawn()
+        .unwrap();
+    let sim = Command::new(bin("sensor_sim"))
+        .args(["run", "--iox-prefix", p, "--scenario"])
+        .arg(scenario)
+        .args(sim_args)
+        .stderr(log("sensor_sim"))
+        .spawn()
+        .unwrap();
+    [monitor, estimator, sim]
+}
+
+fn monitor_killed(tag: &str, sim_args: &[&str], kill_after: Duration) -> PathBuf {
+    let dir = scratch(tag);
+    let sim = dir.join("sim");
+    let sc = scenario("case2_postcapture_medium");
+    simulate(&sc, &sim);
+    let p = prefix(tag);
+    let [mut monitor, mut estimator, mut simp] =
+        spawn_three(&dir, &p, &sim.join("model.toml"), &sc, sim_args);
+    std::thread::sleep(kill_after);
+    signal(&monitor, libc::SIGKILL);
+    let _ = monitor.wait();
+    let s = wait_for(&mut simp, "sensor_sim", Duration::from_secs(120));
+    assert!(s.success(), "sensor_sim: {s}");
+    let s = wait_for(&mut estimator, "estimator", Duration::from_secs(60));
+    assert!(s.success(), "estimator: {s}");
+    let log = std::fs::read_to_string(dir.join("estimator.log")).unwrap();
+    assert!(
+        log.contains("1001 ticks processed, 0 incomplete, 0 duplicates, 0 gaps, 0 invalid"),
+        "{log}"
+    );
+    // the killed monitor's node is cleaned up (by the survivors or here): nothing remains
+    assert_no_resources_left(&p);
+    dir
+}
+
+#[test]
+fn a_monitor_killed_mid_run_does_not_stop_the_estimator_realtime() {
+    // 1001 ticks at 200 Hz: 5 s; the monitor dies after 1.5 s
+    monitor_killed(
+        "killrt",
+        &["--mode", "realtime", "--rate", "200"],
+        Duration::from_millis(1500),
+    );
+}
+
+#[test]
+fn a_monitor_killed_mid_run_is_dropped_from_the_lockstep_acks() {
+    // the simulator waits for the monitor's acks, stops waiting once it is silent
+    let dir = monitor_killed(
+        "killls",
+        &["--mode", "lockstep", "--ack-monitor", "--rate", "100"],
+        Duration::from_millis(600),
+    );
+    let log = std::fs::read_to_string(dir.join("sensor_sim.log")).unwrap();
+    assert!(log.contains("ground monitor silent"), "{log}");
+}
+
+#[test]
+fn ctrl_c_stops_every_process_and_leaves_no_services() {
+    let dir = scratch("sigint");
+    let out = dir.join("run");
+    let p = prefix("sigint");
+    let mut child = launcher(&out, &p)
+        .arg("--scenario")
+        .arg(scenario("full_capture_medium"))
+        .arg("--mode")
+        .arg("realtime")
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_secs(3));
+    signal(&child, libc::SIGINT);
+    let status = wait_for(&mut child, "launcher after SIGINT", Duration::from_secs(20));
+    assert_eq!(status.code(), Some(130), "{status}");
+    let launch = std::fs::read_to_string(out.join("launch.toml")).unwrap();
+    assert!(launch.contains("interrupted = true"), "{launch}");
+    assert!(launch.contains("services_left = []"), "{launch}");
+    // the monitor wrote what it had received
+    let rows = std::fs::read_to_string(out.join("estimates.csv"))
+        .unwrap()
+        .lines()
+        .count();
+    assert!(rows > 50 && rows < 6002, "{rows} rows");
+    assert_no_resources_left(&p);
+}
+
+#[test]
+fn a_failing_process_is_named_and_stops_the_run() {
+    let dir = scratch("fail");
+    let sim = dir.join("sim");
+    simulate(
+        &system_tests::scenario_with_duration("case2_postcapture_medium", 1.0, &dir),
+        &sim,
+    );
+    let p = prefix("fail");
+    let o = launcher(&dir.join("run"), &p)
+        .arg("--replay")
+        .arg(dir.join("no_such_log.csv"))
+        .arg("--model")
+        .arg(sim.join("model.toml"))
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("sensor_sim failed"), "{err}");
+    let log = std::fs::read_to_string(dir.join("run/sensor_sim.log")).unwrap();
+    assert!(log.contains("no_such_log.csv"), "{log}");
+    assert_no_resources_left(&p);
+}
