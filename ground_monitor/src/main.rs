@@ -291,6 +291,9 @@ impl Monitor {
             self.latency.value_at_quantile(0.5) as f64 / 1000.0,
             self.latency.value_at_quantile(0.99) as f64 / 1000.0,
         );
+        if self.tty {
+            println!();
+        }
         print!("{summary}{compute}");
         let sp = self.cli.out_dir.join("summary.txt");
         std::fs::write(&sp, format!("{summary}{compute}")).map_err(write_err(&sp))?;

@@ -88,7 +88,12 @@ impl RunRecord {
     /// The end-of-run summary as text.
     pub fn summary_text(&self) -> String {
         let mut s = String::new();
-        let fmt_t = |t: Option<f64>| t.map_or("never".to_string(), |t| format!("{t:.2} s"));
+        // post-capture settling is also shown from the capture
+        let fmt_t = |t: Option<f64>| match (t, self.capture_t) {
+            (None, _) => "never".to_string(),
+            (Some(t), Some(c)) if t > c => format!("{t:.2} s (capture +{:.2} s)", t - c),
+            (Some(t), _) => format!("{t:.2} s"),
+        };
         s.push_str(&format!(
             "run summary: {} estimates received, {} missing (monitor), estimator: {} incomplete, \
              {} duplicates, {} gaps, {} invalid, {} deadline misses\n",
@@ -104,12 +109,12 @@ impl RunRecord {
             s.push_str(&format!("capture at t = {t} s\n"));
         }
         s.push_str(&format!(
-            "{:<14} {:>14} {:>14} {:>10} {:>12} {:>12}\n",
+            "{:<14} {:>14} {:>14} {:>10} {:>28} {:>28}\n",
             "parameter", "final", "truth", "error %", "to 1 %", "to 0.2 %"
         ));
         for c in self.convergence() {
             s.push_str(&format!(
-                "{:<14} {:>14.6} {:>14} {:>10} {:>12} {:>12}\n",
+                "{:<14} {:>14.6} {:>14} {:>10} {:>28} {:>28}\n",
                 c.name,
                 c.final_estimate,
                 c.final_truth.map_or("-".into(), |t| format!("{t:.6}")),

@@ -21,7 +21,8 @@ thread_local! {
 fn count() {
     if COUNTING.with(Cell::get) {
         let n = ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
-        if (n < 2 || n == 60) && std::env::var_os("ALLOC_TRACE").is_some() {
+        // ALLOC_TRACE=1 prints where the first counted allocation happened
+        if n == 0 && std::env::var_os("ALLOC_TRACE").is_some() {
             COUNTING.with(|c| c.set(false));
             eprintln!(
                 "at tick {}: {}",
