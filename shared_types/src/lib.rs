@@ -7,6 +7,7 @@ pub mod limits;
 pub mod model;
 pub mod params;
 pub mod sample_log;
+pub mod serde_arrays;
 
 pub use estimates_csv::*;
 pub use limits::*;

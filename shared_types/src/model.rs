@@ -237,8 +237,13 @@ pub struct RawBody {
     pub name: String,
     pub mass: f64,
     pub izz: f64,
+    #[serde(deserialize_with = "crate::serde_arrays::array")]
     pub com: [f64; 2],
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(
+        default,
+        skip_serializing_if = "Option::is_none",
+        deserialize_with = "crate::serde_arrays::option_array"
+    )]
     pub joint: Option<[f64; 2]>,
 }
 
@@ -261,7 +266,11 @@ pub struct RawPostCapture {
     pub estimate: Vec<String>,
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     pub initial: BTreeMap<String, f64>,
-    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    #[serde(
+        default,
+        skip_serializing_if = "BTreeMap::is_empty",
+        deserialize_with = "crate::serde_arrays::map_array"
+    )]
     pub com: BTreeMap<String, [f64; 2]>,
 }
 
@@ -564,6 +573,16 @@ com = { "link2" = [2.5, 0.8] }
         assert!(e.contains("bodies[0] (base): missing \"joint\""), "{e}");
         let e = error_of(&PAPER.replace("mass = 2552.0", "mass = 2552.0e9"));
         assert!(e.contains("implausibly large"), "{e}");
+        // regression (prop_model): toml 0.8 used to drop extra array elements silently
+        let e = error_of(&PAPER.replace("com = [0.0, 0.0]", "com = [0.0, 0.0, 5.0]"));
+        assert!(
+            e.contains("line 7") && e.contains("invalid length 3, expected an array of exactly 2"),
+            "{e}"
+        );
+        let e = error_of(&PAPER.replace("joint = [0.85, 0.0]", "joint = [0.85]"));
+        assert!(e.contains("invalid length 1"), "{e}");
+        let e = error_of(&PAPER.replace("[2.5, 0.8]", "[2.5, 0.8, 0.0]"));
+        assert!(e.contains("invalid length 3"), "{e}");
         let e = error_of("name = \"x\"\nbodies = [");
         assert!(e.contains("m.toml"), "{e}");
     }
