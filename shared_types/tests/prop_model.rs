@@ -5,7 +5,7 @@
 
 mod common;
 
-use common::{pos_upto, signed_upto};
+use common::{cases, pos_upto, signed_upto};
 use proptest::prelude::*;
 use shared_types::{
     ModelFile, RawBody, RawEstimator, RawModelFile, RawPostCapture, MAX_ABS_IZZ, MAX_ABS_LENGTH,
@@ -15,13 +15,6 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 const PATH: &str = "dir with space/mödel.toml";
-
-fn cases() -> ProptestConfig {
-    ProptestConfig {
-        cases: 256,
-        ..ProptestConfig::default()
-    }
-}
 
 fn parse(text: &str) -> Result<ModelFile, String> {
     ModelFile::parse(text, Path::new(PATH)).map_err(|e| e.to_string())

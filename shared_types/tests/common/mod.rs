@@ -40,3 +40,14 @@ pub fn signed_upto(max: f64) -> BoxedStrategy<f64> {
 
 /// Values no parser may accept where a finite bounded number is expected (TOML spelling).
 pub const BAD_TOML_NUMBERS: &[&str] = &["nan", "inf", "-inf", "+nan", "1e300", "-1e300"];
+
+/// 256 cases (a few seconds in CI); `PROPTEST_CASES=100000` for a longer local hunt.
+pub fn cases() -> ProptestConfig {
+    ProptestConfig {
+        cases: std::env::var("PROPTEST_CASES")
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(256),
+        ..ProptestConfig::default()
+    }
+}
