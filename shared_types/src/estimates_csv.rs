@@ -105,11 +105,17 @@ impl EstimatesTable {
                 continue;
             }
             let mut values = Vec::with_capacity(table.names.len() + 1);
-            for field in line.split(',') {
-                let v: f64 = field
-                    .trim()
-                    .parse()
-                    .map_err(|_| format(line_no, format!("\"{field}\" is not a number")))?;
+            for (j, field) in line.split(',').enumerate() {
+                let column = match j {
+                    0 => "t",
+                    _ => table.names.get(j - 1).map_or("(beyond the header)", |n| n),
+                };
+                let v: f64 = field.trim().parse().map_err(|_| {
+                    format(
+                        line_no,
+                        format!("column {column}: \"{field}\" is not a number"),
+                    )
+                })?;
                 values.push(v);
             }
             if values.len() != table.names.len() + 1 {
