@@ -58,9 +58,13 @@ pub struct RawRobot {
 #[derive(Debug, Clone, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RawInitial {
+    #[serde(default, deserialize_with = "shared_types::serde_arrays::option_array")]
     pub base: Option<[f64; 3]>,
+    #[serde(default, deserialize_with = "shared_types::serde_arrays::option_array")]
     pub base_rate: Option<[f64; 3]>,
+    #[serde(default, deserialize_with = "shared_types::serde_arrays::option_array")]
     pub base_deg: Option<[f64; 3]>,
+    #[serde(default, deserialize_with = "shared_types::serde_arrays::option_array")]
     pub base_rate_deg: Option<[f64; 3]>,
     pub q: Option<Vec<f64>>,
     pub q_deg: Option<Vec<f64>>,
@@ -105,7 +109,9 @@ pub struct RawCapture {
     pub time: f64,
     pub mass: f64,
     pub izz: f64,
+    #[serde(deserialize_with = "shared_types::serde_arrays::array")]
     pub com: [f64; 2],
+    #[serde(default, deserialize_with = "shared_types::serde_arrays::option_array")]
     pub velocity: Option<[f64; 3]>,
 }
 
@@ -142,7 +148,7 @@ pub struct RawScenarioEstimator {
     pub forgetting: f64,
     #[serde(default)]
     pub prior: BTreeMap<String, f64>,
-    #[serde(default)]
+    #[serde(default, deserialize_with = "shared_types::serde_arrays::map_array")]
     pub prior_com: BTreeMap<String, [f64; 2]>,
     pub post_capture: Option<RawPostCapture>,
 }
