@@ -327,6 +327,13 @@ impl Scenario {
             ));
         }
         let ratio = 1.0 / (output_rate * rk4_step);
+        if !ratio.is_finite() || ratio > MAX_RK4_STEPS {
+            // else the saturating cast below silently gives u64::MAX steps per output row
+            return Err(format!(
+                "output_rate = {output_rate} Hz: the output period is {ratio} rk4_step = \
+                 {rk4_step} s steps, more than {MAX_RK4_STEPS:e}"
+            ));
+        }
         let steps_per_output = ratio.round();
         if steps_per_output < 1.0 || (ratio - steps_per_output).abs() > 1e-6 * ratio {
             return Err(format!(

@@ -465,7 +465,14 @@ proptest! {
             0 => {
                 let Some(bad) = bad_for(lines[i].kind, &lines[i].field, pick) else { return Ok(()) };
                 lines[i].text = format!("{key} = {bad}");
-                (i + 1, lines[i].field.clone())
+                if lines[i].field.starts_with("forces[") {
+                    // known limit: `kind`-tagged force tables are buffered by serde, so TOML
+                    // type errors point at the `[[forces]]` line and do not name the key
+                    let table = (0..i).rev().find(|&j| lines[j].text.starts_with('[')).unwrap();
+                    (table + 1, lines[i].field.clone())
+                } else {
+                    (i + 1, lines[i].field.clone())
+                }
             }
             1 => {
                 if !lines[i].required { return Ok(()) }
