@@ -501,8 +501,10 @@ proptest! {
             Ok(_) => prop_assert!(false, "accepted after op {op} on line {}:\n{text}", i + 1),
             Err(e) => {
                 prop_assert!(e.contains(PATH), "{e}");
+                // (TOML syntax errors inside a force table still point at their own line)
+                let own_line = op == 0 && e.contains(&format!("line {},", i + 1));
                 prop_assert!(
-                    e.contains(&format!("line {line_no}")) || e.contains(&field),
+                    e.contains(&format!("line {line_no},")) || own_line || e.contains(&field),
                     "error names neither line {line_no} nor {field}:\n{e}\n{text}"
                 );
             }
