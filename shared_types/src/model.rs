@@ -15,6 +15,8 @@ use std::path::{Path, PathBuf};
 pub const MAX_ABS_MASS: f64 = 1.0e8;
 pub const MAX_ABS_IZZ: f64 = 1.0e12;
 pub const MAX_ABS_LENGTH: f64 = 1.0e3;
+/// Largest initial covariance: the paper sweeps up to 1e9; far beyond, P y and y'P y overflow.
+pub const MAX_P0: f64 = 1.0e12;
 
 /// One rigid body of the chain (base or link).
 #[derive(Debug, Clone, PartialEq)]
@@ -393,9 +395,9 @@ impl ModelFile {
         let robot = RobotModel::from_raw(raw.name, &raw.bodies, "bodies")?;
         let e = &raw.estimator;
         let estimate = parse_param_list(&robot, &e.estimate, "estimator.estimate")?;
-        if !e.p0.is_finite() || e.p0 <= 0.0 {
+        if !e.p0.is_finite() || e.p0 <= 0.0 || e.p0 > MAX_P0 {
             return Err(format!(
-                "estimator.p0 = {}: must be a positive finite number",
+                "estimator.p0 = {}: must be positive and at most {MAX_P0:e}",
                 e.p0
             ));
         }
@@ -604,6 +606,8 @@ com = { "link2" = [2.5, 0.8] }
         assert!(e.contains("estimator.prefilter.cutoff_hz = 60"), "{e}");
         let e = error_of(&PAPER.replace("p0 = 1.0e6", "p0 = 0.0"));
         assert!(e.contains("estimator.p0 = 0"), "{e}");
+        let e = error_of(&PAPER.replace("p0 = 1.0e6", "p0 = 1.0e300"));
+        assert!(e.contains("at most 1e12"), "{e}");
         let e = error_of(&PAPER.replace("izz = 7087.0", "izz = 7087.0\ncolour = 1"));
         assert!(e.contains("colour"), "{e}");
         let e = error_of(&PAPER.replace("\"link2.mass\" = 22.45", "\"link9.mass\" = 22.45"));

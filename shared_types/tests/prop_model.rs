@@ -96,7 +96,7 @@ fn raw_model() -> impl Strategy<Value = RawModelFile> {
                 Just(bodies),
                 "\\PC{0,12}",
                 subset(params),
-                pos_upto(f64::MAX),
+                pos_upto(shared_types::MAX_P0),
                 pos_upto(1.0),
                 proptest::option::of(post),
             )
