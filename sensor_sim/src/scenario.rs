@@ -58,9 +58,13 @@ pub struct RawRobot {
 #[derive(Debug, Clone, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RawInitial {
+    #[serde(default, deserialize_with = "shared_types::serde_arrays::option_array")]
     pub base: Option<[f64; 3]>,
+    #[serde(default, deserialize_with = "shared_types::serde_arrays::option_array")]
     pub base_rate: Option<[f64; 3]>,
+    #[serde(default, deserialize_with = "shared_types::serde_arrays::option_array")]
     pub base_deg: Option<[f64; 3]>,
+    #[serde(default, deserialize_with = "shared_types::serde_arrays::option_array")]
     pub base_rate_deg: Option<[f64; 3]>,
     pub q: Option<Vec<f64>>,
     pub q_deg: Option<Vec<f64>>,
@@ -105,7 +109,9 @@ pub struct RawCapture {
     pub time: f64,
     pub mass: f64,
     pub izz: f64,
+    #[serde(deserialize_with = "shared_types::serde_arrays::array")]
     pub com: [f64; 2],
+    #[serde(default, deserialize_with = "shared_types::serde_arrays::option_array")]
     pub velocity: Option<[f64; 3]>,
 }
 
@@ -143,7 +149,7 @@ pub struct RawScenarioEstimator {
     pub prefilter: Option<shared_types::PrefilterConfig>,
     #[serde(default)]
     pub prior: BTreeMap<String, f64>,
-    #[serde(default)]
+    #[serde(default, deserialize_with = "shared_types::serde_arrays::map_array")]
     pub prior_com: BTreeMap<String, [f64; 2]>,
     pub post_capture: Option<RawPostCapture>,
 }
@@ -322,6 +328,13 @@ impl Scenario {
             ));
         }
         let ratio = 1.0 / (output_rate * rk4_step);
+        if !ratio.is_finite() || ratio > MAX_RK4_STEPS {
+            // else the saturating cast below silently gives u64::MAX steps per output row
+            return Err(format!(
+                "output_rate = {output_rate} Hz: the output period is {ratio} rk4_step = \
+                 {rk4_step} s steps, more than {MAX_RK4_STEPS:e}"
+            ));
+        }
         let steps_per_output = ratio.round();
         if steps_per_output < 1.0 || (ratio - steps_per_output).abs() > 1e-6 * ratio {
             return Err(format!(

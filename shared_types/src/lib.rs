@@ -8,6 +8,7 @@ pub mod messages;
 pub mod model;
 pub mod params;
 pub mod sample_log;
+pub mod serde_arrays;
 pub mod services;
 
 pub use estimates_csv::*;

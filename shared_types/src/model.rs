@@ -15,6 +15,8 @@ use std::path::{Path, PathBuf};
 pub const MAX_ABS_MASS: f64 = 1.0e8;
 pub const MAX_ABS_IZZ: f64 = 1.0e12;
 pub const MAX_ABS_LENGTH: f64 = 1.0e3;
+/// Largest initial covariance: the paper sweeps up to 1e9; far beyond, P y and y'P y overflow.
+pub const MAX_P0: f64 = 1.0e12;
 
 /// One rigid body of the chain (base or link).
 #[derive(Debug, Clone, PartialEq)]
@@ -237,8 +239,13 @@ pub struct RawBody {
     pub name: String,
     pub mass: f64,
     pub izz: f64,
+    #[serde(deserialize_with = "crate::serde_arrays::array")]
     pub com: [f64; 2],
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(
+        default,
+        skip_serializing_if = "Option::is_none",
+        deserialize_with = "crate::serde_arrays::option_array"
+    )]
     pub joint: Option<[f64; 2]>,
 }
 
@@ -261,7 +268,11 @@ pub struct RawPostCapture {
     pub estimate: Vec<String>,
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     pub initial: BTreeMap<String, f64>,
-    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    #[serde(
+        default,
+        skip_serializing_if = "BTreeMap::is_empty",
+        deserialize_with = "crate::serde_arrays::map_array"
+    )]
     pub com: BTreeMap<String, [f64; 2]>,
 }
 
@@ -384,9 +395,9 @@ impl ModelFile {
         let robot = RobotModel::from_raw(raw.name, &raw.bodies, "bodies")?;
         let e = &raw.estimator;
         let estimate = parse_param_list(&robot, &e.estimate, "estimator.estimate")?;
-        if !e.p0.is_finite() || e.p0 <= 0.0 {
+        if !e.p0.is_finite() || e.p0 <= 0.0 || e.p0 > MAX_P0 {
             return Err(format!(
-                "estimator.p0 = {}: must be a positive finite number",
+                "estimator.p0 = {}: must be positive and at most {MAX_P0:e}",
                 e.p0
             ));
         }
@@ -595,6 +606,8 @@ com = { "link2" = [2.5, 0.8] }
         assert!(e.contains("estimator.prefilter.cutoff_hz = 60"), "{e}");
         let e = error_of(&PAPER.replace("p0 = 1.0e6", "p0 = 0.0"));
         assert!(e.contains("estimator.p0 = 0"), "{e}");
+        let e = error_of(&PAPER.replace("p0 = 1.0e6", "p0 = 1.0e300"));
+        assert!(e.contains("at most 1e12"), "{e}");
         let e = error_of(&PAPER.replace("izz = 7087.0", "izz = 7087.0\ncolour = 1"));
         assert!(e.contains("colour"), "{e}");
         let e = error_of(&PAPER.replace("\"link2.mass\" = 22.45", "\"link9.mass\" = 22.45"));
@@ -603,6 +616,16 @@ com = { "link2" = [2.5, 0.8] }
         assert!(e.contains("bodies[0] (base): missing \"joint\""), "{e}");
         let e = error_of(&PAPER.replace("mass = 2552.0", "mass = 2552.0e9"));
         assert!(e.contains("implausibly large"), "{e}");
+        // regression (prop_model): toml 0.8 used to drop extra array elements silently
+        let e = error_of(&PAPER.replace("com = [0.0, 0.0]", "com = [0.0, 0.0, 5.0]"));
+        assert!(
+            e.contains("line 7") && e.contains("invalid length 3, expected an array of exactly 2"),
+            "{e}"
+        );
+        let e = error_of(&PAPER.replace("joint = [0.85, 0.0]", "joint = [0.85]"));
+        assert!(e.contains("invalid length 1"), "{e}");
+        let e = error_of(&PAPER.replace("[2.5, 0.8]", "[2.5, 0.8, 0.0]"));
+        assert!(e.contains("invalid length 3"), "{e}");
         let e = error_of("name = \"x\"\nbodies = [");
         assert!(e.contains("m.toml"), "{e}");
     }
