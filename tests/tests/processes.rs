@@ -202,15 +202,29 @@ fn spawn_three(
     [monitor, estimator, sim]
 }
 
-fn monitor_killed(tag: &str, sim_args: &[&str], kill_after: Duration) -> PathBuf {
+fn monitor_killed(
+    tag: &str,
+    sc: Option<(&str, f64)>,
+    sim_args: &[&str],
+    kill_after: Duration,
+) -> PathBuf {
     let dir = scratch(tag);
     let sim = dir.join("sim");
-    let sc = scenario("case2_postcapture_medium");
+    let (sc, ticks) = match sc {
+        None => (scenario("case2_postcapture_medium"), 1001),
+        Some((name, duration)) => (
+            system_tests::scenario_with_duration(name, duration, &dir),
+            (duration * 100.0) as u64 + 1,
+        ),
+    };
     simulate(&sc, &sim);
     let p = prefix(tag);
     let [mut monitor, mut estimator, mut simp] =
         spawn_three(&dir, &p, &sim.join("model.toml"), &sc, sim_args);
     std::thread::sleep(kill_after);
+    // first stopped (a hung console), then killed
+    signal(&monitor, libc::SIGSTOP);
+    std::thread::sleep(Duration::from_millis(300));
     signal(&monitor, libc::SIGKILL);
     let _ = monitor.wait();
     let s = wait_for(&mut simp, "sensor_sim", Duration::from_secs(120));
@@ -219,7 +233,9 @@ fn monitor_killed(tag: &str, sim_args: &[&str], kill_after: Duration) -> PathBuf
     assert!(s.success(), "estimator: {s}");
     let log = std::fs::read_to_string(dir.join("estimator.log")).unwrap();
     assert!(
-        log.contains("1001 ticks processed, 0 incomplete, 0 duplicates, 0 gaps, 0 invalid"),
+        log.contains(&format!(
+            "{ticks} ticks processed, 0 incomplete, 0 duplicates, 0 gaps, 0 invalid"
+        )),
         "{log}"
     );
     // the killed monitor's node is cleaned up (by the survivors or here): nothing remains
@@ -232,6 +248,7 @@ fn a_monitor_killed_mid_run_does_not_stop_the_estimator_realtime() {
     // 1001 ticks at 200 Hz: 5 s; the monitor dies after 1.5 s
     monitor_killed(
         "killrt",
+        None,
         &["--mode", "realtime", "--rate", "200"],
         Duration::from_millis(1500),
     );
@@ -239,11 +256,13 @@ fn a_monitor_killed_mid_run_does_not_stop_the_estimator_realtime() {
 
 #[test]
 fn a_monitor_killed_mid_run_is_dropped_from_the_lockstep_acks() {
-    // the simulator waits for the monitor's acks, stops waiting once it is silent
+    // the simulator waits for the monitor's acks, stops waiting once it is silent (2 s)
+    // 600 s simulated (60 001 ticks): the run is still going when the monitor stops
     let dir = monitor_killed(
         "killls",
-        &["--mode", "lockstep", "--ack-monitor", "--rate", "100"],
-        Duration::from_millis(600),
+        Some(("case2_postcapture_medium", 600.0)),
+        &["--mode", "lockstep", "--ack-monitor"],
+        Duration::from_millis(300),
     );
     let log = std::fs::read_to_string(dir.join("sensor_sim.log")).unwrap();
     assert!(log.contains("ground monitor silent"), "{log}");
