@@ -45,11 +45,6 @@ impl Qos {
         history: 1,
         safe_overflow: true,
     };
-    pub const INFO: Qos = Qos {
-        buffer: 2,
-        history: 1,
-        safe_overflow: true,
-    };
 }
 
 /// A channel could not be set up.
