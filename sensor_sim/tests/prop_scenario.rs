@@ -113,7 +113,7 @@ fn gen() -> impl Strategy<Value = Gen> {
                     [signed_upto(1e6), signed_upto(1e6), signed_upto(1e6)],
                 )),
                 proptest::option::of((0..=i64::MAX as u64, 0.0..1e6f64, 0.0..1e6f64, 0.0..1e6f64)),
-                pos_upto(f64::MAX),
+                pos_upto(shared_types::MAX_P0),
                 pos_upto(1.0),
                 pos_upto(1e8),
             ),
