@@ -2,11 +2,23 @@
 //!
 //! Each stream is in order (one publisher, FIFO), so once tick T is complete every earlier
 //! tick still open can never complete: those with some data count as incomplete, those with
-//! none as gaps. A message for a tick already passed, or a second message of one sensor for a
-//! tick, is a duplicate. Storage is a fixed ring: no allocation after construction.
+//! none as gaps. Every message is validated before it touches a tick (each rejection is
+//! counted, see [`AssemblerCounters`]):
+//! - a second message of one sensor for the same tick: **duplicate**;
+//! - a tick older than the last one of the same sensor: **out of order**;
+//! - a tick already processed or abandoned, a sample time `t` not after the last processed
+//!   tick's, or a send time older than the maximum message age: **stale**;
+//! - another layout version in the header: **layout mismatch**;
+//! - NaN / Inf or |value| > [`MAX_ABS_SAMPLE_VALUE`], a wrong link count, or a `t` that differs
+//!   from the other sensors' for the same tick: **invalid**.
+//!
+//! A rejected message never reaches the estimator, so a tick with one bad message stays
+//! incomplete and the estimator state is untouched by it. Storage is a fixed ring: no
+//! allocation after construction.
 
 use shared_types::messages::{
-    Accelerometer, Actuator, BaseNav, MergeError, Resolver, Sensor, Tachometer,
+    Accelerometer, Actuator, BaseNav, MergeError, MsgHeader, Resolver, Sensor, Tachometer,
+    LAYOUT_VERSION,
 };
 use shared_types::{Sample, MAX_ABS_SAMPLE_VALUE};
 
@@ -65,6 +77,26 @@ pub enum AssembleError {
         sensor: &'static str,
         value: f64,
     },
+    #[error("tick {tick}: {sensor} message has layout version {got}, expected {LAYOUT_VERSION}")]
+    Layout {
+        tick: u64,
+        sensor: &'static str,
+        got: u32,
+    },
+    #[error("tick {tick}: {sensor} message is stale ({why})")]
+    Stale {
+        tick: u64,
+        sensor: &'static str,
+        why: &'static str,
+    },
+    #[error("tick {tick}: {sensor} message is out of order (last was tick {last})")]
+    OutOfOrder {
+        tick: u64,
+        sensor: &'static str,
+        last: u64,
+    },
+    #[error("tick {tick}: second {sensor} message for this tick")]
+    Duplicate { tick: u64, sensor: &'static str },
 }
 
 /// What happened to the stream so far.
@@ -74,8 +106,15 @@ pub struct AssemblerCounters {
     pub complete: u64,
     /// Ticks abandoned with some but not all sensors.
     pub incomplete: u64,
-    /// Messages dropped: already have that sensor for that tick, or the tick has passed.
+    /// Messages dropped: already have that sensor for that tick.
     pub duplicates: u64,
+    /// Messages dropped: a tick older than the last one of that sensor.
+    pub out_of_order: u64,
+    /// Messages dropped: tick already processed or abandoned, sample time not after the last
+    /// processed one, or sent longer ago than the maximum message age.
+    pub stale: u64,
+    /// Messages dropped: another layout version in the header.
+    pub layout_mismatch: u64,
     /// Ticks never seen by any sensor.
     pub gaps: u64,
     /// Messages refused (wrong link count, non-finite values, time mismatch).
@@ -98,6 +137,8 @@ pub struct Assembler {
     next: u64,
     /// last tick seen per sensor (stream order check)
     last_seen: [Option<u64>; Sensor::ALL.len()],
+    /// sample time of the last tick handed out
+    last_t: Option<f64>,
     counters: AssemblerCounters,
 }
 
@@ -114,12 +155,55 @@ impl Assembler {
             slots: Box::new([empty; RING]),
             next: 0,
             last_seen: [None; Sensor::ALL.len()],
+            last_t: None,
             counters: AssemblerCounters::default(),
         }
     }
 
+    /// Resumes after a checkpoint of tick `tick` (time `t`): every tick up to it counts as
+    /// processed, so the next one handed out is `tick + 1`.
+    pub fn resume_after(&mut self, tick: u64, t: f64) {
+        self.next = tick + 1;
+        self.last_t = Some(t);
+    }
+
+    /// Takes in one message as received, with its header: checks the layout version and the
+    /// send time (`now_ns - sent_ns` above `max_age_ns` is stale; both CLOCK_MONOTONIC), then
+    /// [`Assembler::accept`].
+    pub fn accept_received(
+        &mut self,
+        h: &MsgHeader,
+        now_ns: u64,
+        max_age_ns: u64,
+        msg: &SensorMsg,
+    ) -> Result<Option<(u64, Sample)>, AssembleError> {
+        let sensor = msg.sensor().name();
+        if h.layout_version != LAYOUT_VERSION {
+            self.counters.layout_mismatch += 1;
+            return Err(AssembleError::Layout {
+                tick: h.tick,
+                sensor,
+                got: h.layout_version,
+            });
+        }
+        if now_ns.saturating_sub(h.sent_ns) > max_age_ns {
+            self.counters.stale += 1;
+            return Err(AssembleError::Stale {
+                tick: h.tick,
+                sensor,
+                why: "sent longer ago than the maximum message age",
+            });
+        }
+        self.accept(h.tick, h.t, msg)
+    }
+
     pub fn counters(&self) -> AssemblerCounters {
         self.counters
+    }
+
+    /// Counts a message refused for its layout version before it reached the assembler.
+    pub fn count_layout_mismatch(&mut self) {
+        self.counters.layout_mismatch += 1;
     }
 
     /// First tick not yet emitted or abandoned.
@@ -136,13 +220,42 @@ impl Assembler {
     ) -> Result<Option<(u64, Sample)>, AssembleError> {
         let sensor = msg.sensor();
         let si = sensor as usize;
-        if tick < self.next || self.last_seen[si].is_some_and(|last| tick <= last) {
-            self.counters.duplicates += 1;
-            return Ok(None);
+        let name = sensor.name();
+        match self.last_seen[si] {
+            Some(last) if tick == last => {
+                self.counters.duplicates += 1;
+                return Err(AssembleError::Duplicate { tick, sensor: name });
+            }
+            Some(last) if tick < last => {
+                self.counters.out_of_order += 1;
+                return Err(AssembleError::OutOfOrder {
+                    tick,
+                    sensor: name,
+                    last,
+                });
+            }
+            _ => {}
+        }
+        if tick < self.next {
+            self.counters.stale += 1;
+            return Err(AssembleError::Stale {
+                tick,
+                sensor: name,
+                why: "tick already processed or abandoned",
+            });
         }
         if let Err(e) = check_values(tick, sensor, t, msg) {
             self.counters.invalid += 1;
             return Err(e);
+        }
+        // `!(t > last)` is also true for NaN, but t is finite here
+        if self.last_t.is_some_and(|last| t <= last) {
+            self.counters.stale += 1;
+            return Err(AssembleError::Stale {
+                tick,
+                sensor: name,
+                why: "sample time not after the last processed tick's",
+            });
         }
         self.last_seen[si] = Some(tick);
         // make room: ticks RING or more behind this one can no longer be held
@@ -180,6 +293,7 @@ impl Assembler {
             self.abandon_next();
         }
         self.next = tick + 1;
+        self.last_t = Some(sample.t);
         self.counters.complete += 1;
         Ok(Some((tick, sample)))
     }
@@ -261,7 +375,7 @@ mod tests {
         let m = msgs(tick);
         let mut out = None;
         for &i in which {
-            if let Some(done) = a.accept(tick, tick as f64 * 0.01, &m[i]).unwrap() {
+            if let Ok(Some(done)) = a.accept(tick, tick as f64 * 0.01, &m[i]) {
                 out = Some(done);
             }
         }
@@ -313,12 +427,13 @@ mod tests {
     fn duplicates_and_late_messages_are_dropped_and_counted() {
         let mut a = Assembler::new(2);
         feed(&mut a, 0, &[0, 1, 2, 3, 4]);
-        feed(&mut a, 0, &[2]); // late: tick 0 already emitted
+        feed(&mut a, 0, &[2]); // same sensor, same tick again
         feed(&mut a, 1, &[0]);
         feed(&mut a, 1, &[0]); // same sensor twice
         assert_eq!(feed(&mut a, 1, &[1, 2, 3, 4]).map(|d| d.0), Some(1));
         assert_eq!(a.counters().duplicates, 2);
         assert_eq!(a.counters().complete, 2);
+        assert_eq!(a.counters().out_of_order, 0);
     }
 
     #[test]
@@ -352,5 +467,69 @@ mod tests {
         let e = a.accept(1, 0.02, &msgs(1)[1]).unwrap_err().to_string();
         assert!(e.contains("differs"), "{e}");
         assert_eq!(a.counters().invalid, 3);
+    }
+
+    #[test]
+    fn out_of_order_and_stale_messages_are_refused_and_counted_apart() {
+        let mut a = Assembler::new(2);
+        feed(&mut a, 0, &[0, 1, 2, 3, 4]);
+        feed(&mut a, 1, &[0, 1, 2, 3, 4]);
+        feed(&mut a, 2, &[0, 1]);
+        // resolver sends tick 1 again after tick 2: out of order
+        let e = a.accept(1, 0.01, &msgs(1)[0]).unwrap_err();
+        assert!(
+            matches!(e, AssembleError::OutOfOrder { last: 2, .. }),
+            "{e}"
+        );
+        // accelerometer never sent tick 1, but tick 1 is processed: stale
+        let e = a.accept(0, 0.0, &msgs(0)[2]).unwrap_err();
+        assert!(matches!(e, AssembleError::Stale { .. }), "{e}");
+        // tick 3 claiming a sample time before the processed tick 1's: stale
+        let e = a.accept(3, 0.005, &msgs(3)[2]).unwrap_err().to_string();
+        assert!(e.contains("sample time"), "{e}");
+        assert_eq!(feed(&mut a, 2, &[2, 3, 4]).map(|d| d.0), Some(2));
+        let c = a.counters();
+        assert_eq!(
+            (c.out_of_order, c.stale, c.duplicates, c.invalid),
+            (1, 2, 0, 0)
+        );
+        assert_eq!(c.complete, 3);
+    }
+
+    #[test]
+    fn header_layout_version_and_send_age_are_checked() {
+        let mut a = Assembler::new(2);
+        let m = msgs(0);
+        let h = MsgHeader {
+            layout_version: LAYOUT_VERSION + 1,
+            source: 1,
+            tick: 0,
+            t: 0.0,
+            sent_ns: 1_000,
+        };
+        let e = a.accept_received(&h, 2_000, 10_000, &m[0]).unwrap_err();
+        assert!(matches!(e, AssembleError::Layout { .. }), "{e}");
+        let h = MsgHeader {
+            layout_version: LAYOUT_VERSION,
+            ..h
+        };
+        let e = a.accept_received(&h, 20_000, 10_000, &m[0]).unwrap_err();
+        assert!(e.to_string().contains("maximum message age"), "{e}");
+        assert!(a
+            .accept_received(&h, 2_000, 10_000, &m[0])
+            .unwrap()
+            .is_none());
+        let c = a.counters();
+        assert_eq!((c.layout_mismatch, c.stale), (1, 1));
+    }
+
+    #[test]
+    fn a_resumed_assembler_starts_after_the_checkpoint_tick() {
+        let mut a = Assembler::new(2);
+        a.resume_after(4, 0.04);
+        assert!(a.accept(3, 0.03, &msgs(3)[0]).is_err());
+        assert_eq!(feed(&mut a, 5, &[0, 1, 2, 3, 4]).map(|d| d.0), Some(5));
+        assert_eq!(a.counters().stale, 1);
+        assert_eq!(a.counters().gaps, 0);
     }
 }

@@ -107,6 +107,11 @@ pub enum CheckpointError {
         path: std::path::PathBuf,
         source: std::io::Error,
     },
+    #[error("checkpoint {path}: cannot write: {source}")]
+    Write {
+        path: std::path::PathBuf,
+        source: std::io::Error,
+    },
     #[error("checkpoint: not a valid checkpoint: {0}")]
     Decode(postcard::Error),
     #[error("checkpoint: layout version {found}, this build reads version {CHECKPOINT_VERSION}")]

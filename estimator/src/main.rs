@@ -38,16 +38,40 @@ enum Command {
         /// a sensor silent this long (ms) is reported in the status
         #[arg(long, default_value_t = 500)]
         sensor_deadline_ms: u64,
+        /// a sensor message sent longer ago than this (ms) is stale and refused
+        #[arg(long, default_value_t = 5000)]
+        max_message_age_ms: u64,
+        /// checkpoint file: written atomically every --checkpoint-every ticks; when it exists
+        /// at start, the estimator resumes from it (after a restart)
+        #[arg(long)]
+        checkpoint: Option<PathBuf>,
+        /// processed ticks between checkpoints
+        #[arg(long, default_value_t = 100, requires = "checkpoint")]
+        checkpoint_every: u64,
     },
 }
 
-fn run(
+struct RunArgs {
     model: PathBuf,
     iox_prefix: Option<String>,
     iox_config: Option<PathBuf>,
     sensor_deadline_ms: u64,
-) -> ExitCode {
-    use estimator::runtime::{RunOptions, Runtime};
+    max_message_age_ms: u64,
+    checkpoint: Option<PathBuf>,
+    checkpoint_every: u64,
+}
+
+fn run(a: RunArgs) -> ExitCode {
+    use estimator::runtime::{CheckpointOptions, ReliabilityOptions, RunOptions, Runtime};
+    let RunArgs {
+        model,
+        iox_prefix,
+        iox_config,
+        sensor_deadline_ms,
+        max_message_age_ms,
+        checkpoint,
+        checkpoint_every,
+    } = a;
     robot_ipc::init_logging();
     if let Err(e) = robot_ipc::signals::install() {
         eprintln!("estimator: error: cannot install signal handlers: {e}");
@@ -58,6 +82,13 @@ fn run(
         ipc: robot_ipc::IpcSettings::resolve(iox_prefix, iox_config),
         sensor_deadline: std::time::Duration::from_millis(sensor_deadline_ms.max(1)),
         status_every: 100,
+        reliability: ReliabilityOptions {
+            max_message_age: std::time::Duration::from_millis(max_message_age_ms.max(1)),
+            checkpoint: checkpoint.map(|path| CheckpointOptions {
+                path,
+                every: checkpoint_every.max(1),
+            }),
+        },
     };
     let mut runtime = match Runtime::new(opts) {
         Ok(r) => r,
@@ -71,12 +102,21 @@ fn run(
         runtime.info().n_params,
         runtime.info().model_name.as_str()
     );
+    if let Some(r) = runtime.resumed() {
+        eprintln!(
+            "estimator: resumed from checkpoint at tick {} (t = {} s); next tick {}",
+            r.tick,
+            r.t,
+            r.tick + 1
+        );
+    }
     match runtime.run(|_| {}) {
         Ok(s) => {
             let c = s.counters;
             eprintln!(
                 "estimator: {} ticks processed, {} incomplete, {} duplicates, {} gaps, {} invalid, \
-                 {} rejected, {} deadline misses{}",
+                 {} rejected, {} deadline misses, {} out of order, {} stale, {} layout mismatch, \
+                 {} non-physical, {} covariance resets, {} checkpoints{}",
                 c.complete,
                 c.incomplete,
                 c.duplicates,
@@ -84,6 +124,12 @@ fn run(
                 c.invalid,
                 s.rejected,
                 s.deadline_misses,
+                c.out_of_order,
+                c.stale,
+                c.layout_mismatch,
+                s.non_physical,
+                s.covariance_resets,
+                s.checkpoints_written,
                 if s.terminated { " (terminated by signal)" } else { "" }
             );
             ExitCode::SUCCESS
@@ -102,7 +148,18 @@ fn main() -> ExitCode {
             iox_prefix,
             iox_config,
             sensor_deadline_ms,
-        } => run(model, iox_prefix, iox_config, sensor_deadline_ms),
+            max_message_age_ms,
+            checkpoint,
+            checkpoint_every,
+        } => run(RunArgs {
+            model,
+            iox_prefix,
+            iox_config,
+            sensor_deadline_ms,
+            max_message_age_ms,
+            checkpoint,
+            checkpoint_every,
+        }),
         Command::Offline {
             model,
             input,

@@ -133,11 +133,30 @@ impl Monitor {
         e: &Estimates,
     ) -> Result<(), MonitorError> {
         if let Some(last) = self.last_tick {
+            if tick <= last {
+                // a resumed estimator re-processes from its checkpoint: already recorded
+                self.record.repeated += 1;
+                return Ok(());
+            }
             if tick > last + 1 {
                 self.record.monitor_gaps += tick - last - 1;
+                self.record.gaps.push((last + 1, tick - 1));
             }
+        } else if tick > 0 {
+            self.record.monitor_gaps += tick;
+            self.record.gaps.push((0, tick - 1));
         }
         self.last_tick = Some(tick);
+        if e.flags & estimate_flags::NON_PHYSICAL != 0 {
+            self.record.non_physical_rows += 1;
+        }
+        if e.flags & estimate_flags::COVARIANCE_RESET != 0 {
+            self.record.covariance_reset_rows += 1;
+        }
+        if e.flags & estimate_flags::RESUMED != 0 {
+            self.record.resumed_at.push(tick);
+            eprintln!("ground_monitor: the estimator resumed from a checkpoint at tick {tick}");
+        }
         let latency_ns = monotonic_ns().saturating_sub(sent_ns);
         let _ = self.compute.record(e.compute_ns.max(1));
         let _ = self.latency.record(latency_ns.max(1));
@@ -201,9 +220,11 @@ impl Monitor {
             .unwrap_or(Status::new(ProcessKind::Estimator));
         if !self.tty {
             let mut line = format!(
-                "tick {} t={:.2}s {} rate={:.0}/s gaps={} incomplete={} dup={} silent={:#04x} compute p50={:.1}us p99={:.1}us max={:.1}us",
+                "tick {} t={:.2}s {} rate={:.0}/s gaps={} incomplete={} dup={} invalid={} stale={} ooo={} silent={:#04x} flags={} nonphys={} covreset={} compute p50={:.1}us p99={:.1}us max={:.1}us",
                 last.tick, last.t, phase, self.rate, self.record.monitor_gaps + est.gaps,
-                est.incomplete, est.duplicates, est.silent_sensors,
+                est.incomplete, est.duplicates, est.invalid, est.stale, est.out_of_order,
+                est.silent_sensors, flag_text(last.flags), self.record.non_physical_rows,
+                self.record.covariance_reset_rows,
                 q(&self.compute, 0.5), q(&self.compute, 0.99), self.compute.max() as f64 / 1000.0,
             );
             for (j, name) in self.record.names.iter().enumerate() {
@@ -237,6 +258,12 @@ impl Monitor {
         s.push_str(&format!(
             "missing at monitor {}   estimator: incomplete {}  duplicates {}  gaps {}  invalid {}  deadline misses {}\n",
             self.record.monitor_gaps, est.incomplete, est.duplicates, est.gaps, est.invalid, est.deadline_misses
+        ));
+        s.push_str(&format!(
+            "refused: out of order {}  stale {}  layout {}   flags now: {}   non-physical rows {}  covariance resets {}{}\n",
+            est.out_of_order, est.stale, est.layout_mismatch, flag_text(last.flags),
+            self.record.non_physical_rows, self.record.covariance_reset_rows,
+            if last.flags & estimate_flags::NOT_VALID != 0 { "   ** ESTIMATE NOT VALID **" } else { "" }
         ));
         s.push_str(&format!(
             "compute p50 {:.1} us  p99 {:.1} us  max {:.1} us    delivery latency p50 {:.1} us  p99 {:.1} us\n\n",
@@ -280,6 +307,7 @@ impl Monitor {
                 st.invalid,
                 st.deadline_misses,
             ];
+            self.record.estimator_rejections = [st.out_of_order, st.stale, st.layout_mismatch];
         }
         self.record.layout_version = LAYOUT_VERSION;
         let summary = self.record.summary_text();
@@ -304,6 +332,16 @@ impl Monitor {
         })?;
         std::fs::write(&rp, bytes).map_err(write_err(&rp))?;
         Ok(())
+    }
+}
+
+/// The set flag names joined by `|`, or `-`.
+fn flag_text(flags: u32) -> String {
+    let names: Vec<&str> = estimate_flags::names(flags).collect();
+    if names.is_empty() {
+        "-".into()
+    } else {
+        names.join("|")
     }
 }
 

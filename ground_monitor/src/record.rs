@@ -32,6 +32,18 @@ pub struct RunRecord {
     /// The estimator's final counters: incomplete, duplicates, gaps, invalid, deadline misses.
     pub estimator_counters: [u64; 5],
     pub capture_t: Option<f64>,
+    /// Ranges of ticks missing from the estimates sequence (first, last), inclusive.
+    pub gaps: Vec<(u64, u64)>,
+    /// Estimates received again for a tick already recorded (a resumed estimator
+    /// re-processing from its checkpoint): ignored.
+    pub repeated: u64,
+    /// Rows flagged non-physical / covariance reset (`estimate_flags`): not valid estimates.
+    pub non_physical_rows: u64,
+    pub covariance_reset_rows: u64,
+    /// Ticks at which a restarted estimator resumed from its checkpoint.
+    pub resumed_at: Vec<u64>,
+    /// The estimator's final counters of out-of-order, stale and layout-mismatch messages.
+    pub estimator_rejections: [u64; 3],
 }
 
 /// Convergence of one parameter.
@@ -107,6 +119,38 @@ impl RunRecord {
         ));
         if let Some(t) = self.capture_t {
             s.push_str(&format!("capture at t = {t} s\n"));
+        }
+        let [ooo, stale, layout] = self.estimator_rejections;
+        s.push_str(&format!(
+            "refused messages: {ooo} out of order, {stale} stale, {layout} layout mismatch; \
+             flagged (not valid): {} non-physical, {} covariance reset; {} repeated estimates ignored\n",
+            self.non_physical_rows, self.covariance_reset_rows, self.repeated
+        ));
+        if !self.resumed_at.is_empty() {
+            s.push_str(&format!(
+                "estimator resumed from a checkpoint at ticks {:?}\n",
+                self.resumed_at
+            ));
+        }
+        if !self.gaps.is_empty() {
+            let shown: Vec<String> = self
+                .gaps
+                .iter()
+                .take(20)
+                .map(|(a, b)| {
+                    if a == b {
+                        format!("{a}")
+                    } else {
+                        format!("{a}-{b}")
+                    }
+                })
+                .collect();
+            s.push_str(&format!(
+                "missing ticks ({} ranges): {}{}\n",
+                self.gaps.len(),
+                shown.join(", "),
+                if self.gaps.len() > 20 { ", ..." } else { "" }
+            ));
         }
         s.push_str(&format!(
             "{:<14} {:>14} {:>14} {:>10} {:>28} {:>28}\n",

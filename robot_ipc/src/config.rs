@@ -94,6 +94,17 @@ pub fn create_node(
         reason,
     };
     let name = NodeName::new(process.name()).map_err(|e| node_err(format!("{e:?}")))?;
+    // a process that replaces a dead one (restart, new simulator) first frees the ports the
+    // dead one still holds in the services of this prefix
+    if let Ok(r) = crate::cleanup::remove_dead_nodes(config) {
+        if r.dead_nodes_removed > 0 {
+            eprintln!(
+                "{}: removed the resources of {} dead node(s)",
+                process.name(),
+                r.dead_nodes_removed
+            );
+        }
+    }
     NodeBuilder::new()
         .name(&name)
         .config(config)

@@ -5,6 +5,7 @@
 
 pub mod capture;
 pub mod dynamics;
+pub mod faults;
 pub mod forcing;
 pub mod live;
 pub mod publisher;

@@ -58,15 +58,23 @@ pub fn run_scenario(
     finish(publisher, result)
 }
 
-/// Publishes a recorded sample log, one tick per row.
-pub fn replay_log(input: &Path, opts: PublishOptions) -> Result<PublishSummary, LiveError> {
+/// Publishes a recorded sample log, one tick per row (tick = row index), from row `from_tick`.
+pub fn replay_log(
+    input: &Path,
+    from_tick: u64,
+    opts: PublishOptions,
+) -> Result<PublishSummary, LiveError> {
     let n_links = links_in_log(input).map_err(LiveError::Log)?;
     let reader = SampleLogReader::open(input, n_links)?;
     let mut publisher = SamplePublisher::new(opts, n_links, reader.has_gripper())?;
     publisher.wait_for_consumers()?;
     let result = (|| {
         for (tick, sample) in reader.enumerate() {
-            publisher.publish(tick as u64, &sample?, None)?;
+            let sample = sample?;
+            if (tick as u64) < from_tick {
+                continue;
+            }
+            publisher.publish(tick as u64, &sample, None)?;
         }
         Ok::<(), LiveError>(())
     })();

@@ -41,6 +41,10 @@ enum Command {
     Replay {
         #[arg(long)]
         input: PathBuf,
+        /// start at this row (its tick number is its row index: a replay of the remainder of
+        /// a run continues that run's tick sequence)
+        #[arg(long, default_value_t = 0)]
+        from_tick: u64,
         #[command(flatten)]
         live: LiveArgs,
     },
@@ -69,6 +73,14 @@ struct LiveArgs {
     /// iceoryx2 config file (default: $SPACE_ROBOT_IOX_CONFIG, else built-in defaults)
     #[arg(long)]
     iox_config: Option<PathBuf>,
+    /// TEST ONLY, fault injection: poison one value of one sensor message in every N-th tick
+    /// (NaN, inf, -inf, out of range; see sensor_sim::faults)
+    #[arg(long, alias = "inject-nan-every")]
+    poison_every: Option<u64>,
+    /// TEST ONLY, fault injection: every M-th tick, send a duplicate resolver message and the
+    /// previous tick's tachometer message again (out of order)
+    #[arg(long)]
+    repeat_every: Option<u64>,
 }
 
 impl LiveArgs {
@@ -80,6 +92,10 @@ impl LiveArgs {
             ack_monitor: self.ack_monitor,
             samples_out: self.samples_out,
             startup_timeout: std::time::Duration::from_secs_f64(self.startup_timeout.max(0.0)),
+            faults: sensor_sim::faults::FaultPlan {
+                poison_every: self.poison_every,
+                repeat_every: self.repeat_every,
+            },
         }
     }
 }
@@ -142,11 +158,19 @@ fn main() -> ExitCode {
                 model_out.as_deref(),
             ))
         }
-        Command::Replay { input, live: args } => {
+        Command::Replay {
+            input,
+            from_tick,
+            live: args,
+        } => {
             if !install_signals() {
                 return ExitCode::FAILURE;
             }
-            live(sensor_sim::live::replay_log(&input, args.options()))
+            live(sensor_sim::live::replay_log(
+                &input,
+                from_tick,
+                args.options(),
+            ))
         }
         Command::Simulate {
             scenario,

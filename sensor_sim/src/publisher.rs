@@ -50,6 +50,8 @@ pub struct PublishOptions {
     pub samples_out: Option<PathBuf>,
     /// How long to wait for the consumers to come up.
     pub startup_timeout: Duration,
+    /// Test-only fault injection (`crate::faults`); empty in flight.
+    pub faults: crate::faults::FaultPlan,
 }
 
 /// Publication failed.
@@ -112,6 +114,7 @@ pub struct SamplePublisher {
     started: Option<Instant>,
     next_due: Option<Instant>,
     monitor_dropped: bool,
+    prev_tachometer: Option<(u64, f64, Tachometer)>,
     _node: Node<robot_ipc::ipc::Service>,
 }
 
@@ -170,6 +173,7 @@ impl SamplePublisher {
             started: None,
             next_due: None,
             monitor_dropped: false,
+            prev_tachometer: None,
             opts,
             _node: node,
         })
@@ -326,13 +330,15 @@ impl SamplePublisher {
     ) -> Result<(), PublishError> {
         self.started.get_or_insert_with(Instant::now);
         self.pace(tick)?;
-        let f = messages::split_sample(sample);
+        let mut f = messages::split_sample(sample);
         let t = sample.t;
+        self.opts.faults.apply(tick, &mut f);
         self.resolver.send(tick, t, &f.resolver)?;
         self.tachometer.send(tick, t, &f.tachometer)?;
         self.accelerometer.send(tick, t, &f.accelerometer)?;
         self.base_nav.send(tick, t, &f.base_nav)?;
         self.actuator.send(tick, t, &f.actuator)?;
+        self.inject_repeats(tick, t, &f)?;
         if let Some(tr) = truth {
             let n = tr.n_bodies().min(MAX_BODIES);
             let mut m = messages::Truth {
@@ -357,6 +363,26 @@ impl SamplePublisher {
         self.status.ticks += 1;
         if self.status.ticks % 100 == 0 {
             self.status_tx.send(tick, t, &self.status)?;
+        }
+        Ok(())
+    }
+
+    /// Fault injection: a duplicate of this tick's resolver message and the previous tick's
+    /// tachometer message again (out of order), see [`crate::faults`].
+    fn inject_repeats(
+        &mut self,
+        tick: u64,
+        t: f64,
+        f: &messages::SensorFrame,
+    ) -> Result<(), PublishError> {
+        if self.opts.faults.repeat_after(tick) {
+            self.resolver.send(tick, t, &f.resolver)?;
+            if let Some((pt, ptime, prev)) = &self.prev_tachometer {
+                self.tachometer.send(*pt, *ptime, prev)?;
+            }
+        }
+        if self.opts.faults.repeat_every.is_some() {
+            self.prev_tachometer = Some((tick, t, f.tachometer));
         }
         Ok(())
     }

@@ -17,14 +17,14 @@ use crate::sample_log::Sample;
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Version of every layout in this module. Bump on any change to a payload or the header.
-pub const LAYOUT_VERSION: u32 = 1;
+pub const LAYOUT_VERSION: u32 = 2;
 
 /// Longest UTF-8 name (parameter, model, process message) carried in a payload.
 pub const NAME_LEN: usize = 48;
 
 /// The user header of every message: sequence number and times.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("space_robot.MsgHeader.v1")]
+#[type_name("space_robot.MsgHeader.v2")]
 #[repr(C)]
 pub struct MsgHeader {
     /// [`LAYOUT_VERSION`] of the sender.
@@ -343,6 +343,31 @@ pub mod estimate_flags {
     pub const STEP_REJECTED: u32 = 1 << 1;
     /// At least one sensor is currently silent (see the estimator status).
     pub const SENSOR_SILENT: u32 = 1 << 2;
+    /// At least one current unknown is outside its physical bounds (mass or izz <= 0): the
+    /// values are the filter's state, not a valid estimate.
+    pub const NON_PHYSICAL: u32 = 1 << 3;
+    /// The covariance lost positive definiteness at this tick and was reset to p0 I (the
+    /// update was dropped): sigmas are the prior's, not a valid confidence.
+    pub const COVARIANCE_RESET: u32 = 1 << 4;
+    /// The estimator resumed from a checkpoint at this tick (first estimate after a restart).
+    pub const RESUMED: u32 = 1 << 5;
+    /// Any of these bits means the row must not be used as a valid estimate.
+    pub const NOT_VALID: u32 = STEP_REJECTED | NON_PHYSICAL | COVARIANCE_RESET;
+
+    /// Short names of the set bits, for consoles and summaries.
+    pub fn names(flags: u32) -> impl Iterator<Item = &'static str> {
+        [
+            (CAPTURED_NOW, "captured"),
+            (STEP_REJECTED, "rejected"),
+            (SENSOR_SILENT, "sensor-silent"),
+            (NON_PHYSICAL, "non-physical"),
+            (COVARIANCE_RESET, "covariance-reset"),
+            (RESUMED, "resumed"),
+        ]
+        .into_iter()
+        .filter(move |(b, _)| flags & b != 0)
+        .map(|(_, n)| n)
+    }
 }
 
 /// One estimator output per tick: every reported parameter, its standard deviation from P.
@@ -499,7 +524,7 @@ impl ProcessState {
 
 /// Heartbeat and counters of one process (each process has its own status service).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("space_robot.Status.v1")]
+#[type_name("space_robot.Status.v2")]
 #[repr(C)]
 pub struct Status {
     /// [`ProcessKind`] as u32.
@@ -527,6 +552,23 @@ pub struct Status {
     pub invalid: u64,
     /// Deadline misses (sensor silences) so far.
     pub deadline_misses: u64,
+    /// Estimator: messages for a tick older than the last one of the same sensor.
+    pub out_of_order: u64,
+    /// Estimator: stale messages: for a tick already processed or abandoned, a sample time not
+    /// after the last processed one, or a send time older than the maximum message age.
+    pub stale: u64,
+    /// Estimator: messages whose header carries another layout version.
+    pub layout_mismatch: u64,
+    /// Estimator: estimates published flagged non-physical (some unknown has mass/izz <= 0).
+    pub non_physical: u64,
+    /// Estimator: covariance resets (P lost positive definiteness) so far.
+    pub covariance_resets: u64,
+    /// Estimator: 1 if this instance resumed from a checkpoint; then `resume_tick` is the
+    /// checkpoint's tick (the first tick it needs is `resume_tick + 1`).
+    pub resumed: u32,
+    /// Estimator: process id of this instance (a restarted estimator has another).
+    pub instance: u32,
+    pub resume_tick: u64,
     /// Free text: the reason of a failure, or a note.
     pub message: Name,
 }
@@ -547,6 +589,14 @@ impl Status {
             gaps: 0,
             invalid: 0,
             deadline_misses: 0,
+            out_of_order: 0,
+            stale: 0,
+            layout_mismatch: 0,
+            non_physical: 0,
+            covariance_resets: 0,
+            resumed: 0,
+            instance: std::process::id(),
+            resume_tick: 0,
             message: Name::EMPTY,
         }
     }

@@ -2,8 +2,9 @@
 //! on the loop's thread over more than 10 000 ticks that arrive through real iceoryx2 services
 //! (shared memory + event listeners), published by the simulator's publisher on another thread.
 
-use estimator::runtime::{RunOptions, Runtime};
+use estimator::runtime::{CheckpointOptions, ReliabilityOptions, RunOptions, Runtime};
 use robot_ipc::IpcSettings;
+use sensor_sim::faults::FaultPlan;
 use sensor_sim::publisher::{Mode, PublishOptions, SamplePublisher};
 use sensor_sim::{Scenario, Simulator};
 use std::alloc::{GlobalAlloc, Layout, System};
@@ -78,6 +79,14 @@ fn estimator_loop_allocates_nothing_over_10k_ticks_through_iceoryx2() {
         ipc: ipc.clone(),
         sensor_deadline: Duration::from_millis(500),
         status_every: 100,
+        // checkpoints every 500 ticks are written from the loop, allocation-free too
+        reliability: ReliabilityOptions {
+            checkpoint: Some(CheckpointOptions {
+                path: dir.join("estimator.ckpt"),
+                every: 500,
+            }),
+            ..Default::default()
+        },
     })
     .unwrap();
 
@@ -90,6 +99,11 @@ fn estimator_loop_allocates_nothing_over_10k_ticks_through_iceoryx2() {
             ack_monitor: false,
             samples_out: None,
             startup_timeout: Duration::from_secs(30),
+            // one tick in 100 carries a poisoned value: refusing it must not allocate either
+            faults: FaultPlan {
+                poison_every: Some(100),
+                repeat_every: Some(250),
+            },
         };
         let mut p = SamplePublisher::new(opts, s.robot.n_links(), sim.with_gripper()).unwrap();
         p.wait_for_consumers().unwrap();
@@ -122,8 +136,14 @@ fn estimator_loop_allocates_nothing_over_10k_ticks_through_iceoryx2() {
         "{counted_ticks} ticks counted, {allocations} heap allocations in the estimator loop"
     );
     assert_eq!(published, 11_001);
-    assert_eq!(summary.counters.complete, 11_001);
-    assert_eq!(summary.counters.incomplete + summary.counters.gaps, 0);
+    // 110 poisoned ticks refused (incomplete), 44 duplicates and 44 out-of-order messages
+    assert_eq!(summary.counters.complete, 11_001 - 110);
+    assert_eq!(summary.counters.incomplete, 110);
+    assert_eq!(summary.counters.invalid, 110);
+    assert_eq!(summary.counters.gaps, 0);
+    assert_eq!(summary.counters.duplicates, 44);
+    assert_eq!(summary.counters.out_of_order, 44);
+    assert_eq!(summary.checkpoints_written, (11_001 - 110) / 500);
     assert!(counted_ticks >= 10_000, "{counted_ticks}");
     assert_eq!(allocations, 0, "the estimator loop allocated");
 }

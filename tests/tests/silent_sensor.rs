@@ -39,6 +39,7 @@ fn a_silent_sensor_is_flagged_in_the_status_and_cleared_when_it_returns() {
         ipc: ipc.clone(),
         sensor_deadline: Duration::from_millis(150),
         status_every: 10,
+        reliability: Default::default(),
     })
     .unwrap();
 

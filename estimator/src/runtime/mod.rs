@@ -6,11 +6,16 @@
 //! Estimates, status and info go out through [`RingWriter`]s (shared-memory rings written in
 //! place; iceoryx2 0.10's publisher allocates per loan): a slow or dead monitor never blocks it.
 
+mod persist;
+pub use persist::{CheckpointOptions, Checkpointer, Resume};
+
 use crate::assembler::{Assembler, AssemblerCounters, SensorMsg};
+use crate::checkpoint::CheckpointError;
 use crate::phases::{Estimator, EstimatorError, Phase};
 use robot_ipc::{
-    create_node, AttachmentId, ConfigError, FixedWaitSet, IpcSettings, Node, Qos, ReceiveError,
-    Receiver, RingWriter, SendError, SetupError, WaitEvent, WaitOutcome, WaitSetError,
+    create_node, monotonic_ns, AttachmentId, ConfigError, FixedWaitSet, IpcSettings, Node, Qos,
+    ReceiveError, Receiver, RingWriter, SendError, SetupError, WaitEvent, WaitOutcome,
+    WaitSetError,
 };
 use shared_types::messages::{
     estimate_flags, Accelerometer, Actuator, BaseNav, Estimates, EstimatorInfo, MsgHeader, Name,
@@ -30,6 +35,26 @@ pub struct RunOptions {
     pub sensor_deadline: Duration,
     /// Publish a status heartbeat every this many ticks.
     pub status_every: u64,
+    /// Input validation and checkpoints.
+    pub reliability: ReliabilityOptions,
+}
+
+/// Input validation limits and checkpointing of the flight loop.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ReliabilityOptions {
+    /// A sensor message sent longer ago than this (CLOCK_MONOTONIC) is stale and refused.
+    pub max_message_age: Duration,
+    /// Checkpoint the estimator periodically; resume from the file when it exists at start.
+    pub checkpoint: Option<CheckpointOptions>,
+}
+
+impl Default for ReliabilityOptions {
+    fn default() -> Self {
+        ReliabilityOptions {
+            max_message_age: Duration::from_secs(5),
+            checkpoint: None,
+        }
+    }
 }
 
 /// The flight loop could not start or stopped on an error.
@@ -52,6 +77,8 @@ pub enum RunError {
     Send(#[from] SendError),
     #[error(transparent)]
     Receive(#[from] ReceiveError),
+    #[error(transparent)]
+    Checkpoint(#[from] CheckpointError),
 }
 
 /// How a run ended.
@@ -63,6 +90,12 @@ pub struct RunSummary {
     pub deadline_misses: u64,
     /// SIGINT / SIGTERM ended the run before the simulator finished.
     pub terminated: bool,
+    /// Estimates published flagged non-physical, and covariance resets.
+    pub non_physical: u64,
+    pub covariance_resets: u64,
+    /// The checkpoint this instance resumed from, and checkpoints written.
+    pub resumed_tick: Option<u64>,
+    pub checkpoints_written: u64,
 }
 
 struct Sensors {
@@ -88,6 +121,12 @@ pub struct Runtime {
     estimates: Estimates,
     rejected: u64,
     deadline_misses: u64,
+    non_physical: u64,
+    covariance_resets: u64,
+    max_age_ns: u64,
+    checkpointer: Option<Checkpointer>,
+    resumed: Option<Resume>,
+    pending_flags: u32,
     last_t: f64,
     _node: Node<robot_ipc::ipc::Service>,
 }
@@ -96,10 +135,21 @@ impl Runtime {
     /// Loads the model, creates the core and every port. All allocation happens here.
     pub fn new(opts: RunOptions) -> Result<Runtime, RunError> {
         let model = ModelFile::load(&opts.model)?;
-        let estimator = Estimator::new(&model).map_err(|source| RunError::Estimator {
+        let mut estimator = Estimator::new(&model).map_err(|source| RunError::Estimator {
             path: opts.model.clone(),
             source,
         })?;
+        let mut resumed = None;
+        let checkpointer = match &opts.reliability.checkpoint {
+            None => None,
+            Some(c) => {
+                if let Some((est, at)) = Checkpointer::load(c, &model)? {
+                    estimator = est;
+                    resumed = Some(at);
+                }
+                Some(Checkpointer::new(c, &model))
+            }
+        };
         let config = opts.ipc.config()?;
         let node = create_node(&config, ProcessKind::Estimator)?;
         let sensors = Sensors {
@@ -144,8 +194,17 @@ impl Runtime {
         );
         let mut estimates = Estimates::zeroed();
         estimates.n_params = info.n_params;
+        let mut assembler = Assembler::new(robot.n_links());
+        let mut status = Status::new(ProcessKind::Estimator);
+        if let Some(r) = resumed {
+            assembler.resume_after(r.tick, r.t);
+            status.resumed = 1;
+            status.resume_tick = r.tick;
+            status.has_tick = 1;
+            status.last_tick = r.tick;
+        }
         Ok(Runtime {
-            assembler: Assembler::new(robot.n_links()),
+            assembler,
             estimator,
             sensors,
             sim_status,
@@ -153,14 +212,29 @@ impl Runtime {
             status_tx,
             info_tx,
             info,
-            status: Status::new(ProcessKind::Estimator),
+            status,
             estimates,
             rejected: 0,
             deadline_misses: 0,
-            last_t: 0.0,
+            non_physical: 0,
+            covariance_resets: 0,
+            max_age_ns: opts.reliability.max_message_age.as_nanos() as u64,
+            checkpointer,
+            pending_flags: if resumed.is_some() {
+                estimate_flags::RESUMED
+            } else {
+                0
+            },
+            resumed,
+            last_t: resumed.map_or(0.0, |r| r.t),
             opts,
             _node: node,
         })
+    }
+
+    /// The checkpoint this instance resumed from.
+    pub fn resumed(&self) -> Option<Resume> {
+        self.resumed
     }
 
     /// What is estimated (names in estimates.csv order).
@@ -279,6 +353,10 @@ impl Runtime {
             rejected: self.rejected,
             deadline_misses: self.deadline_misses,
             terminated,
+            non_physical: self.non_physical,
+            covariance_resets: self.covariance_resets,
+            resumed_tick: self.resumed.map(|r| r.tick),
+            checkpoints_written: self.checkpointer.as_ref().map_or(0, Checkpointer::written),
         })
     }
 
@@ -300,8 +378,14 @@ impl Runtime {
         macro_rules! drain {
             ($rx:expr, $variant:ident) => {{
                 $rx.drain_events()?;
-                while let Some((h, m)) = $rx.receive()? {
-                    self.take(h, SensorMsg::$variant(m), on_tick)?;
+                loop {
+                    match $rx.receive() {
+                        Ok(Some((h, m))) => self.take(h, SensorMsg::$variant(m), on_tick)?,
+                        Ok(None) => break,
+                        // another build's message: refused and counted, the loop goes on
+                        Err(ReceiveError::Layout { .. }) => self.assembler.count_layout_mismatch(),
+                        Err(e) => return Err(e.into()),
+                    }
                 }
             }};
         }
@@ -321,10 +405,13 @@ impl Runtime {
         msg: SensorMsg,
         on_tick: &mut impl FnMut(u64),
     ) -> Result<(), RunError> {
-        let (tick, sample) = match self.assembler.accept(h.tick, h.t, &msg) {
+        let accepted = self
+            .assembler
+            .accept_received(&h, monotonic_ns(), self.max_age_ns, &msg);
+        let (tick, sample) = match accepted {
             Ok(Some(done)) => done,
             Ok(None) => return Ok(()),
-            Err(_) => return Ok(()), // counted as invalid in the assembler's counters
+            Err(_) => return Ok(()), // refused; counted in the assembler's counters
         };
         let start = Instant::now();
         let step = self.estimator.step(&sample);
@@ -336,11 +423,9 @@ impl Runtime {
                 e.value[..n].copy_from_slice(self.estimator.estimates());
                 e.sigma[..n].copy_from_slice(self.estimator.sigmas());
                 e.residual_norm = report.residual_norm;
-                e.flags = if report.captured_now {
-                    estimate_flags::CAPTURED_NOW
-                } else {
-                    0
-                };
+                e.flags = crate::runtime::health_flags(&report);
+                self.non_physical += u64::from(report.non_physical > 0);
+                self.covariance_resets += u64::from(report.covariance_reset);
             }
             Err(_) => {
                 self.rejected += 1;
@@ -351,6 +436,7 @@ impl Runtime {
         if self.status.silent_sensors != 0 {
             e.flags |= estimate_flags::SENSOR_SILENT;
         }
+        e.flags |= std::mem::take(&mut self.pending_flags);
         e.phase = match self.estimator.phase() {
             Phase::PreCapture => WirePhase::PreCapture as u8,
             Phase::PostCapture => WirePhase::PostCapture as u8,
@@ -361,6 +447,9 @@ impl Runtime {
         self.status.last_tick = tick;
         self.status.ticks += 1;
         self.last_t = sample.t;
+        if let Some(c) = &mut self.checkpointer {
+            c.tick(&self.estimator, tick, sample.t)?;
+        }
         if self.status.ticks % self.opts.status_every.max(1) == 0 {
             self.publish_status()?;
         }
@@ -376,7 +465,27 @@ impl Runtime {
         s.gaps = c.gaps;
         s.invalid = c.invalid + self.rejected;
         s.deadline_misses = self.deadline_misses;
+        s.out_of_order = c.out_of_order;
+        s.stale = c.stale;
+        s.layout_mismatch = c.layout_mismatch;
+        s.non_physical = self.non_physical;
+        s.covariance_resets = self.covariance_resets;
         self.status_tx.write(s.last_tick, self.last_t, s)?;
         Ok(())
     }
+}
+
+/// The numerical-health bits of one accepted step: such estimates are flagged, never valid.
+pub fn health_flags(report: &crate::phases::StepReport) -> u32 {
+    let mut f = 0;
+    if report.captured_now {
+        f |= estimate_flags::CAPTURED_NOW;
+    }
+    if report.non_physical > 0 {
+        f |= estimate_flags::NON_PHYSICAL;
+    }
+    if report.covariance_reset {
+        f |= estimate_flags::COVARIANCE_RESET;
+    }
+    f
 }

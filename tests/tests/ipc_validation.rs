@@ -1,0 +1,115 @@
+//! Input validation at the IPC boundary, end to end with the real binaries: a lockstep replay
+//! in which `sensor_sim --poison-every 100` poisons one value (NaN, inf, -inf, out of range,
+//! rotating over the five sensors) in 1 % of the ticks and `--repeat-every 97` sends duplicate
+//! and out-of-order messages. Every bad message is refused and counted; the poisoned ticks
+//! never reach the core, so the estimates equal `estimator offline` on the log with exactly
+//! those rows deleted, byte for byte, and the monitor lists the missing ticks.
+
+use std::path::Path;
+use std::process::Command;
+use std::time::Duration;
+use system_tests::{bin, prefix, run_ok, scenario, scratch, wait_for};
+
+fn read(p: &Path) -> String {
+    std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+}
+
+#[test]
+fn one_percent_poisoned_ticks_are_refused_and_the_estimates_equal_offline_without_them() {
+    let dir = scratch("poison");
+    let sim = dir.join("sim");
+    run_ok(
+        Command::new(bin("sensor_sim"))
+            .args(["simulate", "--scenario"])
+            .arg(scenario("case2_postcapture_medium"))
+            .arg("--output-dir")
+            .arg(&sim),
+    );
+    let samples = sim.join("samples.csv");
+    let model = sim.join("model.toml");
+    let p = prefix("poison");
+    let log = |n: &str| std::fs::File::create(dir.join(format!("{n}.log"))).unwrap();
+    let mon_dir = dir.join("monitor");
+    let mut monitor = Command::new(bin("ground_monitor"))
+        .args(["--plain", "--iox-prefix", &p, "--out-dir"])
+        .arg(&mon_dir)
+        .stdout(log("monitor.out"))
+        .stderr(log("monitor"))
+        .spawn()
+        .unwrap();
+    let mut estimator = Command::new(bin("estimator"))
+        .args(["run", "--iox-prefix", &p, "--model"])
+        .arg(&model)
+        .stderr(log("estimator"))
+        .spawn()
+        .unwrap();
+    let mut simp = Command::new(bin("sensor_sim"))
+        .args(["replay", "--iox-prefix", &p, "--input"])
+        .arg(&samples)
+        .args(["--mode", "lockstep", "--ack-monitor"])
+        .args(["--poison-every", "100", "--repeat-every", "97"])
+        .stderr(log("sensor_sim"))
+        .spawn()
+        .unwrap();
+    for (c, what) in [
+        (&mut simp, "sensor_sim"),
+        (&mut estimator, "estimator"),
+        (&mut monitor, "ground_monitor"),
+    ] {
+        let s = wait_for(c, what, Duration::from_secs(120));
+        assert!(s.success(), "{what}: {s}");
+    }
+
+    // 1001 rows: ticks 99, 199, ..., 999 are poisoned (10); after ticks 96, 193, ..., 969
+    // (10 of them) one duplicate resolver and one out-of-order tachometer message are sent
+    let poisoned: Vec<u64> = (0..1001).filter(|t| (t + 1) % 100 == 0).collect();
+    assert_eq!(poisoned.len(), 10);
+    let elog = read(&dir.join("estimator.log"));
+    assert!(
+        elog.contains(
+            "991 ticks processed, 10 incomplete, 10 duplicates, 0 gaps, 10 invalid, 0 rejected, \
+             0 deadline misses, 10 out of order, 0 stale, 0 layout mismatch"
+        ),
+        "{elog}"
+    );
+
+    // the log with the poisoned rows deleted, estimated offline
+    let text = read(&samples);
+    let mut lines = text.lines();
+    let mut pruned = String::from(lines.next().unwrap());
+    pruned.push('\n');
+    for (tick, line) in lines.enumerate() {
+        if !poisoned.contains(&(tick as u64)) {
+            pruned.push_str(line);
+            pruned.push('\n');
+        }
+    }
+    let pruned_path = dir.join("pruned.csv");
+    std::fs::write(&pruned_path, pruned).unwrap();
+    let off = dir.join("offline.csv");
+    run_ok(
+        Command::new(bin("estimator"))
+            .args(["offline", "--model"])
+            .arg(&model)
+            .arg("--input")
+            .arg(&pruned_path)
+            .arg("--output")
+            .arg(&off),
+    );
+    let live = read(&mon_dir.join("estimates.csv"));
+    assert_eq!(live.lines().count(), 1 + 991);
+    assert_eq!(
+        live,
+        read(&off),
+        "estimates differ from offline on the pruned log"
+    );
+
+    // the monitor shows the gap: every poisoned tick is a missing tick
+    let summary = read(&mon_dir.join("summary.txt"));
+    assert!(
+        summary
+            .contains("missing ticks (10 ranges): 99, 199, 299, 399, 499, 599, 699, 799, 899, 999"),
+        "{summary}"
+    );
+    assert!(summary.contains("10 out of order, 0 stale"), "{summary}");
+}
