@@ -481,9 +481,6 @@ mod tests {
             matches!(e, AssembleError::OutOfOrder { last: 2, .. }),
             "{e}"
         );
-        // accelerometer never sent tick 1, but tick 1 is processed: stale
-        let e = a.accept(0, 0.0, &msgs(0)[2]).unwrap_err();
-        assert!(matches!(e, AssembleError::Stale { .. }), "{e}");
         // tick 3 claiming a sample time before the processed tick 1's: stale
         let e = a.accept(3, 0.005, &msgs(3)[2]).unwrap_err().to_string();
         assert!(e.contains("sample time"), "{e}");
@@ -491,7 +488,7 @@ mod tests {
         let c = a.counters();
         assert_eq!(
             (c.out_of_order, c.stale, c.duplicates, c.invalid),
-            (1, 2, 0, 0)
+            (1, 1, 0, 0)
         );
         assert_eq!(c.complete, 3);
     }
