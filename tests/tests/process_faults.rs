@@ -1,0 +1,402 @@
+//! Process faults under supervision, with the real binaries: the estimator SIGKILLed mid-run
+//! (restarted by the launcher, resumes from its checkpoint, the simulator resends what it
+//! lost), the simulator SIGKILLed (the estimator reports silent sensors and goes on with a
+//! replay of the remainder), the monitor SIGSTOPped for 10 s, and stale iceoryx2 resources
+//! of three SIGKILLed processes cleaned before the next run under the same prefix.
+
+use robot_ipc::{create_node, IpcSettings, RingReader};
+use shared_types::messages::{ProcessKind, Sensor, Status};
+use shared_types::services as names;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+use system_tests::{
+    bin, config, prefix, run_ok, scenario_with_duration, scratch, signal, wait_for,
+};
+
+fn read(p: &Path) -> String {
+    std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+}
+
+fn simulate(scenario: &Path, dir: &Path) {
+    run_ok(
+        Command::new(bin("sensor_sim"))
+            .arg("simulate")
+            .arg("--scenario")
+            .arg(scenario)
+            .arg("--output-dir")
+            .arg(dir),
+    );
+}
+
+fn offline(model: &Path, input: &Path, output: &Path) -> String {
+    run_ok(
+        Command::new(bin("estimator"))
+            .args(["offline", "--model"])
+            .arg(model)
+            .arg("--input")
+            .arg(input)
+            .arg("--output")
+            .arg(output),
+    );
+    read(output)
+}
+
+/// Pid of the launcher's child process named `name` (from /proc), waiting up to 10 s.
+fn child_pid(parent: u32, name: &str) -> i32 {
+    let until = Instant::now() + Duration::from_secs(10);
+    loop {
+        let children = std::fs::read_dir(format!("/proc/{parent}/task"))
+            .into_iter()
+            .flatten()
+            .flatten()
+            .filter_map(|t| std::fs::read_to_string(t.path().join("children")).ok())
+            .flat_map(|s| {
+                s.split_whitespace()
+                    .filter_map(|p| p.parse::<i32>().ok())
+                    .collect::<Vec<_>>()
+            });
+        for pid in children {
+            let comm = std::fs::read_to_string(format!("/proc/{pid}/comm")).unwrap_or_default();
+            if comm.trim() == name {
+                return pid;
+            }
+        }
+        assert!(Instant::now() < until, "no child {name} of {parent}");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+fn launcher(out: &Path, p: &str, sc: &Path, mode: &str) -> Child {
+    Command::new(bin("launcher"))
+        .arg("--out")
+        .arg(out)
+        .args(["--iox-prefix", p, "--plain", "--mode", mode, "--scenario"])
+        .arg(sc)
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+/// Kills the estimator once it has written `ckpt` and `extra` more has passed.
+fn kill_estimator_after_checkpoint(launcher: &Child, ckpt: &Path, extra: Duration) {
+    let pid = child_pid(launcher.id(), "estimator");
+    let until = Instant::now() + Duration::from_secs(60);
+    while !ckpt.is_file() {
+        assert!(Instant::now() < until, "no checkpoint written");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    std::thread::sleep(extra);
+    // SAFETY: kill(2) on the pid of the launcher's estimator child, found above.
+    unsafe { libc::kill(pid, libc::SIGKILL) };
+}
+
+fn restarted_run(tag: &str, mode: &str, duration: f64, extra: Duration) -> (PathBuf, String) {
+    let dir = scratch(tag);
+    let sc = scenario_with_duration("case2_postcapture_medium", duration, &dir);
+    let out = dir.join("run");
+    let p = prefix(tag);
+    let mut l = launcher(&out, &p, &sc, mode);
+    kill_estimator_after_checkpoint(&l, &out.join("estimator.ckpt"), extra);
+    let s = wait_for(&mut l, "launcher", Duration::from_secs(300));
+    let mut err = String::new();
+    use std::io::Read;
+    l.stderr.take().unwrap().read_to_string(&mut err).unwrap();
+    assert!(s.success(), "launcher: {s}\n{err}");
+    let launch = read(&out.join("launch.toml"));
+    assert!(launch.contains("estimator_restarts = 1"), "{launch}");
+    assert!(launch.contains("services_left = []"), "{launch}");
+    let elog = read(&out.join("estimator.log"));
+    assert!(elog.contains("resumed from checkpoint at tick"), "{elog}");
+    let slog = read(&out.join("sensor_sim.log"));
+    assert!(slog.contains("estimator restarted"), "{slog}");
+    eprintln!("{launch}");
+    let summary = read(&out.join("summary.txt"));
+    (out, summary)
+}
+
+#[test]
+fn a_killed_estimator_is_restarted_and_resumes_losslessly_in_lockstep() {
+    // 600 s simulated (60 001 ticks): still running when the estimator is killed
+    let (out, summary) = restarted_run("rs_ls", "lockstep", 600.0, Duration::from_millis(200));
+    // nothing lost: the resumed estimator re-processed from its checkpoint what the simulator
+    // sent again, so the estimates are still byte-identical to offline
+    let off = offline(
+        &out.join("model.toml"),
+        &out.join("samples.csv"),
+        &out.join("offline.csv"),
+    );
+    let live = read(&out.join("estimates.csv"));
+    assert_eq!(live.lines().count(), 60_002);
+    assert!(live == off, "estimates differ from offline after a restart");
+    assert!(
+        summary.contains("estimator resumed from a checkpoint at ticks"),
+        "{summary}"
+    );
+    assert!(summary.contains(" 0 missing (monitor)"), "{summary}");
+}
+
+#[test]
+fn a_killed_estimator_is_restarted_in_realtime_and_the_gap_is_listed() {
+    // 8 s at 100 Hz; killed about 1 s in
+    let (out, summary) = restarted_run("rs_rt", "realtime", 8.0, Duration::from_millis(500));
+    let off = offline(
+        &out.join("model.toml"),
+        &out.join("samples.csv"),
+        &out.join("offline.csv"),
+    );
+    // every row the monitor has is the offline row of that tick (same state, same samples)
+    let off_rows: std::collections::HashSet<&str> = off.lines().collect();
+    let live = read(&out.join("estimates.csv"));
+    for row in live.lines() {
+        assert!(off_rows.contains(row), "row not in offline: {row}");
+    }
+    let missing = 801 - (live.lines().count() - 1);
+    eprintln!("realtime restart: {missing} ticks missing at the monitor\n{summary}");
+    if missing > 0 {
+        assert!(summary.contains("missing ticks"), "{summary}");
+    }
+}
+
+fn status_reader(p: &str) -> (robot_ipc::Node<robot_ipc::ipc::Service>, RingReader<Status>) {
+    let ipc = IpcSettings {
+        prefix: p.to_string(),
+        config_file: None,
+    };
+    let node = create_node(&ipc.config().unwrap(), ProcessKind::GroundMonitor).unwrap();
+    let r = RingReader::<Status>::open(
+        &node,
+        names::ESTIMATOR_STATUS_SERVICE,
+        1,
+        Duration::from_secs(20),
+    )
+    .unwrap();
+    (node, r)
+}
+
+fn wait_status(r: &mut RingReader<Status>, what: &str, f: impl Fn(&Status) -> bool) -> Status {
+    let until = Instant::now() + Duration::from_secs(20);
+    let mut last = None;
+    loop {
+        if let Some((_, s)) = r.latest() {
+            last = Some(s);
+        }
+        if let Some(s) = last.filter(|s| f(s)) {
+            return s;
+        }
+        assert!(
+            Instant::now() < until,
+            "status never showed {what}: {last:?}"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+#[test]
+fn a_killed_sensor_sim_is_reported_silent_and_a_replay_of_the_remainder_resumes() {
+    let dir = scratch("simkill");
+    let sim = dir.join("sim");
+    simulate(
+        &scenario_with_duration("case2_postcapture_medium", 6.0, &dir),
+        &sim,
+    );
+    let (model, samples) = (sim.join("model.toml"), sim.join("samples.csv"));
+    let p = prefix("simkill");
+    let log = |n: &str| std::fs::File::create(dir.join(format!("{n}.log"))).unwrap();
+    let mon_dir = dir.join("monitor");
+    let mut monitor = Command::new(bin("ground_monitor"))
+        .args(["--plain", "--iox-prefix", &p, "--out-dir"])
+        .arg(&mon_dir)
+        .stdout(log("monitor.out"))
+        .stderr(log("monitor"))
+        .spawn()
+        .unwrap();
+    let mut estimator = Command::new(bin("estimator"))
+        .args([
+            "run",
+            "--sensor-deadline-ms",
+            "200",
+            "--iox-prefix",
+            &p,
+            "--model",
+        ])
+        .arg(&model)
+        .stderr(log("estimator"))
+        .spawn()
+        .unwrap();
+    let replay = |from: u64, logname: &str| {
+        Command::new(bin("sensor_sim"))
+            .args(["replay", "--iox-prefix", &p, "--input"])
+            .arg(&samples)
+            .args(["--mode", "realtime", "--rate", "200"])
+            .args(["--from-tick", &from.to_string()])
+            .stderr(log(logname))
+            .spawn()
+            .unwrap()
+    };
+    let mut first = replay(0, "sensor_sim");
+    let (_node, mut st) = status_reader(&p);
+    wait_status(&mut st, "200 ticks", |s| s.last() >= Some(200));
+    signal(&first, libc::SIGKILL);
+    let _ = first.wait();
+    let silent = wait_status(&mut st, "every sensor silent", |s| {
+        s.silent_sensors == Sensor::ALL_MASK
+    });
+    let k = silent.last().unwrap();
+    assert!(k > 200 && k < 600, "{silent:?}");
+    // a new simulator replays the rest of the log, continuing the tick numbers
+    let mut second = replay(k + 1, "sensor_sim2");
+    let back = wait_status(&mut st, "sensors back", |s| {
+        s.silent_sensors == 0 && s.last() > Some(k + 50)
+    });
+    assert!(back.deadline_misses >= 5, "{back:?}");
+    for (c, what) in [
+        (&mut second, "sensor_sim 2"),
+        (&mut estimator, "estimator"),
+        (&mut monitor, "monitor"),
+    ] {
+        let s = wait_for(c, what, Duration::from_secs(60));
+        assert!(s.success(), "{what}: {s}");
+    }
+    // nothing lost: ticks 0..=k from the first simulator, k+1.. from the second
+    let elog = read(&dir.join("estimator.log"));
+    assert!(
+        elog.contains("601 ticks processed, 0 incomplete") && elog.contains("0 gaps, 0 invalid"),
+        "{elog}"
+    );
+    let off = offline(&model, &samples, &dir.join("offline.csv"));
+    assert!(read(&mon_dir.join("estimates.csv")) == off);
+}
+
+#[test]
+fn a_monitor_stopped_for_10_s_does_not_affect_the_estimator() {
+    let dir = scratch("monstop");
+    let sc = scenario_with_duration("case2_postcapture_medium", 13.0, &dir);
+    let sim = dir.join("sim");
+    simulate(&sc, &sim);
+    let p = prefix("monstop");
+    let log = |n: &str| std::fs::File::create(dir.join(format!("{n}.log"))).unwrap();
+    let mon_dir = dir.join("monitor");
+    let mut monitor = Command::new(bin("ground_monitor"))
+        .args(["--plain", "--iox-prefix", &p, "--out-dir"])
+        .arg(&mon_dir)
+        .stdout(log("monitor.out"))
+        .stderr(log("monitor"))
+        .spawn()
+        .unwrap();
+    let mut estimator = Command::new(bin("estimator"))
+        .args(["run", "--iox-prefix", &p, "--model"])
+        .arg(sim.join("model.toml"))
+        .stderr(log("estimator"))
+        .spawn()
+        .unwrap();
+    // 1301 ticks at 100 Hz: 13 s; the monitor hangs from 1 s to 11 s
+    let mut simp = Command::new(bin("sensor_sim"))
+        .args(["run", "--iox-prefix", &p, "--scenario"])
+        .arg(&sc)
+        .args(["--mode", "realtime"])
+        .stderr(log("sensor_sim"))
+        .spawn()
+        .unwrap();
+    let (_node, mut st) = status_reader(&p);
+    wait_status(&mut st, "100 ticks", |s| s.last() >= Some(100));
+    signal(&monitor, libc::SIGSTOP);
+    let stopped_at = wait_status(&mut st, "progress", |_| true).last().unwrap();
+    std::thread::sleep(Duration::from_secs(10));
+    let resumed_at = wait_status(&mut st, "progress", |_| true).last().unwrap();
+    signal(&monitor, libc::SIGCONT);
+    // the estimator went on at the full rate while the monitor was stopped
+    assert!(
+        resumed_at - stopped_at >= 900,
+        "{stopped_at} -> {resumed_at}"
+    );
+    for (c, what) in [
+        (&mut simp, "sensor_sim"),
+        (&mut estimator, "estimator"),
+        (&mut monitor, "monitor"),
+    ] {
+        let s = wait_for(c, what, Duration::from_secs(60));
+        assert!(s.success(), "{what}: {s}");
+    }
+    let elog = read(&dir.join("estimator.log"));
+    assert!(
+        elog.contains("1301 ticks processed, 0 incomplete, 0 duplicates, 0 gaps, 0 invalid"),
+        "{elog}"
+    );
+    // what the monitor did get is exactly the offline result; the rest is a listed gap
+    let off = offline(
+        &sim.join("model.toml"),
+        &sim.join("samples.csv"),
+        &dir.join("offline.csv"),
+    );
+    let off_rows: std::collections::HashSet<&str> = off.lines().collect();
+    let live = read(&mon_dir.join("estimates.csv"));
+    for row in live.lines() {
+        assert!(off_rows.contains(row), "row not in offline: {row}");
+    }
+    let summary = read(&mon_dir.join("summary.txt"));
+    assert!(summary.contains("missing ticks (1 ranges)"), "{summary}");
+}
+
+#[test]
+fn stale_resources_of_three_killed_processes_are_cleaned_before_the_next_run() {
+    let dir = scratch("stale");
+    let sc = scenario_with_duration("case2_postcapture_medium", 600.0, &dir);
+    let sim = dir.join("sim");
+    let short = scenario_with_duration("case2_postcapture_medium", 2.0, &dir);
+    simulate(&short, &sim);
+    let p = prefix("stale");
+    let mut procs: Vec<Child> = vec![
+        Command::new(bin("ground_monitor"))
+            .args(["--plain", "--iox-prefix", &p, "--out-dir"])
+            .arg(dir.join("m"))
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+        Command::new(bin("estimator"))
+            .args(["run", "--iox-prefix", &p, "--model"])
+            .arg(sim.join("model.toml"))
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+        Command::new(bin("sensor_sim"))
+            .args([
+                "run",
+                "--iox-prefix",
+                &p,
+                "--mode",
+                "realtime",
+                "--scenario",
+            ])
+            .arg(&sc)
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+    ];
+    let (node, mut st) = status_reader(&p);
+    wait_status(&mut st, "50 ticks", |s| s.last() >= Some(50));
+    drop(st);
+    drop(node);
+    for c in &mut procs {
+        signal(c, libc::SIGKILL);
+        let _ = c.wait();
+    }
+    let cfg = config(&p);
+    assert_eq!(robot_ipc::cleanup::count_nodes(&cfg).unwrap(), 3);
+    assert!(!robot_ipc::cleanup::list_services(&cfg).unwrap().is_empty());
+    let out = dir.join("run");
+    let mut l = launcher(&out, &p, &short, "lockstep");
+    let s = wait_for(&mut l, "launcher", Duration::from_secs(120));
+    assert!(s.success(), "{s}");
+    let launch = read(&out.join("launch.toml"));
+    assert!(
+        launch.contains("stale_nodes_removed_before = 3"),
+        "{launch}"
+    );
+    assert!(launch.contains("services_left = []"), "{launch}");
+    assert_eq!(read(&out.join("estimates.csv")).lines().count(), 202);
+    assert_eq!(robot_ipc::cleanup::count_nodes(&cfg).unwrap(), 0);
+}
