@@ -100,29 +100,13 @@ impl<T: ZeroCopySend + Copy + Debug + 'static> RingWriter<T> {
         let spec = AttributeSpecifier::new()
             .define(&k, &v)
             .map_err(|e| err(service, format!("{e:?}")))?;
-        let (factory, seq) = match creator.create_with_attributes(&spec) {
-            Ok(f) => (f, 0),
-            // A restarted writer (the estimator after a crash): the ring survives while readers
-            // hold it. Take it over once the dead writer's port is gone (stale cleanup at
-            // node creation) and continue the publication numbers, so readers go on seamlessly.
-            Err(iceoryx2::service::builder::blackboard::BlackboardCreateError::AlreadyExists) => {
-                take_over::<T>(node, service, &name, n)?
-            }
-            Err(e) => return Err(err(service, format!("cannot create blackboard: {e:?}"))),
-        };
-        let writer = {
-            let mut attempt = 0;
-            loop {
-                match factory.writer_builder().create() {
-                    Ok(w) => break w,
-                    Err(e) if attempt >= 100 => return Err(err(service, format!("writer: {e:?}"))),
-                    Err(_) => {
-                        attempt += 1;
-                        std::thread::sleep(Duration::from_millis(20));
-                    }
-                }
-            }
-        };
+        let factory = creator
+            .create_with_attributes(&spec)
+            .map_err(|e| err(service, format!("cannot create blackboard: {e:?}")))?;
+        let writer = factory
+            .writer_builder()
+            .create()
+            .map_err(|e| err(service, format!("writer: {e:?}")))?;
         let entries = (0..n as u64)
             .map(|key| writer.entry::<Stamped<T>>(&key))
             .collect::<Result<Vec<_>, _>>()
@@ -136,7 +120,7 @@ impl<T: ZeroCopySend + Copy + Debug + 'static> RingWriter<T> {
             source,
             entries,
             notifier,
-            seq,
+            seq: 0,
             _writer: writer,
             _service: factory,
         })
@@ -169,45 +153,6 @@ impl<T: ZeroCopySend + Copy + Debug + 'static> RingWriter<T> {
     pub fn service(&self) -> &'static str {
         self.service
     }
-}
-
-/// Opens an existing ring of `n` entries for a new writer: the factory and the highest
-/// publication number written so far.
-fn take_over<T: ZeroCopySend + Copy + Debug + 'static>(
-    node: &Node<ipc::Service>,
-    service: &'static str,
-    name: &ServiceName,
-    n: usize,
-) -> Result<
-    (
-        iceoryx2::service::port_factory::blackboard::PortFactory<ipc::Service, u64>,
-        u64,
-    ),
-    SetupError,
-> {
-    let (k, v) = layout();
-    let verifier = AttributeVerifier::new()
-        .require(&k, &v)
-        .map_err(|e| err(service, format!("{e:?}")))?;
-    let factory = node
-        .service_builder(name)
-        .blackboard_opener::<u64>()
-        .max_readers(names::MAX_SUBSCRIBERS)
-        .max_nodes(names::MAX_NODES)
-        .open_with_attributes(&verifier)
-        .map_err(|e| err(service, format!("cannot reopen blackboard: {e:?}")))?;
-    let reader = factory
-        .reader_builder()
-        .create()
-        .map_err(|e| err(service, format!("reader: {e:?}")))?;
-    let mut seq = 0;
-    for key in 0..n as u64 {
-        let e = reader
-            .entry::<Stamped<T>>(&key)
-            .map_err(|e| err(service, format!("entry: {e:?}")))?;
-        seq = seq.max(e.get().seq);
-    }
-    Ok((factory, seq))
 }
 
 /// Reading side of a ring.
