@@ -132,3 +132,47 @@ fn seven_links_with_capture_reconverges() {
     let (name, worst) = simulate_and_estimate(&s);
     assert!(worst < 1e-3, "{name}: final error {:.2e}%", worst * 100.0);
 }
+
+/// The largest robot the limits allow: 8 links, all 18 IPs unknown, base forces.
+#[test]
+fn eight_links_all_eighteen_params_unknown() {
+    let mut s = String::from("name = \"eight_link\"\nduration = 40.0\n[robot]\n");
+    s += &body("base", 2000.0, 3100.0, [0.05, -0.1], [1.1, 0.3]);
+    let mut unknown = vec!["\"base.mass\"".to_string(), "\"base.izz\"".to_string()];
+    let mut prior = vec![
+        "\"base.mass\" = 1500.0".to_string(),
+        "\"base.izz\" = 2500.0".to_string(),
+    ];
+    for k in 1..=8 {
+        let m = 30.0 - 2.5 * k as f64;
+        s += &body(
+            &format!("a{k}"),
+            m,
+            m * 0.08,
+            [0.45, -0.03 * k as f64],
+            [0.9, 0.05],
+        );
+        unknown.push(format!("\"a{k}.mass\""));
+        unknown.push(format!("\"a{k}.izz\""));
+        prior.push(format!("\"a{k}.mass\" = {:?}", m * 0.7));
+        prior.push(format!("\"a{k}.izz\" = {:?}", m * 0.08 * 1.3));
+    }
+    s += "[initial]\nq_deg = [10.0, -10.0, 20.0, -20.0, 15.0, -15.0, 10.0, -5.0]\n";
+    for k in 1..=8 {
+        s += &sines(
+            &format!("tau{k}"),
+            1.2 / k as f64,
+            0.04 + 0.035 * k as f64,
+            30.0 * k as f64,
+        );
+    }
+    s += &sines("fx", 3.0, 0.06, 0.0);
+    s += &sines("torque_base", 2.0, 0.08, 45.0);
+    s += &format!(
+        "[estimator]\nestimate = [{}]\np0 = 1.0e6\nforgetting = 0.995\nprior = {{ {} }}\n",
+        unknown.join(", "),
+        prior.join(", ")
+    );
+    let (name, worst) = simulate_and_estimate(&s);
+    assert!(worst < 1e-3, "{name}: final error {:.2e}%", worst * 100.0);
+}
