@@ -12,8 +12,8 @@ use shared_types::{ModelFile, MAX_PARAMS};
 use std::path::Path;
 
 /// Bump when the checkpoint layout changes.
-pub const CHECKPOINT_VERSION: u32 = 2;
-/// A buffer this large holds the checkpoint of the largest robot (P: 18 x 18, prefilter
+pub const CHECKPOINT_VERSION: u32 = 3;
+/// A buffer this large holds the checkpoint of the largest robot (U: 18 x 18, prefilter
 /// states: 2 x 11 x 19 values, at most 10 bytes each in postcard).
 pub const CHECKPOINT_CAPACITY: usize = 16 * 1024;
 
@@ -24,7 +24,7 @@ pub fn model_fingerprint(model: &ModelFile) -> u64 {
     })
 }
 
-/// The leading n x n block of P, serialized column by column without copying.
+/// The leading n x n block of a fixed-size matrix, serialized column by column without copying.
 struct Block<'a> {
     p: &'a [f64],
     stride: usize,
@@ -70,7 +70,8 @@ struct CheckpointRef<'a, I: Iterator<Item = f64>> {
     com: &'a [[f64; 2]],
     unknown: &'a [usize],
     rls_theta: &'a [f64],
-    rls_p: Block<'a>,
+    rls_u: Block<'a>,
+    rls_d: &'a [f64],
     residual_variance: f64,
     weight: f64,
     prefilter_primed: bool,
@@ -90,7 +91,9 @@ pub struct Checkpoint {
     pub com: Vec<[f64; 2]>,
     pub unknown: Vec<usize>,
     pub rls_theta: Vec<f64>,
-    pub rls_p: Vec<f64>,
+    /// U-D factors of P: U's n x n block column-major, D's diagonal
+    pub rls_u: Vec<f64>,
+    pub rls_d: Vec<f64>,
     pub residual_variance: f64,
     pub weight: f64,
     pub prefilter_primed: bool,
@@ -148,11 +151,12 @@ impl Estimator {
             com: &self.geometry().com[..n_bodies],
             unknown: self.unknown(),
             rls_theta: rls.theta,
-            rls_p: Block {
-                p: rls.p,
+            rls_u: Block {
+                p: rls.u,
                 stride: rls.stride,
                 n: rls.theta.len(),
             },
+            rls_d: rls.d,
             residual_variance: rls.residual_variance,
             weight: rls.weight,
             prefilter_primed: primed,
@@ -184,7 +188,8 @@ impl Estimator {
             && n <= MAX_PARAMS
             && c.unknown.iter().all(|&u| u < n_params)
             && c.rls_theta.len() == n
-            && c.rls_p.len() == n * n
+            && c.rls_u.len() == n * n
+            && c.rls_d.len() == n
             && c.prefilter.len()
                 == model
                     .estimator
@@ -193,7 +198,8 @@ impl Estimator {
             && c.theta
                 .iter()
                 .chain(&c.rls_theta)
-                .chain(&c.rls_p)
+                .chain(&c.rls_u)
+                .chain(&c.rls_d)
                 .all(|v| v.is_finite());
         if !consistent {
             return Err(CheckpointError::Inconsistent(format!(

@@ -186,8 +186,13 @@ impl Estimator {
         self.geometry.com[..c.com.len()].copy_from_slice(&c.com);
         let ids: Vec<ParamId> = c.unknown.iter().map(|&u| ParamId::from_index(u)).collect();
         self.split = KnownUnknownSplit::new(&ids);
-        self.rls
-            .restore(&c.rls_theta, &c.rls_p, c.residual_variance, c.weight);
+        self.rls.restore(
+            &c.rls_theta,
+            &c.rls_u,
+            &c.rls_d,
+            c.residual_variance,
+            c.weight,
+        );
         let (n_dof, n_params) = (self.robot.n_dof(), self.robot.n_params());
         if let Some(f) = &mut self.prefilter {
             f.restore(c.prefilter_primed, &c.prefilter, n_dof, n_params);

@@ -8,15 +8,26 @@
 //!
 //! Implemented without any matrix inverse: with `P~ = P / lambda` the update is the
 //! unit-weight RLS update from `P~`, which is exactly the sequence of scalar updates over
-//! the rows of Y. Each scalar update subtracts the outer product `(P y)(P y)' / s`, so P stays
-//! bit-for-bit symmetric.
+//! the rows of Y.
+//!
+//! P is kept in Bierman's U-D factorization, `P = U D U'` (U unit upper triangular, D
+//! diagonal), and each scalar update is Bierman's (1977) factor update. The plain covariance
+//! update `P -= (P y)(P y)' / s` cancels digits when P is ill-conditioned: on the paper's Case I
+//! (condition number of Y_u ~1e4, p0 = 1e6) it leaves relative errors of ~2e-5 where the batch
+//! least-squares solution of the same data is exact to 1e-13. In U-D form P is symmetric
+//! positive definite by construction (all D_j > 0), and the estimates reach ~1e-10.
 //!
 //! Covariance windup guard: with forgetting and poor excitation, `P / lambda` grows without
 //! bound in the directions no data informs, and the next noisy sample then throws the
-//! estimates about. After the inflation, every variance P_ii is therefore capped at that of
-//! the first inflated prior, `p0 / lambda` (never more uncertain than at the first sample), by
-//! the congruence `P <- D P D`, `D_ii = min(1, sqrt(cap / P_ii))`: P stays symmetric positive
-//! definite, informed directions keep forgetting at lambda, uninformed ones stop growing.
+//! estimates about. After the inflation, every variance P_ii is therefore capped at
+//! [`WINDUP_CAP_FACTOR`] times that of the first inflated prior, `1e3 p0 / lambda`, by the
+//! congruence `P <- S P S`, `S_ii = min(1, sqrt(cap / P_ii))` (in factors:
+//! `U_ij <- U_ij S_i / S_j`, `D_j <- D_j S_j^2`): P stays positive definite, informed
+//! directions keep forgetting at lambda, uninformed ones stop growing. The factor is not 1:
+//! a well-excited direction can legitimately keep a variance above p0 (the base IPs of the
+//! paper's Case I, whose data carry less information than the prior); capping those at
+//! `p0 / lambda` acted as a pseudo-prior renewed every step, which left a 2e-5 error floor in
+//! Case I and held the heavy-debris post-capture run 0.2-0.4% off (docs/RESULTS.md).
 
 use crate::regressor::RegressorMatrix;
 use nalgebra::SMatrix;
@@ -24,21 +35,30 @@ use shared_types::MAX_PARAMS;
 
 pub type Covariance = SMatrix<f64, MAX_PARAMS, MAX_PARAMS>;
 
+/// Windup guard: no variance exceeds this multiple of the first inflated prior `p0 / lambda`.
+pub const WINDUP_CAP_FACTOR: f64 = 1.0e3;
+
 /// RLS state over the unknown IPs (leading `n` entries / block are in use).
 #[derive(Debug, Clone)]
 pub struct Rls {
     n: usize,
     theta: [f64; MAX_PARAMS],
-    p: Covariance,
+    /// unit upper triangular factor of P (strict upper part in use; the diagonal is 1)
+    u: Covariance,
+    /// diagonal factor of P
+    d: [f64; MAX_PARAMS],
     forgetting: f64,
-    /// windup guard: bound on every variance P_ii, p0 / lambda
+    /// windup guard: bound on every variance P_ii, 1e3 p0 / lambda
     variance_cap: f64,
     p0: f64,
-    /// theta before the update in progress, restored if the update goes non-finite
+    /// theta before the update in progress, restored if the update breaks down
     theta_before: [f64; MAX_PARAMS],
     covariance_resets: u64,
     scale: [f64; MAX_PARAMS],
-    py: [f64; MAX_PARAMS],
+    // Bierman scratch: f = U' y, v = D f, b = unscaled gain
+    f: [f64; MAX_PARAMS],
+    v: [f64; MAX_PARAMS],
+    b: [f64; MAX_PARAMS],
     /// forgetting-weighted mean square of the a-posteriori residual per equation
     residual_variance: f64,
     weight: f64,
@@ -47,9 +67,10 @@ pub struct Rls {
 /// A borrowed view of the RLS state for checkpoints.
 pub struct RlsState<'a> {
     pub theta: &'a [f64],
-    /// the whole fixed-size P, column-major with `stride` rows
-    pub p: &'a [f64],
+    /// the whole fixed-size U factor, column-major with `stride` rows
+    pub u: &'a [f64],
     pub stride: usize,
+    pub d: &'a [f64],
     pub residual_variance: f64,
     pub weight: f64,
 }
@@ -61,8 +82,8 @@ pub struct RlsUpdate {
     pub innovation_norm: f64,
     /// Norm of the a-posteriori residual after the update.
     pub residual_norm: f64,
-    /// P had lost positive definiteness (or the update went non-finite): the update was
-    /// abandoned, theta kept, and P reset to p0 I.
+    /// The factorization broke down (a D_j not positive, or a non-finite value): the update
+    /// was abandoned, theta kept, and P reset to p0 I.
     pub covariance_reset: bool,
 }
 
@@ -72,14 +93,17 @@ impl Rls {
         let mut rls = Rls {
             n: 0,
             theta: [0.0; MAX_PARAMS],
-            p: Covariance::zeros(),
+            u: Covariance::identity(),
+            d: [0.0; MAX_PARAMS],
             forgetting,
             variance_cap: 0.0,
             p0,
             theta_before: [0.0; MAX_PARAMS],
             covariance_resets: 0,
             scale: [1.0; MAX_PARAMS],
-            py: [0.0; MAX_PARAMS],
+            f: [0.0; MAX_PARAMS],
+            v: [0.0; MAX_PARAMS],
+            b: [0.0; MAX_PARAMS],
             residual_variance: 0.0,
             weight: 0.0,
         };
@@ -92,14 +116,17 @@ impl Rls {
         self.n = theta0.len();
         self.theta = [0.0; MAX_PARAMS];
         self.theta[..self.n].copy_from_slice(theta0);
-        self.p = Covariance::zeros();
-        for i in 0..self.n {
-            self.p[(i, i)] = p0;
-        }
-        self.variance_cap = p0 / self.forgetting;
+        self.reset_covariance(p0);
+        self.variance_cap = WINDUP_CAP_FACTOR * p0 / self.forgetting;
         self.p0 = p0;
         self.residual_variance = 0.0;
         self.weight = 0.0;
+    }
+
+    fn reset_covariance(&mut self, p0: f64) {
+        self.u = Covariance::identity();
+        self.d = [0.0; MAX_PARAMS];
+        self.d[..self.n].fill(p0);
     }
 
     pub fn len(&self) -> usize {
@@ -114,8 +141,39 @@ impl Rls {
         &self.theta[..self.n]
     }
 
-    pub fn covariance(&self) -> &Covariance {
-        &self.p
+    /// P = U D U' (leading n x n block; zero elsewhere).
+    pub fn covariance(&self) -> Covariance {
+        let n = self.n;
+        let mut p = Covariance::zeros();
+        for j in 0..n {
+            for i in 0..=j {
+                // P_ij = sum_{k >= j} U_ik D_k U_jk  (U_kk = 1, U upper triangular)
+                let v: f64 = (j..n)
+                    .map(|k| self.u_at(i, k) * self.d[k] * self.u_at(j, k))
+                    .sum();
+                p[(i, j)] = v;
+                p[(j, i)] = v;
+            }
+        }
+        p
+    }
+
+    /// Variance P_ii = sum_{k >= i} U_ik^2 D_k.
+    #[inline]
+    pub fn variance(&self, i: usize) -> f64 {
+        self.d[i]
+            + (i + 1..self.n)
+                .map(|k| self.u[(i, k)] * self.u[(i, k)] * self.d[k])
+                .sum::<f64>()
+    }
+
+    #[inline]
+    fn u_at(&self, i: usize, k: usize) -> f64 {
+        if i == k {
+            1.0
+        } else {
+            self.u[(i, k)]
+        }
     }
 
     /// How often a numerical breakdown forced P back to p0 I.
@@ -123,106 +181,37 @@ impl Rls {
         self.covariance_resets
     }
 
-    /// Whether the leading block of P is positive definite (a Cholesky factorisation exists).
+    /// Whether P is positive definite: with U unit triangular, exactly when every D_j > 0.
     pub fn is_positive_definite(&self) -> bool {
         let n = self.n;
-        let mut l = Covariance::zeros();
-        for j in 0..n {
-            let mut d = self.p[(j, j)];
-            for k in 0..j {
-                d -= l[(j, k)] * l[(j, k)];
-            }
-            if !(d > 0.0 && d.is_finite()) {
-                return false;
-            }
-            let d = d.sqrt();
-            l[(j, j)] = d;
-            for i in j + 1..n {
-                let mut v = self.p[(i, j)];
-                for k in 0..j {
-                    v -= l[(i, k)] * l[(j, k)];
-                }
-                l[(i, j)] = v / d;
-            }
-        }
-        true
+        (0..n).all(|j| self.d[j] > 0.0 && self.d[j].is_finite())
+            && (0..n).all(|j| (0..j).all(|i| self.u[(i, j)].is_finite()))
     }
 
     /// Standard deviation of estimate i: sqrt(P_ii * sigma_e^2), with sigma_e^2 the
     /// forgetting-weighted residual variance per equation.
     pub fn sigma(&self, i: usize) -> f64 {
-        (self.p[(i, i)].max(0.0) * self.residual_variance).sqrt()
+        (self.variance(i).max(0.0) * self.residual_variance).sqrt()
     }
 
     /// One RLS step with the `rows` equations `y_u[r, ..n] theta = rhs[r]`.
     pub fn update(&mut self, y_u: &RegressorMatrix, rhs: &[f64], rows: usize) -> RlsUpdate {
         let n = self.n;
-        let inv_lambda = 1.0 / self.forgetting;
-        let mut capped = false;
-        for i in 0..n {
-            let v = self.p[(i, i)] * inv_lambda;
-            self.scale[i] = if v > self.variance_cap {
-                capped = true;
-                (self.variance_cap / v).sqrt()
-            } else {
-                1.0
-            };
-        }
-        for j in 0..n {
-            for i in 0..=j {
-                let f = if capped {
-                    inv_lambda * (self.scale[i] * self.scale[j])
-                } else {
-                    inv_lambda
-                };
-                let v = self.p[(i, j)] * f;
-                self.p[(i, j)] = v;
-                self.p[(j, i)] = v;
-            }
-        }
+        self.forget();
         let innovation2 = self.residual2(y_u, rhs, rows);
         self.theta_before[..n].copy_from_slice(&self.theta[..n]);
         let mut healthy = true;
         for (r, &target) in rhs.iter().enumerate().take(rows) {
-            // py = P y ; s = 1 + y' P y
-            let mut s = 1.0;
-            for i in 0..n {
-                let v: f64 = (0..n).map(|j| self.p[(i, j)] * y_u[(r, j)]).sum();
-                self.py[i] = v;
-                s += y_u[(r, i)] * v;
-            }
-            // y' P y >= 0 for a positive semi-definite P: anything else is numerical breakdown
-            if !(s >= 1.0 && s.is_finite()) {
+            if !self.bierman_row(y_u, r, target) {
                 healthy = false;
                 break;
             }
-            // the a-priori error of this row given the rows already taken in
-            let e: f64 = target - (0..n).map(|j| y_u[(r, j)] * self.theta[j]).sum::<f64>();
-            let gain = e / s;
-            let inv_s = 1.0 / s;
-            for i in 0..n {
-                self.theta[i] += self.py[i] * gain;
-            }
-            // P -= (P y)(P y)' / s, upper triangle mirrored so P stays exactly symmetric
-            for j in 0..n {
-                let pyj = self.py[j] * inv_s;
-                for i in 0..=j {
-                    let v = self.p[(i, j)] - self.py[i] * pyj;
-                    self.p[(i, j)] = v;
-                    self.p[(j, i)] = v;
-                }
-            }
         }
-        healthy = healthy
-            && (0..n).all(|i| {
-                self.theta[i].is_finite() && self.p[(i, i)] > 0.0 && self.p[(i, i)].is_finite()
-            });
+        healthy =
+            healthy && self.is_positive_definite() && self.theta().iter().all(|t| t.is_finite());
         if !healthy {
             self.theta[..n].copy_from_slice(&self.theta_before[..n]);
-            self.p = Covariance::zeros();
-            for i in 0..n {
-                self.p[(i, i)] = self.p0;
-            }
+            self.reset_covariance(self.p0);
             self.covariance_resets += 1;
         }
         let residual2 = self.residual2(y_u, rhs, rows);
@@ -236,29 +225,107 @@ impl Rls {
         }
     }
 
-    /// The state a checkpoint must carry: theta, the leading n x n block of P (column-major),
-    /// and the residual statistics.
+    /// P <- P / lambda, then the windup cap (congruence on the factors).
+    fn forget(&mut self) {
+        let n = self.n;
+        let inv_lambda = 1.0 / self.forgetting;
+        for j in 0..n {
+            self.d[j] *= inv_lambda;
+        }
+        let mut capped = false;
+        for i in 0..n {
+            let v = self.variance(i);
+            self.scale[i] = if v > self.variance_cap {
+                capped = true;
+                (self.variance_cap / v).sqrt()
+            } else {
+                1.0
+            };
+        }
+        if capped {
+            for j in 0..n {
+                let sj = self.scale[j];
+                self.d[j] *= sj * sj;
+                for i in 0..j {
+                    self.u[(i, j)] *= self.scale[i] / sj;
+                }
+            }
+        }
+    }
+
+    /// Bierman's scalar update for row r of `y_u` with unit measurement variance. Returns
+    /// false on numerical breakdown.
+    fn bierman_row(&mut self, y_u: &RegressorMatrix, r: usize, target: f64) -> bool {
+        let n = self.n;
+        // f = U' y, v = D f
+        for j in 0..n {
+            let mut fj = y_u[(r, j)];
+            for i in 0..j {
+                fj += self.u[(i, j)] * y_u[(r, i)];
+            }
+            self.f[j] = fj;
+            self.v[j] = self.d[j] * fj;
+        }
+        // the a-priori error of this row given the rows already taken in
+        let e: f64 = target - (0..n).map(|j| y_u[(r, j)] * self.theta[j]).sum::<f64>();
+        let mut alpha = 1.0 + self.v[0] * self.f[0];
+        self.d[0] /= alpha;
+        self.b[0] = self.v[0];
+        for j in 1..n {
+            let beta = alpha;
+            alpha += self.v[j] * self.f[j];
+            let lambda_j = -self.f[j] / beta;
+            self.d[j] *= beta / alpha;
+            self.b[j] = self.v[j];
+            for i in 0..j {
+                let u_old = self.u[(i, j)];
+                self.u[(i, j)] = u_old + self.b[i] * lambda_j;
+                self.b[i] += u_old * self.v[j];
+            }
+        }
+        // alpha = 1 + y' P y >= 1 for a positive semi-definite P
+        if !(alpha >= 1.0 && alpha.is_finite()) {
+            return false;
+        }
+        let gain = e / alpha;
+        for i in 0..n {
+            self.theta[i] += self.b[i] * gain;
+        }
+        true
+    }
+
+    /// The state a checkpoint must carry: theta, the U-D factors, the residual statistics.
     pub fn state(&self) -> RlsState<'_> {
         RlsState {
             theta: &self.theta[..self.n],
-            p: self.p.as_slice(),
+            u: self.u.as_slice(),
             stride: MAX_PARAMS,
+            d: &self.d[..self.n],
             residual_variance: self.residual_variance,
             weight: self.weight,
         }
     }
 
-    /// Restores a state written by [`Rls::state`] (same number of unknowns).
-    pub fn restore(&mut self, theta: &[f64], p: &[f64], residual_variance: f64, weight: f64) {
+    /// Restores a state written by [`Rls::state`]: `u` is the n x n block column-major.
+    pub fn restore(
+        &mut self,
+        theta: &[f64],
+        u: &[f64],
+        d: &[f64],
+        residual_variance: f64,
+        weight: f64,
+    ) {
         let n = theta.len();
         self.n = n;
         self.theta[..n].copy_from_slice(theta);
-        self.p = Covariance::zeros();
+        self.u = Covariance::identity();
         for j in 0..n {
-            for i in 0..n {
-                self.p[(i, j)] = p[j * n + i];
+            for i in 0..j {
+                self.u[(i, j)] = u[j * n + i];
             }
         }
+        self.d = [0.0; MAX_PARAMS];
+        self.d[..n].copy_from_slice(d);
         self.residual_variance = residual_variance;
         self.weight = weight;
     }
@@ -353,11 +420,10 @@ mod tests {
         }
         for i in 0..3 {
             let v = rls.covariance()[(i, i)];
-            assert!(
-                v > 0.0 && v <= 1e4 / 0.99 * (1.0 + 1e-12),
-                "P[{i},{i}] = {v}"
-            );
+            let cap = WINDUP_CAP_FACTOR * 1e4 / 0.99;
+            assert!(v > 0.0 && v <= cap * (1.0 + 1e-12), "P[{i},{i}] = {v}");
         }
+        assert!(rls.is_positive_definite());
         assert!(rls
             .covariance()
             .fixed_view::<3, 3>(0, 0)
@@ -379,8 +445,7 @@ mod tests {
     fn indefinite_covariance_is_detected_and_reset_keeping_theta() {
         let mut rls = Rls::new(&[1.0, 2.0], 10.0, 1.0);
         assert!(rls.is_positive_definite());
-        rls.p[(0, 1)] = 50.0; // |P01| > sqrt(P00 P11): indefinite
-        rls.p[(1, 0)] = 50.0;
+        rls.d[1] = -40.0; // a corrupted factor: P indefinite
         assert!(!rls.is_positive_definite());
         let mut y = RegressorMatrix::zeros();
         y[(0, 0)] = 1.0;

@@ -144,6 +144,22 @@ fn full_capture_run_reconverges_after_capture() {
     r.assert_within(&[], 0.002, last, last);
 }
 
+/// The same process with the heavy debris (3800 kg): 0.5 N m on joint 1 barely moves the
+/// arm + debris, so it re-converges more slowly than the medium case.
+#[test]
+fn full_capture_heavy_reconverges_after_capture() {
+    let r = run("full_capture_heavy");
+    let tc = r.capture_time.expect("the scenario captures");
+    let last = *r.t.last().unwrap();
+    r.assert_within(
+        &["base.mass", "base.izz", "link4.mass", "link4.izz"],
+        0.01,
+        tc + 10.0,
+        last,
+    );
+    r.assert_within(&[], 0.002, last, last);
+}
+
 #[test]
 fn estimates_are_bit_identical_run_to_run() {
     let a = run("full_capture_medium");

@@ -134,12 +134,12 @@ fn non_physical_estimates_are_counted() {
 }
 
 /// Ten minutes at rest with no torque (no excitation at all) between two excited phases,
-/// lambda = 0.99: P stays bounded (each variance <= p0 / lambda, positive definite), the
+/// lambda = 0.99: P stays bounded (each variance <= 1e3 p0 / lambda, positive definite), the
 /// estimates do not move, and estimation resumes normally afterwards.
 #[test]
 fn ten_minute_zero_excitation_hold_neither_winds_up_nor_moves_estimates() {
     let model = common::model();
-    let cap = model.estimator.p0 / model.estimator.forgetting;
+    let cap = estimator::rls::WINDUP_CAP_FACTOR * model.estimator.p0 / model.estimator.forgetting;
     let moving = common::samples(3000, None);
     let mut est = Estimator::new(&model).unwrap();
     for s in &moving[..1500] {
