@@ -489,3 +489,35 @@ pub fn health_flags(report: &crate::phases::StepReport) -> u32 {
     }
     f
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::phases::StepReport;
+
+    #[test]
+    fn unhealthy_steps_are_flagged_not_valid() {
+        let ok = StepReport {
+            residual_norm: 0.0,
+            captured_now: false,
+            covariance_reset: false,
+            non_physical: 0,
+        };
+        assert_eq!(health_flags(&ok) & estimate_flags::NOT_VALID, 0);
+        let f = health_flags(&StepReport {
+            non_physical: 2,
+            ..ok
+        });
+        assert_eq!(f, estimate_flags::NON_PHYSICAL);
+        let f = health_flags(&StepReport {
+            covariance_reset: true,
+            captured_now: true,
+            ..ok
+        });
+        assert_eq!(
+            f,
+            estimate_flags::COVARIANCE_RESET | estimate_flags::CAPTURED_NOW
+        );
+        assert_ne!(f & estimate_flags::NOT_VALID, 0);
+    }
+}
