@@ -264,7 +264,7 @@ fn a_killed_sensor_sim_is_reported_silent_and_a_replay_of_the_remainder_resumes(
         s.silent_sensors == Sensor::ALL_MASK
     });
     let k = silent.last().unwrap();
-    assert!(k > 200 && k < 600, "{silent:?}");
+    assert!((200..600).contains(&k), "{silent:?}");
     // a new simulator replays the rest of the log, continuing the tick numbers
     let mut second = replay(k + 1, "sensor_sim2");
     let back = wait_status(&mut st, "sensors back", |s| {
