@@ -38,7 +38,25 @@ enum Command {
         /// a sensor silent this long (ms) is reported in the status
         #[arg(long, default_value_t = 500)]
         sensor_deadline_ms: u64,
+        #[command(flatten)]
+        timing: TimingArgs,
     },
+}
+
+/// Deadline accounting (realtime): see `estimator::runtime::timing`.
+#[derive(clap::Args)]
+struct TimingArgs {
+    /// a tick processed (receive of its last message to estimate published) in longer than
+    /// this (us) is a budget miss
+    #[arg(long, default_value_t = 1000)]
+    budget_us: u64,
+    /// the sensor period (us): a message older than period + tolerance when received, or a
+    /// tick completed after the next tick's due time + tolerance, is late
+    #[arg(long, default_value_t = 10_000)]
+    period_us: u64,
+    /// tolerance on the lateness limits (us)
+    #[arg(long, default_value_t = 1000)]
+    late_tolerance_us: u64,
 }
 
 fn run(
@@ -46,6 +64,7 @@ fn run(
     iox_prefix: Option<String>,
     iox_config: Option<PathBuf>,
     sensor_deadline_ms: u64,
+    timing: TimingArgs,
 ) -> ExitCode {
     use estimator::runtime::{RunOptions, Runtime};
     robot_ipc::init_logging();
@@ -59,8 +78,13 @@ fn run(
         sensor_deadline: std::time::Duration::from_millis(sensor_deadline_ms.max(1)),
         status_every: 100,
     };
+    let timing = estimator::runtime::timing::TimingConfig {
+        budget: std::time::Duration::from_micros(timing.budget_us),
+        period: std::time::Duration::from_micros(timing.period_us.max(1)),
+        late_tolerance: std::time::Duration::from_micros(timing.late_tolerance_us),
+    };
     let mut runtime = match Runtime::new(opts) {
-        Ok(r) => r,
+        Ok(r) => r.with_timing(timing),
         Err(e) => {
             eprintln!("estimator: error: {e}");
             return ExitCode::FAILURE;
@@ -76,7 +100,8 @@ fn run(
             let c = s.counters;
             eprintln!(
                 "estimator: {} ticks processed, {} incomplete, {} duplicates, {} gaps, {} invalid, \
-                 {} rejected, {} deadline misses{}",
+                 {} rejected, {} deadline misses; {} budget misses, {} late ticks ({} late \
+                 arrivals, {} late completions), longest tick {:.1} us{}",
                 c.complete,
                 c.incomplete,
                 c.duplicates,
@@ -84,6 +109,11 @@ fn run(
                 c.invalid,
                 s.rejected,
                 s.deadline_misses,
+                s.timing.budget_misses,
+                s.timing.late_ticks,
+                s.timing.late_arrivals,
+                s.timing.late_completions,
+                s.timing.max_processing_ns as f64 / 1e3,
                 if s.terminated { " (terminated by signal)" } else { "" }
             );
             ExitCode::SUCCESS
@@ -102,7 +132,8 @@ fn main() -> ExitCode {
             iox_prefix,
             iox_config,
             sensor_deadline_ms,
-        } => run(model, iox_prefix, iox_config, sensor_deadline_ms),
+            timing,
+        } => run(model, iox_prefix, iox_config, sensor_deadline_ms, timing),
         Command::Offline {
             model,
             input,

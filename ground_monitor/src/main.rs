@@ -3,10 +3,12 @@
 //! and `run_record.postcard`. It only subscribes (safe-overflow services): a slow or stopped
 //! monitor never blocks the estimator. Its status doubles as the lockstep acknowledgement.
 
+mod latency;
 mod record;
 
 use clap::Parser;
 use hdrhistogram::Histogram;
+use latency::Latencies;
 use record::{error_pct, Row, RunRecord};
 use robot_ipc::{
     create_node, monotonic_ns, FixedWaitSet, IpcSettings, Qos, Receiver, RingReader, Sender,
@@ -91,6 +93,7 @@ struct Monitor {
     csv: Option<EstimatesCsvWriter<BufWriter<std::fs::File>>>,
     compute: Histogram<u64>,
     latency: Histogram<u64>,
+    hops: Latencies,
     last_tick: Option<u64>,
     est_status: Option<Status>,
     sim_status: Option<Status>,
@@ -138,9 +141,11 @@ impl Monitor {
             }
         }
         self.last_tick = Some(tick);
-        let latency_ns = monotonic_ns().saturating_sub(sent_ns);
+        let hops = latency::of_tick(e, sent_ns, monotonic_ns());
+        let latency_ns = hops[2];
         let _ = self.compute.record(e.compute_ns.max(1));
         let _ = self.latency.record(latency_ns.max(1));
+        self.hops.record(hops);
         // truth of earlier ticks is no longer needed
         let truth = self.truth.get(&tick).copied();
         while let Some((&k, _)) = self.truth.first_key_value() {
@@ -169,6 +174,8 @@ impl Monitor {
             residual_norm: e.residual_norm,
             compute_ns: e.compute_ns,
             latency_ns,
+            sensor_to_estimator_ns: hops[0],
+            end_to_end_ns: hops[3],
         };
         if let Some(w) = &mut self.csv {
             if row.flags & estimate_flags::STEP_REJECTED == 0 {
@@ -201,10 +208,13 @@ impl Monitor {
             .unwrap_or(Status::new(ProcessKind::Estimator));
         if !self.tty {
             let mut line = format!(
-                "tick {} t={:.2}s {} rate={:.0}/s gaps={} incomplete={} dup={} silent={:#04x} compute p50={:.1}us p99={:.1}us max={:.1}us",
+                "tick {} t={:.2}s {} rate={:.0}/s gaps={} incomplete={} dup={} silent={:#04x} compute p50={:.1}us p99={:.1}us max={:.1}us e2e p50={:.1}us p99={:.1}us budget_misses={} late={} sim_overruns={} sim_skipped={}",
                 last.tick, last.t, phase, self.rate, self.record.monitor_gaps + est.gaps,
                 est.incomplete, est.duplicates, est.silent_sensors,
                 q(&self.compute, 0.5), q(&self.compute, 0.99), self.compute.max() as f64 / 1000.0,
+                q(self.hops.hop(3), 0.5), q(self.hops.hop(3), 0.99),
+                est.budget_misses, est.late_ticks,
+                self.sim_status.map_or(0, |s| s.overruns), self.sim_status.map_or(0, |s| s.skipped),
             );
             for (j, name) in self.record.names.iter().enumerate() {
                 let err = last
@@ -239,9 +249,21 @@ impl Monitor {
             self.record.monitor_gaps, est.incomplete, est.duplicates, est.gaps, est.invalid, est.deadline_misses
         ));
         s.push_str(&format!(
-            "compute p50 {:.1} us  p99 {:.1} us  max {:.1} us    delivery latency p50 {:.1} us  p99 {:.1} us\n\n",
+            "compute p50 {:.1} us  p99 {:.1} us  max {:.1} us    delivery latency p50 {:.1} us  p99 {:.1} us\n",
             q(&self.compute, 0.5), q(&self.compute, 0.99), self.compute.max() as f64 / 1000.0,
             q(&self.latency, 0.5), q(&self.latency, 0.99),
+        ));
+        let sim_st = self
+            .sim_status
+            .unwrap_or(Status::new(ProcessKind::SensorSim));
+        s.push_str(&format!(
+            "sensor->estimator p50 {:.1} us  p99 {:.1} us   end to end p50 {:.1} us  p99 {:.1} us  max {:.1} us\n",
+            q(self.hops.hop(0), 0.5), q(self.hops.hop(0), 0.99),
+            q(self.hops.hop(3), 0.5), q(self.hops.hop(3), 0.99), self.hops.hop(3).max() as f64 / 1000.0,
+        ));
+        s.push_str(&format!(
+            "deadlines: estimator budget misses {}  late ticks {}   sensor overruns {}  skipped {}\n\n",
+            est.budget_misses, est.late_ticks, sim_st.overruns, sim_st.skipped,
         ));
         s.push_str(&format!(
             "{:<14} {:>16} {:>16} {:>10} {:>14}\n",
@@ -281,6 +303,15 @@ impl Monitor {
                 st.deadline_misses,
             ];
         }
+        if let Some(st) = self.est_status {
+            self.record.timing_counters[0] = st.budget_misses;
+            self.record.timing_counters[1] = st.late_ticks;
+        }
+        if let Some(st) = self.sim_status {
+            self.record.timing_counters[2] = st.overruns;
+            self.record.timing_counters[3] = st.skipped;
+            self.record.lockstep = Some(st.lockstep != 0);
+        }
         self.record.layout_version = LAYOUT_VERSION;
         let summary = self.record.summary_text();
         let compute = format!(
@@ -294,9 +325,12 @@ impl Monitor {
         if self.tty {
             println!();
         }
-        print!("{summary}{compute}");
+        let hops = self.hops.table();
+        print!("{summary}{compute}{hops}");
         let sp = self.cli.out_dir.join("summary.txt");
-        std::fs::write(&sp, format!("{summary}{compute}")).map_err(write_err(&sp))?;
+        std::fs::write(&sp, format!("{summary}{compute}{hops}")).map_err(write_err(&sp))?;
+        let lp = self.cli.out_dir.join("latency.tsv");
+        std::fs::write(&lp, self.hops.tsv()).map_err(write_err(&lp))?;
         let rp = self.cli.out_dir.join("run_record.postcard");
         let bytes = postcard::to_stdvec(&self.record).map_err(|e| MonitorError::Write {
             path: rp.clone(),
@@ -353,6 +387,7 @@ fn run(cli: Cli) -> Result<(), MonitorError> {
         csv: None,
         compute: Histogram::new(3).expect("3 significant figures is valid"),
         latency: Histogram::new(3).expect("3 significant figures is valid"),
+        hops: Latencies::default(),
         last_tick: None,
         est_status: None,
         sim_status: None,

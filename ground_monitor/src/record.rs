@@ -18,6 +18,10 @@ pub struct Row {
     pub compute_ns: u64,
     /// Estimator publish to monitor receive, ns.
     pub latency_ns: u64,
+    /// The tick's last sensor message sent to received by the estimator, ns.
+    pub sensor_to_estimator_ns: u64,
+    /// The tick's last sensor message sent to this estimate received by the monitor, ns.
+    pub end_to_end_ns: u64,
 }
 
 /// The postcard record of a run (`run_record.postcard`).
@@ -32,6 +36,11 @@ pub struct RunRecord {
     /// The estimator's final counters: incomplete, duplicates, gaps, invalid, deadline misses.
     pub estimator_counters: [u64; 5],
     pub capture_t: Option<f64>,
+    /// Deadline accounting: estimator budget misses, estimator late ticks, sensor schedule
+    /// overruns, sensor ticks skipped (final status of each).
+    pub timing_counters: [u64; 4],
+    /// The simulator's mode, if its status was seen (a real sensor bus has none).
+    pub lockstep: Option<bool>,
 }
 
 /// Convergence of one parameter.
@@ -105,6 +114,19 @@ impl RunRecord {
             self.estimator_counters[3],
             self.estimator_counters[4],
         ));
+        s.push_str(&format!(
+            "deadlines ({}): estimator {} budget misses, {} late ticks; sensor schedule {} \
+             overruns, {} skipped\n",
+            match self.lockstep {
+                Some(true) => "lockstep: late ticks not counted",
+                Some(false) => "realtime",
+                None => "mode unknown",
+            },
+            self.timing_counters[0],
+            self.timing_counters[1],
+            self.timing_counters[2],
+            self.timing_counters[3],
+        ));
         if let Some(t) = self.capture_t {
             s.push_str(&format!("capture at t = {t} s\n"));
         }
@@ -143,6 +165,8 @@ mod tests {
             residual_norm: 0.0,
             compute_ns: 0,
             latency_ns: 0,
+            sensor_to_estimator_ns: 0,
+            end_to_end_ns: 0,
         }
     }
 

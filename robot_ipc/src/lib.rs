@@ -5,12 +5,14 @@
 
 pub mod channel;
 pub mod cleanup;
+pub mod clock;
 pub mod config;
 pub mod ring;
 pub mod signals;
 pub mod waitset;
 
 pub use channel::{monotonic_ns, Qos, ReceiveError, Receiver, SendError, Sender, SetupError};
+pub use clock::{Clock, ManualClock, MonotonicClock, Wake};
 pub use config::{create_node, init_logging, ConfigError, IpcSettings};
 pub use ring::{RingReader, RingWriter, Stamped};
 pub use waitset::{AttachmentId, FixedWaitSet, WaitEvent, WaitOutcome, WaitSetError};

@@ -64,7 +64,7 @@ fn a_service_of_another_layout_version_is_refused_clearly() {
         .unwrap_err()
         .to_string();
     assert!(
-        e.contains("t/old") && e.contains("layout version 999") && e.contains("this build uses 1"),
+        e.contains("t/old") && e.contains("layout version 999") && e.contains("this build uses 2"),
         "{e}"
     );
 }

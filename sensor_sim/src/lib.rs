@@ -9,6 +9,7 @@ pub mod forcing;
 pub mod live;
 pub mod publisher;
 pub mod scenario;
+pub mod schedule;
 pub mod sensors;
 pub mod simulate;
 pub mod truth;

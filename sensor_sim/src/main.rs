@@ -3,6 +3,7 @@
 
 use clap::{Args, Parser, Subcommand};
 use sensor_sim::publisher::{Mode, PublishOptions};
+use sensor_sim::schedule::OverrunPolicy;
 use sensor_sim::{simulate_to_dir, Scenario};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -54,6 +55,13 @@ struct LiveArgs {
     /// ticks per second in realtime mode
     #[arg(long, default_value_t = 100.0)]
     rate: f64,
+    /// realtime: a tick published later than its due time + this (us) counts as an overrun
+    #[arg(long, default_value_t = 1000)]
+    overrun_tolerance_us: u64,
+    /// realtime: catch-up publishes late ticks back to back (lossless); skip drops a tick whose
+    /// slot has passed
+    #[arg(long, value_enum, default_value_t = OverrunPolicy::CatchUp)]
+    overrun_policy: OverrunPolicy,
     /// lockstep: also wait for the ground monitor's acknowledgements
     #[arg(long)]
     ack_monitor: bool,
@@ -77,6 +85,8 @@ impl LiveArgs {
             ipc: robot_ipc::IpcSettings::resolve(self.iox_prefix, self.iox_config),
             mode: self.mode,
             rate_hz: self.rate,
+            overrun_tolerance: std::time::Duration::from_micros(self.overrun_tolerance_us),
+            overrun_policy: self.overrun_policy,
             ack_monitor: self.ack_monitor,
             samples_out: self.samples_out,
             startup_timeout: std::time::Duration::from_secs_f64(self.startup_timeout.max(0.0)),
@@ -90,10 +100,14 @@ fn live(
     match result {
         Ok(s) => {
             eprintln!(
-                "sensor_sim: published {} ticks in {:.3} s ({:.0} ticks/s){}",
+                "sensor_sim: published {} ticks in {:.3} s ({:.0} ticks/s), schedule: {} overruns, \
+                 {} skipped, latest {:.1} us{}",
                 s.ticks,
                 s.wall.as_secs_f64(),
                 s.ticks as f64 / s.wall.as_secs_f64().max(1e-9),
+                s.schedule.overruns,
+                s.schedule.skipped,
+                s.schedule.max_late_ns as f64 / 1e3,
                 if s.monitor_dropped {
                     " (monitor dropped from the ack set)"
                 } else {

@@ -10,10 +10,11 @@
 //!   monitor that stops acknowledging for [`MONITOR_ACK_TIMEOUT`] is dropped from the ack set
 //!   (the run goes on); an estimator that stops for [`ESTIMATOR_ACK_TIMEOUT`] is an error.
 
+use crate::schedule::{OverrunPolicy, Schedule, ScheduleCounters, Slot};
 use crate::truth::Truth;
 use robot_ipc::{
-    create_node, ConfigError, FixedWaitSet, IpcSettings, Node, Qos, ReceiveError, Receiver,
-    RingReader, SendError, Sender, SetupError, WaitOutcome, WaitSetError,
+    create_node, ConfigError, FixedWaitSet, IpcSettings, MonotonicClock, Node, Qos, ReceiveError,
+    Receiver, RingReader, SendError, Sender, SetupError, WaitOutcome, WaitSetError,
 };
 use shared_types::messages::{
     self, Accelerometer, Actuator, BaseNav, Estimates, Name, ProcessKind, ProcessState, Resolver,
@@ -44,6 +45,10 @@ pub struct PublishOptions {
     pub mode: Mode,
     /// Ticks per second of wall time in realtime mode.
     pub rate_hz: f64,
+    /// Realtime: a tick published later than its due time + this is an overrun.
+    pub overrun_tolerance: Duration,
+    /// Realtime: what happens to a tick whose slot has passed.
+    pub overrun_policy: OverrunPolicy,
     /// Lockstep: also wait for the ground monitor's acknowledgements.
     pub ack_monitor: bool,
     /// Write every published sample here (INTERFACE.md sample log).
@@ -85,6 +90,8 @@ pub struct PublishSummary {
     pub wall: Duration,
     /// Lockstep: the monitor stopped acknowledging and was dropped from the ack set.
     pub monitor_dropped: bool,
+    /// Realtime: the schedule's on-time / overrun / skipped counts.
+    pub schedule: ScheduleCounters,
 }
 
 struct Acker {
@@ -110,7 +117,8 @@ pub struct SamplePublisher {
     status: Status,
     log: Option<SampleLogWriter<BufWriter<std::fs::File>>>,
     started: Option<Instant>,
-    next_due: Option<Instant>,
+    clock: MonotonicClock,
+    schedule: Schedule,
     monitor_dropped: bool,
     _node: Node<robot_ipc::ipc::Service>,
 }
@@ -168,7 +176,12 @@ impl SamplePublisher {
             status,
             log,
             started: None,
-            next_due: None,
+            clock: MonotonicClock,
+            schedule: Schedule::new(
+                (1e9 / opts.rate_hz.max(1e-3)).round() as u64,
+                opts.overrun_tolerance.as_nanos() as u64,
+                opts.overrun_policy,
+            ),
             monitor_dropped: false,
             opts,
             _node: node,
@@ -258,27 +271,26 @@ impl SamplePublisher {
         }
     }
 
-    fn pace(&mut self, tick: u64) -> Result<(), PublishError> {
-        let mut ws = FixedWaitSet::<2>::new();
-        ws.attach(&self.acker.rx_est, None)?;
-        ws.attach(&self.acker.rx_mon, None)?;
+    /// Waits for `tick`'s turn; false: skip it (realtime skip policy, its slot has passed).
+    fn pace(&mut self, tick: u64) -> Result<bool, PublishError> {
         match self.opts.mode {
             Mode::Realtime => {
-                let period = Duration::from_secs_f64(1.0 / self.opts.rate_hz.max(1e-3));
-                let due = *self.next_due.get_or_insert_with(Instant::now);
-                loop {
-                    let now = Instant::now();
-                    if now >= due {
-                        break;
-                    }
-                    if ws.wait(Some(due - now), |_| {})? == WaitOutcome::TerminationRequested {
-                        return Err(PublishError::Terminated);
-                    }
-                    self.drain_acks()?;
+                let slot = self.schedule.next(&self.clock);
+                let c = self.schedule.counters();
+                self.status.overruns = c.overruns;
+                self.status.skipped = c.skipped;
+                match slot {
+                    Slot::Interrupted => return Err(PublishError::Terminated),
+                    Slot::Skip { .. } => return Ok(false),
+                    Slot::Publish { .. } => {}
                 }
-                self.next_due = Some(due + period);
+                // housekeeping only (acks pace lockstep, not realtime)
+                self.drain_acks()?;
             }
             Mode::Lockstep => {
+                let mut ws = FixedWaitSet::<2>::new();
+                ws.attach(&self.acker.rx_est, None)?;
+                ws.attach(&self.acker.rx_mon, None)?;
                 let mut waited_since = Instant::now();
                 loop {
                     self.drain_acks()?;
@@ -314,7 +326,7 @@ impl SamplePublisher {
                 }
             }
         }
-        Ok(())
+        Ok(true)
     }
 
     /// Publishes one tick on every sensor service (and its truth), after pacing.
@@ -325,7 +337,9 @@ impl SamplePublisher {
         truth: Option<&Truth>,
     ) -> Result<(), PublishError> {
         self.started.get_or_insert_with(Instant::now);
-        self.pace(tick)?;
+        if !self.pace(tick)? {
+            return Ok(());
+        }
         let f = messages::split_sample(sample);
         let t = sample.t;
         self.resolver.send(tick, t, &f.resolver)?;
@@ -382,6 +396,7 @@ impl SamplePublisher {
             ticks: self.status.ticks,
             wall: self.started.map_or(Duration::ZERO, |s| s.elapsed()),
             monitor_dropped: self.monitor_dropped,
+            schedule: self.schedule.counters(),
         })
     }
 }

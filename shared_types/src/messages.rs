@@ -17,14 +17,14 @@ use crate::sample_log::Sample;
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Version of every layout in this module. Bump on any change to a payload or the header.
-pub const LAYOUT_VERSION: u32 = 1;
+pub const LAYOUT_VERSION: u32 = 2;
 
 /// Longest UTF-8 name (parameter, model, process message) carried in a payload.
 pub const NAME_LEN: usize = 48;
 
 /// The user header of every message: sequence number and times.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("space_robot.MsgHeader.v1")]
+#[type_name("space_robot.MsgHeader.v2")]
 #[repr(C)]
 pub struct MsgHeader {
     /// [`LAYOUT_VERSION`] of the sender.
@@ -116,7 +116,7 @@ impl Sensor {
 
 /// Resolvers: joint angles q1..qn (rad, unwrapped).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("space_robot.Resolver.v1")]
+#[type_name("space_robot.Resolver.v2")]
 #[repr(C)]
 pub struct Resolver {
     pub n_links: u32,
@@ -125,7 +125,7 @@ pub struct Resolver {
 
 /// Tachometers: joint rates dq1..dqn (rad/s).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("space_robot.Tachometer.v1")]
+#[type_name("space_robot.Tachometer.v2")]
 #[repr(C)]
 pub struct Tachometer {
     pub n_links: u32,
@@ -134,7 +134,7 @@ pub struct Tachometer {
 
 /// Accelerometers: joint accelerations ddq1..ddqn (rad/s^2) and base ddx, ddy, ddtheta.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("space_robot.Accelerometer.v1")]
+#[type_name("space_robot.Accelerometer.v2")]
 #[repr(C)]
 pub struct Accelerometer {
     pub n_links: u32,
@@ -144,7 +144,7 @@ pub struct Accelerometer {
 
 /// Base navigation: pose x, y, theta (m, m, rad) and rates dx, dy, dtheta.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("space_robot.BaseNav.v1")]
+#[type_name("space_robot.BaseNav.v2")]
 #[repr(C)]
 pub struct BaseNav {
     pub pose: [f64; BASE_DOF],
@@ -154,7 +154,7 @@ pub struct BaseNav {
 /// Actuator telemetry: applied joint torques, base generalized forces fx, fy, torque_base,
 /// gripper state (1 = closed / captured).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("space_robot.Actuator.v1")]
+#[type_name("space_robot.Actuator.v2")]
 #[repr(C)]
 pub struct Actuator {
     pub n_links: u32,
@@ -281,7 +281,7 @@ impl Actuator {
 
 /// A fixed-capacity UTF-8 name.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
-#[type_name("space_robot.Name.v1")]
+#[type_name("space_robot.Name.v2")]
 #[repr(C)]
 pub struct Name {
     pub len: u32,
@@ -347,7 +347,7 @@ pub mod estimate_flags {
 
 /// One estimator output per tick: every reported parameter, its standard deviation from P.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("space_robot.Estimates.v1")]
+#[type_name("space_robot.Estimates.v2")]
 #[repr(C)]
 pub struct Estimates {
     /// Number of valid entries in `value` / `sigma` (the reported parameters, in order).
@@ -364,6 +364,10 @@ pub struct Estimates {
     pub residual_norm: f64,
     /// Wall time the core spent on this tick, ns.
     pub compute_ns: u64,
+    /// `sent_ns` of the sensor message that completed this tick (the tick's last), ns.
+    pub sensor_sent_ns: u64,
+    /// Estimator's CLOCK_MONOTONIC when it received that message, ns.
+    pub received_ns: u64,
 }
 
 impl Estimates {
@@ -378,6 +382,8 @@ impl Estimates {
             sigma: [0.0; MAX_PARAMS],
             residual_norm: 0.0,
             compute_ns: 0,
+            sensor_sent_ns: 0,
+            received_ns: 0,
         }
     }
     pub fn values(&self) -> &[f64] {
@@ -391,7 +397,7 @@ impl Estimates {
 /// What the estimator estimates: published once with history, so a late monitor still knows
 /// the column names of the estimates CSV.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("space_robot.EstimatorInfo.v1")]
+#[type_name("space_robot.EstimatorInfo.v2")]
 #[repr(C)]
 pub struct EstimatorInfo {
     pub n_links: u32,
@@ -444,7 +450,7 @@ impl EstimatorInfo {
 
 /// The simulator's true inertia parameters at a tick (evaluation runs only).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("space_robot.Truth.v1")]
+#[type_name("space_robot.Truth.v2")]
 #[repr(C)]
 pub struct Truth {
     pub n_bodies: u32,
@@ -499,7 +505,7 @@ impl ProcessState {
 
 /// Heartbeat and counters of one process (each process has its own status service).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("space_robot.Status.v1")]
+#[type_name("space_robot.Status.v2")]
 #[repr(C)]
 pub struct Status {
     /// [`ProcessKind`] as u32.
@@ -527,6 +533,15 @@ pub struct Status {
     pub invalid: u64,
     /// Deadline misses (sensor silences) so far.
     pub deadline_misses: u64,
+    /// Estimator (realtime and lockstep): ticks whose processing exceeded the budget.
+    pub budget_misses: u64,
+    /// Estimator (realtime): ticks with a sensor message older than one period + tolerance
+    /// when received, or completed after their schedule.
+    pub late_ticks: u64,
+    /// Sensor sim (realtime): ticks published later than their due time + tolerance.
+    pub overruns: u64,
+    /// Sensor sim (realtime, skip policy): ticks not published because their slot had passed.
+    pub skipped: u64,
     /// Free text: the reason of a failure, or a note.
     pub message: Name,
 }
@@ -547,6 +562,10 @@ impl Status {
             gaps: 0,
             invalid: 0,
             deadline_misses: 0,
+            budget_misses: 0,
+            late_ticks: 0,
+            overruns: 0,
+            skipped: 0,
             message: Name::EMPTY,
         }
     }

@@ -5,6 +5,7 @@
 use estimator::runtime::{RunOptions, Runtime};
 use robot_ipc::IpcSettings;
 use sensor_sim::publisher::{Mode, PublishOptions, SamplePublisher};
+use sensor_sim::schedule::OverrunPolicy;
 use sensor_sim::{Scenario, Simulator};
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
@@ -87,6 +88,8 @@ fn estimator_loop_allocates_nothing_over_10k_ticks_through_iceoryx2() {
             ipc,
             mode: Mode::Lockstep,
             rate_hz: 100.0,
+            overrun_tolerance: Duration::from_millis(1),
+            overrun_policy: OverrunPolicy::CatchUp,
             ack_monitor: false,
             samples_out: None,
             startup_timeout: Duration::from_secs(30),

@@ -6,11 +6,14 @@
 //! Estimates, status and info go out through [`RingWriter`]s (shared-memory rings written in
 //! place; iceoryx2 0.10's publisher allocates per loan): a slow or dead monitor never blocks it.
 
+pub mod timing;
+
 use crate::assembler::{Assembler, AssemblerCounters, SensorMsg};
 use crate::phases::{Estimator, EstimatorError, Phase};
 use robot_ipc::{
-    create_node, AttachmentId, ConfigError, FixedWaitSet, IpcSettings, Node, Qos, ReceiveError,
-    Receiver, RingWriter, SendError, SetupError, WaitEvent, WaitOutcome, WaitSetError,
+    create_node, AttachmentId, ConfigError, FixedWaitSet, IpcSettings, MonotonicClock, Node, Qos,
+    ReceiveError, Receiver, RingWriter, SendError, SetupError, WaitEvent, WaitOutcome,
+    WaitSetError,
 };
 use shared_types::messages::{
     estimate_flags, Accelerometer, Actuator, BaseNav, Estimates, EstimatorInfo, MsgHeader, Name,
@@ -20,6 +23,7 @@ use shared_types::services as names;
 use shared_types::{ModelError, ModelFile};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
+use timing::{TickTiming, TimingConfig, TimingCounters};
 
 /// How to run.
 #[derive(Debug, Clone)]
@@ -61,6 +65,8 @@ pub struct RunSummary {
     /// Core step rejections (sample refused by the estimator).
     pub rejected: u64,
     pub deadline_misses: u64,
+    /// Budget misses and late ticks (`timing`).
+    pub timing: TimingCounters,
     /// SIGINT / SIGTERM ended the run before the simulator finished.
     pub terminated: bool,
 }
@@ -88,6 +94,7 @@ pub struct Runtime {
     estimates: Estimates,
     rejected: u64,
     deadline_misses: u64,
+    timing: TickTiming<MonotonicClock>,
     last_t: f64,
     _node: Node<robot_ipc::ipc::Service>,
 }
@@ -157,10 +164,17 @@ impl Runtime {
             estimates,
             rejected: 0,
             deadline_misses: 0,
+            timing: TickTiming::new(MonotonicClock, TimingConfig::default()),
             last_t: 0.0,
             opts,
             _node: node,
         })
+    }
+
+    /// Sets the budget and the lateness limits (default: [`TimingConfig::default`]).
+    pub fn with_timing(mut self, cfg: TimingConfig) -> Runtime {
+        self.timing = TickTiming::new(MonotonicClock, cfg);
+        self
     }
 
     /// What is estimated (names in estimates.csv order).
@@ -210,6 +224,7 @@ impl Runtime {
                     WaitEvent::Notified(id) if id == sim_id => {
                         self.sim_status.drain_events()?;
                         while let Some((_, st)) = self.sim_status.receive()? {
+                            self.timing.set_realtime(st.lockstep == 0);
                             match st.state() {
                                 Some(ProcessState::Finished) => sim_last = Some(st.last()),
                                 Some(ProcessState::Failed) => sim_last = Some(st.last()),
@@ -224,6 +239,9 @@ impl Runtime {
                                 // allocates per new connection), not in the middle of the run
                                 started = true;
                                 self.connect_all()?;
+                                if let Some(last) = self.timing_mode_from_sim()? {
+                                    sim_last = Some(last);
+                                }
                                 ws.reset_deadlines();
                             }
                             let sensor = Sensor::ALL[k];
@@ -278,8 +296,26 @@ impl Runtime {
             counters: self.assembler.counters(),
             rejected: self.rejected,
             deadline_misses: self.deadline_misses,
+            timing: self.timing.counters(),
             terminated,
         })
+    }
+
+    /// Lockstep or realtime, from the simulator's latest status (a real sensor bus publishes
+    /// none: realtime). Read before the first tick so it is accounted in the right mode.
+    /// Returns the simulator's last tick if its final status was among them.
+    fn timing_mode_from_sim(&mut self) -> Result<Option<Option<u64>>, RunError> {
+        let mut last = None;
+        while let Some((_, st)) = self.sim_status.receive()? {
+            self.timing.set_realtime(st.lockstep == 0);
+            if matches!(
+                st.state(),
+                Some(ProcessState::Finished) | Some(ProcessState::Failed)
+            ) {
+                last = Some(st.last());
+            }
+        }
+        Ok(last)
     }
 
     fn connect_all(&self) -> Result<(), RunError> {
@@ -321,14 +357,15 @@ impl Runtime {
         msg: SensorMsg,
         on_tick: &mut impl FnMut(u64),
     ) -> Result<(), RunError> {
+        let recv_ns = self.timing.received(h.tick, h.sent_ns);
         let (tick, sample) = match self.assembler.accept(h.tick, h.t, &msg) {
             Ok(Some(done)) => done,
             Ok(None) => return Ok(()),
             Err(_) => return Ok(()), // counted as invalid in the assembler's counters
         };
-        let start = Instant::now();
+        let start = self.timing.now_ns();
         let step = self.estimator.step(&sample);
-        let compute_ns = start.elapsed().as_nanos() as u64;
+        let compute_ns = self.timing.now_ns().saturating_sub(start);
         let e = &mut self.estimates;
         match step {
             Ok(report) => {
@@ -356,7 +393,10 @@ impl Runtime {
             Phase::PostCapture => WirePhase::PostCapture as u8,
         };
         e.compute_ns = compute_ns;
+        e.sensor_sent_ns = h.sent_ns;
+        e.received_ns = recv_ns;
         self.estimates_tx.write(tick, sample.t, &self.estimates)?;
+        self.timing.completed(tick, h.sent_ns, recv_ns);
         self.status.has_tick = 1;
         self.status.last_tick = tick;
         self.status.ticks += 1;
@@ -376,6 +416,9 @@ impl Runtime {
         s.gaps = c.gaps;
         s.invalid = c.invalid + self.rejected;
         s.deadline_misses = self.deadline_misses;
+        let t = self.timing.counters();
+        s.budget_misses = t.budget_misses;
+        s.late_ticks = t.late_ticks;
         self.status_tx.write(s.last_tick, self.last_t, s)?;
         Ok(())
     }

@@ -1,0 +1,232 @@
+//! `ipc_probe`: the floor under the system's latencies, one raw iceoryx2 publish -> receive hop
+//! between two processes, as an HdrHistogram.
+//!
+//! The same path as a sensor message to the estimator: the actuator payload, a
+//! [`robot_ipc::Sender`] (pub-sub with the `MsgHeader` user header + notifier) with
+//! [`robot_ipc::Qos::SENSOR`], received by a [`robot_ipc::Receiver`] woken through the
+//! [`robot_ipc::FixedWaitSet`] (`poll(2)` on the listener), latency = receive time - the
+//! header's `sent_ns` (CLOCK_MONOTONIC). The publisher is a second process (this binary
+//! re-executed with `--publish`) paced by `clock_nanosleep` at `--period-us`.
+//!
+//!     ipc_probe [--count N] [--period-us P] [--warmup W] [--label TEXT] [--iox-config FILE]
+//!
+//! Prints `latency.tsv` rows (`hop, count, p50_ns, p99_ns, p999_ns, max_ns`) to stdout and a
+//! readable line plus the lost count to stderr. The first `--warmup` messages (default 10:
+//! the first receive maps the publisher's data segment) are not recorded.
+
+use hdrhistogram::Histogram;
+use robot_ipc::{
+    create_node, Clock, FixedWaitSet, IpcSettings, MonotonicClock, Qos, Receiver, Sender,
+    WaitOutcome, Wake,
+};
+use shared_types::messages::{Actuator, ProcessKind};
+use shared_types::MAX_LINKS;
+use std::path::PathBuf;
+use std::process::{Command, ExitCode};
+use std::time::{Duration, Instant};
+
+const SERVICE: &str = "space_robot/probe/actuator";
+
+struct Args {
+    publish: bool,
+    count: u64,
+    period_us: u64,
+    warmup: u64,
+    label: Option<String>,
+    prefix: Option<String>,
+    iox_config: Option<PathBuf>,
+}
+
+fn parse() -> Result<Args, String> {
+    let mut a = Args {
+        publish: false,
+        count: 2000,
+        period_us: 10_000,
+        warmup: 10,
+        label: None,
+        prefix: None,
+        iox_config: None,
+    };
+    let mut it = std::env::args().skip(1);
+    while let Some(k) = it.next() {
+        let mut val = || it.next().ok_or_else(|| format!("{k} needs a value"));
+        let num = |v: String| v.parse::<u64>().map_err(|e| format!("{k} {v}: {e}"));
+        match k.as_str() {
+            "--publish" => a.publish = true,
+            "--count" => a.count = num(val()?)?,
+            "--period-us" => a.period_us = num(val()?)?,
+            "--warmup" => a.warmup = num(val()?)?,
+            "--label" => a.label = Some(val()?),
+            "--iox-prefix" => a.prefix = Some(val()?),
+            "--iox-config" => a.iox_config = Some(PathBuf::from(val()?)),
+            "-h" | "--help" => {
+                return Err("usage: ipc_probe [--count N] [--period-us P] [--warmup W] \
+                            [--label TEXT] [--iox-config FILE]"
+                    .into())
+            }
+            other => return Err(format!("unknown argument {other}")),
+        }
+    }
+    Ok(a)
+}
+
+fn payload() -> Actuator {
+    Actuator {
+        n_links: 4,
+        gripper_closed: 0,
+        _pad: [0; 3],
+        joint_torque: [0.5; MAX_LINKS],
+        base_force: [0.0; 3],
+    }
+}
+
+/// The child: waits for the subscriber, then sends `count` messages on a `period` schedule.
+fn publish(a: &Args, settings: &IpcSettings) -> Result<(), String> {
+    let node = create_node(
+        &settings.config().map_err(|e| e.to_string())?,
+        ProcessKind::SensorSim,
+    )
+    .map_err(|e| e.to_string())?;
+    let tx = Sender::new(&node, SERVICE, Qos::SENSOR, ProcessKind::SensorSim)
+        .map_err(|e| e.to_string())?;
+    let until = Instant::now() + Duration::from_secs(10);
+    while tx.subscribers() == 0 {
+        if Instant::now() >= until {
+            return Err("no subscriber within 10 s".into());
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    tx.update_connections().map_err(|e| e.to_string())?;
+    let clock = MonotonicClock;
+    let period = a.period_us * 1_000;
+    let start = clock.now_ns() + 1_000_000;
+    let p = payload();
+    for k in 0..a.count {
+        if clock.sleep_until(start + k * period) == Wake::Interrupted {
+            return Err("interrupted".into());
+        }
+        tx.send(k, k as f64 * period as f64 * 1e-9, &p)
+            .map_err(|e| e.to_string())?;
+    }
+    Ok(())
+}
+
+/// The parent: subscribes, starts the publisher, records every hop.
+fn measure(a: &Args, settings: &IpcSettings) -> Result<(), String> {
+    let node = create_node(
+        &settings.config().map_err(|e| e.to_string())?,
+        ProcessKind::Estimator,
+    )
+    .map_err(|e| e.to_string())?;
+    let rx = Receiver::<Actuator>::new(&node, SERVICE, Qos::SENSOR).map_err(|e| e.to_string())?;
+    let mut ws = FixedWaitSet::<1>::new();
+    ws.attach(&rx, None).map_err(|e| e.to_string())?;
+    let exe = std::env::current_exe().map_err(|e| e.to_string())?;
+    let mut cmd = Command::new(exe);
+    cmd.args(["--publish", "--iox-prefix", &settings.prefix])
+        .args(["--count", &a.count.to_string()])
+        .args(["--period-us", &a.period_us.to_string()]);
+    if let Some(c) = &settings.config_file {
+        cmd.arg("--iox-config").arg(c);
+    }
+    let mut child = cmd
+        .spawn()
+        .map_err(|e| format!("cannot start the publisher: {e}"))?;
+    let mut h = Histogram::<u64>::new(3).expect("3 significant figures is valid");
+    let (mut received, mut last) = (0u64, None::<u64>);
+    let mut exited_at: Option<Instant> = None;
+    let clock = MonotonicClock;
+    loop {
+        let outcome = ws
+            .wait(Some(Duration::from_millis(100)), |_| {})
+            .map_err(|e| e.to_string())?;
+        if outcome == WaitOutcome::TerminationRequested {
+            let _ = child.kill();
+            return Err("interrupted".into());
+        }
+        rx.drain_events().map_err(|e| e.to_string())?;
+        while let Some((hd, _)) = rx.receive().map_err(|e| e.to_string())? {
+            let now = clock.now_ns();
+            received += 1;
+            last = Some(hd.tick);
+            if hd.tick >= a.warmup {
+                let _ = h.record(now.saturating_sub(hd.sent_ns).max(1));
+            }
+        }
+        if last == Some(a.count.saturating_sub(1)) {
+            break;
+        }
+        if exited_at.is_none() {
+            if let Some(status) = child.try_wait().map_err(|e| e.to_string())? {
+                if !status.success() {
+                    return Err(format!("publisher failed: {status}"));
+                }
+                exited_at = Some(Instant::now());
+            }
+        } else if exited_at.is_some_and(|t| t.elapsed() > Duration::from_secs(1)) {
+            break; // the last messages were lost: count them
+        }
+    }
+    let status = child.wait().map_err(|e| e.to_string())?;
+    if !status.success() {
+        return Err(format!("publisher failed: {status}"));
+    }
+    let label = a
+        .label
+        .clone()
+        .unwrap_or_else(|| format!("raw hop, {} us period", a.period_us));
+    println!("hop\tcount\tp50_ns\tp99_ns\tp999_ns\tmax_ns");
+    println!(
+        "{label}\t{}\t{}\t{}\t{}\t{}",
+        h.len(),
+        h.value_at_quantile(0.5),
+        h.value_at_quantile(0.99),
+        h.value_at_quantile(0.999),
+        h.max()
+    );
+    eprintln!(
+        "ipc_probe: {label}: sent {}, received {received}, lost {}, recorded {} (warm-up {}): \
+         p50 {:.1} us, p99 {:.1} us, p99.9 {:.1} us, max {:.1} us",
+        a.count,
+        a.count - received,
+        h.len(),
+        a.warmup.min(received),
+        h.value_at_quantile(0.5) as f64 / 1e3,
+        h.value_at_quantile(0.99) as f64 / 1e3,
+        h.value_at_quantile(0.999) as f64 / 1e3,
+        h.max() as f64 / 1e3,
+    );
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    let a = match parse() {
+        Ok(a) => a,
+        Err(e) => {
+            eprintln!("ipc_probe: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    robot_ipc::init_logging();
+    if let Err(e) = robot_ipc::signals::install() {
+        eprintln!("ipc_probe: cannot install signal handlers: {e}");
+        return ExitCode::FAILURE;
+    }
+    let prefix = a
+        .prefix
+        .clone()
+        .unwrap_or_else(|| format!("probe{}_", std::process::id()));
+    let settings = IpcSettings::resolve(Some(prefix), a.iox_config.clone());
+    let r = if a.publish {
+        publish(&a, &settings)
+    } else {
+        measure(&a, &settings)
+    };
+    match r {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("ipc_probe: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
