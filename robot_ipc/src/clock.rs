@@ -118,7 +118,11 @@ mod tests {
         assert_eq!(c.now_ns(), 1_500);
         assert_eq!(c.sleep_until(1_200), Wake::Reached); // passed: no change
         assert_eq!(c.now_ns(), 1_500);
-        assert_eq!((&c).sleep_until(4_000), Wake::Reached);
+        // through the blanket impl for references
+        fn sleep(clock: impl Clock, t: u64) -> Wake {
+            clock.sleep_until(t)
+        }
+        assert_eq!(sleep(&c, 4_000), Wake::Reached);
         assert_eq!(c.now_ns(), 4_000);
     }
 
