@@ -118,8 +118,10 @@ mod tests {
         for tick in 0..10 {
             let slot = s.next(&clock);
             slots.push(slot);
-            // publishing and simulating the next sample take 100 us
-            clock.advance(100_000);
+            // publishing and simulating the next sample take 100 us (a skipped tick: nothing)
+            if matches!(slot, Slot::Publish { .. }) {
+                clock.advance(100_000);
+            }
             if tick == stall_after {
                 clock.advance(stall_ns);
             }

@@ -221,6 +221,13 @@ fn monitor_killed(
     let p = prefix(tag);
     let [mut monitor, mut estimator, mut simp] =
         spawn_three(&dir, &p, &sim.join("model.toml"), &sc, sim_args);
+    // from when the monitor is up (it announces itself before it creates estimates.csv): a
+    // monitor stopped before the simulator saw it would never be waited for
+    let until = std::time::Instant::now() + Duration::from_secs(30);
+    while !dir.join("monitor/estimates.csv").exists() {
+        assert!(std::time::Instant::now() < until, "the monitor never came up");
+        std::thread::sleep(Duration::from_millis(10));
+    }
     std::thread::sleep(kill_after);
     // first stopped (a hung console), then killed
     signal(&monitor, libc::SIGSTOP);
