@@ -101,13 +101,14 @@ fn live(
         Ok(s) => {
             eprintln!(
                 "sensor_sim: published {} ticks in {:.3} s ({:.0} ticks/s), schedule: {} overruns, \
-                 {} skipped, latest {:.1} us{}",
+                 {} skipped, latest {:.1} us (tick {}){}",
                 s.ticks,
                 s.wall.as_secs_f64(),
                 s.ticks as f64 / s.wall.as_secs_f64().max(1e-9),
                 s.schedule.overruns,
                 s.schedule.skipped,
                 s.schedule.max_late_ns as f64 / 1e3,
+                s.schedule.max_late_index,
                 if s.monitor_dropped {
                     " (monitor dropped from the ack set)"
                 } else {

@@ -45,6 +45,8 @@ pub struct ScheduleCounters {
     pub skipped: u64,
     /// Largest lateness of a published tick, ns.
     pub max_late_ns: u64,
+    /// Which tick (from 0, in schedule order) that was.
+    pub max_late_index: u64,
 }
 
 /// An anchored periodic schedule.
@@ -54,6 +56,8 @@ pub struct Schedule {
     tolerance_ns: u64,
     policy: OverrunPolicy,
     next_due: Option<u64>,
+    /// Ticks scheduled so far.
+    index: u64,
     counters: ScheduleCounters,
 }
 
@@ -64,6 +68,7 @@ impl Schedule {
             tolerance_ns,
             policy,
             next_due: None,
+            index: 0,
             counters: ScheduleCounters::default(),
         }
     }
@@ -76,6 +81,8 @@ impl Schedule {
         }
         let now = clock.now_ns();
         self.next_due = Some(due + self.period_ns);
+        let index = self.index;
+        self.index += 1;
         if self.policy == OverrunPolicy::Skip && now >= due + self.period_ns {
             self.counters.skipped += 1;
             return Slot::Skip { due_ns: due };
@@ -86,7 +93,10 @@ impl Schedule {
         } else {
             self.counters.on_time += 1;
         }
-        self.counters.max_late_ns = self.counters.max_late_ns.max(late_ns);
+        if late_ns > self.counters.max_late_ns {
+            self.counters.max_late_ns = late_ns;
+            self.counters.max_late_index = index;
+        }
         Slot::Publish {
             due_ns: due,
             late_ns,
@@ -163,7 +173,7 @@ mod tests {
                 late_ns: P / 2
             }
         );
-        assert_eq!(c.max_late_ns, P / 2);
+        assert_eq!((c.max_late_ns, c.max_late_index), (P / 2, 7));
     }
 
     #[test]

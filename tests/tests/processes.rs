@@ -225,7 +225,10 @@ fn monitor_killed(
     // monitor stopped before the simulator saw it would never be waited for
     let until = std::time::Instant::now() + Duration::from_secs(30);
     while !dir.join("monitor/estimates.csv").exists() {
-        assert!(std::time::Instant::now() < until, "the monitor never came up");
+        assert!(
+            std::time::Instant::now() < until,
+            "the monitor never came up"
+        );
         std::thread::sleep(Duration::from_millis(10));
     }
     std::thread::sleep(kill_after);
