@@ -362,9 +362,10 @@ fn launch(cli: Cli) -> Result<(), LaunchError> {
     let services = cleanup::list_services(&config)?;
     let record = format!(
         "mode = \"{}\"\niox_prefix = \"{prefix}\"\nwall_seconds = {}\ninterrupted = {interrupted}\n\
-         stale_nodes_removed = {}\nservices_left = {:?}\n{}",
+         stale_nodes_removed_before = {}\nstale_nodes_removed = {}\nservices_left = {:?}\n{}",
         cli.mode.name(),
         started.elapsed().as_secs_f64(),
+        before.dead_nodes_removed,
         after.dead_nodes_removed,
         services,
         procs

@@ -17,14 +17,14 @@ use crate::sample_log::Sample;
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Version of every layout in this module. Bump on any change to a payload or the header.
-pub const LAYOUT_VERSION: u32 = 2;
+pub const LAYOUT_VERSION: u32 = 3;
 
 /// Longest UTF-8 name (parameter, model, process message) carried in a payload.
 pub const NAME_LEN: usize = 48;
 
 /// The user header of every message: sequence number and times.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("space_robot.MsgHeader.v2")]
+#[type_name("space_robot.MsgHeader.v3")]
 #[repr(C)]
 pub struct MsgHeader {
     /// [`LAYOUT_VERSION`] of the sender.
@@ -116,7 +116,7 @@ impl Sensor {
 
 /// Resolvers: joint angles q1..qn (rad, unwrapped).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("space_robot.Resolver.v2")]
+#[type_name("space_robot.Resolver.v3")]
 #[repr(C)]
 pub struct Resolver {
     pub n_links: u32,
@@ -125,7 +125,7 @@ pub struct Resolver {
 
 /// Tachometers: joint rates dq1..dqn (rad/s).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("space_robot.Tachometer.v2")]
+#[type_name("space_robot.Tachometer.v3")]
 #[repr(C)]
 pub struct Tachometer {
     pub n_links: u32,
@@ -134,7 +134,7 @@ pub struct Tachometer {
 
 /// Accelerometers: joint accelerations ddq1..ddqn (rad/s^2) and base ddx, ddy, ddtheta.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("space_robot.Accelerometer.v2")]
+#[type_name("space_robot.Accelerometer.v3")]
 #[repr(C)]
 pub struct Accelerometer {
     pub n_links: u32,
@@ -144,7 +144,7 @@ pub struct Accelerometer {
 
 /// Base navigation: pose x, y, theta (m, m, rad) and rates dx, dy, dtheta.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("space_robot.BaseNav.v2")]
+#[type_name("space_robot.BaseNav.v3")]
 #[repr(C)]
 pub struct BaseNav {
     pub pose: [f64; BASE_DOF],
@@ -154,7 +154,7 @@ pub struct BaseNav {
 /// Actuator telemetry: applied joint torques, base generalized forces fx, fy, torque_base,
 /// gripper state (1 = closed / captured).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("space_robot.Actuator.v2")]
+#[type_name("space_robot.Actuator.v3")]
 #[repr(C)]
 pub struct Actuator {
     pub n_links: u32,
@@ -281,7 +281,7 @@ impl Actuator {
 
 /// A fixed-capacity UTF-8 name.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
-#[type_name("space_robot.Name.v2")]
+#[type_name("space_robot.Name.v3")]
 #[repr(C)]
 pub struct Name {
     pub len: u32,
@@ -343,11 +343,36 @@ pub mod estimate_flags {
     pub const STEP_REJECTED: u32 = 1 << 1;
     /// At least one sensor is currently silent (see the estimator status).
     pub const SENSOR_SILENT: u32 = 1 << 2;
+    /// At least one current unknown is outside its physical bounds (mass or izz <= 0): the
+    /// values are the filter's state, not a valid estimate.
+    pub const NON_PHYSICAL: u32 = 1 << 3;
+    /// The covariance lost positive definiteness at this tick and was reset to p0 I (the
+    /// update was dropped): sigmas are the prior's, not a valid confidence.
+    pub const COVARIANCE_RESET: u32 = 1 << 4;
+    /// The estimator resumed from a checkpoint at this tick (first estimate after a restart).
+    pub const RESUMED: u32 = 1 << 5;
+    /// Any of these bits means the row must not be used as a valid estimate.
+    pub const NOT_VALID: u32 = STEP_REJECTED | NON_PHYSICAL | COVARIANCE_RESET;
+
+    /// Short names of the set bits, for consoles and summaries.
+    pub fn names(flags: u32) -> impl Iterator<Item = &'static str> {
+        [
+            (CAPTURED_NOW, "captured"),
+            (STEP_REJECTED, "rejected"),
+            (SENSOR_SILENT, "sensor-silent"),
+            (NON_PHYSICAL, "non-physical"),
+            (COVARIANCE_RESET, "covariance-reset"),
+            (RESUMED, "resumed"),
+        ]
+        .into_iter()
+        .filter(move |(b, _)| flags & b != 0)
+        .map(|(_, n)| n)
+    }
 }
 
 /// One estimator output per tick: every reported parameter, its standard deviation from P.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("space_robot.Estimates.v2")]
+#[type_name("space_robot.Estimates.v3")]
 #[repr(C)]
 pub struct Estimates {
     /// Number of valid entries in `value` / `sigma` (the reported parameters, in order).
@@ -397,7 +422,7 @@ impl Estimates {
 /// What the estimator estimates: published once with history, so a late monitor still knows
 /// the column names of the estimates CSV.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("space_robot.EstimatorInfo.v2")]
+#[type_name("space_robot.EstimatorInfo.v3")]
 #[repr(C)]
 pub struct EstimatorInfo {
     pub n_links: u32,
@@ -450,7 +475,7 @@ impl EstimatorInfo {
 
 /// The simulator's true inertia parameters at a tick (evaluation runs only).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("space_robot.Truth.v2")]
+#[type_name("space_robot.Truth.v3")]
 #[repr(C)]
 pub struct Truth {
     pub n_bodies: u32,
@@ -505,7 +530,7 @@ impl ProcessState {
 
 /// Heartbeat and counters of one process (each process has its own status service).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("space_robot.Status.v2")]
+#[type_name("space_robot.Status.v3")]
 #[repr(C)]
 pub struct Status {
     /// [`ProcessKind`] as u32.
@@ -533,6 +558,23 @@ pub struct Status {
     pub invalid: u64,
     /// Deadline misses (sensor silences) so far.
     pub deadline_misses: u64,
+    /// Estimator: messages for a tick older than the last one of the same sensor.
+    pub out_of_order: u64,
+    /// Estimator: stale messages: for a tick already processed or abandoned, a sample time not
+    /// after the last processed one, or a send time older than the maximum message age.
+    pub stale: u64,
+    /// Estimator: messages whose header carries another layout version.
+    pub layout_mismatch: u64,
+    /// Estimator: estimates published flagged non-physical (some unknown has mass/izz <= 0).
+    pub non_physical: u64,
+    /// Estimator: covariance resets (P lost positive definiteness) so far.
+    pub covariance_resets: u64,
+    /// Estimator: 1 if this instance resumed from a checkpoint; then `resume_tick` is the
+    /// checkpoint's tick (the first tick it needs is `resume_tick + 1`).
+    pub resumed: u32,
+    /// Estimator: process id of this instance (a restarted estimator has another).
+    pub instance: u32,
+    pub resume_tick: u64,
     /// Estimator (realtime and lockstep): ticks whose processing exceeded the budget.
     pub budget_misses: u64,
     /// Estimator (realtime): ticks with a sensor message older than one period + tolerance
@@ -562,6 +604,14 @@ impl Status {
             gaps: 0,
             invalid: 0,
             deadline_misses: 0,
+            out_of_order: 0,
+            stale: 0,
+            layout_mismatch: 0,
+            non_physical: 0,
+            covariance_resets: 0,
+            resumed: 0,
+            instance: std::process::id(),
+            resume_tick: 0,
             budget_misses: 0,
             late_ticks: 0,
             overruns: 0,

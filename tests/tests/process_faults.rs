@@ -1,0 +1,421 @@
+//! Process faults, with the real binaries: the estimator SIGKILLed mid-run (a new instance
+//! resumes from its checkpoint), the simulator SIGKILLed (the estimator reports silent sensors and goes on with a
+//! replay of the remainder), the monitor SIGSTOPped for 10 s, and stale iceoryx2 resources
+//! of three SIGKILLed processes cleaned before the next run under the same prefix.
+
+use robot_ipc::{create_node, IpcSettings, RingReader};
+use shared_types::messages::{ProcessKind, Sensor, Status};
+use shared_types::services as names;
+use std::path::Path;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+use system_tests::{
+    bin, config, prefix, run_ok, scenario_with_duration, scratch, signal, wait_for,
+};
+
+fn read(p: &Path) -> String {
+    std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+}
+
+fn simulate(scenario: &Path, dir: &Path) {
+    run_ok(
+        Command::new(bin("sensor_sim"))
+            .arg("simulate")
+            .arg("--scenario")
+            .arg(scenario)
+            .arg("--output-dir")
+            .arg(dir),
+    );
+}
+
+fn offline(model: &Path, input: &Path, output: &Path) -> String {
+    run_ok(
+        Command::new(bin("estimator"))
+            .args(["offline", "--model"])
+            .arg(model)
+            .arg("--input")
+            .arg(input)
+            .arg("--output")
+            .arg(output),
+    );
+    read(output)
+}
+
+/// The estimator SIGKILLed mid-run leaves its last checkpoint (written atomically every 50
+/// ticks). A new estimator with the same `--checkpoint` resumes from it; fed the rest of the
+/// log from the checkpoint tick + 1 (`sensor_sim replay --from-tick`), it ends with exactly the
+/// offline estimates: nothing but the outage is lost.
+#[test]
+fn a_killed_estimator_resumes_from_its_checkpoint_and_ends_equal_to_offline() {
+    let dir = scratch("resume");
+    let sim = dir.join("sim");
+    simulate(
+        &scenario_with_duration("case2_postcapture_medium", 30.0, &dir),
+        &sim,
+    );
+    let (model, samples) = (sim.join("model.toml"), sim.join("samples.csv"));
+    let ckpt = dir.join("estimator.ckpt");
+    let log = |n: &str| std::fs::File::create(dir.join(format!("{n}.log"))).unwrap();
+    let estimator = |p: &str, logname: &str| {
+        Command::new(bin("estimator"))
+            .args([
+                "run",
+                "--iox-prefix",
+                p,
+                "--checkpoint-every",
+                "50",
+                "--model",
+            ])
+            .arg(&model)
+            .arg("--checkpoint")
+            .arg(&ckpt)
+            .stderr(log(logname))
+            .spawn()
+            .unwrap()
+    };
+    let monitor = |p: &str, out: &str| {
+        Command::new(bin("ground_monitor"))
+            .args(["--plain", "--iox-prefix", p, "--out-dir"])
+            .arg(dir.join(out))
+            .stdout(Stdio::null())
+            .stderr(log(out))
+            .spawn()
+            .unwrap()
+    };
+    let replay = |p: &str, from: u64, logname: &str| {
+        Command::new(bin("sensor_sim"))
+            .args(["replay", "--iox-prefix", p, "--input"])
+            .arg(&samples)
+            .args(["--mode", "realtime", "--rate", "400"])
+            .args(["--from-tick", &from.to_string()])
+            .stderr(log(logname))
+            .spawn()
+            .unwrap()
+    };
+    // first life: killed once it has checkpointed a few times
+    let p1 = prefix("resume1");
+    let mut m1 = monitor(&p1, "mon1");
+    let mut e1 = estimator(&p1, "estimator1");
+    let mut s1 = replay(&p1, 0, "sim1");
+    let (node, mut st) = status_reader(&p1);
+    wait_status(&mut st, "tick 400", |s| s.last() >= Some(400));
+    signal(&e1, libc::SIGKILL);
+    let _ = e1.wait();
+    drop(st);
+    drop(node);
+    for c in [&mut s1, &mut m1] {
+        signal(c, libc::SIGINT);
+        let _ = wait_for(c, "first run", Duration::from_secs(30));
+    }
+    let c = estimator::checkpoint::read(&ckpt).unwrap();
+    let model_file = shared_types::ModelFile::load(&model).unwrap();
+    let (_, cp) = estimator::Estimator::from_checkpoint(&model_file, &c).unwrap();
+    assert!(cp.tick >= 399 && (cp.tick + 1) % 50 == 0, "{}", cp.tick);
+    // second life, on a fresh prefix: resumes from the checkpoint
+    let p2 = prefix("resume2");
+    let mut m2 = monitor(&p2, "mon2");
+    let spawned = Instant::now();
+    let mut e2 = estimator(&p2, "estimator2");
+    let (node, mut st) = status_reader(&p2);
+    let up = wait_status(&mut st, "running", |s| s.state == 1);
+    let restart = spawned.elapsed();
+    assert_eq!((up.resumed, up.resume_tick), (1, cp.tick), "{up:?}");
+    drop(st);
+    drop(node);
+    let mut s2 = replay(&p2, cp.tick + 1, "sim2");
+    for (c, what) in [
+        (&mut s2, "sim"),
+        (&mut e2, "estimator"),
+        (&mut m2, "monitor"),
+    ] {
+        let s = wait_for(c, what, Duration::from_secs(60));
+        assert!(s.success(), "{what}: {s}");
+    }
+    let elog = read(&dir.join("estimator2.log"));
+    assert!(
+        elog.contains(&format!("resumed from checkpoint at tick {}", cp.tick)),
+        "{elog}"
+    );
+    let n_rest = 3001 - (cp.tick + 1);
+    assert!(
+        elog.contains(&format!("{n_rest} ticks processed, 0 incomplete")),
+        "{elog}"
+    );
+    // the resumed rows are exactly offline's rows of those ticks
+    let off = offline(&model, &samples, &dir.join("offline.csv"));
+    let off_rows: Vec<&str> = off.lines().skip(1).collect();
+    let live = read(&dir.join("mon2/estimates.csv"));
+    let live_rows: Vec<&str> = live.lines().skip(1).collect();
+    assert_eq!(live_rows.len() as u64, n_rest);
+    assert!(live_rows == off_rows[(cp.tick + 1) as usize..]);
+    let summary = read(&dir.join("mon2/summary.txt"));
+    assert!(
+        summary.contains(&format!(
+            "estimator resumed from a checkpoint at ticks [{}]",
+            cp.tick + 1
+        )),
+        "{summary}"
+    );
+    assert!(
+        summary.contains(&format!("missing ticks (1 ranges): 0-{}", cp.tick)),
+        "{summary}"
+    );
+    eprintln!(
+        "checkpoint at tick {}; start -> resumed instance running: {restart:?}",
+        cp.tick
+    );
+}
+
+fn launcher(out: &Path, p: &str, sc: &Path, mode: &str) -> Child {
+    Command::new(bin("launcher"))
+        .arg("--out")
+        .arg(out)
+        .args(["--iox-prefix", p, "--plain", "--mode", mode, "--scenario"])
+        .arg(sc)
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap()
+}
+
+fn status_reader(p: &str) -> (robot_ipc::Node<robot_ipc::ipc::Service>, RingReader<Status>) {
+    let ipc = IpcSettings {
+        prefix: p.to_string(),
+        config_file: None,
+    };
+    let node = create_node(&ipc.config().unwrap(), ProcessKind::GroundMonitor).unwrap();
+    let r = RingReader::<Status>::open(
+        &node,
+        names::ESTIMATOR_STATUS_SERVICE,
+        1,
+        Duration::from_secs(20),
+    )
+    .unwrap();
+    (node, r)
+}
+
+fn wait_status(r: &mut RingReader<Status>, what: &str, f: impl Fn(&Status) -> bool) -> Status {
+    let until = Instant::now() + Duration::from_secs(20);
+    let mut last = None;
+    loop {
+        if let Some((_, s)) = r.latest() {
+            last = Some(s);
+        }
+        if let Some(s) = last.filter(|s| f(s)) {
+            return s;
+        }
+        assert!(
+            Instant::now() < until,
+            "status never showed {what}: {last:?}"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+#[test]
+fn a_killed_sensor_sim_is_reported_silent_and_a_replay_of_the_remainder_resumes() {
+    let dir = scratch("simkill");
+    let sim = dir.join("sim");
+    simulate(
+        &scenario_with_duration("case2_postcapture_medium", 6.0, &dir),
+        &sim,
+    );
+    let (model, samples) = (sim.join("model.toml"), sim.join("samples.csv"));
+    let p = prefix("simkill");
+    let log = |n: &str| std::fs::File::create(dir.join(format!("{n}.log"))).unwrap();
+    let mon_dir = dir.join("monitor");
+    let mut monitor = Command::new(bin("ground_monitor"))
+        .args(["--plain", "--iox-prefix", &p, "--out-dir"])
+        .arg(&mon_dir)
+        .stdout(log("monitor.out"))
+        .stderr(log("monitor"))
+        .spawn()
+        .unwrap();
+    let mut estimator = Command::new(bin("estimator"))
+        .args([
+            "run",
+            "--sensor-deadline-ms",
+            "200",
+            "--iox-prefix",
+            &p,
+            "--model",
+        ])
+        .arg(&model)
+        .stderr(log("estimator"))
+        .spawn()
+        .unwrap();
+    let replay = |from: u64, logname: &str| {
+        Command::new(bin("sensor_sim"))
+            .args(["replay", "--iox-prefix", &p, "--input"])
+            .arg(&samples)
+            .args(["--mode", "realtime", "--rate", "200"])
+            .args(["--from-tick", &from.to_string()])
+            .stderr(log(logname))
+            .spawn()
+            .unwrap()
+    };
+    let mut first = replay(0, "sensor_sim");
+    let (_node, mut st) = status_reader(&p);
+    wait_status(&mut st, "200 ticks", |s| s.last() >= Some(200));
+    signal(&first, libc::SIGKILL);
+    let _ = first.wait();
+    let silent = wait_status(&mut st, "every sensor silent", |s| {
+        s.silent_sensors == Sensor::ALL_MASK
+    });
+    let k = silent.last().unwrap();
+    assert!(k > 200 && k < 600, "{silent:?}");
+    // a new simulator replays the rest of the log, continuing the tick numbers
+    let mut second = replay(k + 1, "sensor_sim2");
+    let back = wait_status(&mut st, "sensors back", |s| {
+        s.silent_sensors == 0 && s.last() > Some(k + 50)
+    });
+    assert!(back.deadline_misses >= 5, "{back:?}");
+    for (c, what) in [
+        (&mut second, "sensor_sim 2"),
+        (&mut estimator, "estimator"),
+        (&mut monitor, "monitor"),
+    ] {
+        let s = wait_for(c, what, Duration::from_secs(60));
+        assert!(s.success(), "{what}: {s}");
+    }
+    // nothing lost: ticks 0..=k from the first simulator, k+1.. from the second
+    let elog = read(&dir.join("estimator.log"));
+    assert!(
+        elog.contains("601 ticks processed, 0 incomplete") && elog.contains("0 gaps, 0 invalid"),
+        "{elog}"
+    );
+    let off = offline(&model, &samples, &dir.join("offline.csv"));
+    assert!(read(&mon_dir.join("estimates.csv")) == off);
+}
+
+#[test]
+fn a_monitor_stopped_for_10_s_does_not_affect_the_estimator() {
+    let dir = scratch("monstop");
+    let sc = scenario_with_duration("case2_postcapture_medium", 13.0, &dir);
+    let sim = dir.join("sim");
+    simulate(&sc, &sim);
+    let p = prefix("monstop");
+    let log = |n: &str| std::fs::File::create(dir.join(format!("{n}.log"))).unwrap();
+    let mon_dir = dir.join("monitor");
+    let mut monitor = Command::new(bin("ground_monitor"))
+        .args(["--plain", "--iox-prefix", &p, "--out-dir"])
+        .arg(&mon_dir)
+        .stdout(log("monitor.out"))
+        .stderr(log("monitor"))
+        .spawn()
+        .unwrap();
+    let mut estimator = Command::new(bin("estimator"))
+        .args(["run", "--iox-prefix", &p, "--model"])
+        .arg(sim.join("model.toml"))
+        .stderr(log("estimator"))
+        .spawn()
+        .unwrap();
+    // 1301 ticks at 100 Hz: 13 s; the monitor hangs from 1 s to 11 s
+    let mut simp = Command::new(bin("sensor_sim"))
+        .args(["run", "--iox-prefix", &p, "--scenario"])
+        .arg(&sc)
+        .args(["--mode", "realtime"])
+        .stderr(log("sensor_sim"))
+        .spawn()
+        .unwrap();
+    let (_node, mut st) = status_reader(&p);
+    wait_status(&mut st, "100 ticks", |s| s.last() >= Some(100));
+    signal(&monitor, libc::SIGSTOP);
+    let stopped_at = wait_status(&mut st, "progress", |_| true).last().unwrap();
+    std::thread::sleep(Duration::from_secs(10));
+    let resumed_at = wait_status(&mut st, "progress", |_| true).last().unwrap();
+    signal(&monitor, libc::SIGCONT);
+    // the estimator went on at the full rate while the monitor was stopped
+    assert!(
+        resumed_at - stopped_at >= 900,
+        "{stopped_at} -> {resumed_at}"
+    );
+    for (c, what) in [
+        (&mut simp, "sensor_sim"),
+        (&mut estimator, "estimator"),
+        (&mut monitor, "monitor"),
+    ] {
+        let s = wait_for(c, what, Duration::from_secs(60));
+        assert!(s.success(), "{what}: {s}");
+    }
+    let elog = read(&dir.join("estimator.log"));
+    assert!(
+        elog.contains("1301 ticks processed, 0 incomplete, 0 duplicates, 0 gaps, 0 invalid"),
+        "{elog}"
+    );
+    // what the monitor did get is exactly the offline result; the rest is a listed gap
+    let off = offline(
+        &sim.join("model.toml"),
+        &sim.join("samples.csv"),
+        &dir.join("offline.csv"),
+    );
+    let off_rows: std::collections::HashSet<&str> = off.lines().collect();
+    let live = read(&mon_dir.join("estimates.csv"));
+    for row in live.lines() {
+        assert!(off_rows.contains(row), "row not in offline: {row}");
+    }
+    let summary = read(&mon_dir.join("summary.txt"));
+    assert!(summary.contains("missing ticks (1 ranges)"), "{summary}");
+}
+
+#[test]
+fn stale_resources_of_three_killed_processes_are_cleaned_before_the_next_run() {
+    let dir = scratch("stale");
+    let sc = scenario_with_duration("case2_postcapture_medium", 600.0, &dir);
+    let sim = dir.join("sim");
+    let short = scenario_with_duration("case2_postcapture_medium", 2.0, &dir);
+    simulate(&short, &sim);
+    let p = prefix("stale");
+    let mut procs: Vec<Child> = vec![
+        Command::new(bin("ground_monitor"))
+            .args(["--plain", "--iox-prefix", &p, "--out-dir"])
+            .arg(dir.join("m"))
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+        Command::new(bin("estimator"))
+            .args(["run", "--iox-prefix", &p, "--model"])
+            .arg(sim.join("model.toml"))
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+        Command::new(bin("sensor_sim"))
+            .args([
+                "run",
+                "--iox-prefix",
+                &p,
+                "--mode",
+                "realtime",
+                "--scenario",
+            ])
+            .arg(&sc)
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+    ];
+    let (node, mut st) = status_reader(&p);
+    wait_status(&mut st, "50 ticks", |s| s.last() >= Some(50));
+    drop(st);
+    drop(node);
+    for c in &mut procs {
+        signal(c, libc::SIGKILL);
+        let _ = c.wait();
+    }
+    let cfg = config(&p);
+    assert_eq!(robot_ipc::cleanup::count_nodes(&cfg).unwrap(), 3);
+    assert!(!robot_ipc::cleanup::list_services(&cfg).unwrap().is_empty());
+    let out = dir.join("run");
+    let mut l = launcher(&out, &p, &short, "lockstep");
+    let s = wait_for(&mut l, "launcher", Duration::from_secs(120));
+    assert!(s.success(), "{s}");
+    let launch = read(&out.join("launch.toml"));
+    assert!(
+        launch.contains("stale_nodes_removed_before = 3"),
+        "{launch}"
+    );
+    assert!(launch.contains("services_left = []"), "{launch}");
+    assert_eq!(read(&out.join("estimates.csv")).lines().count(), 202);
+    assert_eq!(robot_ipc::cleanup::count_nodes(&cfg).unwrap(), 0);
+}
