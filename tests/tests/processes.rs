@@ -221,13 +221,18 @@ fn monitor_killed(
     let p = prefix(tag);
     let [mut monitor, mut estimator, mut simp] =
         spawn_three(&dir, &p, &sim.join("model.toml"), &sc, sim_args);
-    // from when the monitor is up (it announces itself before it creates estimates.csv): a
-    // monitor stopped before the simulator saw it would never be waited for
+    // from when the run has begun (the monitor has an estimate, so the simulator saw it up):
+    // a monitor stopped before the simulator subscribed to its status would never be waited
+    // for, and the simulator would time out at start-up
+    // (its plain console shows `tick N ...` lines once estimates arrive, flushed per line)
+    let console = dir.join("monitor.out.log");
     let until = std::time::Instant::now() + Duration::from_secs(30);
-    while !dir.join("monitor/estimates.csv").exists() {
+    while !std::fs::read_to_string(&console)
+        .is_ok_and(|t| t.lines().any(|l| l.starts_with("tick ")))
+    {
         assert!(
             std::time::Instant::now() < until,
-            "the monitor never came up"
+            "the monitor never received an estimate"
         );
         std::thread::sleep(Duration::from_millis(10));
     }
