@@ -48,7 +48,25 @@ enum Command {
         /// processed ticks between checkpoints
         #[arg(long, default_value_t = 100, requires = "checkpoint")]
         checkpoint_every: u64,
+        #[command(flatten)]
+        timing: TimingArgs,
     },
+}
+
+/// Deadline accounting (realtime): see `estimator::runtime::timing`.
+#[derive(clap::Args)]
+struct TimingArgs {
+    /// a tick processed (receive of its last message to estimate published) in longer than
+    /// this (us) is a budget miss
+    #[arg(long, default_value_t = 1000)]
+    budget_us: u64,
+    /// the sensor period (us): a message older than period + tolerance when received, or a
+    /// tick completed after the next tick's due time + tolerance, is late
+    #[arg(long, default_value_t = 10_000)]
+    period_us: u64,
+    /// tolerance on the lateness limits (us)
+    #[arg(long, default_value_t = 1000)]
+    late_tolerance_us: u64,
 }
 
 struct RunArgs {
@@ -59,6 +77,7 @@ struct RunArgs {
     max_message_age_ms: u64,
     checkpoint: Option<PathBuf>,
     checkpoint_every: u64,
+    timing: TimingArgs,
 }
 
 fn run(a: RunArgs) -> ExitCode {
@@ -71,6 +90,7 @@ fn run(a: RunArgs) -> ExitCode {
         max_message_age_ms,
         checkpoint,
         checkpoint_every,
+        timing,
     } = a;
     robot_ipc::init_logging();
     if let Err(e) = robot_ipc::signals::install() {
@@ -90,8 +110,13 @@ fn run(a: RunArgs) -> ExitCode {
             }),
         },
     };
+    let timing = estimator::runtime::timing::TimingConfig {
+        budget: std::time::Duration::from_micros(timing.budget_us),
+        period: std::time::Duration::from_micros(timing.period_us.max(1)),
+        late_tolerance: std::time::Duration::from_micros(timing.late_tolerance_us),
+    };
     let mut runtime = match Runtime::new(opts) {
-        Ok(r) => r,
+        Ok(r) => r.with_timing(timing),
         Err(e) => {
             eprintln!("estimator: error: {e}");
             return ExitCode::FAILURE;
@@ -116,7 +141,8 @@ fn run(a: RunArgs) -> ExitCode {
             eprintln!(
                 "estimator: {} ticks processed, {} incomplete, {} duplicates, {} gaps, {} invalid, \
                  {} rejected, {} deadline misses, {} out of order, {} stale, {} layout mismatch, \
-                 {} non-physical, {} covariance resets, {} checkpoints{}",
+                 {} non-physical, {} covariance resets, {} checkpoints; {} budget misses, {} late ticks ({} late \
+                 arrivals, {} late completions), longest tick {:.1} us{}",
                 c.complete,
                 c.incomplete,
                 c.duplicates,
@@ -130,6 +156,11 @@ fn run(a: RunArgs) -> ExitCode {
                 s.non_physical,
                 s.covariance_resets,
                 s.checkpoints_written,
+                s.timing.budget_misses,
+                s.timing.late_ticks,
+                s.timing.late_arrivals,
+                s.timing.late_completions,
+                s.timing.max_processing_ns as f64 / 1e3,
                 if s.terminated { " (terminated by signal)" } else { "" }
             );
             ExitCode::SUCCESS
@@ -151,6 +182,7 @@ fn main() -> ExitCode {
             max_message_age_ms,
             checkpoint,
             checkpoint_every,
+            timing,
         } => run(RunArgs {
             model,
             iox_prefix,
@@ -159,6 +191,7 @@ fn main() -> ExitCode {
             max_message_age_ms,
             checkpoint,
             checkpoint_every,
+            timing,
         }),
         Command::Offline {
             model,

@@ -10,6 +10,7 @@ pub mod forcing;
 pub mod live;
 pub mod publisher;
 pub mod scenario;
+pub mod schedule;
 pub mod sensors;
 pub mod simulate;
 pub mod truth;

@@ -6,6 +6,7 @@ use estimator::runtime::{CheckpointOptions, ReliabilityOptions, RunOptions, Runt
 use robot_ipc::IpcSettings;
 use sensor_sim::faults::FaultPlan;
 use sensor_sim::publisher::{Mode, PublishOptions, SamplePublisher};
+use sensor_sim::schedule::OverrunPolicy;
 use sensor_sim::{Scenario, Simulator};
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
@@ -96,6 +97,8 @@ fn estimator_loop_allocates_nothing_over_10k_ticks_through_iceoryx2() {
             ipc,
             mode: Mode::Lockstep,
             rate_hz: 100.0,
+            overrun_tolerance: Duration::from_millis(1),
+            overrun_policy: OverrunPolicy::CatchUp,
             ack_monitor: false,
             samples_out: None,
             startup_timeout: Duration::from_secs(30),

@@ -7,13 +7,14 @@
 //! place; iceoryx2 0.10's publisher allocates per loan): a slow or dead monitor never blocks it.
 
 mod persist;
+pub mod timing;
 pub use persist::{CheckpointOptions, Checkpointer, Resume};
 
 use crate::assembler::{Assembler, AssemblerCounters, SensorMsg};
 use crate::checkpoint::CheckpointError;
 use crate::phases::{Estimator, EstimatorError, Phase};
 use robot_ipc::{
-    create_node, monotonic_ns, AttachmentId, ConfigError, FixedWaitSet, IpcSettings, Node, Qos,
+    create_node, AttachmentId, ConfigError, FixedWaitSet, IpcSettings, MonotonicClock, Node, Qos,
     ReceiveError, Receiver, RingWriter, SendError, SetupError, WaitEvent, WaitOutcome,
     WaitSetError,
 };
@@ -25,6 +26,7 @@ use shared_types::services as names;
 use shared_types::{ModelError, ModelFile};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
+use timing::{TickTiming, TimingConfig, TimingCounters};
 
 /// How to run.
 #[derive(Debug, Clone)]
@@ -88,6 +90,8 @@ pub struct RunSummary {
     /// Core step rejections (sample refused by the estimator).
     pub rejected: u64,
     pub deadline_misses: u64,
+    /// Budget misses and late ticks (`timing`).
+    pub timing: TimingCounters,
     /// SIGINT / SIGTERM ended the run before the simulator finished.
     pub terminated: bool,
     /// Estimates published flagged non-physical, and covariance resets.
@@ -127,6 +131,7 @@ pub struct Runtime {
     checkpointer: Option<Checkpointer>,
     resumed: Option<Resume>,
     pending_flags: u32,
+    timing: TickTiming<MonotonicClock>,
     last_t: f64,
     _node: Node<robot_ipc::ipc::Service>,
 }
@@ -216,6 +221,7 @@ impl Runtime {
             estimates,
             rejected: 0,
             deadline_misses: 0,
+            timing: TickTiming::new(MonotonicClock, TimingConfig::default()),
             non_physical: 0,
             covariance_resets: 0,
             max_age_ns: opts.reliability.max_message_age.as_nanos() as u64,
@@ -230,6 +236,12 @@ impl Runtime {
             opts,
             _node: node,
         })
+    }
+
+    /// Sets the budget and the lateness limits (default: [`TimingConfig::default`]).
+    pub fn with_timing(mut self, cfg: TimingConfig) -> Runtime {
+        self.timing = TickTiming::new(MonotonicClock, cfg);
+        self
     }
 
     /// The checkpoint this instance resumed from.
@@ -284,6 +296,7 @@ impl Runtime {
                     WaitEvent::Notified(id) if id == sim_id => {
                         self.sim_status.drain_events()?;
                         while let Some((_, st)) = self.sim_status.receive()? {
+                            self.timing.set_realtime(st.lockstep == 0);
                             match st.state() {
                                 Some(ProcessState::Finished) => sim_last = Some(st.last()),
                                 Some(ProcessState::Failed) => sim_last = Some(st.last()),
@@ -298,6 +311,9 @@ impl Runtime {
                                 // allocates per new connection), not in the middle of the run
                                 started = true;
                                 self.connect_all()?;
+                                if let Some(last) = self.timing_mode_from_sim()? {
+                                    sim_last = Some(last);
+                                }
                                 ws.reset_deadlines();
                             }
                             let sensor = Sensor::ALL[k];
@@ -352,12 +368,30 @@ impl Runtime {
             counters: self.assembler.counters(),
             rejected: self.rejected,
             deadline_misses: self.deadline_misses,
+            timing: self.timing.counters(),
             terminated,
             non_physical: self.non_physical,
             covariance_resets: self.covariance_resets,
             resumed_tick: self.resumed.map(|r| r.tick),
             checkpoints_written: self.checkpointer.as_ref().map_or(0, Checkpointer::written),
         })
+    }
+
+    /// Lockstep or realtime, from the simulator's latest status (a real sensor bus publishes
+    /// none: realtime). Read before the first tick so it is accounted in the right mode.
+    /// Returns the simulator's last tick if its final status was among them.
+    fn timing_mode_from_sim(&mut self) -> Result<Option<Option<u64>>, RunError> {
+        let mut last = None;
+        while let Some((_, st)) = self.sim_status.receive()? {
+            self.timing.set_realtime(st.lockstep == 0);
+            if matches!(
+                st.state(),
+                Some(ProcessState::Finished) | Some(ProcessState::Failed)
+            ) {
+                last = Some(st.last());
+            }
+        }
+        Ok(last)
     }
 
     fn connect_all(&self) -> Result<(), RunError> {
@@ -405,17 +439,18 @@ impl Runtime {
         msg: SensorMsg,
         on_tick: &mut impl FnMut(u64),
     ) -> Result<(), RunError> {
+        let recv_ns = self.timing.received(h.tick, h.sent_ns);
         let accepted = self
             .assembler
-            .accept_received(&h, monotonic_ns(), self.max_age_ns, &msg);
+            .accept_received(&h, recv_ns, self.max_age_ns, &msg);
         let (tick, sample) = match accepted {
             Ok(Some(done)) => done,
             Ok(None) => return Ok(()),
             Err(_) => return Ok(()), // refused; counted in the assembler's counters
         };
-        let start = Instant::now();
+        let start = self.timing.now_ns();
         let step = self.estimator.step(&sample);
-        let compute_ns = start.elapsed().as_nanos() as u64;
+        let compute_ns = self.timing.now_ns().saturating_sub(start);
         let e = &mut self.estimates;
         match step {
             Ok(report) => {
@@ -442,7 +477,10 @@ impl Runtime {
             Phase::PostCapture => WirePhase::PostCapture as u8,
         };
         e.compute_ns = compute_ns;
+        e.sensor_sent_ns = h.sent_ns;
+        e.received_ns = recv_ns;
         self.estimates_tx.write(tick, sample.t, &self.estimates)?;
+        self.timing.completed(tick, h.sent_ns, recv_ns);
         self.status.has_tick = 1;
         self.status.last_tick = tick;
         self.status.ticks += 1;
@@ -465,6 +503,9 @@ impl Runtime {
         s.gaps = c.gaps;
         s.invalid = c.invalid + self.rejected;
         s.deadline_misses = self.deadline_misses;
+        let t = self.timing.counters();
+        s.budget_misses = t.budget_misses;
+        s.late_ticks = t.late_ticks;
         s.out_of_order = c.out_of_order;
         s.stale = c.stale;
         s.layout_mismatch = c.layout_mismatch;
