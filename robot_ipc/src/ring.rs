@@ -8,6 +8,13 @@
 //! service wakes the readers. A reader takes entries in `seq` order; an entry already rewritten
 //! with a later `seq` means it fell more than `N` behind (counted as lost). The writer never
 //! waits for a reader. With `N = 1` it is a "latest value" cell (status, info).
+//!
+//! Restarted writers: a killed writer's entry handles stay claimed in shared memory (iceoryx2
+//! 0.10 dead-node cleanup removes its node and port but does not release an entry's producer
+//! flag), so the blackboard holds [`GENERATIONS`] generations of `N` entries (keys
+//! `g*N .. g*N+N`). A writer takes the first free generation and, if the ring already exists,
+//! continues the publication numbers after the highest one written. A reader looks message
+//! `seq` up in slot `seq % N` of every generation.
 
 use crate::channel::{monotonic_ns, SetupError};
 use iceoryx2::port::listener::Listener;
@@ -20,6 +27,11 @@ use shared_types::messages::{MsgHeader, ProcessKind, LAYOUT_VERSION};
 use shared_types::services::{self as names, EVENT_SENT, LAYOUT_ATTRIBUTE};
 use std::fmt::Debug;
 use std::time::{Duration, Instant};
+
+/// Generations of entries per ring: a writer takes the first generation whose entry handles
+/// are free, so a restarted writer (the estimator after a crash) can write the ring that its
+/// readers still hold; up to `GENERATIONS - 1` restarts per ring.
+pub const GENERATIONS: usize = 4;
 
 /// One ring entry: the publication number, the message header and the payload.
 #[derive(Debug, Clone, Copy)]
@@ -93,24 +105,58 @@ impl<T: ZeroCopySend + Copy + Debug + 'static> RingWriter<T> {
             .blackboard_creator::<u64>()
             .max_readers(names::MAX_SUBSCRIBERS)
             .max_nodes(names::MAX_NODES);
-        for key in 0..n as u64 {
+        for key in 0..(GENERATIONS * n) as u64 {
             creator = creator.add::<Stamped<T>>(key, blank);
         }
         let (k, v) = layout();
         let spec = AttributeSpecifier::new()
             .define(&k, &v)
             .map_err(|e| err(service, format!("{e:?}")))?;
-        let factory = creator
-            .create_with_attributes(&spec)
-            .map_err(|e| err(service, format!("cannot create blackboard: {e:?}")))?;
-        let writer = factory
-            .writer_builder()
-            .create()
-            .map_err(|e| err(service, format!("writer: {e:?}")))?;
-        let entries = (0..n as u64)
-            .map(|key| writer.entry::<Stamped<T>>(&key))
-            .collect::<Result<Vec<_>, _>>()
-            .map_err(|e| err(service, format!("entry: {e:?}")))?;
+        let (factory, seq) = match creator.create_with_attributes(&spec) {
+            Ok(f) => (f, 0),
+            // A restarted writer (the estimator after a crash): the ring survives while readers
+            // hold it. Take it over once the dead writer's port is gone (stale cleanup at
+            // node creation) and continue the publication numbers, so readers go on seamlessly.
+            Err(iceoryx2::service::builder::blackboard::BlackboardCreateError::AlreadyExists) => {
+                take_over::<T>(node, service, &name, n)?
+            }
+            Err(e) => return Err(err(service, format!("cannot create blackboard: {e:?}"))),
+        };
+        let writer = {
+            let mut attempt = 0;
+            loop {
+                match factory.writer_builder().create() {
+                    Ok(w) => break w,
+                    Err(e) if attempt >= 100 => return Err(err(service, format!("writer: {e:?}"))),
+                    Err(_) => {
+                        attempt += 1;
+                        std::thread::sleep(Duration::from_millis(20));
+                    }
+                }
+            }
+        };
+        // The first generation whose entries are free: a crashed writer's entry handles stay
+        // claimed in shared memory (iceoryx2 0.10 dead-node cleanup does not release them).
+        let mut entries = None;
+        let mut last_err = None;
+        for g in 0..GENERATIONS as u64 {
+            let got = (g * n as u64..(g + 1) * n as u64)
+                .map(|key| writer.entry::<Stamped<T>>(&key))
+                .collect::<Result<Vec<_>, _>>();
+            match got {
+                Ok(e) => {
+                    entries = Some(e);
+                    break;
+                }
+                Err(e) => last_err = Some(e),
+            }
+        }
+        let entries = entries.ok_or_else(|| {
+            err(
+                service,
+                format!("entry: all {GENERATIONS} generations taken ({last_err:?})"),
+            )
+        })?;
         let notifier = event(node, service)?
             .notifier_builder()
             .create()
@@ -120,7 +166,7 @@ impl<T: ZeroCopySend + Copy + Debug + 'static> RingWriter<T> {
             source,
             entries,
             notifier,
-            seq: 0,
+            seq,
             _writer: writer,
             _service: factory,
         })
@@ -155,9 +201,51 @@ impl<T: ZeroCopySend + Copy + Debug + 'static> RingWriter<T> {
     }
 }
 
+/// Opens an existing ring of `n` entries for a new writer: the factory and the highest
+/// publication number written so far.
+fn take_over<T: ZeroCopySend + Copy + Debug + 'static>(
+    node: &Node<ipc::Service>,
+    service: &'static str,
+    name: &ServiceName,
+    n: usize,
+) -> Result<
+    (
+        iceoryx2::service::port_factory::blackboard::PortFactory<ipc::Service, u64>,
+        u64,
+    ),
+    SetupError,
+> {
+    let (k, v) = layout();
+    let verifier = AttributeVerifier::new()
+        .require(&k, &v)
+        .map_err(|e| err(service, format!("{e:?}")))?;
+    let factory = node
+        .service_builder(name)
+        .blackboard_opener::<u64>()
+        .max_readers(names::MAX_SUBSCRIBERS)
+        .max_nodes(names::MAX_NODES)
+        .open_with_attributes(&verifier)
+        .map_err(|e| err(service, format!("cannot reopen blackboard: {e:?}")))?;
+    let reader = factory
+        .reader_builder()
+        .create()
+        .map_err(|e| err(service, format!("reader: {e:?}")))?;
+    let mut seq = 0;
+    for key in 0..(GENERATIONS * n) as u64 {
+        let e = reader
+            .entry::<Stamped<T>>(&key)
+            .map_err(|e| err(service, format!("entry: {e:?}")))?;
+        seq = seq.max(e.get().seq);
+    }
+    Ok((factory, seq))
+}
+
 /// Reading side of a ring.
 pub struct RingReader<T: ZeroCopySend + Copy + Debug + 'static> {
     service: &'static str,
+    /// entries per generation
+    n: usize,
+    /// `GENERATIONS * n` entries, generation `g` at `g * n .. (g + 1) * n`
     entries: Vec<EntryHandle<ipc::Service, u64, Stamped<T>>>,
     listener: Listener<ipc::Service>,
     /// next publication number to take
@@ -213,12 +301,13 @@ impl<T: ZeroCopySend + Copy + Debug + 'static> RingReader<T> {
             .reader_builder()
             .create()
             .map_err(|e| err(service, format!("reader: {e:?}")))?;
-        let entries = (0..n as u64)
+        let entries = (0..(GENERATIONS * n) as u64)
             .map(|key| reader.entry::<Stamped<T>>(&key))
             .collect::<Result<Vec<_>, _>>()
             .map_err(|e| err(service, format!("entry: {e:?}")))?;
         Ok(RingReader {
             service,
+            n,
             entries,
             listener,
             next: 1,
@@ -241,16 +330,22 @@ impl<T: ZeroCopySend + Copy + Debug + 'static> RingReader<T> {
 
     /// The next message in publication order, if written. Allocation-free.
     pub fn take_next(&mut self) -> Option<(MsgHeader, T)> {
+        let n = self.n as u64;
         loop {
-            let slot = (self.next % self.entries.len() as u64) as usize;
-            let e = *self.entries[slot].get();
-            if e.seq == self.next {
-                self.next += 1;
-                return Some((e.header, e.payload));
+            let slot = (self.next % n) as usize;
+            // the slot in every generation: the one holding `next` wins; otherwise the newest
+            let mut newest = 0;
+            for g in 0..GENERATIONS {
+                let e = *self.entries[g * self.n + slot].get();
+                if e.seq == self.next {
+                    self.next += 1;
+                    return Some((e.header, e.payload));
+                }
+                newest = newest.max(e.seq);
             }
-            if e.seq > self.next {
+            if newest > self.next {
                 // overwritten: the reader fell more than N behind
-                let oldest = e.seq + 1 - self.entries.len() as u64;
+                let oldest = newest + 1 - n;
                 let skip = oldest.max(self.next + 1) - self.next;
                 self.lost += skip;
                 self.next += skip;
