@@ -139,6 +139,8 @@ pub struct Assembler {
     last_seen: [Option<u64>; Sensor::ALL.len()],
     /// sample time of the last tick handed out
     last_t: Option<f64>,
+    /// per sensor, after [`Assembler::resume_after`]: waiting for the simulator's resend
+    resuming: [bool; Sensor::ALL.len()],
     counters: AssemblerCounters,
 }
 
@@ -156,15 +158,23 @@ impl Assembler {
             next: 0,
             last_seen: [None; Sensor::ALL.len()],
             last_t: None,
+            resuming: [false; Sensor::ALL.len()],
             counters: AssemblerCounters::default(),
         }
     }
 
     /// Resumes after a checkpoint of tick `tick` (time `t`): every tick up to it counts as
     /// processed, so the next one handed out is `tick + 1`.
+    ///
+    /// A restarted estimator can receive a few ticks the simulator published after its
+    /// restart but before it noticed it; then the simulator sends everything from `tick + 1`
+    /// again, in order. So, per sensor, messages are refused (counted stale) until the one of
+    /// `tick + 1` arrives or the stream goes backwards (the resend began at a later tick,
+    /// the earlier ones being no longer retained).
     pub fn resume_after(&mut self, tick: u64, t: f64) {
         self.next = tick + 1;
         self.last_t = Some(t);
+        self.resuming = [true; Sensor::ALL.len()];
     }
 
     /// Takes in one message as received, with its header: checks the layout version and the
@@ -221,6 +231,20 @@ impl Assembler {
         let sensor = msg.sensor();
         let si = sensor as usize;
         let name = sensor.name();
+        if self.resuming[si] {
+            if tick == self.next || self.last_seen[si].is_some_and(|l| tick < l) {
+                self.resuming[si] = false;
+                self.last_seen[si] = None;
+            } else {
+                self.last_seen[si] = Some(self.last_seen[si].map_or(tick, |l| l.max(tick)));
+                self.counters.stale += 1;
+                return Err(AssembleError::Stale {
+                    tick,
+                    sensor: name,
+                    why: "sent before the resend to a resumed estimator",
+                });
+            }
+        }
         match self.last_seen[si] {
             Some(last) if tick == last => {
                 self.counters.duplicates += 1;

@@ -132,6 +132,11 @@ impl Monitor {
         sent_ns: u64,
         e: &Estimates,
     ) -> Result<(), MonitorError> {
+        // before the repeat check: a lockstep resume starts with ticks already recorded
+        if e.flags & estimate_flags::RESUMED != 0 {
+            self.record.resumed_at.push(tick);
+            eprintln!("ground_monitor: the estimator resumed from a checkpoint at tick {tick}");
+        }
         if let Some(last) = self.last_tick {
             if tick <= last {
                 // a resumed estimator re-processes from its checkpoint: already recorded
@@ -152,10 +157,6 @@ impl Monitor {
         }
         if e.flags & estimate_flags::COVARIANCE_RESET != 0 {
             self.record.covariance_reset_rows += 1;
-        }
-        if e.flags & estimate_flags::RESUMED != 0 {
-            self.record.resumed_at.push(tick);
-            eprintln!("ground_monitor: the estimator resumed from a checkpoint at tick {tick}");
         }
         let latency_ns = monotonic_ns().saturating_sub(sent_ns);
         let _ = self.compute.record(e.compute_ns.max(1));

@@ -64,6 +64,12 @@ struct Cli {
     /// seconds to wait for processes to stop after a stop request before killing them
     #[arg(long, default_value_t = 5.0)]
     stop_timeout: f64,
+    /// the estimator checkpoints every this many ticks (estimator.ckpt in the run directory)
+    #[arg(long, default_value_t = 50)]
+    checkpoint_every: u64,
+    /// restart a failed or killed estimator (resuming from its checkpoint) at most this often
+    #[arg(long, default_value_t = 3)]
+    max_restarts: u32,
 }
 
 /// A run could not be carried out.
@@ -275,6 +281,20 @@ fn launch(cli: Cli) -> Result<(), LaunchError> {
         out.display()
     );
 
+    let checkpoint = out.join("estimator.ckpt");
+    // a checkpoint of an earlier run in this directory is not this run's
+    let _ = std::fs::remove_file(&checkpoint);
+    let est_args: Vec<std::ffi::OsString> = vec![
+        "run".into(),
+        "--model".into(),
+        model_path.clone().into(),
+        "--checkpoint".into(),
+        checkpoint.clone().into(),
+        "--checkpoint-every".into(),
+        cli.checkpoint_every.max(1).to_string().into(),
+    ];
+    let est_log_path = out.join("estimator.log");
+    let mut restarts: Vec<f64> = Vec::new();
     let mut procs = Vec::new();
     let mut mon_args: Vec<std::ffi::OsString> = vec!["--out-dir".into(), out.clone().into()];
     if cli.plain {
@@ -288,12 +308,7 @@ fn launch(cli: Cli) -> Result<(), LaunchError> {
             log("ground_monitor")?,
         )?);
         let (o, e) = both(log("estimator")?)?;
-        procs.push(spawn(
-            "estimator",
-            vec!["run".into(), "--model".into(), model_path.clone().into()],
-            o,
-            e,
-        )?);
+        procs.push(spawn("estimator", est_args.clone(), o, e)?);
         let mut sim_args: Vec<std::ffi::OsString> = match (&cli.scenario, &cli.replay) {
             (Some(s), _) => vec!["run".into(), "--scenario".into(), s.clone().into()],
             (None, Some(r)) => vec!["replay".into(), "--input".into(), r.clone().into()],
@@ -330,6 +345,29 @@ fn launch(cli: Cli) -> Result<(), LaunchError> {
         for p in procs.iter_mut() {
             if p.status.is_none() {
                 match p.child.try_wait() {
+                    Ok(Some(s))
+                        if !s.success()
+                            && p.name == "estimator"
+                            && (restarts.len() as u32) < cli.max_restarts
+                            && failure.is_none()
+                            && !robot_ipc::signals::termination_requested() =>
+                    {
+                        // restart it: it resumes from its last checkpoint
+                        let t0 = Instant::now();
+                        eprintln!(
+                            "launcher: estimator died ({}); restarting it from its checkpoint",
+                            describe(s)
+                        );
+                        let _ = cleanup::remove_dead_nodes(&config);
+                        let f = std::fs::OpenOptions::new()
+                            .append(true)
+                            .open(&est_log_path)
+                            .map_err(io_err(&est_log_path))?;
+                        let o = f.try_clone().map_err(io_err(&est_log_path))?;
+                        *p = spawn("estimator", est_args.clone(), Stdio::from(o), f)?;
+                        restarts.push(t0.elapsed().as_secs_f64() * 1e3);
+                        running += 1;
+                    }
                     Ok(Some(s)) => {
                         p.status = Some(s);
                         if !s.success() && failure.is_none() {
@@ -362,12 +400,15 @@ fn launch(cli: Cli) -> Result<(), LaunchError> {
     let services = cleanup::list_services(&config)?;
     let record = format!(
         "mode = \"{}\"\niox_prefix = \"{prefix}\"\nwall_seconds = {}\ninterrupted = {interrupted}\n\
-         stale_nodes_removed_before = {}\nstale_nodes_removed = {}\nservices_left = {:?}\n{}",
+         stale_nodes_removed_before = {}\nstale_nodes_removed = {}\nservices_left = {:?}\n\
+         estimator_restarts = {}\nestimator_restart_ms = {:?}\n{}",
         cli.mode.name(),
         started.elapsed().as_secs_f64(),
         before.dead_nodes_removed,
         after.dead_nodes_removed,
         services,
+        restarts.len(),
+        restarts,
         procs
             .iter()
             .map(|p| format!(

@@ -9,6 +9,7 @@ pub mod faults;
 pub mod forcing;
 pub mod live;
 pub mod publisher;
+pub mod resend;
 pub mod scenario;
 pub mod sensors;
 pub mod simulate;

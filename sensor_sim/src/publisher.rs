@@ -115,6 +115,7 @@ pub struct SamplePublisher {
     next_due: Option<Instant>,
     monitor_dropped: bool,
     prev_tachometer: Option<(u64, f64, Tachometer)>,
+    resend: crate::resend::ResendBuffer,
     _node: Node<robot_ipc::ipc::Service>,
 }
 
@@ -174,6 +175,7 @@ impl SamplePublisher {
             next_due: None,
             monitor_dropped: false,
             prev_tachometer: None,
+            resend: crate::resend::ResendBuffer::new(n_links),
             opts,
             _node: node,
         })
@@ -246,6 +248,7 @@ impl SamplePublisher {
                 eprintln!("sensor_sim: the ground monitor stopped; no longer waiting for it");
             }
         }
+        progress |= self.catch_up_estimator()?;
         Ok(progress)
     }
 
@@ -339,6 +342,7 @@ impl SamplePublisher {
         self.base_nav.send(tick, t, &f.base_nav)?;
         self.actuator.send(tick, t, &f.actuator)?;
         self.inject_repeats(tick, t, &f)?;
+        self.resend.keep(tick, sample);
         if let Some(tr) = truth {
             let n = tr.n_bodies().min(MAX_BODIES);
             let mut m = messages::Truth {
@@ -365,6 +369,78 @@ impl SamplePublisher {
             self.status_tx.send(tick, t, &self.status)?;
         }
         Ok(())
+    }
+
+    /// A restarted estimator resumed from a checkpoint: send it again what it lost
+    /// ([`crate::resend`]). Returns whether anything was sent.
+    fn catch_up_estimator(&mut self) -> Result<bool, PublishError> {
+        let Some((_, st)) = self.est_status.latest() else {
+            return Ok(false);
+        };
+        let Some(from) = self.resend.restarted(&st) else {
+            return Ok(false);
+        };
+        let Some(last) = self.status.last() else {
+            return Ok(false);
+        };
+        // the new instance's subscribers first
+        self.resolver.update_connections()?;
+        self.tachometer.update_connections()?;
+        self.accelerometer.update_connections()?;
+        self.base_nav.update_connections()?;
+        self.actuator.update_connections()?;
+        // acknowledgements now come from the new instance
+        self.acker.est = from.checked_sub(1);
+        let (mut sent, mut gone) = (0u64, 0u64);
+        for tick in from..=last {
+            let Some(sample) = self.resend.get(tick).copied() else {
+                gone += 1;
+                continue;
+            };
+            let f = messages::split_sample(&sample);
+            let t = sample.t;
+            self.resolver.send(tick, t, &f.resolver)?;
+            self.tachometer.send(tick, t, &f.tachometer)?;
+            self.accelerometer.send(tick, t, &f.accelerometer)?;
+            self.base_nav.send(tick, t, &f.base_nav)?;
+            self.actuator.send(tick, t, &f.actuator)?;
+            sent += 1;
+            // never more than the window ahead of the resumed estimator (its buffers hold
+            // SENSOR_BUFFER ticks)
+            if sent % LOCKSTEP_WINDOW == 0 {
+                self.wait_estimator_ack(tick.saturating_sub(LOCKSTEP_WINDOW / 2))?;
+            }
+        }
+        eprintln!(
+            "sensor_sim: estimator restarted, resumed after tick {}: sent ticks {from}..={last} \
+             again ({sent} sent, {gone} no longer retained)",
+            st.resume_tick
+        );
+        Ok(sent > 0)
+    }
+
+    /// Waits (bounded by [`ESTIMATOR_ACK_TIMEOUT`]) until the estimator acknowledged `tick`.
+    fn wait_estimator_ack(&mut self, tick: u64) -> Result<(), PublishError> {
+        let until = Instant::now() + ESTIMATOR_ACK_TIMEOUT;
+        loop {
+            self.acker.rx_est.drain_events()?;
+            while let Some((h, _)) = self.acker.rx_est.take_next() {
+                self.acker.est = Some(h.tick);
+            }
+            if self.acker.est.is_some_and(|e| e >= tick) {
+                return Ok(());
+            }
+            if robot_ipc::signals::termination_requested() {
+                return Err(PublishError::Terminated);
+            }
+            if Instant::now() >= until {
+                return Err(PublishError::EstimatorStalled(
+                    self.acker.est,
+                    ESTIMATOR_ACK_TIMEOUT,
+                ));
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        }
     }
 
     /// Fault injection: a duplicate of this tick's resolver message and the previous tick's

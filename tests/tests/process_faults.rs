@@ -1,12 +1,13 @@
-//! Process faults, with the real binaries: the estimator SIGKILLed mid-run (a new instance
-//! resumes from its checkpoint), the simulator SIGKILLed (the estimator reports silent sensors and goes on with a
+//! Process faults under supervision, with the real binaries: the estimator SIGKILLed mid-run
+//! (restarted by the launcher, resumes from its checkpoint, the simulator resends what it
+//! lost), the simulator SIGKILLed (the estimator reports silent sensors and goes on with a
 //! replay of the remainder), the monitor SIGSTOPped for 10 s, and stale iceoryx2 resources
 //! of three SIGKILLed processes cleaned before the next run under the same prefix.
 
 use robot_ipc::{create_node, IpcSettings, RingReader};
 use shared_types::messages::{ProcessKind, Sensor, Status};
 use shared_types::services as names;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 use system_tests::{
@@ -41,129 +42,29 @@ fn offline(model: &Path, input: &Path, output: &Path) -> String {
     read(output)
 }
 
-/// The estimator SIGKILLed mid-run leaves its last checkpoint (written atomically every 50
-/// ticks). A new estimator with the same `--checkpoint` resumes from it; fed the rest of the
-/// log from the checkpoint tick + 1 (`sensor_sim replay --from-tick`), it ends with exactly the
-/// offline estimates: nothing but the outage is lost.
-#[test]
-fn a_killed_estimator_resumes_from_its_checkpoint_and_ends_equal_to_offline() {
-    let dir = scratch("resume");
-    let sim = dir.join("sim");
-    simulate(
-        &scenario_with_duration("case2_postcapture_medium", 30.0, &dir),
-        &sim,
-    );
-    let (model, samples) = (sim.join("model.toml"), sim.join("samples.csv"));
-    let ckpt = dir.join("estimator.ckpt");
-    let log = |n: &str| std::fs::File::create(dir.join(format!("{n}.log"))).unwrap();
-    let estimator = |p: &str, logname: &str| {
-        Command::new(bin("estimator"))
-            .args([
-                "run",
-                "--iox-prefix",
-                p,
-                "--checkpoint-every",
-                "50",
-                "--model",
-            ])
-            .arg(&model)
-            .arg("--checkpoint")
-            .arg(&ckpt)
-            .stderr(log(logname))
-            .spawn()
-            .unwrap()
-    };
-    let monitor = |p: &str, out: &str| {
-        Command::new(bin("ground_monitor"))
-            .args(["--plain", "--iox-prefix", p, "--out-dir"])
-            .arg(dir.join(out))
-            .stdout(Stdio::null())
-            .stderr(log(out))
-            .spawn()
-            .unwrap()
-    };
-    let replay = |p: &str, from: u64, logname: &str| {
-        Command::new(bin("sensor_sim"))
-            .args(["replay", "--iox-prefix", p, "--input"])
-            .arg(&samples)
-            .args(["--mode", "realtime", "--rate", "400"])
-            .args(["--from-tick", &from.to_string()])
-            .stderr(log(logname))
-            .spawn()
-            .unwrap()
-    };
-    // first life: killed once it has checkpointed a few times
-    let p1 = prefix("resume1");
-    let mut m1 = monitor(&p1, "mon1");
-    let mut e1 = estimator(&p1, "estimator1");
-    let mut s1 = replay(&p1, 0, "sim1");
-    let (node, mut st) = status_reader(&p1);
-    wait_status(&mut st, "tick 400", |s| s.last() >= Some(400));
-    signal(&e1, libc::SIGKILL);
-    let _ = e1.wait();
-    drop(st);
-    drop(node);
-    for c in [&mut s1, &mut m1] {
-        signal(c, libc::SIGINT);
-        let _ = wait_for(c, "first run", Duration::from_secs(30));
+/// Pid of the launcher's child process named `name` (from /proc), waiting up to 10 s.
+fn child_pid(parent: u32, name: &str) -> i32 {
+    let until = Instant::now() + Duration::from_secs(10);
+    loop {
+        let children = std::fs::read_dir(format!("/proc/{parent}/task"))
+            .into_iter()
+            .flatten()
+            .flatten()
+            .filter_map(|t| std::fs::read_to_string(t.path().join("children")).ok())
+            .flat_map(|s| {
+                s.split_whitespace()
+                    .filter_map(|p| p.parse::<i32>().ok())
+                    .collect::<Vec<_>>()
+            });
+        for pid in children {
+            let comm = std::fs::read_to_string(format!("/proc/{pid}/comm")).unwrap_or_default();
+            if comm.trim() == name {
+                return pid;
+            }
+        }
+        assert!(Instant::now() < until, "no child {name} of {parent}");
+        std::thread::sleep(Duration::from_millis(20));
     }
-    let c = estimator::checkpoint::read(&ckpt).unwrap();
-    let model_file = shared_types::ModelFile::load(&model).unwrap();
-    let (_, cp) = estimator::Estimator::from_checkpoint(&model_file, &c).unwrap();
-    assert!(cp.tick >= 399 && (cp.tick + 1) % 50 == 0, "{}", cp.tick);
-    // second life, on a fresh prefix: resumes from the checkpoint
-    let p2 = prefix("resume2");
-    let mut m2 = monitor(&p2, "mon2");
-    let spawned = Instant::now();
-    let mut e2 = estimator(&p2, "estimator2");
-    let (node, mut st) = status_reader(&p2);
-    let up = wait_status(&mut st, "running", |s| s.state == 1);
-    let restart = spawned.elapsed();
-    assert_eq!((up.resumed, up.resume_tick), (1, cp.tick), "{up:?}");
-    drop(st);
-    drop(node);
-    let mut s2 = replay(&p2, cp.tick + 1, "sim2");
-    for (c, what) in [
-        (&mut s2, "sim"),
-        (&mut e2, "estimator"),
-        (&mut m2, "monitor"),
-    ] {
-        let s = wait_for(c, what, Duration::from_secs(60));
-        assert!(s.success(), "{what}: {s}");
-    }
-    let elog = read(&dir.join("estimator2.log"));
-    assert!(
-        elog.contains(&format!("resumed from checkpoint at tick {}", cp.tick)),
-        "{elog}"
-    );
-    let n_rest = 3001 - (cp.tick + 1);
-    assert!(
-        elog.contains(&format!("{n_rest} ticks processed, 0 incomplete")),
-        "{elog}"
-    );
-    // the resumed rows are exactly offline's rows of those ticks
-    let off = offline(&model, &samples, &dir.join("offline.csv"));
-    let off_rows: Vec<&str> = off.lines().skip(1).collect();
-    let live = read(&dir.join("mon2/estimates.csv"));
-    let live_rows: Vec<&str> = live.lines().skip(1).collect();
-    assert_eq!(live_rows.len() as u64, n_rest);
-    assert!(live_rows == off_rows[(cp.tick + 1) as usize..]);
-    let summary = read(&dir.join("mon2/summary.txt"));
-    assert!(
-        summary.contains(&format!(
-            "estimator resumed from a checkpoint at ticks [{}]",
-            cp.tick + 1
-        )),
-        "{summary}"
-    );
-    assert!(
-        summary.contains(&format!("missing ticks (1 ranges): 0-{}", cp.tick)),
-        "{summary}"
-    );
-    eprintln!(
-        "checkpoint at tick {}; start -> resumed instance running: {restart:?}",
-        cp.tick
-    );
 }
 
 fn launcher(out: &Path, p: &str, sc: &Path, mode: &str) -> Child {
@@ -174,9 +75,89 @@ fn launcher(out: &Path, p: &str, sc: &Path, mode: &str) -> Child {
         .arg(sc)
         .stdin(Stdio::null())
         .stdout(Stdio::null())
-        .stderr(Stdio::null())
+        .stderr(Stdio::piped())
         .spawn()
         .unwrap()
+}
+
+/// Kills the estimator once it has written `ckpt` and `extra` more has passed.
+fn kill_estimator_after_checkpoint(launcher: &Child, ckpt: &Path, extra: Duration) {
+    let pid = child_pid(launcher.id(), "estimator");
+    let until = Instant::now() + Duration::from_secs(60);
+    while !ckpt.is_file() {
+        assert!(Instant::now() < until, "no checkpoint written");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    std::thread::sleep(extra);
+    // SAFETY: kill(2) on the pid of the launcher's estimator child, found above.
+    unsafe { libc::kill(pid, libc::SIGKILL) };
+}
+
+fn restarted_run(tag: &str, mode: &str, duration: f64, extra: Duration) -> (PathBuf, String) {
+    let dir = scratch(tag);
+    let sc = scenario_with_duration("case2_postcapture_medium", duration, &dir);
+    let out = dir.join("run");
+    let p = prefix(tag);
+    let mut l = launcher(&out, &p, &sc, mode);
+    kill_estimator_after_checkpoint(&l, &out.join("estimator.ckpt"), extra);
+    let s = wait_for(&mut l, "launcher", Duration::from_secs(300));
+    let mut err = String::new();
+    use std::io::Read;
+    l.stderr.take().unwrap().read_to_string(&mut err).unwrap();
+    assert!(s.success(), "launcher: {s}\n{err}");
+    let launch = read(&out.join("launch.toml"));
+    assert!(launch.contains("estimator_restarts = 1"), "{launch}");
+    assert!(launch.contains("services_left = []"), "{launch}");
+    let elog = read(&out.join("estimator.log"));
+    assert!(elog.contains("resumed from checkpoint at tick"), "{elog}");
+    let slog = read(&out.join("sensor_sim.log"));
+    assert!(slog.contains("estimator restarted"), "{slog}");
+    eprintln!("{launch}");
+    let summary = read(&out.join("summary.txt"));
+    (out, summary)
+}
+
+#[test]
+fn a_killed_estimator_is_restarted_and_resumes_losslessly_in_lockstep() {
+    // 600 s simulated (60 001 ticks): still running when the estimator is killed
+    let (out, summary) = restarted_run("rs_ls", "lockstep", 600.0, Duration::from_millis(200));
+    // nothing lost: the resumed estimator re-processed from its checkpoint what the simulator
+    // sent again, so the estimates are still byte-identical to offline
+    let off = offline(
+        &out.join("model.toml"),
+        &out.join("samples.csv"),
+        &out.join("offline.csv"),
+    );
+    let live = read(&out.join("estimates.csv"));
+    assert_eq!(live.lines().count(), 60_002);
+    assert!(live == off, "estimates differ from offline after a restart");
+    assert!(
+        summary.contains("estimator resumed from a checkpoint at ticks"),
+        "{summary}"
+    );
+    assert!(summary.contains(" 0 missing (monitor)"), "{summary}");
+}
+
+#[test]
+fn a_killed_estimator_is_restarted_in_realtime_and_the_gap_is_listed() {
+    // 8 s at 100 Hz; killed about 1 s in
+    let (out, summary) = restarted_run("rs_rt", "realtime", 8.0, Duration::from_millis(500));
+    let off = offline(
+        &out.join("model.toml"),
+        &out.join("samples.csv"),
+        &out.join("offline.csv"),
+    );
+    // every row the monitor has is the offline row of that tick (same state, same samples)
+    let off_rows: std::collections::HashSet<&str> = off.lines().collect();
+    let live = read(&out.join("estimates.csv"));
+    for row in live.lines() {
+        assert!(off_rows.contains(row), "row not in offline: {row}");
+    }
+    let missing = 801 - (live.lines().count() - 1);
+    eprintln!("realtime restart: {missing} ticks missing at the monitor\n{summary}");
+    if missing > 0 {
+        assert!(summary.contains("missing ticks"), "{summary}");
+    }
 }
 
 fn status_reader(p: &str) -> (robot_ipc::Node<robot_ipc::ipc::Service>, RingReader<Status>) {
