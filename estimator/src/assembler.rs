@@ -553,4 +553,23 @@ mod tests {
         assert_eq!(a.counters().stale, 1);
         assert_eq!(a.counters().gaps, 0);
     }
+
+    #[test]
+    fn a_resumed_assembler_refuses_ticks_sent_before_the_resend() {
+        let mut a = Assembler::new(2);
+        a.resume_after(4, 0.04);
+        // ticks 8 and 9 published before the simulator noticed the restart
+        assert!(feed(&mut a, 8, &[0, 1, 2, 3, 4]).is_none());
+        assert!(feed(&mut a, 9, &[0, 1, 2, 3, 4]).is_none());
+        assert_eq!(a.counters().stale, 10);
+        // then the resend from tick 5, in order: nothing lost, nothing out of order
+        for tick in 5..=9 {
+            assert_eq!(
+                feed(&mut a, tick, &[0, 1, 2, 3, 4]).map(|d| d.0),
+                Some(tick)
+            );
+        }
+        assert_eq!(a.counters().out_of_order, 0);
+        assert_eq!(a.counters().gaps, 0);
+    }
 }
