@@ -1,0 +1,268 @@
+//! Soak: the three real processes under the launcher for a long run, in lockstep (10 simulated
+//! minutes by default, 1 hour with `SOAK=1`) and in realtime at 100 Hz (20 s by default, 5 minutes
+//! with `SOAK=1`), on the `soak_10min` / `soak_1h` scenarios (paper robot, sum-of-sines joint
+//! torques, case-1 estimator). Asserted: every process exits 0, no services left, the estimator
+//! processed every tick with 0 incomplete / duplicates / gaps / invalid, the monitor received
+//! every tick (0 missing), and memory is bounded: the RSS of each process, sampled from
+//! `/proc/PID/status` (VmRSS) during the run, grows by less than 1 MiB after the warm-up and shows
+//! no growth trend. The ground monitor keeps its run record (every row) in memory by design, so
+//! its bound is 1 MiB plus `MONITOR_BYTES_PER_ROW` per row received (RELIABILITY.md, "Soak").
+//!
+//!     SOAK=1 cargo test --release -p system_tests --test soak -- --nocapture --test-threads 1
+
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
+use system_tests::{bin, prefix, scenario, scenario_with_duration, scratch};
+
+/// The flight processes (sensor_sim, estimator): RSS growth after the warm-up, bytes.
+const FLIGHT_GROWTH_BOUND: i64 = 1 << 20;
+/// The ground monitor keeps every row of the run record (values, sigmas, truth, ...) in memory:
+/// measured ~660 B per row (60 001 rows: +39 MiB), plus the `Vec` doubling slack.
+const MONITOR_BYTES_PER_ROW: i64 = 1024;
+
+/// The two soaks share 2 cores: one at a time, so the realtime one keeps its 10 ms ticks.
+static SERIAL: Mutex<()> = Mutex::new(());
+
+fn long() -> bool {
+    std::env::var("SOAK").is_ok_and(|v| v == "1")
+}
+
+/// Children of `pid` by name (scans /proc/*/stat for the parent pid).
+fn children(pid: u32) -> BTreeMap<String, u32> {
+    let mut out = BTreeMap::new();
+    let Ok(dir) = std::fs::read_dir("/proc") else {
+        return out;
+    };
+    for e in dir.flatten() {
+        let Some(child) = e.file_name().to_str().and_then(|s| s.parse::<u32>().ok()) else {
+            continue;
+        };
+        let Ok(stat) = std::fs::read_to_string(format!("/proc/{child}/stat")) else {
+            continue;
+        };
+        // pid (comm) state ppid ...
+        let (Some(open), Some(close)) = (stat.find('('), stat.rfind(')')) else {
+            continue;
+        };
+        let comm = &stat[open + 1..close];
+        let ppid = stat[close + 1..].split_whitespace().nth(1);
+        if ppid.and_then(|p| p.parse::<u32>().ok()) == Some(pid) {
+            out.insert(comm.to_string(), child);
+        }
+    }
+    out
+}
+
+/// VmRSS of a process in bytes, None once it is gone.
+fn rss(pid: u32) -> Option<i64> {
+    let s = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    let line = s.lines().find(|l| l.starts_with("VmRSS:"))?;
+    let kb: i64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024)
+}
+
+const NAMES: [&str; 3] = ["sensor_sim", "estimator", "ground_monitor"];
+
+struct Soak {
+    /// per process: (seconds since start, VmRSS bytes)
+    rss: BTreeMap<&'static str, Vec<(f64, i64)>>,
+    wall: f64,
+    ticks: u64,
+    summary: String,
+    estimator_log: String,
+}
+
+fn median(v: &mut [i64]) -> i64 {
+    v.sort_unstable();
+    v[v.len() / 2]
+}
+
+/// Runs the launcher on `sc` in `mode`, sampling the children's RSS every `every`.
+fn soak(tag: &str, sc: &Path, mode: &str, ticks: u64, every: Duration, timeout: Duration) -> Soak {
+    let dir = scratch(tag);
+    let out = dir.join("run");
+    let mut child = Command::new(bin("launcher"))
+        .arg("--out")
+        .arg(&out)
+        .arg("--iox-prefix")
+        .arg(prefix(tag))
+        .arg("--plain")
+        .arg("--scenario")
+        .arg(sc)
+        .arg("--mode")
+        .arg(mode)
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("spawn launcher");
+    let start = Instant::now();
+    let mut pids: BTreeMap<String, u32> = BTreeMap::new();
+    let mut series: BTreeMap<&'static str, Vec<(f64, i64)>> = BTreeMap::new();
+    let status = loop {
+        if let Some(s) = child.try_wait().expect("try_wait") {
+            break s;
+        }
+        if start.elapsed() > timeout {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("{mode} soak did not finish within {timeout:?}");
+        }
+        if pids.len() < NAMES.len() {
+            pids = children(child.id());
+        }
+        let t = start.elapsed().as_secs_f64();
+        for name in NAMES {
+            if let Some(r) = pids.get(name).and_then(|&p| rss(p)) {
+                series.entry(name).or_default().push((t, r));
+            }
+        }
+        std::thread::sleep(every);
+    };
+    let wall = start.elapsed().as_secs_f64();
+    let read = |f: &str| {
+        std::fs::read_to_string(out.join(f))
+            .unwrap_or_else(|e| panic!("{}: {e}", out.join(f).display()))
+    };
+    assert!(
+        status.success(),
+        "launcher: {status}\n{}",
+        read("launch.toml")
+    );
+    let launch = read("launch.toml");
+    assert!(launch.contains("services_left = []"), "{launch}");
+    for name in NAMES {
+        assert!(
+            launch.contains(&format!("{name}_status = \"exit status 0\"")),
+            "{name} did not exit 0:\n{launch}"
+        );
+    }
+    Soak {
+        rss: series,
+        wall,
+        ticks,
+        summary: read("summary.txt"),
+        estimator_log: read("estimator.log"),
+    }
+}
+
+fn check(s: &Soak, mode: &str) {
+    let n = s.ticks;
+    // lost ticks: none at the estimator, none at the monitor
+    assert!(
+        s.estimator_log.contains(&format!(
+            "{n} ticks processed, 0 incomplete, 0 duplicates, 0 gaps, 0 invalid"
+        )),
+        "{}",
+        s.estimator_log
+    );
+    assert!(
+        s.summary.contains(&format!(
+            "run summary: {n} estimates received, 0 missing (monitor), estimator: 0 incomplete, \
+             0 duplicates, 0 gaps, 0 invalid"
+        )),
+        "{}",
+        s.summary
+    );
+    println!(
+        "soak {mode}: {n} ticks in {:.1} s wall ({:.0} ticks/s)",
+        s.wall,
+        n as f64 / s.wall
+    );
+    for name in NAMES {
+        let v = s
+            .rss
+            .get(name)
+            .unwrap_or_else(|| panic!("no RSS samples of {name}"));
+        assert!(v.len() >= 8, "{name}: only {} RSS samples", v.len());
+        // warm-up: the first 10 % of the samples (start-up, connecting, first pages touched)
+        let post = &v[v.len() / 10..];
+        let first = post[0].1;
+        let last = post[post.len() - 1].1;
+        let max = post.iter().map(|x| x.1).max().unwrap();
+        let q = post.len() / 4;
+        let early = median(&mut post[..q.max(1)].iter().map(|x| x.1).collect::<Vec<_>>());
+        let late = median(
+            &mut post[post.len() - q.max(1)..]
+                .iter()
+                .map(|x| x.1)
+                .collect::<Vec<_>>(),
+        );
+        println!(
+            "  {name:<14} VmRSS: start {:>7} KiB, after warm-up {:>7} KiB, end {:>7} KiB, \
+             max {:>7} KiB, growth after warm-up {:>+6} KiB, early/late quartile median \
+             {} / {} KiB ({} samples)",
+            v[0].1 / 1024,
+            first / 1024,
+            last / 1024,
+            max / 1024,
+            (max - first) / 1024,
+            early / 1024,
+            late / 1024,
+            v.len()
+        );
+        let bound = if name == "ground_monitor" {
+            FLIGHT_GROWTH_BOUND + MONITOR_BYTES_PER_ROW * n as i64
+        } else {
+            FLIGHT_GROWTH_BOUND
+        };
+        assert!(
+            max - first < bound,
+            "{name}: RSS grew by {} KiB after the warm-up (bound {} KiB)",
+            (max - first) / 1024,
+            bound / 1024
+        );
+        if name != "ground_monitor" {
+            // no trend: the late quartile is not above the early one by more than 256 KiB
+            assert!(
+                late - early < 256 << 10,
+                "{name}: RSS trend {} KiB -> {} KiB",
+                early / 1024,
+                late / 1024
+            );
+        }
+    }
+}
+
+#[test]
+fn lockstep_soak_loses_no_tick_and_memory_stays_bounded() {
+    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let (name, seconds) = if long() {
+        ("soak_1h", 3600.0)
+    } else {
+        ("soak_10min", 600.0)
+    };
+    let ticks = (seconds * 100.0) as u64 + 1;
+    let s = soak(
+        "soakls",
+        &scenario(name),
+        "lockstep",
+        ticks,
+        Duration::from_millis(50),
+        Duration::from_secs_f64(600.0 + seconds),
+    );
+    check(&s, "lockstep");
+}
+
+#[test]
+fn realtime_soak_at_100_hz_loses_no_tick_and_memory_stays_bounded() {
+    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = scratch("soakrt_sc");
+    let seconds = if long() { 300.0 } else { 20.0 };
+    let sc = scenario_with_duration("soak_10min", seconds, &dir);
+    let ticks = (seconds * 100.0) as u64 + 1;
+    let s = soak(
+        "soakrt",
+        &sc,
+        "realtime",
+        ticks,
+        Duration::from_millis(250),
+        Duration::from_secs_f64(120.0 + 2.0 * seconds),
+    );
+    // realtime: the wall time is the simulated time (100 Hz)
+    assert!(s.wall >= seconds, "{} s wall for {seconds} s", s.wall);
+    check(&s, "realtime");
+}
