@@ -136,3 +136,16 @@ pub fn last_row(csv: &Path) -> (Vec<String>, Vec<f64>) {
             .collect(),
     )
 }
+
+/// Starts `ground_monitor --plain` under `prefix`, writing into `dir/monitor` with its output in
+/// `dir/monitor.out.log` and `dir/monitor.log`.
+pub fn spawn_plain_monitor(dir: &Path, prefix: &str) -> Child {
+    let log = |n: &str| std::fs::File::create(dir.join(format!("{n}.log"))).unwrap();
+    Command::new(bin("ground_monitor"))
+        .args(["--plain", "--iox-prefix", prefix, "--out-dir"])
+        .arg(dir.join("monitor"))
+        .stdout(log("monitor.out"))
+        .stderr(log("monitor"))
+        .spawn()
+        .unwrap()
+}

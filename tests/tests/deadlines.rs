@@ -8,7 +8,7 @@
 use std::path::Path;
 use std::process::Command;
 use std::time::Duration;
-use system_tests::{bin, prefix, scenario_with_duration, scratch, wait_for};
+use system_tests::{bin, prefix, scenario_with_duration, scratch, spawn_plain_monitor, wait_for};
 
 const TICKS: u64 = 101; // 1 s at the scenario's 100 Hz output
 
@@ -31,13 +31,7 @@ fn run(tag: &str, mode: &str) -> (String, String, String) {
     );
     let p = prefix(tag);
     let log = |n: &str| std::fs::File::create(dir.join(format!("{n}.log"))).unwrap();
-    let mut monitor = Command::new(bin("ground_monitor"))
-        .args(["--plain", "--iox-prefix", &p, "--out-dir"])
-        .arg(dir.join("monitor"))
-        .stdout(log("monitor.out"))
-        .stderr(log("monitor"))
-        .spawn()
-        .unwrap();
+    let mut monitor = spawn_plain_monitor(&dir, &p);
     let mut estimator = Command::new(bin("estimator"))
         .args(["run", "--iox-prefix", &p, "--model"])
         .arg(sim.join("model.toml"))

@@ -8,7 +8,7 @@
 use std::path::Path;
 use std::process::Command;
 use std::time::Duration;
-use system_tests::{bin, prefix, run_ok, scenario, scratch, wait_for};
+use system_tests::{bin, prefix, run_ok, scenario, scratch, spawn_plain_monitor, wait_for};
 
 fn read(p: &Path) -> String {
     std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
@@ -30,13 +30,7 @@ fn one_percent_poisoned_ticks_are_refused_and_the_estimates_equal_offline_withou
     let p = prefix("poison");
     let log = |n: &str| std::fs::File::create(dir.join(format!("{n}.log"))).unwrap();
     let mon_dir = dir.join("monitor");
-    let mut monitor = Command::new(bin("ground_monitor"))
-        .args(["--plain", "--iox-prefix", &p, "--out-dir"])
-        .arg(&mon_dir)
-        .stdout(log("monitor.out"))
-        .stderr(log("monitor"))
-        .spawn()
-        .unwrap();
+    let mut monitor = spawn_plain_monitor(&dir, &p);
     let mut estimator = Command::new(bin("estimator"))
         .args(["run", "--iox-prefix", &p, "--model"])
         .arg(&model)

@@ -11,7 +11,8 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 use system_tests::{
-    bin, config, prefix, run_ok, scenario_with_duration, scratch, signal, wait_for,
+    bin, config, prefix, run_ok, scenario_with_duration, scratch, signal, spawn_plain_monitor,
+    wait_for,
 };
 
 fn read(p: &Path) -> String {
@@ -206,13 +207,7 @@ fn a_killed_sensor_sim_is_reported_silent_and_a_replay_of_the_remainder_resumes(
     let p = prefix("simkill");
     let log = |n: &str| std::fs::File::create(dir.join(format!("{n}.log"))).unwrap();
     let mon_dir = dir.join("monitor");
-    let mut monitor = Command::new(bin("ground_monitor"))
-        .args(["--plain", "--iox-prefix", &p, "--out-dir"])
-        .arg(&mon_dir)
-        .stdout(log("monitor.out"))
-        .stderr(log("monitor"))
-        .spawn()
-        .unwrap();
+    let mut monitor = spawn_plain_monitor(&dir, &p);
     let mut estimator = Command::new(bin("estimator"))
         .args([
             "run",
@@ -279,13 +274,7 @@ fn a_monitor_stopped_for_10_s_does_not_affect_the_estimator() {
     let p = prefix("monstop");
     let log = |n: &str| std::fs::File::create(dir.join(format!("{n}.log"))).unwrap();
     let mon_dir = dir.join("monitor");
-    let mut monitor = Command::new(bin("ground_monitor"))
-        .args(["--plain", "--iox-prefix", &p, "--out-dir"])
-        .arg(&mon_dir)
-        .stdout(log("monitor.out"))
-        .stderr(log("monitor"))
-        .spawn()
-        .unwrap();
+    let mut monitor = spawn_plain_monitor(&dir, &p);
     let mut estimator = Command::new(bin("estimator"))
         .args(["run", "--iox-prefix", &p, "--model"])
         .arg(sim.join("model.toml"))
