@@ -26,31 +26,7 @@ enum Command {
         output: PathBuf,
     },
     /// Run as the flight process: subscribe to the sensor services, publish estimates.
-    Run {
-        #[arg(long)]
-        model: PathBuf,
-        /// iceoryx2 resource prefix of this run (default: $SPACE_ROBOT_IOX_PREFIX)
-        #[arg(long)]
-        iox_prefix: Option<String>,
-        /// iceoryx2 config file (default: $SPACE_ROBOT_IOX_CONFIG, else built-in defaults)
-        #[arg(long)]
-        iox_config: Option<PathBuf>,
-        /// a sensor silent this long (ms) is reported in the status
-        #[arg(long, default_value_t = 500)]
-        sensor_deadline_ms: u64,
-        /// a sensor message sent longer ago than this (ms) is stale and refused
-        #[arg(long, default_value_t = 5000)]
-        max_message_age_ms: u64,
-        /// checkpoint file: written atomically every --checkpoint-every ticks; when it exists
-        /// at start, the estimator resumes from it (after a restart)
-        #[arg(long)]
-        checkpoint: Option<PathBuf>,
-        /// processed ticks between checkpoints
-        #[arg(long, default_value_t = 100, requires = "checkpoint")]
-        checkpoint_every: u64,
-        #[command(flatten)]
-        timing: TimingArgs,
-    },
+    Run(RunArgs),
 }
 
 /// Deadline accounting (realtime): see `estimator::runtime::timing`.
@@ -69,14 +45,31 @@ struct TimingArgs {
     late_tolerance_us: u64,
 }
 
+/// `estimator run` options.
+#[derive(clap::Args)]
 struct RunArgs {
+    #[arg(long)]
     model: PathBuf,
+    /// iceoryx2 resource prefix of this run (default: $SPACE_ROBOT_IOX_PREFIX)
+    #[arg(long)]
     iox_prefix: Option<String>,
+    /// iceoryx2 config file (default: $SPACE_ROBOT_IOX_CONFIG, else built-in defaults)
+    #[arg(long)]
     iox_config: Option<PathBuf>,
+    /// a sensor silent this long (ms) is reported in the status
+    #[arg(long, default_value_t = 500)]
     sensor_deadline_ms: u64,
+    /// a sensor message sent longer ago than this (ms) is stale and refused
+    #[arg(long, default_value_t = 5000)]
     max_message_age_ms: u64,
+    /// checkpoint file: written atomically every --checkpoint-every ticks; when it exists
+    /// at start, the estimator resumes from it (after a restart)
+    #[arg(long)]
     checkpoint: Option<PathBuf>,
+    /// processed ticks between checkpoints
+    #[arg(long, default_value_t = 100, requires = "checkpoint")]
     checkpoint_every: u64,
+    #[command(flatten)]
     timing: TimingArgs,
 }
 
@@ -174,25 +167,7 @@ fn run(a: RunArgs) -> ExitCode {
 
 fn main() -> ExitCode {
     match Cli::parse().command {
-        Command::Run {
-            model,
-            iox_prefix,
-            iox_config,
-            sensor_deadline_ms,
-            max_message_age_ms,
-            checkpoint,
-            checkpoint_every,
-            timing,
-        } => run(RunArgs {
-            model,
-            iox_prefix,
-            iox_config,
-            sensor_deadline_ms,
-            max_message_age_ms,
-            checkpoint,
-            checkpoint_every,
-            timing,
-        }),
+        Command::Run(args) => run(args),
         Command::Offline {
             model,
             input,

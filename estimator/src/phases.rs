@@ -83,6 +83,8 @@ pub struct Estimator {
     y_u: RegressorMatrix,
     rhs: [f64; MAX_DOF],
     reported: Vec<ParamId>,
+    /// index among the current unknowns of each reported parameter (None while held known)
+    reported_slot: Vec<Option<usize>>,
     estimates: Vec<f64>,
     sigmas: Vec<f64>,
 }
@@ -121,8 +123,10 @@ impl Estimator {
             rhs: [0.0; MAX_DOF],
             estimates: vec![0.0; reported.len()],
             sigmas: vec![0.0; reported.len()],
+            reported_slot: vec![None; reported.len()],
             reported,
         };
+        est.locate_reported();
         est.publish();
         Ok(est)
     }
@@ -186,6 +190,7 @@ impl Estimator {
         self.geometry.com[..c.com.len()].copy_from_slice(&c.com);
         let ids: Vec<ParamId> = c.unknown.iter().map(|&u| ParamId::from_index(u)).collect();
         self.split = KnownUnknownSplit::new(&ids);
+        self.locate_reported();
         self.rls.restore(
             &c.rls_theta,
             &c.rls_u,
@@ -301,16 +306,20 @@ impl Estimator {
             f.reset();
         }
         self.phase = Phase::PostCapture;
+        self.locate_reported();
+    }
+
+    /// Where each reported parameter sits among the current unknowns (after the split changed).
+    fn locate_reported(&mut self) {
+        for (slot, id) in self.reported_slot.iter_mut().zip(&self.reported) {
+            *slot = self.split.unknown().iter().position(|&u| u == id.index());
+        }
     }
 
     fn publish(&mut self) {
         for (i, id) in self.reported.iter().enumerate() {
-            let c = id.index();
-            self.estimates[i] = self.theta[c];
-            self.sigmas[i] = match self.split.unknown().iter().position(|&u| u == c) {
-                Some(j) => self.rls.sigma(j),
-                None => 0.0,
-            };
+            self.estimates[i] = self.theta[id.index()];
+            self.sigmas[i] = self.reported_slot[i].map_or(0.0, |j| self.rls.sigma(j));
         }
     }
 }
