@@ -3,13 +3,10 @@
 //! and `run_record.postcard`. It only subscribes (safe-overflow services): a slow or stopped
 //! monitor never blocks the estimator. Its status doubles as the lockstep acknowledgement.
 
-mod latency;
-mod record;
-
 use clap::Parser;
+use ground_monitor::latency::{self, Latencies};
+use ground_monitor::record::{self, error_pct, Frame, RecordWriter, Row, RunSummary};
 use hdrhistogram::Histogram;
-use latency::Latencies;
-use record::{error_pct, Row, RunRecord};
 use robot_ipc::{
     create_node, monotonic_ns, FixedWaitSet, IpcSettings, Qos, Receiver, RingReader, Sender,
     WaitOutcome,
@@ -83,21 +80,37 @@ fn write_err(path: &Path) -> impl Fn(std::io::Error) -> MonitorError + '_ {
     }
 }
 
+/// Truth messages waiting for their estimate: beyond this many (41 s at 100 Hz with no
+/// estimate, e.g. no estimator) the oldest is dropped and counted.
+const TRUTH_PENDING_CAP: usize = 4096;
+/// Rows held for `estimates.csv` until the estimator's names arrive (its info is published
+/// before its first estimate, so this is a margin); beyond it rows are counted as unwritten.
+const CSV_PENDING_CAP: usize = 4096;
+/// The record file is flushed at least this often, so a killed monitor loses at most this much.
+const RECORD_FLUSH: Duration = Duration::from_millis(record::RECORD_FLUSH_MS);
+
+type RecordFile = RecordWriter<BufWriter<std::fs::File>>;
+
 struct Monitor {
     cli: Cli,
     tty: bool,
     info: Option<EstimatorInfo>,
-    record: RunRecord,
+    model_name: String,
+    /// counters and convergence, accumulated row by row (the rows go to `record`)
+    summary: RunSummary,
+    record: RecordFile,
     /// truth by tick, until its estimate arrives
     truth: BTreeMap<u64, Truth>,
     csv: Option<EstimatesCsvWriter<BufWriter<std::fs::File>>>,
+    /// rows (t, values) received before the estimator's names
+    csv_pending: Vec<(f64, Vec<f64>)>,
     compute: Histogram<u64>,
     latency: Histogram<u64>,
     hops: Latencies,
     last_tick: Option<u64>,
     est_status: Option<Status>,
     sim_status: Option<Status>,
-    rate_mark: (Instant, usize),
+    rate_mark: (Instant, u64),
     rate: f64,
     started: Instant,
 }
@@ -107,22 +120,41 @@ impl Monitor {
         self.cli.out_dir.join("estimates.csv")
     }
 
+    fn record_path(&self) -> PathBuf {
+        self.cli.out_dir.join("run_record.postcard")
+    }
+
+    fn write_frame(&mut self, frame: &Frame) -> Result<(), MonitorError> {
+        let r = self.record.write(frame);
+        r.map_err(write_err(&self.record_path()))
+    }
+
+    fn on_truth(&mut self, tick: u64, truth: Truth) {
+        if self.truth.len() >= TRUTH_PENDING_CAP {
+            self.truth.pop_first();
+            self.summary.totals.truth_dropped += 1;
+        }
+        self.truth.insert(tick, truth);
+    }
+
     fn on_info(&mut self, info: EstimatorInfo) -> Result<(), MonitorError> {
         if self.info.is_some() {
             return Ok(());
         }
-        self.record.names = info.names().map(str::to_string).collect();
-        self.record.model_name = info.model_name.as_str().to_string();
+        let names: Vec<String> = info.names().map(str::to_string).collect();
+        self.model_name = info.model_name.as_str().to_string();
+        self.write_frame(&Frame::Info {
+            model_name: self.model_name.clone(),
+            names: names.clone(),
+        })?;
         let path = self.csv_path();
         let f = std::fs::File::create(&path).map_err(write_err(&path))?;
-        let mut w = EstimatesCsvWriter::new(BufWriter::new(f), &self.record.names)
-            .map_err(write_err(&path))?;
+        let mut w = EstimatesCsvWriter::new(BufWriter::new(f), &names).map_err(write_err(&path))?;
         // rows that arrived before the names
-        for r in &self.record.rows {
-            if r.flags & estimate_flags::STEP_REJECTED == 0 {
-                w.write(r.t, &r.values).map_err(write_err(&path))?;
-            }
+        for (t, values) in self.csv_pending.drain(..) {
+            w.write(t, &values).map_err(write_err(&path))?;
         }
+        self.summary.set_names(names);
         self.csv = Some(w);
         self.info = Some(info);
         Ok(())
@@ -137,29 +169,28 @@ impl Monitor {
     ) -> Result<(), MonitorError> {
         // before the repeat check: a lockstep resume starts with ticks already recorded
         if e.flags & estimate_flags::RESUMED != 0 {
-            self.record.resumed_at.push(tick);
+            self.summary.on_resumed(tick);
+            self.write_frame(&Frame::Resumed { tick })?;
             eprintln!("ground_monitor: the estimator resumed from a checkpoint at tick {tick}");
         }
         if let Some(last) = self.last_tick {
             if tick <= last {
                 // a resumed estimator re-processes from its checkpoint: already recorded
-                self.record.repeated += 1;
+                self.summary.totals.repeated += 1;
                 return Ok(());
             }
             if tick > last + 1 {
-                self.record.monitor_gaps += tick - last - 1;
-                self.record.gaps.push((last + 1, tick - 1));
+                self.on_gap(last + 1, tick - 1)?;
             }
         } else if tick > 0 {
-            self.record.monitor_gaps += tick;
-            self.record.gaps.push((0, tick - 1));
+            self.on_gap(0, tick - 1)?;
         }
         self.last_tick = Some(tick);
         if e.flags & estimate_flags::NON_PHYSICAL != 0 {
-            self.record.non_physical_rows += 1;
+            self.summary.totals.non_physical_rows += 1;
         }
         if e.flags & estimate_flags::COVARIANCE_RESET != 0 {
-            self.record.covariance_reset_rows += 1;
+            self.summary.totals.covariance_reset_rows += 1;
         }
         let hops = latency::of_tick(e, sent_ns, monotonic_ns());
         let latency_ns = hops[2];
@@ -181,7 +212,7 @@ impl Monitor {
             _ => None,
         };
         if e.flags & estimate_flags::CAPTURED_NOW != 0 {
-            self.record.capture_t = Some(t);
+            self.summary.totals.capture_t = Some(t);
         }
         let row = Row {
             tick,
@@ -197,26 +228,35 @@ impl Monitor {
             sensor_to_estimator_ns: hops[0],
             end_to_end_ns: hops[3],
         };
-        if let Some(w) = &mut self.csv {
-            if row.flags & estimate_flags::STEP_REJECTED == 0 {
+        if row.flags & estimate_flags::STEP_REJECTED == 0 {
+            if let Some(w) = &mut self.csv {
                 let path = self.cli.out_dir.join("estimates.csv");
                 w.write(row.t, &row.values).map_err(write_err(&path))?;
+            } else if self.csv_pending.len() < CSV_PENDING_CAP {
+                self.csv_pending.push((row.t, row.values.clone()));
+            } else {
+                self.summary.totals.csv_unwritten += 1;
             }
         }
-        self.record.rows.push(row);
-        Ok(())
+        self.summary.on_row(&row);
+        self.write_frame(&Frame::Row(row))
+    }
+
+    fn on_gap(&mut self, first: u64, last: u64) -> Result<(), MonitorError> {
+        self.summary.on_gap(first, last);
+        self.write_frame(&Frame::Gap { first, last })
     }
 
     fn view(&mut self) -> String {
         let now = Instant::now();
         let dt = now.duration_since(self.rate_mark.0).as_secs_f64();
         if dt > 0.0 {
-            self.rate = (self.record.rows.len() - self.rate_mark.1) as f64 / dt;
+            self.rate = (self.summary.totals.rows - self.rate_mark.1) as f64 / dt;
         }
-        self.rate_mark = (now, self.record.rows.len());
+        self.rate_mark = (now, self.summary.totals.rows);
         let q = |h: &Histogram<u64>, p: f64| h.value_at_quantile(p) as f64 / 1000.0;
         let mut s = String::new();
-        let Some(last) = self.record.rows.last() else {
+        let Some(last) = self.summary.last_row() else {
             return format!(
                 "ground_monitor: waiting for estimates ({:.1} s)\n",
                 self.started.elapsed().as_secs_f64()
@@ -229,16 +269,16 @@ impl Monitor {
         if !self.tty {
             let mut line = format!(
                 "tick {} t={:.2}s {} rate={:.0}/s gaps={} incomplete={} dup={} invalid={} stale={} ooo={} silent={:#04x} flags={} nonphys={} covreset={} compute p50={:.1}us p99={:.1}us max={:.1}us e2e p50={:.1}us p99={:.1}us budget_misses={} late={} sim_overruns={} sim_skipped={}",
-                last.tick, last.t, phase, self.rate, self.record.monitor_gaps + est.gaps,
+                last.tick, last.t, phase, self.rate, self.summary.totals.monitor_gaps + est.gaps,
                 est.incomplete, est.duplicates, est.invalid, est.stale, est.out_of_order,
-                est.silent_sensors, flag_text(last.flags), self.record.non_physical_rows,
-                self.record.covariance_reset_rows,
+                est.silent_sensors, flag_text(last.flags), self.summary.totals.non_physical_rows,
+                self.summary.totals.covariance_reset_rows,
                 q(&self.compute, 0.5), q(&self.compute, 0.99), self.compute.max() as f64 / 1000.0,
                 q(self.hops.hop(3), 0.5), q(self.hops.hop(3), 0.99),
                 est.budget_misses, est.late_ticks,
                 self.sim_status.map_or(0, |s| s.overruns), self.sim_status.map_or(0, |s| s.skipped),
             );
-            for (j, name) in self.record.names.iter().enumerate() {
+            for (j, name) in self.summary.names.iter().enumerate() {
                 let err = last
                     .truth
                     .as_ref()
@@ -254,7 +294,7 @@ impl Monitor {
         s.push_str("\x1b[H\x1b[2J");
         s.push_str(&format!(
             "space-robot inertia estimator — {}   tick {}  t = {:.2} s  phase: {}\n",
-            self.record.model_name, last.tick, last.t, phase
+            self.model_name, last.tick, last.t, phase
         ));
         let sim = self
             .sim_status
@@ -268,12 +308,12 @@ impl Monitor {
         ));
         s.push_str(&format!(
             "missing at monitor {}   estimator: incomplete {}  duplicates {}  gaps {}  invalid {}  deadline misses {}\n",
-            self.record.monitor_gaps, est.incomplete, est.duplicates, est.gaps, est.invalid, est.deadline_misses
+            self.summary.totals.monitor_gaps, est.incomplete, est.duplicates, est.gaps, est.invalid, est.deadline_misses
         ));
         s.push_str(&format!(
             "refused: out of order {}  stale {}  layout {}   flags now: {}   non-physical rows {}  covariance resets {}{}\n",
             est.out_of_order, est.stale, est.layout_mismatch, flag_text(last.flags),
-            self.record.non_physical_rows, self.record.covariance_reset_rows,
+            self.summary.totals.non_physical_rows, self.summary.totals.covariance_reset_rows,
             if last.flags & estimate_flags::NOT_VALID != 0 { "   ** ESTIMATE NOT VALID **" } else { "" }
         ));
         s.push_str(&format!(
@@ -297,7 +337,7 @@ impl Monitor {
             "{:<14} {:>16} {:>16} {:>10} {:>14}\n",
             "parameter", "estimate", "truth", "error %", "sigma"
         ));
-        for (j, name) in self.record.names.iter().enumerate() {
+        for (j, name) in self.summary.names.iter().enumerate() {
             let tr = last.truth.as_ref().map(|t| t[j]);
             s.push_str(&format!(
                 "{:<14} {:>16.6} {:>16} {:>10} {:>14.4e}\n",
@@ -314,35 +354,37 @@ impl Monitor {
 
     fn finish(mut self) -> Result<(), MonitorError> {
         let path = self.csv_path();
-        if self.csv.is_none() && !self.record.rows.is_empty() {
-            eprintln!("ground_monitor: no estimator info received; estimates.csv has no names");
+        if self.csv.is_none() && self.summary.totals.rows > 0 {
+            self.summary.totals.csv_unwritten += self.csv_pending.len() as u64;
+            eprintln!(
+                "ground_monitor: no estimator info received; estimates.csv not written \
+                 (the rows are in run_record.postcard)"
+            );
         }
         if let Some(w) = self.csv.take() {
             w.finish()
                 .and_then(|mut w| w.flush())
                 .map_err(write_err(&path))?;
         }
+        let totals = &mut self.summary.totals;
         if let Some(st) = self.est_status {
-            self.record.estimator_counters = [
+            totals.estimator_counters = [
                 st.incomplete,
                 st.duplicates,
                 st.gaps,
                 st.invalid,
                 st.deadline_misses,
             ];
-            self.record.estimator_rejections = [st.out_of_order, st.stale, st.layout_mismatch];
-        }
-        if let Some(st) = self.est_status {
-            self.record.timing_counters[0] = st.budget_misses;
-            self.record.timing_counters[1] = st.late_ticks;
+            totals.estimator_rejections = [st.out_of_order, st.stale, st.layout_mismatch];
+            totals.timing_counters[0] = st.budget_misses;
+            totals.timing_counters[1] = st.late_ticks;
         }
         if let Some(st) = self.sim_status {
-            self.record.timing_counters[2] = st.overruns;
-            self.record.timing_counters[3] = st.skipped;
-            self.record.lockstep = Some(st.lockstep != 0);
+            totals.timing_counters[2] = st.overruns;
+            totals.timing_counters[3] = st.skipped;
+            totals.lockstep = Some(st.lockstep != 0);
         }
-        self.record.layout_version = LAYOUT_VERSION;
-        let summary = self.record.summary_text();
+        let summary = self.summary.summary_text();
         let compute = format!(
             "estimator compute time: p50 {:.1} us, p99 {:.1} us, max {:.1} us; delivery latency p50 {:.1} us, p99 {:.1} us\n",
             self.compute.value_at_quantile(0.5) as f64 / 1000.0,
@@ -360,12 +402,10 @@ impl Monitor {
         std::fs::write(&sp, format!("{summary}{compute}{hops}")).map_err(write_err(&sp))?;
         let lp = self.cli.out_dir.join("latency.tsv");
         std::fs::write(&lp, self.hops.tsv()).map_err(write_err(&lp))?;
-        let rp = self.cli.out_dir.join("run_record.postcard");
-        let bytes = postcard::to_stdvec(&self.record).map_err(|e| MonitorError::Write {
-            path: rp.clone(),
-            source: std::io::Error::other(e.to_string()),
-        })?;
-        std::fs::write(&rp, bytes).map_err(write_err(&rp))?;
+        let rp = self.record_path();
+        self.record
+            .finish(&self.summary.totals)
+            .map_err(write_err(&rp))?;
         Ok(())
     }
 }
@@ -418,12 +458,19 @@ fn run(cli: Cli) -> Result<(), MonitorError> {
     let refresh = Duration::from_millis(cli.refresh_ms.max(20));
     let grace = Duration::from_millis(cli.grace_ms);
     let heartbeat = Duration::from_millis(names::HEARTBEAT_MS);
+    let record_path = cli.out_dir.join("run_record.postcard");
+    let record = std::fs::File::create(&record_path)
+        .and_then(|f| RecordWriter::new(BufWriter::new(f), LAYOUT_VERSION))
+        .map_err(write_err(&record_path))?;
     let mut m = Monitor {
         tty,
         info: None,
-        record: RunRecord::default(),
+        model_name: String::new(),
+        summary: RunSummary::default(),
+        record,
         truth: BTreeMap::new(),
         csv: None,
+        csv_pending: Vec::new(),
         compute: Histogram::new(3).expect("3 significant figures is valid"),
         latency: Histogram::new(3).expect("3 significant figures is valid"),
         hops: Latencies::default(),
@@ -437,6 +484,7 @@ fn run(cli: Cli) -> Result<(), MonitorError> {
     };
     let mut last_view = Instant::now();
     let mut last_status = Instant::now();
+    let mut last_flush = Instant::now();
     let mut estimator_done: Option<(Option<u64>, Instant)> = None;
     let mut out = std::io::stdout();
     loop {
@@ -451,14 +499,14 @@ fn run(cli: Cli) -> Result<(), MonitorError> {
         }
         truth_rx.drain_events()?;
         while let Some((h, tr)) = truth_rx.receive()? {
-            m.truth.insert(h.tick, tr);
+            m.on_truth(h.tick, tr);
         }
         estimates.drain_events()?;
         let mut got = false;
         while let Some((h, e)) = estimates.take_next() {
             // truth may still be in flight: take what has arrived
             while let Some((th, tr)) = truth_rx.receive()? {
-                m.truth.insert(th.tick, tr);
+                m.on_truth(th.tick, tr);
             }
             m.on_estimates(h.tick, h.t, h.sent_ns, &e)?;
             got = true;
@@ -479,10 +527,15 @@ fn run(cli: Cli) -> Result<(), MonitorError> {
                 status.has_tick = 1;
                 status.last_tick = t;
             }
-            status.ticks = m.record.rows.len() as u64;
-            status.gaps = m.record.monitor_gaps;
+            status.ticks = m.summary.totals.rows;
+            status.gaps = m.summary.totals.monitor_gaps;
             status_tx.send(status.last_tick, 0.0, &status)?;
             last_status = Instant::now();
+        }
+        if last_flush.elapsed() >= RECORD_FLUSH {
+            let r = m.record.flush();
+            r.map_err(write_err(&record_path))?;
+            last_flush = Instant::now();
         }
         if last_view.elapsed() >= refresh {
             let text = m.view();

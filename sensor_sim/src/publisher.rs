@@ -350,13 +350,7 @@ impl SamplePublisher {
         let mut f = messages::split_sample(sample);
         let t = sample.t;
         self.opts.faults.apply(tick, &mut f);
-        self.resolver.send(tick, t, &f.resolver)?;
-        self.tachometer.send(tick, t, &f.tachometer)?;
-        self.accelerometer.send(tick, t, &f.accelerometer)?;
-        self.base_nav.send(tick, t, &f.base_nav)?;
-        self.actuator.send(tick, t, &f.actuator)?;
-        self.inject_repeats(tick, t, &f)?;
-        self.resend.keep(tick, sample);
+        // truth first: it is in the monitor's queue before the estimate of this tick can be
         if let Some(tr) = truth {
             let n = tr.n_bodies().min(MAX_BODIES);
             let mut m = messages::Truth {
@@ -370,6 +364,13 @@ impl SamplePublisher {
             m.izz[..n].copy_from_slice(&tr.izz[..n]);
             self.truth.send(tick, t, &m)?;
         }
+        self.resolver.send(tick, t, &f.resolver)?;
+        self.tachometer.send(tick, t, &f.tachometer)?;
+        self.accelerometer.send(tick, t, &f.accelerometer)?;
+        self.base_nav.send(tick, t, &f.base_nav)?;
+        self.actuator.send(tick, t, &f.actuator)?;
+        self.inject_repeats(tick, t, &f)?;
+        self.resend.keep(tick, sample);
         if let (Some(log), Some(path)) = (&mut self.log, &self.opts.samples_out) {
             log.write(sample).map_err(|source| PublishError::Write {
                 path: path.clone(),

@@ -140,6 +140,39 @@ fn lockstep_capture_runs_are_byte_identical_and_equal_offline() {
     }
     let summary = std::fs::read_to_string(outs[0].join("summary.txt")).unwrap();
     assert!(summary.contains("capture at t = 30"), "{summary}");
+
+    // the run record streamed by the monitor holds every estimate of estimates.csv, with truth
+    let rec = read_run_record(&outs[0].join("run_record.postcard"));
+    let csv = shared_types::EstimatesTable::load(&outs[0].join("estimates.csv")).unwrap();
+    assert_eq!(rec.names, csv.names);
+    assert_eq!(rec.rows.len(), 6001);
+    assert_eq!((rec.gaps.len(), rec.torn_tail_bytes), (0, 0));
+    let totals = rec
+        .totals
+        .as_ref()
+        .expect("a finished monitor writes the end frame");
+    assert_eq!((totals.rows, totals.monitor_gaps), (6001, 0));
+    assert_eq!(totals.capture_t, Some(30.0));
+    let no_truth: Vec<u64> = rec
+        .rows
+        .iter()
+        .filter(|r| r.truth.is_none())
+        .map(|r| r.tick)
+        .collect();
+    assert!(
+        no_truth.is_empty(),
+        "{} rows without truth: {no_truth:?}",
+        no_truth.len()
+    );
+    for (i, (r, (t, v))) in rec.rows.iter().zip(csv.t.iter().zip(&csv.rows)).enumerate() {
+        assert_eq!((r.tick, r.t, &r.values), (i as u64, *t, v), "row {i}");
+    }
+}
+
+fn read_run_record(p: &Path) -> ground_monitor::record::RunRecord {
+    let f = std::fs::File::open(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+    ground_monitor::record::read_record(std::io::BufReader::new(f))
+        .unwrap_or_else(|e| panic!("{}: {e}", p.display()))
 }
 
 #[test]
@@ -255,6 +288,16 @@ fn monitor_killed(
     );
     // the killed monitor's node is cleaned up (by the survivors or here): nothing remains
     assert_no_resources_left(&p);
+    // its run record holds every estimate up to its last flush, in order, and no end frame
+    let rec = read_run_record(&dir.join("monitor").join("run_record.postcard"));
+    assert!(rec.totals.is_none(), "a killed monitor wrote an end frame");
+    assert!(
+        !rec.rows.is_empty(),
+        "the killed monitor's record has no rows"
+    );
+    for (i, r) in rec.rows.iter().enumerate() {
+        assert_eq!(r.tick, i as u64, "record row {i}");
+    }
     dir
 }
 

@@ -3,10 +3,9 @@
 //! with `SOAK=1`), on the `soak_10min` / `soak_1h` scenarios (paper robot, sum-of-sines joint
 //! torques, case-1 estimator). Asserted: every process exits 0, no services left, the estimator
 //! processed every tick with 0 incomplete / duplicates / gaps / invalid, the monitor received
-//! every tick (0 missing), and memory is bounded: the RSS of each process, sampled from
-//! `/proc/PID/status` (VmRSS) during the run, grows by less than 1 MiB after the warm-up and shows
-//! no growth trend. The ground monitor keeps its run record (every row) in memory by design, so
-//! its bound is 1 MiB plus `MONITOR_BYTES_PER_ROW` per row received (RELIABILITY.md, "Soak").
+//! every tick (0 missing) and streamed every one to its run record, and memory is bounded: the
+//! RSS of each of the three processes, sampled from `/proc/PID/status` (VmRSS) during the run,
+//! grows by less than 1 MiB after the warm-up and shows no growth trend (RELIABILITY.md, "Soak").
 //!
 //!     SOAK=1 cargo test --release -p system_tests --test soak -- --nocapture --test-threads 1
 
@@ -17,11 +16,10 @@ use std::sync::Mutex;
 use std::time::{Duration, Instant};
 use system_tests::{bin, prefix, scenario, scenario_with_duration, scratch};
 
-/// The flight processes (sensor_sim, estimator): RSS growth after the warm-up, bytes.
-const FLIGHT_GROWTH_BOUND: i64 = 1 << 20;
-/// The ground monitor keeps every row of the run record (values, sigmas, truth, ...) in memory:
-/// measured ~660 B per row (60 001 rows: +39 MiB), plus the `Vec` doubling slack.
-const MONITOR_BYTES_PER_ROW: i64 = 1024;
+/// RSS growth after the warm-up, bytes, of every process.
+const GROWTH_BOUND: i64 = 1 << 20;
+/// RSS trend bound: the late-quartile median over the early-quartile one, bytes.
+const TREND_BOUND: i64 = 256 << 10;
 
 /// The two soaks share 2 cores: one at a time, so the realtime one keeps its 10 ms ticks.
 static SERIAL: Mutex<()> = Mutex::new(());
@@ -73,6 +71,7 @@ struct Soak {
     ticks: u64,
     summary: String,
     estimator_log: String,
+    record: ground_monitor::record::RunRecord,
 }
 
 fn median(v: &mut [i64]) -> i64 {
@@ -140,12 +139,18 @@ fn soak(tag: &str, sc: &Path, mode: &str, ticks: u64, every: Duration, timeout: 
             "{name} did not exit 0:\n{launch}"
         );
     }
+    let rp = out.join("run_record.postcard");
+    let record = std::fs::File::open(&rp)
+        .map_err(ground_monitor::record::RecordError::from)
+        .and_then(|f| ground_monitor::record::read_record(std::io::BufReader::new(f)))
+        .unwrap_or_else(|e| panic!("{}: {e}", rp.display()));
     Soak {
         rss: series,
         wall,
         ticks,
         summary: read("summary.txt"),
         estimator_log: read("estimator.log"),
+        record,
     }
 }
 
@@ -167,6 +172,15 @@ fn check(s: &Soak, mode: &str) {
         "{}",
         s.summary
     );
+    // the monitor streamed every estimate to its record, in order, and finished it
+    assert_eq!(s.record.rows.len() as u64, n, "rows in run_record.postcard");
+    assert!(s
+        .record
+        .rows
+        .iter()
+        .enumerate()
+        .all(|(i, r)| r.tick == i as u64));
+    assert_eq!(s.record.totals.as_ref().map(|t| t.rows), Some(n));
     println!(
         "soak {mode}: {n} ticks in {:.1} s wall ({:.0} ticks/s)",
         s.wall,
@@ -204,26 +218,18 @@ fn check(s: &Soak, mode: &str) {
             late / 1024,
             v.len()
         );
-        let bound = if name == "ground_monitor" {
-            FLIGHT_GROWTH_BOUND + MONITOR_BYTES_PER_ROW * n as i64
-        } else {
-            FLIGHT_GROWTH_BOUND
-        };
         assert!(
-            max - first < bound,
+            max - first < GROWTH_BOUND,
             "{name}: RSS grew by {} KiB after the warm-up (bound {} KiB)",
             (max - first) / 1024,
-            bound / 1024
+            GROWTH_BOUND / 1024
         );
-        if name != "ground_monitor" {
-            // no trend: the late quartile is not above the early one by more than 256 KiB
-            assert!(
-                late - early < 256 << 10,
-                "{name}: RSS trend {} KiB -> {} KiB",
-                early / 1024,
-                late / 1024
-            );
-        }
+        assert!(
+            late - early < TREND_BOUND,
+            "{name}: RSS trend {} KiB -> {} KiB",
+            early / 1024,
+            late / 1024
+        );
     }
 }
 
