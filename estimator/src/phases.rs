@@ -6,8 +6,8 @@ use crate::prefilter::Prefilter;
 use crate::regressor::{KnownUnknownSplit, Regressor, RegressorMatrix};
 use crate::rls::Rls;
 use shared_types::{
-    column_name, Geometry, ModelFile, ParamId, PostCaptureConfig, Quantity, RobotModel, Sample,
-    MAX_DOF, MAX_PARAMS,
+    column_name, Geometry, ModelFile, ParamId, PostCaptureConfig, Quantity, RangeViolation,
+    RobotModel, Sample, SensorRange, MAX_DOF, MAX_PARAMS,
 };
 use std::fmt;
 
@@ -49,6 +49,8 @@ pub enum StepError {
     },
     #[error("the gripper closed (capture) but the model has no [estimator.post_capture] section")]
     CaptureWithoutPostCapture,
+    #[error(transparent)]
+    OutOfRange(#[from] RangeViolation),
 }
 
 /// What one accepted sample did.
@@ -79,6 +81,8 @@ pub struct Estimator {
     rls: Rls,
     regressor: Regressor,
     prefilter: Option<Prefilter>,
+    /// `[estimator.sensor_range]`: samples beyond it are refused
+    sensor_range: SensorRange,
     tau: [f64; MAX_DOF],
     y_u: RegressorMatrix,
     rhs: [f64; MAX_DOF],
@@ -118,6 +122,7 @@ impl Estimator {
             split,
             regressor: Regressor::new(),
             prefilter: cfg.prefilter.as_ref().map(Prefilter::new),
+            sensor_range: cfg.sensor_range,
             tau: [0.0; MAX_DOF],
             y_u: RegressorMatrix::zeros(),
             rhs: [0.0; MAX_DOF],
@@ -281,7 +286,7 @@ impl Estimator {
                 }
             }
         }
-        Ok(())
+        Ok(self.sensor_range.check_sample(s)?)
     }
 
     /// The gripper closed: switch unknowns, apply restart values and CoMs, reset P = p0 I.

@@ -89,6 +89,54 @@ fn bad_input_exits_non_zero_naming_file_line_and_field() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("missing.csv"));
 
+    // a commanded torque beyond the actuator's range (a finite, plausible-looking number)
+    let mut fields: Vec<String> = text
+        .lines()
+        .nth(12)
+        .unwrap()
+        .split(',')
+        .map(String::from)
+        .collect();
+    let tau1: f64 = fields[22].parse().unwrap();
+    let saturated = 510.0 + tau1.abs();
+    fields[22] = format!("{saturated}");
+    let mut lines: Vec<String> = text.lines().map(String::from).collect();
+    lines[12] = fields.join(",");
+    std::fs::write(dir.path().join("saturated.csv"), lines.join("\n")).unwrap();
+    let limits = "\n[estimator.sensor_range]\njoint_torque = 500.0\njoint_rate = 10.0\n";
+    std::fs::write(
+        dir.path().join("model.toml"),
+        format!("{}{limits}", common::MODEL),
+    )
+    .unwrap();
+    let ok = offline(dir.path(), "samples.csv", "e.csv");
+    assert!(
+        ok.status.success(),
+        "{}",
+        String::from_utf8_lossy(&ok.stderr)
+    );
+    let out = offline(dir.path(), "saturated.csv", "e.csv");
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("saturated.csv")
+            && err.contains("line 13")
+            && err.contains(&format!("tau1 = {saturated}"))
+            && err.contains("beyond the sensor range 500 (estimator.sensor_range.joint_torque)"),
+        "{err}"
+    );
+    std::fs::write(
+        dir.path().join("model.toml"),
+        format!("{}{}", common::MODEL, limits.replace("500.0", "-1.0")),
+    )
+    .unwrap();
+    let out = offline(dir.path(), "samples.csv", "e.csv");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && err.contains("estimator.sensor_range.joint_torque = -1"),
+        "{err}"
+    );
+
     std::fs::write(
         dir.path().join("model.toml"),
         common::MODEL.replace("mass = 12.0", "mass = 0.0"),

@@ -95,6 +95,44 @@ fn rejected_sample_leaves_state_untouched() {
     assert_eq!(clean.sigmas(), poisoned.sigmas());
 }
 
+/// A sample beyond `[estimator.sensor_range]` is refused like a NaN one: the error names the
+/// column, value and key, and the state is as if the sample never came.
+#[test]
+fn out_of_range_sample_is_refused_and_leaves_state_untouched() {
+    let samples = common::samples(200, None);
+    let max_rate = samples
+        .iter()
+        .flat_map(|s| s.dq[3..s.n_dof()].iter().map(|v| v.abs()))
+        .fold(0.0, f64::max);
+    assert!(max_rate > 0.0);
+    let mut model = common::model();
+    model.estimator.sensor_range.joint_rate = Some(1.5 * max_rate);
+    let mut clean = Estimator::new(&model).unwrap();
+    let mut poisoned = clean.clone();
+    for (i, s) in samples.iter().enumerate() {
+        clean.step(s).unwrap();
+        if i % 10 == 3 {
+            let mut saturated = *s;
+            saturated.dq[4] = -2.0 * max_rate;
+            let err = poisoned.step(&saturated).unwrap_err();
+            assert!(
+                matches!(err, StepError::OutOfRange(v) if v.dof == 4 && v.field == "joint_rate"),
+                "{err:?}"
+            );
+            assert!(
+                err.to_string().starts_with("dq2 = -")
+                    && err
+                        .to_string()
+                        .ends_with("(estimator.sensor_range.joint_rate)"),
+                "{err}"
+            );
+        }
+        poisoned.step(s).unwrap();
+    }
+    assert_eq!(clean.estimates(), poisoned.estimates());
+    assert_eq!(clean.sigmas(), poisoned.sigmas());
+}
+
 #[test]
 fn capture_without_post_capture_config_is_an_error() {
     let mut model = common::model();

@@ -147,6 +147,8 @@ pub struct RawScenarioEstimator {
     pub p0: f64,
     pub forgetting: f64,
     pub prefilter: Option<shared_types::PrefilterConfig>,
+    /// Handed to the estimator's model as `[estimator.sensor_range]`.
+    pub sensor_range: Option<shared_types::SensorRange>,
     #[serde(default)]
     pub prior: BTreeMap<String, f64>,
     #[serde(default, deserialize_with = "shared_types::serde_arrays::map_array")]
@@ -643,6 +645,7 @@ fn prior_model(raw: &RawScenario, robot: &RobotModel) -> Result<ModelFile, Strin
             p0: e.p0,
             forgetting: e.forgetting,
             prefilter: e.prefilter,
+            sensor_range: e.sensor_range,
             post_capture: e.post_capture.clone(),
         },
     };

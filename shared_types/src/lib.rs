@@ -8,6 +8,7 @@ pub mod messages;
 pub mod model;
 pub mod params;
 pub mod sample_log;
+pub mod sensor_range;
 pub mod serde_arrays;
 pub mod services;
 
@@ -16,3 +17,4 @@ pub use limits::*;
 pub use model::*;
 pub use params::*;
 pub use sample_log::*;
+pub use sensor_range::{RangeViolation, SensorRange};

@@ -7,6 +7,7 @@
 
 use crate::limits::{BASE_DOF, MAX_BODIES, MAX_LINKS};
 use crate::params::{BodyParam, ParamId, ParamName, PARAMS_PER_BODY};
+use crate::sensor_range::SensorRange;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -296,6 +297,8 @@ pub struct RawEstimator {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub prefilter: Option<PrefilterConfig>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sensor_range: Option<SensorRange>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub post_capture: Option<RawPostCapture>,
 }
 
@@ -330,6 +333,8 @@ pub struct EstimatorConfig {
     pub forgetting: f64,
     /// Optional identical low-pass on both sides of eq. 31 (noise in the regressor).
     pub prefilter: Option<PrefilterConfig>,
+    /// Full-scale ranges: a sample beyond one is refused (empty: no ranges).
+    pub sensor_range: SensorRange,
     pub post_capture: Option<PostCaptureConfig>,
 }
 
@@ -425,6 +430,8 @@ impl ModelFile {
                 ));
             }
         }
+        let sensor_range = e.sensor_range.unwrap_or_default();
+        sensor_range.validate()?;
         let post_capture = match &e.post_capture {
             None => None,
             Some(pc) => {
@@ -464,6 +471,7 @@ impl ModelFile {
                 p0: e.p0,
                 forgetting: e.forgetting,
                 prefilter: e.prefilter,
+                sensor_range,
                 post_capture,
             },
         })
@@ -480,6 +488,8 @@ impl ModelFile {
                 p0: self.estimator.p0,
                 forgetting: self.estimator.forgetting,
                 prefilter: self.estimator.prefilter,
+                sensor_range: (!self.estimator.sensor_range.is_empty())
+                    .then_some(self.estimator.sensor_range),
                 post_capture: self
                     .estimator
                     .post_capture
@@ -575,6 +585,27 @@ com = { "link2" = [2.5, 0.8] }
         );
         let again = parse(&m.to_toml()).unwrap();
         assert_eq!(again, m);
+        assert!(m.estimator.sensor_range.is_empty());
+    }
+
+    #[test]
+    fn sensor_range_parses_validates_and_round_trips() {
+        let text =
+            format!("{PAPER}\n[estimator.sensor_range]\njoint_rate = 0.5\njoint_torque = 20.0\n");
+        let m = parse(&text).unwrap();
+        let r = m.estimator.sensor_range;
+        assert_eq!(
+            (r.joint_rate, r.joint_torque, r.base_rate),
+            (Some(0.5), Some(20.0), None)
+        );
+        assert_eq!(parse(&m.to_toml()).unwrap(), m);
+        let e = error_of(&text.replace("joint_rate = 0.5", "joint_rate = -0.5"));
+        assert!(
+            e.contains("m.toml") && e.contains("estimator.sensor_range.joint_rate = -0.5"),
+            "{e}"
+        );
+        let e = error_of(&text.replace("joint_rate = 0.5", "joint_speed = 0.5"));
+        assert!(e.contains("joint_speed"), "{e}");
     }
 
     fn error_of(text: &str) -> String {

@@ -110,6 +110,7 @@ fn raw_model() -> impl Strategy<Value = RawModelFile> {
                     p0,
                     forgetting,
                     prefilter: None,
+                    sensor_range: None,
                     post_capture,
                 },
             },

@@ -3,7 +3,8 @@
 //! rotating over the five sensors) in 1 % of the ticks and `--repeat-every 97` sends duplicate
 //! and out-of-order messages. Every bad message is refused and counted; the poisoned ticks
 //! never reach the core, so the estimates equal `estimator offline` on the log with exactly
-//! those rows deleted, byte for byte, and the monitor lists the missing ticks.
+//! those rows deleted, byte for byte, and the monitor lists the missing ticks. And samples
+//! beyond the model's `[estimator.sensor_range]`: refused by the core, flagged and counted.
 
 use std::path::Path;
 use std::process::Command;
@@ -106,4 +107,135 @@ fn one_percent_poisoned_ticks_are_refused_and_the_estimates_equal_offline_withou
         "{summary}"
     );
     assert!(summary.contains("10 out of order, 0 stale"), "{summary}");
+}
+
+/// `[estimator.sensor_range]` through the running process: samples whose joint rate is beyond
+/// the tachometers' range (finite, plausible-looking values) are refused by the core,
+/// flagged `STEP_REJECTED` and counted; they are not in `estimates.csv`, every other row equals
+/// `estimator offline` (without the range) on the log with those rows deleted.
+#[test]
+fn samples_beyond_the_sensor_range_are_refused_flagged_and_counted() {
+    let dir = scratch("range");
+    let sim = dir.join("sim");
+    run_ok(
+        Command::new(bin("sensor_sim"))
+            .args(["simulate", "--scenario"])
+            .arg(scenario("case2_postcapture_medium"))
+            .arg("--output-dir")
+            .arg(&sim),
+    );
+    let samples = sim.join("samples.csv");
+    let text = read(&samples);
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let rate_cols: Vec<usize> = (0..header.len())
+        .filter(|&i| header[i].starts_with("dq"))
+        .collect();
+    assert!(!rate_cols.is_empty(), "{header:?}");
+    let rows: Vec<&str> = lines.collect();
+    let peak: Vec<f64> = rows
+        .iter()
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            rate_cols
+                .iter()
+                .map(|&i| f[i].parse::<f64>().unwrap().abs())
+                .fold(0.0, f64::max)
+        })
+        .collect();
+    // the range: just under the 98th-percentile peak joint rate of the log
+    let mut sorted = peak.clone();
+    sorted.sort_by(f64::total_cmp);
+    let limit = sorted[sorted.len() * 98 / 100] * (1.0 - 1e-9);
+    let beyond: Vec<usize> = (0..rows.len()).filter(|&i| peak[i] > limit).collect();
+    assert!(
+        (10..=40).contains(&beyond.len()),
+        "{} rows beyond {limit}",
+        beyond.len()
+    );
+    let model = dir.join("model.toml");
+    std::fs::write(
+        &model,
+        format!(
+            "{}\n[estimator.sensor_range]\njoint_rate = {limit}\n",
+            read(&sim.join("model.toml"))
+        ),
+    )
+    .unwrap();
+
+    let p = prefix("range");
+    let log = |n: &str| std::fs::File::create(dir.join(format!("{n}.log"))).unwrap();
+    let mut monitor = spawn_plain_monitor(&dir, &p);
+    let mut estimator = Command::new(bin("estimator"))
+        .args(["run", "--iox-prefix", &p, "--model"])
+        .arg(&model)
+        .stderr(log("estimator"))
+        .spawn()
+        .unwrap();
+    let mut simp = Command::new(bin("sensor_sim"))
+        .args(["replay", "--iox-prefix", &p, "--input"])
+        .arg(&samples)
+        .args(["--mode", "lockstep", "--ack-monitor"])
+        .stderr(log("sensor_sim"))
+        .spawn()
+        .unwrap();
+    for (c, what) in [
+        (&mut simp, "sensor_sim"),
+        (&mut estimator, "estimator"),
+        (&mut monitor, "ground_monitor"),
+    ] {
+        let s = wait_for(c, what, Duration::from_secs(120));
+        assert!(s.success(), "{what}: {s}");
+    }
+    let n = beyond.len();
+    let elog = read(&dir.join("estimator.log"));
+    assert!(
+        elog.contains(&format!(
+            "{} ticks processed, 0 incomplete, 0 duplicates, 0 gaps, 0 invalid, {n} rejected",
+            rows.len()
+        )),
+        "{elog}"
+    );
+    assert!(
+        elog.contains(&format!("tick {}: sample refused: dq", beyond[0]))
+            && elog.contains("(estimator.sensor_range.joint_rate)"),
+        "{elog}"
+    );
+
+    let mut pruned = format!("{}\n", header.join(","));
+    for (i, l) in rows.iter().enumerate() {
+        if !beyond.contains(&i) {
+            pruned.push_str(l);
+            pruned.push('\n');
+        }
+    }
+    let pruned_path = dir.join("pruned.csv");
+    std::fs::write(&pruned_path, pruned).unwrap();
+    let off = dir.join("offline.csv");
+    run_ok(
+        Command::new(bin("estimator"))
+            .args(["offline", "--model"])
+            .arg(sim.join("model.toml"))
+            .arg("--input")
+            .arg(&pruned_path)
+            .arg("--output")
+            .arg(&off),
+    );
+    let mon_dir = dir.join("monitor");
+    assert_eq!(
+        read(&mon_dir.join("estimates.csv")),
+        read(&off),
+        "estimates differ from offline on the pruned log"
+    );
+    // the monitor received every tick, the refused ones flagged
+    let f = std::fs::File::open(mon_dir.join("run_record.postcard")).unwrap();
+    let rec = ground_monitor::record::read_record(std::io::BufReader::new(f)).unwrap();
+    assert_eq!(rec.rows.len(), rows.len());
+    let flagged: Vec<usize> = rec
+        .rows
+        .iter()
+        .filter(|r| r.flags & shared_types::messages::estimate_flags::STEP_REJECTED != 0)
+        .map(|r| r.tick as usize)
+        .collect();
+    assert_eq!(flagged, beyond);
 }

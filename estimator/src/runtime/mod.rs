@@ -110,6 +110,29 @@ struct Sensors {
     actuator: Receiver<Actuator>,
 }
 
+/// Refusals logged with their reason before they are only counted.
+const REFUSALS_LOGGED: u32 = 20;
+
+/// The first [`REFUSALS_LOGGED`] refused messages and samples, with the reason, on stderr;
+/// every refusal is counted in the status. Formatted into a fixed buffer (a longer line is cut)
+/// and written straight to stderr: no allocation.
+fn log_refusal(logged: &mut u32, why: &dyn std::fmt::Display) {
+    use std::fmt::Write as _;
+    use std::io::Write as _;
+    if *logged >= REFUSALS_LOGGED {
+        return;
+    }
+    *logged += 1;
+    let mut line = heapless::String::<320>::new();
+    let _ = write!(line, "estimator: {why}");
+    let mut err = std::io::stderr().lock();
+    let _ = err.write_all(line.as_bytes());
+    let _ = err.write_all(b"\n");
+    if *logged == REFUSALS_LOGGED {
+        let _ = err.write_all(b"estimator: further refusals are only counted (status)\n");
+    }
+}
+
 /// The estimator process: model, core, assembler and its iceoryx2 ports.
 pub struct Runtime {
     opts: RunOptions,
@@ -124,6 +147,9 @@ pub struct Runtime {
     status: Status,
     estimates: Estimates,
     rejected: u64,
+    /// refusals (messages and steps) written to stderr so far; after [`REFUSALS_LOGGED`] they
+    /// are only counted
+    refusals_logged: u32,
     deadline_misses: u64,
     non_physical: u64,
     covariance_resets: u64,
@@ -220,6 +246,7 @@ impl Runtime {
             status,
             estimates,
             rejected: 0,
+            refusals_logged: 0,
             deadline_misses: 0,
             timing: TickTiming::new(MonotonicClock, TimingConfig::default()),
             non_physical: 0,
@@ -446,7 +473,11 @@ impl Runtime {
         let (tick, sample) = match accepted {
             Ok(Some(done)) => done,
             Ok(None) => return Ok(()),
-            Err(_) => return Ok(()), // refused; counted in the assembler's counters
+            Err(why) => {
+                // counted in the assembler's counters
+                log_refusal(&mut self.refusals_logged, &why);
+                return Ok(());
+            }
         };
         let start = self.timing.now_ns();
         let step = self.estimator.step(&sample);
@@ -462,10 +493,12 @@ impl Runtime {
                 self.non_physical += u64::from(report.non_physical > 0);
                 self.covariance_resets += u64::from(report.covariance_reset);
             }
-            Err(_) => {
+            Err(why) => {
                 self.rejected += 1;
                 e.flags = estimate_flags::STEP_REJECTED;
                 e.residual_norm = f64::NAN;
+                let why = format_args!("tick {tick}: sample refused: {why}");
+                log_refusal(&mut self.refusals_logged, &why);
             }
         }
         if self.status.silent_sensors != 0 {
