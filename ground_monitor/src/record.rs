@@ -441,12 +441,17 @@ impl RunSummary {
                 tot.truth_dropped, tot.csv_unwritten
             ));
         }
-        let more = |shown: usize, all: u64| if all > shown as u64 { ", ..." } else { "" };
+        let more = |shown: usize, all: u64| {
+            if all > shown as u64 {
+                format!(", ... ({all} in all)")
+            } else {
+                String::new()
+            }
+        };
         if tot.resumes > 0 {
             let ticks: Vec<String> = self.first_resumes.iter().map(u64::to_string).collect();
             s.push_str(&format!(
-                "estimator resumed from a checkpoint {} times, at ticks [{}{}]\n",
-                tot.resumes,
+                "estimator resumed from a checkpoint at ticks [{}{}]\n",
                 ticks.join(", "),
                 more(self.first_resumes.len(), tot.resumes)
             ));
@@ -565,6 +570,28 @@ mod tests {
         assert_eq!(c.t_1pct, settle_batch(&rows, 1.0));
         assert_eq!(c.t_02pct, settle_batch(&rows, 0.2));
         assert!(c.t_1pct.unwrap() > 20.0 && c.t_02pct.unwrap() > c.t_1pct.unwrap());
+    }
+
+    #[test]
+    fn summary_lists_the_first_gaps_and_resumes_and_counts_all() {
+        let mut sum = RunSummary::default();
+        for k in 0..25u64 {
+            sum.on_gap(10 * k, 10 * k + 1);
+        }
+        sum.on_gap(300, 300);
+        sum.on_resumed(42);
+        assert_eq!((sum.totals.gap_ranges, sum.totals.monitor_gaps), (26, 51));
+        assert_eq!(sum.first_gaps.len(), SHOWN_EVENTS);
+        let text = sum.summary_text();
+        assert!(
+            text.contains("missing ticks (26 ranges): 0-1, 10-11, ")
+                && text.contains("190-191, ... (26 in all)\n"),
+            "{text}"
+        );
+        assert!(
+            text.contains("estimator resumed from a checkpoint at ticks [42]\n"),
+            "{text}"
+        );
     }
 
     #[test]
