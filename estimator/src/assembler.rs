@@ -25,6 +25,12 @@ use shared_types::{Sample, MAX_ABS_SAMPLE_VALUE};
 /// Open ticks the assembler holds at once (must exceed the lockstep window).
 pub const RING: usize = 256;
 
+/// A resumed assembler waits this many ticks of a sensor's stream for the resend from the
+/// checkpoint (5 s at 100 Hz; the simulator starts it within one status period). A source that
+/// never resends (a real sensor bus) is then taken from where it is: the ticks in between are
+/// counted as gaps, the ones refused while waiting as stale.
+pub const RESUME_WAIT_TICKS: u64 = 500;
+
 /// One sensor message, as received.
 #[derive(Debug, Clone, Copy)]
 pub enum SensorMsg {
@@ -141,6 +147,8 @@ pub struct Assembler {
     last_t: Option<f64>,
     /// per sensor, after [`Assembler::resume_after`]: waiting for the simulator's resend
     resuming: [bool; Sensor::ALL.len()],
+    /// per sensor, the first tick refused while waiting for the resend
+    resume_first: [Option<u64>; Sensor::ALL.len()],
     counters: AssemblerCounters,
 }
 
@@ -159,6 +167,7 @@ impl Assembler {
             last_seen: [None; Sensor::ALL.len()],
             last_t: None,
             resuming: [false; Sensor::ALL.len()],
+            resume_first: [None; Sensor::ALL.len()],
             counters: AssemblerCounters::default(),
         }
     }
@@ -175,6 +184,7 @@ impl Assembler {
         self.next = tick + 1;
         self.last_t = Some(t);
         self.resuming = [true; Sensor::ALL.len()];
+        self.resume_first = [None; Sensor::ALL.len()];
     }
 
     /// Takes in one message as received, with its header: checks the layout version and the
@@ -232,7 +242,11 @@ impl Assembler {
         let si = sensor as usize;
         let name = sensor.name();
         if self.resuming[si] {
-            if tick == self.next || self.last_seen[si].is_some_and(|l| tick < l) {
+            let first = *self.resume_first[si].get_or_insert(tick);
+            let resent = tick == self.next || self.last_seen[si].is_some_and(|l| tick < l);
+            // no resend after waiting RESUME_WAIT_TICKS: take the stream from here
+            let given_up = tick >= first.saturating_add(RESUME_WAIT_TICKS);
+            if resent || given_up {
                 self.resuming[si] = false;
                 self.last_seen[si] = None;
             } else {
@@ -571,5 +585,31 @@ mod tests {
         }
         assert_eq!(a.counters().out_of_order, 0);
         assert_eq!(a.counters().gaps, 0);
+    }
+
+    #[test]
+    fn a_resumed_assembler_without_a_resend_takes_the_stream_after_waiting() {
+        let mut a = Assembler::new(2);
+        a.resume_after(4, 0.04);
+        // a source that never resends: its stream just goes on from tick 40
+        let first = 40;
+        let last_refused = first + RESUME_WAIT_TICKS - 1;
+        for tick in first..=last_refused {
+            assert!(feed(&mut a, tick, &[0, 1, 2, 3, 4]).is_none(), "{tick}");
+        }
+        assert_eq!(a.counters().stale, 5 * RESUME_WAIT_TICKS);
+        // then it is taken from where it is; the ticks never processed are gaps
+        for tick in last_refused + 1..last_refused + 10 {
+            assert_eq!(
+                feed(&mut a, tick, &[0, 1, 2, 3, 4]).map(|d| d.0),
+                Some(tick)
+            );
+        }
+        assert_eq!(a.counters().gaps, last_refused + 1 - 5);
+        assert_eq!(a.counters().incomplete, 0);
+        assert_eq!(a.counters().complete, 9);
+        // a resend arriving after that is out of order, not processed again
+        assert!(a.accept(5, 0.05, &msgs(5)[0]).is_err());
+        assert_eq!(a.counters().out_of_order, 1);
     }
 }

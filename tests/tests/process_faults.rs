@@ -389,3 +389,130 @@ fn stale_resources_of_three_killed_processes_are_cleaned_before_the_next_run() {
     assert_eq!(read(&out.join("estimates.csv")).lines().count(), 202);
     assert_eq!(robot_ipc::cleanup::count_nodes(&cfg).unwrap(), 0);
 }
+
+/// The estimator and the simulator both SIGKILLed; the estimator restarted from its checkpoint
+/// and a new source that cannot resend (a fresh `sensor_sim replay --from-tick`, like a real
+/// sensor bus) publishing from a later tick. The resumed estimator waits
+/// `RESUME_WAIT_TICKS` of each sensor's stream for a resend (refused, counted stale), then
+/// takes the stream from where it is: the ticks in between are gaps, and every estimate after
+/// that equals `estimator offline` on the log with the unprocessed rows deleted.
+#[test]
+fn a_resumed_estimator_without_a_resend_takes_the_stream_after_waiting() {
+    use estimator::assembler::RESUME_WAIT_TICKS;
+    let dir = scratch("noresend");
+    let sim = dir.join("sim");
+    simulate(
+        &scenario_with_duration("case2_postcapture_medium", 20.0, &dir),
+        &sim,
+    );
+    let (model, samples) = (sim.join("model.toml"), sim.join("samples.csv"));
+    let p = prefix("noresend");
+    let log = |n: &str| std::fs::File::create(dir.join(format!("{n}.log"))).unwrap();
+    let ckpt = dir.join("estimator.ckpt");
+    let estimator = |logname: &str| {
+        Command::new(bin("estimator"))
+            .args(["run", "--iox-prefix", &p, "--checkpoint-every", "50"])
+            .arg("--checkpoint")
+            .arg(&ckpt)
+            .arg("--model")
+            .arg(&model)
+            .stderr(log(logname))
+            .spawn()
+            .unwrap()
+    };
+    let replay = |from: u64, logname: &str| {
+        Command::new(bin("sensor_sim"))
+            .args(["replay", "--iox-prefix", &p, "--input"])
+            .arg(&samples)
+            .args(["--mode", "realtime", "--rate", "400"])
+            .args(["--from-tick", &from.to_string()])
+            .stderr(log(logname))
+            .spawn()
+            .unwrap()
+    };
+    let mon_dir = dir.join("monitor");
+    let mut monitor = spawn_plain_monitor(&dir, &p);
+    let mut first_est = estimator("estimator");
+    let mut first_sim = replay(0, "sensor_sim");
+    let (_node, mut st) = status_reader(&p);
+    wait_status(&mut st, "300 ticks", |s| s.last() >= Some(300));
+    signal(&first_est, libc::SIGKILL);
+    signal(&first_sim, libc::SIGKILL);
+    let _ = (first_est.wait(), first_sim.wait());
+
+    let restart_at = 800u64;
+    let mut second_est = estimator("estimator2");
+    let mut second_sim = replay(restart_at, "sensor_sim2");
+    for (c, what) in [
+        (&mut second_sim, "sensor_sim 2"),
+        (&mut second_est, "estimator 2"),
+        (&mut monitor, "monitor"),
+    ] {
+        let s = wait_for(c, what, Duration::from_secs(60));
+        assert!(s.success(), "{what}: {s}");
+    }
+    let elog = read(&dir.join("estimator2.log"));
+    let resumed: u64 = elog
+        .split("resumed from checkpoint at tick ")
+        .nth(1)
+        .and_then(|r| r.split_whitespace().next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no resume in the log:\n{elog}"));
+    assert!((50..=300).contains(&resumed), "{elog}");
+    // each of the five sensors: RESUME_WAIT_TICKS refused while waiting
+    let taken_from = restart_at + RESUME_WAIT_TICKS;
+    assert!(
+        elog.contains(&format!(
+            "{} stale, 0 layout mismatch",
+            5 * RESUME_WAIT_TICKS
+        )),
+        "{elog}"
+    );
+    assert!(elog.contains("0 incomplete, 0 duplicates"), "{elog}");
+
+    // expected: the first instance's rows as offline on the whole log; from `taken_from` on,
+    // offline on the log without rows resumed+1 ..= taken_from-1
+    let full = offline(&model, &samples, &dir.join("offline_full.csv"));
+    let text = read(&samples);
+    let mut pruned = String::new();
+    for (i, line) in text.lines().enumerate() {
+        let tick = i as u64 - u64::from(i > 0);
+        if i == 0 || tick <= resumed || tick >= taken_from {
+            pruned.push_str(line);
+            pruned.push('\n');
+        }
+    }
+    std::fs::write(dir.join("pruned.csv"), pruned).unwrap();
+    let pruned_off = offline(
+        &model,
+        &dir.join("pruned.csv"),
+        &dir.join("offline_pruned.csv"),
+    );
+    let full: Vec<&str> = full.lines().skip(1).collect();
+    let pruned_off: Vec<&str> = pruned_off.lines().skip(1).collect();
+    let f = std::fs::File::open(mon_dir.join("run_record.postcard")).unwrap();
+    let rec = ground_monitor::record::read_record(std::io::BufReader::new(f)).unwrap();
+    let csv_line = |r: &ground_monitor::record::Row| {
+        let mut s = r.t.to_string();
+        for v in &r.values {
+            s.push_str(&format!(",{v}"));
+        }
+        s
+    };
+    let after: Vec<_> = rec.rows.iter().filter(|r| r.tick >= taken_from).collect();
+    assert_eq!(after.len() as u64, 2001 - taken_from, "rows after the wait");
+    for r in &rec.rows {
+        let expected = if r.tick < taken_from {
+            full[r.tick as usize]
+        } else {
+            pruned_off[(r.tick - (taken_from - resumed - 1)) as usize]
+        };
+        assert_eq!(csv_line(r), expected, "tick {}", r.tick);
+    }
+    // the monitor lists the ticks never processed as one missing range ending before it
+    let summary = read(&mon_dir.join("summary.txt"));
+    assert!(
+        summary.contains(&format!("-{}", taken_from - 1)),
+        "{summary}"
+    );
+}
