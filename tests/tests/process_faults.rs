@@ -2,7 +2,8 @@
 //! (restarted by the launcher, resumes from its checkpoint, the simulator resends what it
 //! lost), the simulator SIGKILLed (the estimator reports silent sensors and goes on with a
 //! replay of the remainder), the monitor SIGSTOPped for 10 s, and stale iceoryx2 resources
-//! of three SIGKILLed processes cleaned before the next run under the same prefix.
+//! of three SIGKILLed processes cleaned before the next run under the same prefix, a resumed
+//! estimator whose source cannot resend, and messages older than the maximum age.
 
 use robot_ipc::{create_node, IpcSettings, RingReader};
 use shared_types::messages::{ProcessKind, Sensor, Status};
@@ -514,5 +515,89 @@ fn a_resumed_estimator_without_a_resend_takes_the_stream_after_waiting() {
     assert!(
         summary.contains(&format!("-{}", taken_from - 1)),
         "{summary}"
+    );
+}
+
+/// Messages older than `--max-message-age-ms` when read are refused as stale, end to end: the
+/// estimator is SIGSTOPped for 1 s in a 100 Hz realtime run with a 300 ms maximum age, so on
+/// SIGCONT its queues hold about 100 ticks per sensor, most of them too old. They are refused
+/// and counted, the run goes on, and every estimate published equals `estimator offline` on
+/// the log of exactly the ticks processed (a refused tick leaves the state untouched).
+#[test]
+fn messages_older_than_the_maximum_age_are_refused_as_stale() {
+    let dir = scratch("stale");
+    let sim = dir.join("sim");
+    simulate(
+        &scenario_with_duration("case2_postcapture_medium", 6.0, &dir),
+        &sim,
+    );
+    let (model, samples) = (sim.join("model.toml"), sim.join("samples.csv"));
+    let p = prefix("stale");
+    let log = |n: &str| std::fs::File::create(dir.join(format!("{n}.log"))).unwrap();
+    let mon_dir = dir.join("monitor");
+    let mut monitor = spawn_plain_monitor(&dir, &p);
+    let mut estimator = Command::new(bin("estimator"))
+        .args(["run", "--iox-prefix", &p, "--max-message-age-ms", "300"])
+        .arg("--model")
+        .arg(&model)
+        .stderr(log("estimator"))
+        .spawn()
+        .unwrap();
+    let mut simp = Command::new(bin("sensor_sim"))
+        .args(["replay", "--iox-prefix", &p, "--input"])
+        .arg(&samples)
+        .args(["--mode", "realtime"])
+        .stderr(log("sensor_sim"))
+        .spawn()
+        .unwrap();
+    let (_node, mut st) = status_reader(&p);
+    wait_status(&mut st, "100 ticks", |s| s.last() >= Some(100));
+    signal(&estimator, libc::SIGSTOP);
+    std::thread::sleep(Duration::from_millis(1000));
+    signal(&estimator, libc::SIGCONT);
+    for (c, what) in [
+        (&mut simp, "sensor_sim"),
+        (&mut estimator, "estimator"),
+        (&mut monitor, "monitor"),
+    ] {
+        let s = wait_for(c, what, Duration::from_secs(60));
+        assert!(s.success(), "{what}: {s}");
+    }
+    let elog = read(&dir.join("estimator.log"));
+    let stale: u64 = elog
+        .rsplit(" stale, ")
+        .nth(1)
+        .and_then(|l| l.rsplit(' ').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no stale count:\n{elog}"));
+    // ~70 of the ~100 queued ticks of each of the five sensors were older than 300 ms
+    assert!(stale >= 5 * 30, "{stale} stale\n{elog}");
+    assert!(
+        elog.contains("sent longer ago than the maximum message age"),
+        "{elog}"
+    );
+
+    let f = std::fs::File::open(mon_dir.join("run_record.postcard")).unwrap();
+    let rec = ground_monitor::record::read_record(std::io::BufReader::new(f)).unwrap();
+    let processed: Vec<u64> = rec.rows.iter().map(|r| r.tick).collect();
+    assert!(
+        processed.len() < 601 - 30,
+        "{} ticks processed",
+        processed.len()
+    );
+    assert_eq!(processed.last(), Some(&600), "the run went on to the end");
+    let text = read(&samples);
+    let mut pruned = String::new();
+    for (i, line) in text.lines().enumerate() {
+        if i == 0 || processed.binary_search(&(i as u64 - 1)).is_ok() {
+            pruned.push_str(line);
+            pruned.push('\n');
+        }
+    }
+    std::fs::write(dir.join("pruned.csv"), pruned).unwrap();
+    let off = offline(&model, &dir.join("pruned.csv"), &dir.join("offline.csv"));
+    assert!(
+        read(&mon_dir.join("estimates.csv")) == off,
+        "estimates differ from offline on the processed ticks"
     );
 }
