@@ -443,6 +443,8 @@ fn a_resumed_estimator_without_a_resend_takes_the_stream_after_waiting() {
 
     let restart_at = 800u64;
     let mut second_est = estimator("estimator2");
+    // the new instance is up and subscribed before the new source publishes its first tick
+    wait_status(&mut st, "the resumed instance", |s| s.resumed == 1);
     let mut second_sim = replay(restart_at, "sensor_sim2");
     for (c, what) in [
         (&mut second_sim, "sensor_sim 2"),
