@@ -51,6 +51,13 @@ struct Cli {
     /// iceoryx2 config file (default: $SPACE_ROBOT_IOX_CONFIG, else built-in defaults)
     #[arg(long)]
     iox_config: Option<PathBuf>,
+    /// no IPC: read a recorded run_record.postcard and print its summary
+    #[arg(long, value_name = "RECORD")]
+    read_record: Option<PathBuf>,
+    /// with --read-record: also write every recorded row (values, sigmas, truth, flags,
+    /// latencies) to this CSV
+    #[arg(long, value_name = "CSV", requires = "read_record")]
+    rows_csv: Option<PathBuf>,
 }
 
 /// The monitor stopped on an error.
@@ -70,6 +77,11 @@ enum MonitorError {
     Write {
         path: PathBuf,
         source: std::io::Error,
+    },
+    #[error("run record {path}: {source}")]
+    Record {
+        path: PathBuf,
+        source: record::RecordError,
     },
 }
 
@@ -420,7 +432,35 @@ fn flag_text(flags: u32) -> String {
     }
 }
 
+/// `--read-record`: the summary of a recorded run, and optionally its rows as CSV.
+fn read_recorded(path: &Path, rows_csv: Option<&Path>) -> Result<(), MonitorError> {
+    let rec = std::fs::File::open(path)
+        .map_err(record::RecordError::from)
+        .and_then(|f| record::read_record(std::io::BufReader::new(f)))
+        .map_err(|source| MonitorError::Record {
+            path: path.to_path_buf(),
+            source,
+        })?;
+    print!("{}", rec.summary().summary_text());
+    if rec.totals.is_none() {
+        println!(
+            "(no end frame: the monitor did not finish; {} rows, {} bytes of a torn last frame)",
+            rec.rows.len(),
+            rec.torn_tail_bytes
+        );
+    }
+    if let Some(out) = rows_csv {
+        let f = std::fs::File::create(out).map_err(write_err(out))?;
+        rec.write_rows_csv(BufWriter::new(f))
+            .map_err(write_err(out))?;
+    }
+    Ok(())
+}
+
 fn run(cli: Cli) -> Result<(), MonitorError> {
+    if let Some(path) = &cli.read_record {
+        return read_recorded(path, cli.rows_csv.as_deref());
+    }
     std::fs::create_dir_all(&cli.out_dir).map_err(write_err(&cli.out_dir))?;
     let settings = IpcSettings::resolve(cli.iox_prefix.clone(), cli.iox_config.clone());
     let node = create_node(&settings.config()?, ProcessKind::GroundMonitor)?;

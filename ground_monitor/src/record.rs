@@ -271,6 +271,80 @@ pub fn read_record(mut input: impl Read) -> Result<RunRecord, RecordError> {
     Ok(rec)
 }
 
+impl RunRecord {
+    /// Writes every row as CSV: `tick,t,phase,flags,residual_norm,compute_ns,latency_ns,
+    /// sensor_to_estimator_ns,end_to_end_ns`, then per parameter its value (`<name>`), sigma
+    /// (`sigma.<name>`) and truth (`truth.<name>`, empty without truth). Numbers read back to
+    /// the same f64.
+    pub fn write_rows_csv(&self, mut out: impl Write) -> std::io::Result<()> {
+        let n = self
+            .rows
+            .first()
+            .map_or(self.names.len(), |r| r.values.len());
+        let name = |j: usize| {
+            self.names
+                .get(j)
+                .cloned()
+                .unwrap_or_else(|| format!("p{j}"))
+        };
+        let mut header = String::from(
+            "tick,t,phase,flags,residual_norm,compute_ns,latency_ns,sensor_to_estimator_ns,end_to_end_ns",
+        );
+        for prefix in ["", "sigma.", "truth."] {
+            for j in 0..n {
+                header.push_str(&format!(",{prefix}{}", name(j)));
+            }
+        }
+        writeln!(out, "{header}")?;
+        for r in &self.rows {
+            write!(
+                out,
+                "{},{},{},{},{},{},{},{},{}",
+                r.tick,
+                r.t,
+                r.phase,
+                r.flags,
+                r.residual_norm,
+                r.compute_ns,
+                r.latency_ns,
+                r.sensor_to_estimator_ns,
+                r.end_to_end_ns
+            )?;
+            for v in r.values.iter().chain(&r.sigmas) {
+                write!(out, ",{v}")?;
+            }
+            for j in 0..n {
+                match r.truth.as_ref().and_then(|t| t.get(j)) {
+                    Some(v) => write!(out, ",{v}")?,
+                    None => write!(out, ",")?,
+                }
+            }
+            writeln!(out)?;
+        }
+        out.flush()
+    }
+
+    /// The summary of the recorded run, computed again from its rows (the end frame's counters
+    /// when the monitor finished; what the rows show otherwise).
+    pub fn summary(&self) -> RunSummary {
+        let mut sum = RunSummary::default();
+        sum.set_names(self.names.clone());
+        for r in &self.rows {
+            sum.on_row(r);
+        }
+        for &(first, last) in &self.gaps {
+            sum.on_gap(first, last);
+        }
+        for &tick in &self.resumed_at {
+            sum.on_resumed(tick);
+        }
+        if let Some(t) = &self.totals {
+            sum.totals = t.clone();
+        }
+        sum
+    }
+}
+
 /// Convergence of one parameter.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Convergence {
@@ -646,6 +720,39 @@ mod tests {
             assert_eq!(killed.torn_tail_bytes, row_frame_len - cut);
             assert_eq!(killed.totals, None);
         }
+    }
+
+    #[test]
+    fn a_record_gives_back_its_summary_and_its_rows_as_csv() {
+        let mut w = RecordWriter::new(Vec::new(), 3).unwrap();
+        w.write(&Frame::Info {
+            model_name: "m".into(),
+            names: vec!["base.mass".into()],
+        })
+        .unwrap();
+        let mut live = RunSummary::default();
+        live.set_names(vec!["base.mass".into()]);
+        for r in [row(0.0, 90.0, Some(100.0)), row(0.01, 100.1, Some(100.0))] {
+            live.on_row(&r);
+            w.write(&Frame::Row(r)).unwrap();
+        }
+        w.write(&Frame::Gap { first: 2, last: 4 }).unwrap();
+        live.on_gap(2, 4);
+        let mut third = row(0.05, 100.05, None);
+        third.sigmas = vec![0.125];
+        live.on_row(&third);
+        w.write(&Frame::Row(third)).unwrap();
+        let bytes = w.finish(&live.totals).unwrap();
+        let rec = read_record(&bytes[..]).unwrap();
+        assert_eq!(rec.summary().summary_text(), live.summary_text());
+        let mut csv = Vec::new();
+        rec.write_rows_csv(&mut csv).unwrap();
+        let csv = String::from_utf8(csv).unwrap();
+        let lines: Vec<&str> = csv.lines().collect();
+        assert_eq!(lines.len(), 4);
+        assert!(lines[0].ends_with("end_to_end_ns,base.mass,sigma.base.mass,truth.base.mass"));
+        assert_eq!(lines[1], "0,0,0,0,0,0,0,0,0,90,0,100");
+        assert_eq!(lines[3], "5,0.05,0,0,0,0,0,0,0,100.05,0.125,");
     }
 
     #[test]
