@@ -1,6 +1,8 @@
 //! The estimator's flight loop allocates nothing after start-up: counted by a global allocator
-//! on the loop's thread over more than 10 000 ticks that arrive through real iceoryx2 services
-//! (shared memory + event listeners), published by the simulator's publisher on another thread.
+//! on the loop's thread over thousands of ticks that arrive through real iceoryx2 services
+//! (shared memory + event listeners), published by the simulator's publisher on another thread,
+//! in lockstep (11 001 ticks) and in realtime (5 001 ticks paced at 500 Hz: the deadline and
+//! wait-timeout paths), both with poisoned, duplicate and out-of-order messages.
 
 use estimator::runtime::{CheckpointOptions, ReliabilityOptions, RunOptions, Runtime};
 use robot_ipc::IpcSettings;
@@ -14,15 +16,16 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Duration;
 
 struct Counting;
-static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
 static TICK: AtomicU64 = AtomicU64::new(0);
 thread_local! {
+    // per thread: the two tests' loops run on threads of their own, at the same time
     static COUNTING: Cell<bool> = const { Cell::new(false) };
+    static ALLOCATIONS: Cell<u64> = const { Cell::new(0) };
 }
 
 fn count() {
     if COUNTING.with(Cell::get) {
-        let n = ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+        let n = ALLOCATIONS.with(|a| a.replace(a.get() + 1));
         // ALLOC_TRACE=1 prints where the first counted allocation happened
         if n == 0 && std::env::var_os("ALLOC_TRACE").is_some() {
             COUNTING.with(|c| c.set(false));
@@ -62,16 +65,23 @@ static GLOBAL: Counting = Counting;
 /// it; the simulator's status publisher first speaks at tick 99.
 const WARM_UP: u64 = 200;
 
-#[test]
-fn estimator_loop_allocates_nothing_over_10k_ticks_through_iceoryx2() {
-    let dir = system_tests::scratch("alloc");
-    // the paper's capture scenario, stretched to 110 s: 11 001 ticks, capture at 30 s
-    let scenario = system_tests::scenario_with_duration("full_capture_medium", 110.0, &dir);
+struct Counted {
+    summary: estimator::runtime::RunSummary,
+    published: u64,
+    counted_ticks: u64,
+    allocations: u64,
+}
+
+/// The paper's capture scenario stretched to `seconds` (capture at 30 s) through the real
+/// services in `mode`, publication paced at `rate_hz`; allocations counted after [`WARM_UP`].
+fn run_counted(tag: &str, seconds: f64, mode: Mode, rate_hz: f64) -> Counted {
+    let dir = system_tests::scratch(tag);
+    let scenario = system_tests::scenario_with_duration("full_capture_medium", seconds, &dir);
     let s = Scenario::load(&scenario).unwrap();
     let model = dir.join("model.toml");
     std::fs::write(&model, s.prior_model().to_toml()).unwrap();
     let ipc = IpcSettings {
-        prefix: system_tests::prefix("alloc"),
+        prefix: system_tests::prefix(tag),
         config_file: None,
     };
 
@@ -95,8 +105,8 @@ fn estimator_loop_allocates_nothing_over_10k_ticks_through_iceoryx2() {
         let mut sim = Simulator::new(&s).unwrap();
         let opts = PublishOptions {
             ipc,
-            mode: Mode::Lockstep,
-            rate_hz: 100.0,
+            mode,
+            rate_hz,
             overrun_tolerance: Duration::from_millis(1),
             overrun_policy: OverrunPolicy::CatchUp,
             ack_monitor: false,
@@ -134,11 +144,24 @@ fn estimator_loop_allocates_nothing_over_10k_ticks_through_iceoryx2() {
     COUNTING.with(|c| c.set(false));
     let published = publisher.join().unwrap();
 
-    let allocations = ALLOCATIONS.load(Ordering::SeqCst);
+    let allocations = ALLOCATIONS.with(Cell::get);
     eprintln!(
-        "{counted_ticks} ticks counted, {allocations} heap allocations in the estimator loop"
+        "{tag}: {counted_ticks} ticks counted, {allocations} heap allocations in the estimator loop"
     );
-    assert_eq!(published, 11_001);
+    Counted {
+        summary,
+        published,
+        counted_ticks,
+        allocations,
+    }
+}
+
+#[test]
+fn estimator_loop_allocates_nothing_over_10k_ticks_through_iceoryx2() {
+    // 11 001 ticks
+    let c = run_counted("alloc", 110.0, Mode::Lockstep, 100.0);
+    let summary = &c.summary;
+    assert_eq!(c.published, 11_001);
     // 110 poisoned ticks refused (incomplete), 44 duplicates and 44 out-of-order messages
     assert_eq!(summary.counters.complete, 11_001 - 110);
     assert_eq!(summary.counters.incomplete, 110);
@@ -147,6 +170,20 @@ fn estimator_loop_allocates_nothing_over_10k_ticks_through_iceoryx2() {
     assert_eq!(summary.counters.duplicates, 44);
     assert_eq!(summary.counters.out_of_order, 44);
     assert_eq!(summary.checkpoints_written, (11_001 - 110) / 500);
-    assert!(counted_ticks >= 10_000, "{counted_ticks}");
-    assert_eq!(allocations, 0, "the estimator loop allocated");
+    assert!(c.counted_ticks >= 10_000, "{}", c.counted_ticks);
+    assert_eq!(c.allocations, 0, "the estimator loop allocated");
+}
+
+#[test]
+fn realtime_estimator_loop_allocates_nothing_either() {
+    // 5 001 ticks paced at 500 Hz (10 s): the loop waits on its wait set with deadlines
+    let c = run_counted("allocrt", 50.0, Mode::Realtime, 500.0);
+    assert_eq!(c.published, 5_001);
+    // realtime: a descheduled loop may lose a queue's oldest messages (counted as gaps or
+    // incomplete), so the counts are bounds here, exact in lockstep
+    let k = &c.summary.counters;
+    assert_eq!(k.invalid, 50, "{k:?}");
+    assert!(k.complete >= 5_001 - 50 - 20, "{k:?}");
+    assert!(c.counted_ticks >= 4_500, "{}", c.counted_ticks);
+    assert_eq!(c.allocations, 0, "the realtime estimator loop allocated");
 }
