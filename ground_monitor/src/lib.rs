@@ -2,4 +2,5 @@
 //! read `run_record.postcard` with the same types the monitor writes it with.
 
 pub mod latency;
+pub mod pending;
 pub mod record;

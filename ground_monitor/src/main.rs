@@ -5,6 +5,7 @@
 
 use clap::Parser;
 use ground_monitor::latency::{self, Latencies};
+use ground_monitor::pending::PendingByTick;
 use ground_monitor::record::{self, error_pct, Frame, RecordWriter, Row, RunSummary};
 use hdrhistogram::Histogram;
 use robot_ipc::{
@@ -17,7 +18,6 @@ use shared_types::messages::{
 };
 use shared_types::services as names;
 use shared_types::EstimatesCsvWriter;
-use std::collections::BTreeMap;
 use std::io::{BufWriter, IsTerminal, Write};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -112,7 +112,7 @@ struct Monitor {
     summary: RunSummary,
     record: RecordFile,
     /// truth by tick, until its estimate arrives
-    truth: BTreeMap<u64, Truth>,
+    truth: PendingByTick<Truth>,
     csv: Option<EstimatesCsvWriter<BufWriter<std::fs::File>>>,
     /// rows (t, values) received before the estimator's names
     csv_pending: Vec<(f64, Vec<f64>)>,
@@ -142,11 +142,8 @@ impl Monitor {
     }
 
     fn on_truth(&mut self, tick: u64, truth: Truth) {
-        if self.truth.len() >= TRUTH_PENDING_CAP {
-            self.truth.pop_first();
-            self.summary.totals.truth_dropped += 1;
-        }
         self.truth.insert(tick, truth);
+        self.summary.totals.truth_dropped = self.truth.dropped;
     }
 
     fn on_info(&mut self, info: EstimatorInfo) -> Result<(), MonitorError> {
@@ -209,14 +206,7 @@ impl Monitor {
         let _ = self.compute.record(e.compute_ns.max(1));
         let _ = self.latency.record(latency_ns.max(1));
         self.hops.record(hops);
-        // truth of earlier ticks is no longer needed
-        let truth = self.truth.get(&tick).copied();
-        while let Some((&k, _)) = self.truth.first_key_value() {
-            if k > tick {
-                break;
-            }
-            self.truth.remove(&k);
-        }
+        let truth = self.truth.take(tick);
         let truth_values = match (&self.info, truth) {
             (Some(info), Some(tr)) => (0..info.n_params as usize)
                 .map(|i| info.param(i).and_then(|p| tr.value(p)))
@@ -508,7 +498,7 @@ fn run(cli: Cli) -> Result<(), MonitorError> {
         model_name: String::new(),
         summary: RunSummary::default(),
         record,
-        truth: BTreeMap::new(),
+        truth: PendingByTick::new(TRUTH_PENDING_CAP),
         csv: None,
         csv_pending: Vec::new(),
         compute: Histogram::new(3).expect("3 significant figures is valid"),
