@@ -791,6 +791,47 @@ mod tests {
             read_record(&after[..]),
             Err(RecordError::Truncated { index: 3, .. })
         ));
+        // a second header or info frame, another format version
+        let framed = |frames: &[Frame]| {
+            let mut w = RecordWriter::new(Vec::new(), 3).unwrap();
+            w.out.clear();
+            for f in frames {
+                w.write(f).unwrap();
+            }
+            w.out
+        };
+        let header = |format| Frame::Header {
+            format,
+            layout_version: 3,
+        };
+        let info = Frame::Info {
+            model_name: "m".into(),
+            names: vec![],
+        };
+        let err = read_record(&framed(&[header(RECORD_FORMAT), header(RECORD_FORMAT)])[..]);
+        assert!(
+            matches!(
+                err,
+                Err(RecordError::Repeated {
+                    index: 1,
+                    what: "header"
+                })
+            ),
+            "{err:?}"
+        );
+        let err = read_record(&framed(&[header(RECORD_FORMAT), info.clone(), info])[..]);
+        assert!(
+            matches!(
+                err,
+                Err(RecordError::Repeated {
+                    index: 2,
+                    what: "info"
+                })
+            ),
+            "{err:?}"
+        );
+        let err = read_record(&framed(&[header(1)])[..]).unwrap_err();
+        assert_eq!(err.to_string(), "record format 1, this monitor reads 2");
         // a corrupt body: an enum tag past the last variant
         let mut corrupt = good;
         corrupt[4] = 0x7f;
