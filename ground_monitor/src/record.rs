@@ -140,6 +140,11 @@ impl<W: Write> RecordWriter<W> {
         self.out.flush()
     }
 
+    /// The output, without an end frame (what a killed monitor leaves).
+    pub fn into_inner(self) -> W {
+        self.out
+    }
+
     /// Writes the end frame and flushes.
     pub fn finish(mut self, totals: &Totals) -> std::io::Result<W> {
         self.write(&Frame::End(totals.clone()))?;
