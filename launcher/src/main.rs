@@ -68,9 +68,16 @@ struct Cli {
     #[arg(long, default_value_t = 50)]
     checkpoint_every: u64,
     /// restart a failed or killed estimator (resuming from its checkpoint) at most this often
-    #[arg(long, default_value_t = 3)]
+    /// (at most 3: each instance writes its outputs in one of the rings' generations)
+    #[arg(long, default_value_t = MAX_ESTIMATOR_RESTARTS,
+          value_parser = clap::value_parser!(u32).range(0..=i64::from(MAX_ESTIMATOR_RESTARTS)))]
     max_restarts: u32,
 }
+
+/// A killed writer's ring entries stay claimed (iceoryx2 0.10), so each estimator instance
+/// of a run takes a generation of its own (`robot_ipc::ring::GENERATIONS`): the first one and
+/// this many restarts.
+const MAX_ESTIMATOR_RESTARTS: u32 = robot_ipc::ring::GENERATIONS as u32 - 1;
 
 /// A run could not be carried out.
 #[derive(Debug, thiserror::Error)]

@@ -42,3 +42,22 @@ fn a_bad_model_is_reported_before_anything_starts() {
     assert!(err.contains("bad.toml"), "{err}");
     assert!(!dir.join("run/estimator.log").exists());
 }
+
+/// Each estimator instance of a run writes its outputs in a ring generation of its own, so
+/// more restarts than generations - 1 cannot be honoured: refused at the command line, not
+/// found out at the 4th crash.
+#[test]
+fn more_restarts_than_ring_generations_allow_are_refused() {
+    let max = robot_ipc::ring::GENERATIONS - 1;
+    let out = Command::new(env!("CARGO_BIN_EXE_launcher"))
+        .args(["--scenario", "a.toml", "--max-restarts"])
+        .arg((max + 1).to_string())
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("--max-restarts") && err.contains(&format!("not in 0..={max}")),
+        "{err}"
+    );
+}
