@@ -527,14 +527,14 @@ fn a_resumed_estimator_without_a_resend_takes_the_stream_after_waiting() {
 /// the log of exactly the ticks processed (a refused tick leaves the state untouched).
 #[test]
 fn messages_older_than_the_maximum_age_are_refused_as_stale() {
-    let dir = scratch("stale");
+    let dir = scratch("maxage");
     let sim = dir.join("sim");
     simulate(
         &scenario_with_duration("case2_postcapture_medium", 6.0, &dir),
         &sim,
     );
     let (model, samples) = (sim.join("model.toml"), sim.join("samples.csv"));
-    let p = prefix("stale");
+    let p = prefix("maxage");
     let log = |n: &str| std::fs::File::create(dir.join(format!("{n}.log"))).unwrap();
     let mon_dir = dir.join("monitor");
     let mut monitor = spawn_plain_monitor(&dir, &p);
