@@ -149,3 +149,93 @@ pub fn spawn_plain_monitor(dir: &Path, prefix: &str) -> Child {
         .spawn()
         .unwrap()
 }
+
+/// A text file's contents; panics naming the file.
+pub fn read(p: &Path) -> String {
+    std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+}
+
+/// `sensor_sim simulate --scenario SCENARIO --output-dir DIR` (samples.csv, truth.csv,
+/// model.toml).
+pub fn simulate(scenario: &Path, dir: &Path) {
+    run_ok(
+        Command::new(bin("sensor_sim"))
+            .arg("simulate")
+            .arg("--scenario")
+            .arg(scenario)
+            .arg("--output-dir")
+            .arg(dir),
+    );
+}
+
+/// `estimator offline --model M --input I --output O`; returns the estimates CSV written.
+pub fn offline(model: &Path, input: &Path, output: &Path) -> String {
+    run_ok(
+        Command::new(bin("estimator"))
+            .args(["offline", "--model"])
+            .arg(model)
+            .arg("--input")
+            .arg(input)
+            .arg("--output")
+            .arg(output),
+    );
+    read(output)
+}
+
+/// The ground monitor's `run_record.postcard`; panics naming the file.
+pub fn read_run_record(p: &Path) -> ground_monitor::record::RunRecord {
+    let f = std::fs::File::open(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+    ground_monitor::record::read_record(std::io::BufReader::new(f))
+        .unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+}
+
+/// `estimator run --iox-prefix PREFIX --model MODEL` (add options, then [`spawn_logged`]).
+pub fn estimator_run(prefix: &str, model: &Path) -> Command {
+    let mut c = Command::new(bin("estimator"));
+    c.args(["run", "--iox-prefix", prefix, "--model"])
+        .arg(model);
+    c
+}
+
+/// `sensor_sim replay --iox-prefix PREFIX --input SAMPLES`.
+pub fn sensor_sim_replay(prefix: &str, samples: &Path) -> Command {
+    let mut c = Command::new(bin("sensor_sim"));
+    c.args(["replay", "--iox-prefix", prefix, "--input"])
+        .arg(samples);
+    c
+}
+
+/// `sensor_sim run --iox-prefix PREFIX --scenario SCENARIO`.
+pub fn sensor_sim_run(prefix: &str, scenario: &Path) -> Command {
+    let mut c = Command::new(bin("sensor_sim"));
+    c.args(["run", "--iox-prefix", prefix, "--scenario"])
+        .arg(scenario);
+    c
+}
+
+/// Spawns `cmd` with its stderr in `dir/<log>.log`.
+pub fn spawn_logged(cmd: &mut Command, dir: &Path, log: &str) -> Child {
+    let f = std::fs::File::create(dir.join(format!("{log}.log"))).expect("create log file");
+    cmd.stderr(f).spawn().expect("spawn")
+}
+
+/// Waits for every child (each at most `timeout`) and asserts it exited 0.
+pub fn wait_all_ok(children: &mut [(&mut Child, &str)], timeout: Duration) {
+    for (c, what) in children.iter_mut() {
+        let s = wait_for(c, what, timeout);
+        assert!(s.success(), "{what}: {s}");
+    }
+}
+
+/// A sample log (its text) with only the rows whose tick (0-based row number) passes `keep`.
+pub fn log_with_rows(text: &str, keep: impl Fn(u64) -> bool) -> String {
+    let mut lines = text.lines();
+    let mut out = format!("{}\n", lines.next().expect("header"));
+    for (tick, line) in lines.enumerate() {
+        if keep(tick as u64) {
+            out.push_str(line);
+            out.push('\n');
+        }
+    }
+    out
+}

@@ -5,10 +5,11 @@
 //! overrun (a wake-up is never exactly on its due time). The counting itself is unit-tested
 //! against a simulated clock (`estimator::runtime::timing`, `sensor_sim::schedule`).
 
-use std::path::Path;
-use std::process::Command;
 use std::time::Duration;
-use system_tests::{bin, prefix, scenario_with_duration, scratch, spawn_plain_monitor, wait_for};
+use system_tests::{
+    estimator_run, prefix, read, scenario_with_duration, scratch, sensor_sim_run, simulate,
+    spawn_logged, spawn_plain_monitor, wait_all_ok,
+};
 
 const TICKS: u64 = 101; // 1 s at the scenario's 100 Hz output
 
@@ -16,53 +17,36 @@ fn run(tag: &str, mode: &str) -> (String, String, String) {
     let dir = scratch(tag);
     let sc = scenario_with_duration("case2_postcapture_medium", 1.0, &dir);
     let sim = dir.join("sim");
-    let out = Command::new(bin("sensor_sim"))
-        .arg("simulate")
-        .arg("--scenario")
-        .arg(&sc)
-        .arg("--output-dir")
-        .arg(&sim)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    simulate(&sc, &sim);
     let p = prefix(tag);
-    let log = |n: &str| std::fs::File::create(dir.join(format!("{n}.log"))).unwrap();
     let mut monitor = spawn_plain_monitor(&dir, &p);
-    let mut estimator = Command::new(bin("estimator"))
-        .args(["run", "--iox-prefix", &p, "--model"])
-        .arg(sim.join("model.toml"))
-        .args([
+    let mut estimator = spawn_logged(
+        estimator_run(&p, &sim.join("model.toml")).args([
             "--budget-us",
             "0",
             "--period-us",
             "1",
             "--late-tolerance-us",
             "0",
-        ])
-        .stderr(log("estimator"))
-        .spawn()
-        .unwrap();
-    let mut simp = Command::new(bin("sensor_sim"))
-        .args(["run", "--iox-prefix", &p, "--scenario"])
-        .arg(&sc)
-        .args(["--mode", mode, "--rate", "200", "--ack-monitor"])
-        .args(["--overrun-tolerance-us", "0"])
-        .stderr(log("sensor_sim"))
-        .spawn()
-        .unwrap();
-    for (c, what) in [
-        (&mut simp, "sensor_sim"),
-        (&mut estimator, "estimator"),
-        (&mut monitor, "ground_monitor"),
-    ] {
-        let s = wait_for(c, what, Duration::from_secs(60));
-        assert!(s.success(), "{what}: {s}");
-    }
-    let read = |p: &Path| std::fs::read_to_string(p).unwrap();
+        ]),
+        &dir,
+        "estimator",
+    );
+    let mut simp = spawn_logged(
+        sensor_sim_run(&p, &sc)
+            .args(["--mode", mode, "--rate", "200", "--ack-monitor"])
+            .args(["--overrun-tolerance-us", "0"]),
+        &dir,
+        "sensor_sim",
+    );
+    wait_all_ok(
+        &mut [
+            (&mut simp, "sensor_sim"),
+            (&mut estimator, "estimator"),
+            (&mut monitor, "ground_monitor"),
+        ],
+        Duration::from_secs(60),
+    );
     (
         read(&dir.join("estimator.log")),
         read(&dir.join("sensor_sim.log")),

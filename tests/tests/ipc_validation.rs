@@ -6,54 +6,55 @@
 //! those rows deleted, byte for byte, and the monitor lists the missing ticks. And samples
 //! beyond the model's `[estimator.sensor_range]`: refused by the core, flagged and counted.
 
-use std::path::Path;
-use std::process::Command;
+use std::path::{Path, PathBuf};
 use std::time::Duration;
-use system_tests::{bin, prefix, run_ok, scenario, scratch, spawn_plain_monitor, wait_for};
+use system_tests::{
+    estimator_run, log_with_rows, offline, prefix, read, read_run_record, scenario, scratch,
+    sensor_sim_replay, simulate, spawn_logged, spawn_plain_monitor, wait_all_ok,
+};
 
-fn read(p: &Path) -> String {
-    std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+/// `case2_postcapture_medium` simulated into `dir/sim`: (model, samples).
+fn simulated(dir: &Path) -> (PathBuf, PathBuf) {
+    let sim = dir.join("sim");
+    simulate(&scenario("case2_postcapture_medium"), &sim);
+    (sim.join("model.toml"), sim.join("samples.csv"))
+}
+
+/// The three processes on `samples`, replayed in lockstep with `sim_args`, the estimator on
+/// `model`; logs and the monitor's outputs in `dir`.
+fn lockstep_replay(dir: &Path, tag: &str, model: &Path, samples: &Path, sim_args: &[&str]) {
+    let p = prefix(tag);
+    let mut monitor = spawn_plain_monitor(dir, &p);
+    let mut estimator = spawn_logged(&mut estimator_run(&p, model), dir, "estimator");
+    let mut simp = spawn_logged(
+        sensor_sim_replay(&p, samples)
+            .args(["--mode", "lockstep", "--ack-monitor"])
+            .args(sim_args),
+        dir,
+        "sensor_sim",
+    );
+    wait_all_ok(
+        &mut [
+            (&mut simp, "sensor_sim"),
+            (&mut estimator, "estimator"),
+            (&mut monitor, "ground_monitor"),
+        ],
+        Duration::from_secs(120),
+    );
 }
 
 #[test]
 fn one_percent_poisoned_ticks_are_refused_and_the_estimates_equal_offline_without_them() {
     let dir = scratch("poison");
-    let sim = dir.join("sim");
-    run_ok(
-        Command::new(bin("sensor_sim"))
-            .args(["simulate", "--scenario"])
-            .arg(scenario("case2_postcapture_medium"))
-            .arg("--output-dir")
-            .arg(&sim),
-    );
-    let samples = sim.join("samples.csv");
-    let model = sim.join("model.toml");
-    let p = prefix("poison");
-    let log = |n: &str| std::fs::File::create(dir.join(format!("{n}.log"))).unwrap();
+    let (model, samples) = simulated(&dir);
     let mon_dir = dir.join("monitor");
-    let mut monitor = spawn_plain_monitor(&dir, &p);
-    let mut estimator = Command::new(bin("estimator"))
-        .args(["run", "--iox-prefix", &p, "--model"])
-        .arg(&model)
-        .stderr(log("estimator"))
-        .spawn()
-        .unwrap();
-    let mut simp = Command::new(bin("sensor_sim"))
-        .args(["replay", "--iox-prefix", &p, "--input"])
-        .arg(&samples)
-        .args(["--mode", "lockstep", "--ack-monitor"])
-        .args(["--poison-every", "100", "--repeat-every", "97"])
-        .stderr(log("sensor_sim"))
-        .spawn()
-        .unwrap();
-    for (c, what) in [
-        (&mut simp, "sensor_sim"),
-        (&mut estimator, "estimator"),
-        (&mut monitor, "ground_monitor"),
-    ] {
-        let s = wait_for(c, what, Duration::from_secs(120));
-        assert!(s.success(), "{what}: {s}");
-    }
+    lockstep_replay(
+        &dir,
+        "poison",
+        &model,
+        &samples,
+        &["--poison-every", "100", "--repeat-every", "97"],
+    );
 
     // 1001 rows: ticks 99, 199, ..., 999 are poisoned (10); after ticks 96, 193, ..., 969
     // (10 of them) one duplicate resolver and one out-of-order tachometer message are sent
@@ -69,35 +70,13 @@ fn one_percent_poisoned_ticks_are_refused_and_the_estimates_equal_offline_withou
     );
 
     // the log with the poisoned rows deleted, estimated offline
-    let text = read(&samples);
-    let mut lines = text.lines();
-    let mut pruned = String::from(lines.next().unwrap());
-    pruned.push('\n');
-    for (tick, line) in lines.enumerate() {
-        if !poisoned.contains(&(tick as u64)) {
-            pruned.push_str(line);
-            pruned.push('\n');
-        }
-    }
     let pruned_path = dir.join("pruned.csv");
+    let pruned = log_with_rows(&read(&samples), |tick| !poisoned.contains(&tick));
     std::fs::write(&pruned_path, pruned).unwrap();
-    let off = dir.join("offline.csv");
-    run_ok(
-        Command::new(bin("estimator"))
-            .args(["offline", "--model"])
-            .arg(&model)
-            .arg("--input")
-            .arg(&pruned_path)
-            .arg("--output")
-            .arg(&off),
-    );
+    let off = offline(&model, &pruned_path, &dir.join("offline.csv"));
     let live = read(&mon_dir.join("estimates.csv"));
     assert_eq!(live.lines().count(), 1 + 991);
-    assert_eq!(
-        live,
-        read(&off),
-        "estimates differ from offline on the pruned log"
-    );
+    assert_eq!(live, off, "estimates differ from offline on the pruned log");
 
     // the monitor shows the gap: every poisoned tick is a missing tick
     let summary = read(&mon_dir.join("summary.txt"));
@@ -116,15 +95,7 @@ fn one_percent_poisoned_ticks_are_refused_and_the_estimates_equal_offline_withou
 #[test]
 fn samples_beyond_the_sensor_range_are_refused_flagged_and_counted() {
     let dir = scratch("range");
-    let sim = dir.join("sim");
-    run_ok(
-        Command::new(bin("sensor_sim"))
-            .args(["simulate", "--scenario"])
-            .arg(scenario("case2_postcapture_medium"))
-            .arg("--output-dir")
-            .arg(&sim),
-    );
-    let samples = sim.join("samples.csv");
+    let (sim_model, samples) = simulated(&dir);
     let text = read(&samples);
     let mut lines = text.lines();
     let header: Vec<&str> = lines.next().unwrap().split(',').collect();
@@ -158,35 +129,11 @@ fn samples_beyond_the_sensor_range_are_refused_flagged_and_counted() {
         &model,
         format!(
             "{}\n[estimator.sensor_range]\njoint_rate = {limit}\n",
-            read(&sim.join("model.toml"))
+            read(&sim_model)
         ),
     )
     .unwrap();
-
-    let p = prefix("range");
-    let log = |n: &str| std::fs::File::create(dir.join(format!("{n}.log"))).unwrap();
-    let mut monitor = spawn_plain_monitor(&dir, &p);
-    let mut estimator = Command::new(bin("estimator"))
-        .args(["run", "--iox-prefix", &p, "--model"])
-        .arg(&model)
-        .stderr(log("estimator"))
-        .spawn()
-        .unwrap();
-    let mut simp = Command::new(bin("sensor_sim"))
-        .args(["replay", "--iox-prefix", &p, "--input"])
-        .arg(&samples)
-        .args(["--mode", "lockstep", "--ack-monitor"])
-        .stderr(log("sensor_sim"))
-        .spawn()
-        .unwrap();
-    for (c, what) in [
-        (&mut simp, "sensor_sim"),
-        (&mut estimator, "estimator"),
-        (&mut monitor, "ground_monitor"),
-    ] {
-        let s = wait_for(c, what, Duration::from_secs(120));
-        assert!(s.success(), "{what}: {s}");
-    }
+    lockstep_replay(&dir, "range", &model, &samples, &[]);
     let n = beyond.len();
     let elog = read(&dir.join("estimator.log"));
     assert!(
@@ -202,34 +149,18 @@ fn samples_beyond_the_sensor_range_are_refused_flagged_and_counted() {
         "{elog}"
     );
 
-    let mut pruned = format!("{}\n", header.join(","));
-    for (i, l) in rows.iter().enumerate() {
-        if !beyond.contains(&i) {
-            pruned.push_str(l);
-            pruned.push('\n');
-        }
-    }
     let pruned_path = dir.join("pruned.csv");
+    let pruned = log_with_rows(&text, |tick| !beyond.contains(&(tick as usize)));
     std::fs::write(&pruned_path, pruned).unwrap();
-    let off = dir.join("offline.csv");
-    run_ok(
-        Command::new(bin("estimator"))
-            .args(["offline", "--model"])
-            .arg(sim.join("model.toml"))
-            .arg("--input")
-            .arg(&pruned_path)
-            .arg("--output")
-            .arg(&off),
-    );
+    let off = offline(&sim_model, &pruned_path, &dir.join("offline.csv"));
     let mon_dir = dir.join("monitor");
     assert_eq!(
         read(&mon_dir.join("estimates.csv")),
-        read(&off),
+        off,
         "estimates differ from offline on the pruned log"
     );
     // the monitor received every tick, the refused ones flagged
-    let f = std::fs::File::open(mon_dir.join("run_record.postcard")).unwrap();
-    let rec = ground_monitor::record::read_record(std::io::BufReader::new(f)).unwrap();
+    let rec = read_run_record(&mon_dir.join("run_record.postcard"));
     assert_eq!(rec.rows.len(), rows.len());
     let flagged: Vec<usize> = rec
         .rows

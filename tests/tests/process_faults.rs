@@ -12,36 +12,19 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 use system_tests::{
-    bin, config, prefix, run_ok, scenario_with_duration, scratch, signal, spawn_plain_monitor,
-    wait_for,
+    bin, config, estimator_run, log_with_rows, offline, prefix, read, read_run_record,
+    scenario_with_duration, scratch, sensor_sim_replay, sensor_sim_run, signal, simulate,
+    spawn_logged, spawn_plain_monitor, wait_all_ok, wait_for,
 };
 
-fn read(p: &Path) -> String {
-    std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
-}
-
-fn simulate(scenario: &Path, dir: &Path) {
-    run_ok(
-        Command::new(bin("sensor_sim"))
-            .arg("simulate")
-            .arg("--scenario")
-            .arg(scenario)
-            .arg("--output-dir")
-            .arg(dir),
+/// `case2_postcapture_medium` cut to `seconds`, simulated into `dir/sim`: (model, samples).
+fn simulated(dir: &Path, seconds: f64) -> (PathBuf, PathBuf) {
+    let sim = dir.join("sim");
+    simulate(
+        &scenario_with_duration("case2_postcapture_medium", seconds, dir),
+        &sim,
     );
-}
-
-fn offline(model: &Path, input: &Path, output: &Path) -> String {
-    run_ok(
-        Command::new(bin("estimator"))
-            .args(["offline", "--model"])
-            .arg(model)
-            .arg("--input")
-            .arg(input)
-            .arg("--output")
-            .arg(output),
-    );
-    read(output)
+    (sim.join("model.toml"), sim.join("samples.csv"))
 }
 
 /// Pid of the launcher's child process named `name` (from /proc), waiting up to 10 s.
@@ -199,38 +182,23 @@ fn wait_status(r: &mut RingReader<Status>, what: &str, f: impl Fn(&Status) -> bo
 #[test]
 fn a_killed_sensor_sim_is_reported_silent_and_a_replay_of_the_remainder_resumes() {
     let dir = scratch("simkill");
-    let sim = dir.join("sim");
-    simulate(
-        &scenario_with_duration("case2_postcapture_medium", 6.0, &dir),
-        &sim,
-    );
-    let (model, samples) = (sim.join("model.toml"), sim.join("samples.csv"));
+    let (model, samples) = simulated(&dir, 6.0);
     let p = prefix("simkill");
-    let log = |n: &str| std::fs::File::create(dir.join(format!("{n}.log"))).unwrap();
     let mon_dir = dir.join("monitor");
     let mut monitor = spawn_plain_monitor(&dir, &p);
-    let mut estimator = Command::new(bin("estimator"))
-        .args([
-            "run",
-            "--sensor-deadline-ms",
-            "200",
-            "--iox-prefix",
-            &p,
-            "--model",
-        ])
-        .arg(&model)
-        .stderr(log("estimator"))
-        .spawn()
-        .unwrap();
+    let mut estimator = spawn_logged(
+        estimator_run(&p, &model).args(["--sensor-deadline-ms", "200"]),
+        &dir,
+        "estimator",
+    );
     let replay = |from: u64, logname: &str| {
-        Command::new(bin("sensor_sim"))
-            .args(["replay", "--iox-prefix", &p, "--input"])
-            .arg(&samples)
-            .args(["--mode", "realtime", "--rate", "200"])
-            .args(["--from-tick", &from.to_string()])
-            .stderr(log(logname))
-            .spawn()
-            .unwrap()
+        spawn_logged(
+            sensor_sim_replay(&p, &samples)
+                .args(["--mode", "realtime", "--rate", "200"])
+                .args(["--from-tick", &from.to_string()]),
+            &dir,
+            logname,
+        )
     };
     let mut first = replay(0, "sensor_sim");
     let (_node, mut st) = status_reader(&p);
@@ -248,14 +216,14 @@ fn a_killed_sensor_sim_is_reported_silent_and_a_replay_of_the_remainder_resumes(
         s.silent_sensors == 0 && s.last() > Some(k + 50)
     });
     assert!(back.deadline_misses >= 5, "{back:?}");
-    for (c, what) in [
-        (&mut second, "sensor_sim 2"),
-        (&mut estimator, "estimator"),
-        (&mut monitor, "monitor"),
-    ] {
-        let s = wait_for(c, what, Duration::from_secs(60));
-        assert!(s.success(), "{what}: {s}");
-    }
+    wait_all_ok(
+        &mut [
+            (&mut second, "sensor_sim 2"),
+            (&mut estimator, "estimator"),
+            (&mut monitor, "monitor"),
+        ],
+        Duration::from_secs(60),
+    );
     // nothing lost: ticks 0..=k from the first simulator, k+1.. from the second
     let elog = read(&dir.join("estimator.log"));
     assert!(
@@ -273,23 +241,19 @@ fn a_monitor_stopped_for_10_s_does_not_affect_the_estimator() {
     let sim = dir.join("sim");
     simulate(&sc, &sim);
     let p = prefix("monstop");
-    let log = |n: &str| std::fs::File::create(dir.join(format!("{n}.log"))).unwrap();
     let mon_dir = dir.join("monitor");
     let mut monitor = spawn_plain_monitor(&dir, &p);
-    let mut estimator = Command::new(bin("estimator"))
-        .args(["run", "--iox-prefix", &p, "--model"])
-        .arg(sim.join("model.toml"))
-        .stderr(log("estimator"))
-        .spawn()
-        .unwrap();
+    let mut estimator = spawn_logged(
+        &mut estimator_run(&p, &sim.join("model.toml")),
+        &dir,
+        "estimator",
+    );
     // 1301 ticks at 100 Hz: 13 s; the monitor hangs from 1 s to 11 s
-    let mut simp = Command::new(bin("sensor_sim"))
-        .args(["run", "--iox-prefix", &p, "--scenario"])
-        .arg(&sc)
-        .args(["--mode", "realtime"])
-        .stderr(log("sensor_sim"))
-        .spawn()
-        .unwrap();
+    let mut simp = spawn_logged(
+        sensor_sim_run(&p, &sc).args(["--mode", "realtime"]),
+        &dir,
+        "sensor_sim",
+    );
     let (_node, mut st) = status_reader(&p);
     wait_status(&mut st, "100 ticks", |s| s.last() >= Some(100));
     signal(&monitor, libc::SIGSTOP);
@@ -302,14 +266,14 @@ fn a_monitor_stopped_for_10_s_does_not_affect_the_estimator() {
         resumed_at - stopped_at >= 900,
         "{stopped_at} -> {resumed_at}"
     );
-    for (c, what) in [
-        (&mut simp, "sensor_sim"),
-        (&mut estimator, "estimator"),
-        (&mut monitor, "monitor"),
-    ] {
-        let s = wait_for(c, what, Duration::from_secs(60));
-        assert!(s.success(), "{what}: {s}");
-    }
+    wait_all_ok(
+        &mut [
+            (&mut simp, "sensor_sim"),
+            (&mut estimator, "estimator"),
+            (&mut monitor, "monitor"),
+        ],
+        Duration::from_secs(60),
+    );
     let elog = read(&dir.join("estimator.log"));
     assert!(
         elog.contains("1301 ticks processed, 0 incomplete, 0 duplicates, 0 gaps, 0 invalid"),
@@ -401,35 +365,26 @@ fn stale_resources_of_three_killed_processes_are_cleaned_before_the_next_run() {
 fn a_resumed_estimator_without_a_resend_takes_the_stream_after_waiting() {
     use estimator::assembler::RESUME_WAIT_TICKS;
     let dir = scratch("noresend");
-    let sim = dir.join("sim");
-    simulate(
-        &scenario_with_duration("case2_postcapture_medium", 20.0, &dir),
-        &sim,
-    );
-    let (model, samples) = (sim.join("model.toml"), sim.join("samples.csv"));
+    let (model, samples) = simulated(&dir, 20.0);
     let p = prefix("noresend");
-    let log = |n: &str| std::fs::File::create(dir.join(format!("{n}.log"))).unwrap();
     let ckpt = dir.join("estimator.ckpt");
     let estimator = |logname: &str| {
-        Command::new(bin("estimator"))
-            .args(["run", "--iox-prefix", &p, "--checkpoint-every", "50"])
-            .arg("--checkpoint")
-            .arg(&ckpt)
-            .arg("--model")
-            .arg(&model)
-            .stderr(log(logname))
-            .spawn()
-            .unwrap()
+        spawn_logged(
+            estimator_run(&p, &model)
+                .args(["--checkpoint-every", "50", "--checkpoint"])
+                .arg(&ckpt),
+            &dir,
+            logname,
+        )
     };
     let replay = |from: u64, logname: &str| {
-        Command::new(bin("sensor_sim"))
-            .args(["replay", "--iox-prefix", &p, "--input"])
-            .arg(&samples)
-            .args(["--mode", "realtime", "--rate", "400"])
-            .args(["--from-tick", &from.to_string()])
-            .stderr(log(logname))
-            .spawn()
-            .unwrap()
+        spawn_logged(
+            sensor_sim_replay(&p, &samples)
+                .args(["--mode", "realtime", "--rate", "400"])
+                .args(["--from-tick", &from.to_string()]),
+            &dir,
+            logname,
+        )
     };
     let mon_dir = dir.join("monitor");
     let mut monitor = spawn_plain_monitor(&dir, &p);
@@ -446,14 +401,14 @@ fn a_resumed_estimator_without_a_resend_takes_the_stream_after_waiting() {
     // the new instance is up and subscribed before the new source publishes its first tick
     wait_status(&mut st, "the resumed instance", |s| s.resumed == 1);
     let mut second_sim = replay(restart_at, "sensor_sim2");
-    for (c, what) in [
-        (&mut second_sim, "sensor_sim 2"),
-        (&mut second_est, "estimator 2"),
-        (&mut monitor, "monitor"),
-    ] {
-        let s = wait_for(c, what, Duration::from_secs(60));
-        assert!(s.success(), "{what}: {s}");
-    }
+    wait_all_ok(
+        &mut [
+            (&mut second_sim, "sensor_sim 2"),
+            (&mut second_est, "estimator 2"),
+            (&mut monitor, "monitor"),
+        ],
+        Duration::from_secs(60),
+    );
     let elog = read(&dir.join("estimator2.log"));
     let resumed: u64 = elog
         .split("resumed from checkpoint at tick ")
@@ -476,15 +431,9 @@ fn a_resumed_estimator_without_a_resend_takes_the_stream_after_waiting() {
     // expected: the first instance's rows as offline on the whole log; from `taken_from` on,
     // offline on the log without rows resumed+1 ..= taken_from-1
     let full = offline(&model, &samples, &dir.join("offline_full.csv"));
-    let text = read(&samples);
-    let mut pruned = String::new();
-    for (i, line) in text.lines().enumerate() {
-        let tick = i as u64 - u64::from(i > 0);
-        if i == 0 || tick <= resumed || tick >= taken_from {
-            pruned.push_str(line);
-            pruned.push('\n');
-        }
-    }
+    let pruned = log_with_rows(&read(&samples), |tick| {
+        tick <= resumed || tick >= taken_from
+    });
     std::fs::write(dir.join("pruned.csv"), pruned).unwrap();
     let pruned_off = offline(
         &model,
@@ -493,8 +442,7 @@ fn a_resumed_estimator_without_a_resend_takes_the_stream_after_waiting() {
     );
     let full: Vec<&str> = full.lines().skip(1).collect();
     let pruned_off: Vec<&str> = pruned_off.lines().skip(1).collect();
-    let f = std::fs::File::open(mon_dir.join("run_record.postcard")).unwrap();
-    let rec = ground_monitor::record::read_record(std::io::BufReader::new(f)).unwrap();
+    let rec = read_run_record(&mon_dir.join("run_record.postcard"));
     let csv_line = |r: &ground_monitor::record::Row| {
         let mut s = r.t.to_string();
         for v in &r.values {
@@ -528,43 +476,33 @@ fn a_resumed_estimator_without_a_resend_takes_the_stream_after_waiting() {
 #[test]
 fn messages_older_than_the_maximum_age_are_refused_as_stale() {
     let dir = scratch("maxage");
-    let sim = dir.join("sim");
-    simulate(
-        &scenario_with_duration("case2_postcapture_medium", 6.0, &dir),
-        &sim,
-    );
-    let (model, samples) = (sim.join("model.toml"), sim.join("samples.csv"));
+    let (model, samples) = simulated(&dir, 6.0);
     let p = prefix("maxage");
-    let log = |n: &str| std::fs::File::create(dir.join(format!("{n}.log"))).unwrap();
     let mon_dir = dir.join("monitor");
     let mut monitor = spawn_plain_monitor(&dir, &p);
-    let mut estimator = Command::new(bin("estimator"))
-        .args(["run", "--iox-prefix", &p, "--max-message-age-ms", "300"])
-        .arg("--model")
-        .arg(&model)
-        .stderr(log("estimator"))
-        .spawn()
-        .unwrap();
-    let mut simp = Command::new(bin("sensor_sim"))
-        .args(["replay", "--iox-prefix", &p, "--input"])
-        .arg(&samples)
-        .args(["--mode", "realtime"])
-        .stderr(log("sensor_sim"))
-        .spawn()
-        .unwrap();
+    let mut estimator = spawn_logged(
+        estimator_run(&p, &model).args(["--max-message-age-ms", "300"]),
+        &dir,
+        "estimator",
+    );
+    let mut simp = spawn_logged(
+        sensor_sim_replay(&p, &samples).args(["--mode", "realtime"]),
+        &dir,
+        "sensor_sim",
+    );
     let (_node, mut st) = status_reader(&p);
     wait_status(&mut st, "100 ticks", |s| s.last() >= Some(100));
     signal(&estimator, libc::SIGSTOP);
     std::thread::sleep(Duration::from_millis(1000));
     signal(&estimator, libc::SIGCONT);
-    for (c, what) in [
-        (&mut simp, "sensor_sim"),
-        (&mut estimator, "estimator"),
-        (&mut monitor, "monitor"),
-    ] {
-        let s = wait_for(c, what, Duration::from_secs(60));
-        assert!(s.success(), "{what}: {s}");
-    }
+    wait_all_ok(
+        &mut [
+            (&mut simp, "sensor_sim"),
+            (&mut estimator, "estimator"),
+            (&mut monitor, "monitor"),
+        ],
+        Duration::from_secs(60),
+    );
     let elog = read(&dir.join("estimator.log"));
     let stale: u64 = elog
         .rsplit(" stale, ")
@@ -579,8 +517,7 @@ fn messages_older_than_the_maximum_age_are_refused_as_stale() {
         "{elog}"
     );
 
-    let f = std::fs::File::open(mon_dir.join("run_record.postcard")).unwrap();
-    let rec = ground_monitor::record::read_record(std::io::BufReader::new(f)).unwrap();
+    let rec = read_run_record(&mon_dir.join("run_record.postcard"));
     let processed: Vec<u64> = rec.rows.iter().map(|r| r.tick).collect();
     assert!(
         processed.len() < 601 - 30,
@@ -588,14 +525,9 @@ fn messages_older_than_the_maximum_age_are_refused_as_stale() {
         processed.len()
     );
     assert_eq!(processed.last(), Some(&600), "the run went on to the end");
-    let text = read(&samples);
-    let mut pruned = String::new();
-    for (i, line) in text.lines().enumerate() {
-        if i == 0 || processed.binary_search(&(i as u64 - 1)).is_ok() {
-            pruned.push_str(line);
-            pruned.push('\n');
-        }
-    }
+    let pruned = log_with_rows(&read(&samples), |tick| {
+        processed.binary_search(&tick).is_ok()
+    });
     std::fs::write(dir.join("pruned.csv"), pruned).unwrap();
     let off = offline(&model, &dir.join("pruned.csv"), &dir.join("offline.csv"));
     assert!(

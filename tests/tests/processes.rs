@@ -6,7 +6,10 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::Duration;
-use system_tests::{bin, config, prefix, run_ok, scenario, scratch, signal, wait_for};
+use system_tests::{
+    bin, config, estimator_run, offline, prefix, read, read_run_record, scenario, scratch,
+    sensor_sim_run, signal, simulate, spawn_logged, spawn_plain_monitor, wait_for,
+};
 
 fn launcher(out: &Path, prefix: &str) -> Command {
     let mut c = Command::new(bin("launcher"));
@@ -17,34 +20,6 @@ fn launcher(out: &Path, prefix: &str) -> Command {
         .arg("--plain")
         .stdin(Stdio::null());
     c
-}
-
-fn offline(model: &Path, input: &Path, output: &Path) {
-    run_ok(
-        Command::new(bin("estimator"))
-            .arg("offline")
-            .arg("--model")
-            .arg(model)
-            .arg("--input")
-            .arg(input)
-            .arg("--output")
-            .arg(output),
-    );
-}
-
-fn simulate(scenario: &Path, dir: &Path) {
-    run_ok(
-        Command::new(bin("sensor_sim"))
-            .arg("simulate")
-            .arg("--scenario")
-            .arg(scenario)
-            .arg("--output-dir")
-            .arg(dir),
-    );
-}
-
-fn read(p: &Path) -> Vec<u8> {
-    std::fs::read(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
 }
 
 fn assert_no_resources_left(prefix: &str) {
@@ -97,7 +72,7 @@ fn lockstep_capture_runs_are_byte_identical_and_equal_offline() {
         ] {
             assert!(out.join(f).is_file(), "{} missing", out.join(f).display());
         }
-        let launch = std::fs::read_to_string(out.join("launch.toml")).unwrap();
+        let launch = read(&out.join("launch.toml"));
         assert!(launch.contains("services_left = []"), "{launch}");
     }
     let e0 = read(&outs[0].join("estimates.csv"));
@@ -113,19 +88,14 @@ fn lockstep_capture_runs_are_byte_identical_and_equal_offline() {
         read(&outs[0].join("samples.csv")),
         read(&sim.join("samples.csv"))
     );
-    let off = dir.join("offline.csv");
-    offline(
+    let off = offline(
         &outs[0].join("model.toml"),
         &outs[0].join("samples.csv"),
-        &off,
+        &dir.join("offline.csv"),
     );
-    assert_eq!(
-        e0,
-        read(&off),
-        "lockstep estimates differ from estimator offline"
-    );
+    assert_eq!(e0, off, "lockstep estimates differ from estimator offline");
     // 6001 rows + header; the paper's process converges: final errors < 0.2 %
-    assert_eq!(String::from_utf8(e0).unwrap().lines().count(), 6002);
+    assert_eq!(e0.lines().count(), 6002);
     let (names, est) = system_tests::last_row(&outs[0].join("estimates.csv"));
     let (tnames, truth) = system_tests::last_row(&sim.join("truth.csv"));
     for (j, name) in names.iter().enumerate().skip(1) {
@@ -138,7 +108,7 @@ fn lockstep_capture_runs_are_byte_identical_and_equal_offline() {
             truth = truth[k]
         );
     }
-    let summary = std::fs::read_to_string(outs[0].join("summary.txt")).unwrap();
+    let summary = read(&outs[0].join("summary.txt"));
     assert!(summary.contains("capture at t = 30"), "{summary}");
 
     // the run record streamed by the monitor holds every estimate of estimates.csv, with truth
@@ -169,12 +139,6 @@ fn lockstep_capture_runs_are_byte_identical_and_equal_offline() {
     }
 }
 
-fn read_run_record(p: &Path) -> ground_monitor::record::RunRecord {
-    let f = std::fs::File::open(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
-    ground_monitor::record::read_record(std::io::BufReader::new(f))
-        .unwrap_or_else(|e| panic!("{}: {e}", p.display()))
-}
-
 #[test]
 fn replaying_a_recorded_log_gives_the_offline_result() {
     let dir = scratch("replay");
@@ -197,9 +161,12 @@ fn replaying_a_recorded_log_gives_the_offline_result() {
         read(&sim.join("samples.csv"))
     );
     assert_eq!(read(&out.join("model.toml")), read(&sim.join("model.toml")));
-    let off = dir.join("offline.csv");
-    offline(&sim.join("model.toml"), &sim.join("samples.csv"), &off);
-    assert_eq!(read(&out.join("estimates.csv")), read(&off));
+    let off = offline(
+        &sim.join("model.toml"),
+        &sim.join("samples.csv"),
+        &dir.join("offline.csv"),
+    );
+    assert_eq!(read(&out.join("estimates.csv")), off);
     assert_no_resources_left(&p);
 }
 
@@ -211,27 +178,13 @@ fn spawn_three(
     scenario: &Path,
     sim_args: &[&str],
 ) -> [std::process::Child; 3] {
-    let log = |n: &str| std::fs::File::create(dir.join(format!("{n}.log"))).unwrap();
-    let monitor = Command::new(bin("ground_monitor"))
-        .args(["--plain", "--iox-prefix", p, "--out-dir"])
-        .arg(dir.join("monitor"))
-        .stdout(log("monitor.out"))
-        .stderr(log("monitor"))
-        .spawn()
-        .unwrap();
-    let estimator = Command::new(bin("estimator"))
-        .args(["run", "--iox-prefix", p, "--model"])
-        .arg(model)
-        .stderr(log("estimator"))
-        .spawn()
-        .unwrap();
-    let sim = Command::new(bin("sensor_sim"))
-        .args(["run", "--iox-prefix", p, "--scenario"])
-        .arg(scenario)
-        .args(sim_args)
-        .stderr(log("sensor_sim"))
-        .spawn()
-        .unwrap();
+    let monitor = spawn_plain_monitor(dir, p);
+    let estimator = spawn_logged(&mut estimator_run(p, model), dir, "estimator");
+    let sim = spawn_logged(
+        sensor_sim_run(p, scenario).args(sim_args),
+        dir,
+        "sensor_sim",
+    );
     [monitor, estimator, sim]
 }
 
@@ -279,7 +232,7 @@ fn monitor_killed(
     assert!(s.success(), "sensor_sim: {s}");
     let s = wait_for(&mut estimator, "estimator", Duration::from_secs(60));
     assert!(s.success(), "estimator: {s}");
-    let log = std::fs::read_to_string(dir.join("estimator.log")).unwrap();
+    let log = read(&dir.join("estimator.log"));
     assert!(
         log.contains(&format!(
             "{ticks} ticks processed, 0 incomplete, 0 duplicates, 0 gaps, 0 invalid"
@@ -322,7 +275,7 @@ fn a_monitor_killed_mid_run_is_dropped_from_the_lockstep_acks() {
         &["--mode", "lockstep", "--ack-monitor"],
         Duration::from_millis(300),
     );
-    let log = std::fs::read_to_string(dir.join("sensor_sim.log")).unwrap();
+    let log = read(&dir.join("sensor_sim.log"));
     assert!(log.contains("ground monitor silent"), "{log}");
 }
 
@@ -344,7 +297,7 @@ fn ctrl_c_stops_every_process_and_leaves_no_services() {
     signal(&child, libc::SIGINT);
     let status = wait_for(&mut child, "launcher after SIGINT", Duration::from_secs(20));
     assert_eq!(status.code(), Some(130), "{status}");
-    let launch = std::fs::read_to_string(out.join("launch.toml")).unwrap();
+    let launch = read(&out.join("launch.toml"));
     assert!(launch.contains("interrupted = true"), "{launch}");
     assert!(launch.contains("services_left = []"), "{launch}");
     // the monitor wrote what it had received
@@ -375,7 +328,7 @@ fn a_failing_process_is_named_and_stops_the_run() {
     assert_eq!(o.status.code(), Some(1));
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("sensor_sim failed"), "{err}");
-    let log = std::fs::read_to_string(dir.join("run/sensor_sim.log")).unwrap();
+    let log = read(&dir.join("run/sensor_sim.log"));
     assert!(log.contains("no_such_log.csv"), "{log}");
     assert_no_resources_left(&p);
 }

@@ -12,19 +12,10 @@ use std::time::{Duration, Instant};
 fn a_silent_sensor_is_flagged_in_the_status_and_cleared_when_it_returns() {
     let dir = system_tests::scratch("silent");
     let sim = dir.join("sim");
-    let out = std::process::Command::new(system_tests::bin("sensor_sim"))
-        .arg("simulate")
-        .arg("--scenario")
-        .arg(system_tests::scenario_with_duration(
-            "case2_postcapture_medium",
-            3.0,
-            &dir,
-        ))
-        .arg("--output-dir")
-        .arg(&sim)
-        .output()
-        .unwrap();
-    assert!(out.status.success());
+    system_tests::simulate(
+        &system_tests::scenario_with_duration("case2_postcapture_medium", 3.0, &dir),
+        &sim,
+    );
     let model = sim.join("model.toml");
     let samples: Vec<_> = shared_types::SampleLogReader::open(&sim.join("samples.csv"), 4)
         .unwrap()

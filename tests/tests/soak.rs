@@ -139,11 +139,7 @@ fn soak(tag: &str, sc: &Path, mode: &str, ticks: u64, every: Duration, timeout: 
             "{name} did not exit 0:\n{launch}"
         );
     }
-    let rp = out.join("run_record.postcard");
-    let record = std::fs::File::open(&rp)
-        .map_err(ground_monitor::record::RecordError::from)
-        .and_then(|f| ground_monitor::record::read_record(std::io::BufReader::new(f)))
-        .unwrap_or_else(|e| panic!("{}: {e}", rp.display()));
+    let record = system_tests::read_run_record(&out.join("run_record.postcard"));
     Soak {
         rss: series,
         wall,
