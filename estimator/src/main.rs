@@ -128,7 +128,18 @@ fn run(a: RunArgs) -> ExitCode {
             r.tick + 1
         );
     }
-    match runtime.run(|_| {}) {
+    let result = runtime.run(|_| {});
+    let refusals = runtime.first_refusals();
+    for why in refusals.iter() {
+        eprintln!("estimator: {why}");
+    }
+    if refusals.more > 0 {
+        eprintln!(
+            "estimator: {} further refusals, only counted (status)",
+            refusals.more
+        );
+    }
+    match result {
         Ok(s) => {
             let c = s.counters;
             eprintln!(

@@ -110,26 +110,52 @@ struct Sensors {
     actuator: Receiver<Actuator>,
 }
 
-/// Refusals logged with their reason before they are only counted.
-const REFUSALS_LOGGED: u32 = 20;
+/// Refusals kept with their reason; later ones are only counted.
+pub const REFUSALS_KEPT: usize = 20;
+/// Bytes kept of each reason.
+const REFUSAL_TEXT: usize = 240;
 
-/// The first [`REFUSALS_LOGGED`] refused messages and samples, with the reason, on stderr;
-/// every refusal is counted in the status. Formatted into a fixed buffer (a longer line is cut)
-/// and written straight to stderr: no allocation.
-fn log_refusal(logged: &mut u32, why: &dyn std::fmt::Display) {
-    use std::fmt::Write as _;
-    use std::io::Write as _;
-    if *logged >= REFUSALS_LOGGED {
-        return;
+/// Takes what fits of a formatted text (`heapless::String`'s own `write_str` takes a piece
+/// whole or not at all).
+struct CutAt<const N: usize>(heapless::String<N>);
+
+impl<const N: usize> std::fmt::Write for CutAt<N> {
+    fn write_str(&mut self, s: &str) -> std::fmt::Result {
+        for c in s.chars() {
+            if self.0.push(c).is_err() {
+                break;
+            }
+        }
+        Ok(())
     }
-    *logged += 1;
-    let mut line = heapless::String::<320>::new();
-    let _ = write!(line, "estimator: {why}");
-    let mut err = std::io::stderr().lock();
-    let _ = err.write_all(line.as_bytes());
-    let _ = err.write_all(b"\n");
-    if *logged == REFUSALS_LOGGED {
-        let _ = err.write_all(b"estimator: further refusals are only counted (status)\n");
+}
+
+/// The first [`REFUSALS_KEPT`] refused messages and samples of a run, with the reason, for the
+/// log at the end of the run: formatted into fixed buffers (a longer text is cut), so taking one
+/// in neither allocates nor does I/O on the tick path. Every refusal is also counted in the
+/// status.
+#[derive(Debug, Default)]
+pub struct FirstRefusals {
+    kept: heapless::Vec<heapless::String<REFUSAL_TEXT>, REFUSALS_KEPT>,
+    /// refusals after the first [`REFUSALS_KEPT`]
+    pub more: u64,
+}
+
+impl FirstRefusals {
+    fn note(&mut self, why: &dyn std::fmt::Display) {
+        use std::fmt::Write as _;
+        if self.kept.is_full() {
+            self.more += 1;
+            return;
+        }
+        let mut text = CutAt(heapless::String::new());
+        let _ = write!(text, "{why}");
+        let _ = self.kept.push(text.0);
+    }
+
+    /// The reasons, oldest first.
+    pub fn iter(&self) -> impl Iterator<Item = &str> {
+        self.kept.iter().map(|s| s.as_str())
     }
 }
 
@@ -147,9 +173,8 @@ pub struct Runtime {
     status: Status,
     estimates: Estimates,
     rejected: u64,
-    /// refusals (messages and steps) written to stderr so far; after [`REFUSALS_LOGGED`] they
-    /// are only counted
-    refusals_logged: u32,
+    /// the first refused messages and samples, with the reason
+    refusals: FirstRefusals,
     deadline_misses: u64,
     non_physical: u64,
     covariance_resets: u64,
@@ -246,7 +271,7 @@ impl Runtime {
             status,
             estimates,
             rejected: 0,
-            refusals_logged: 0,
+            refusals: FirstRefusals::default(),
             deadline_misses: 0,
             timing: TickTiming::new(MonotonicClock, TimingConfig::default()),
             non_physical: 0,
@@ -269,6 +294,11 @@ impl Runtime {
     pub fn with_timing(mut self, cfg: TimingConfig) -> Runtime {
         self.timing = TickTiming::new(MonotonicClock, cfg);
         self
+    }
+
+    /// The first refusals of the run, with their reasons.
+    pub fn first_refusals(&self) -> &FirstRefusals {
+        &self.refusals
     }
 
     /// The checkpoint this instance resumed from.
@@ -475,7 +505,7 @@ impl Runtime {
             Ok(None) => return Ok(()),
             Err(why) => {
                 // counted in the assembler's counters
-                log_refusal(&mut self.refusals_logged, &why);
+                self.refusals.note(&why);
                 return Ok(());
             }
         };
@@ -497,8 +527,8 @@ impl Runtime {
                 self.rejected += 1;
                 e.flags = estimate_flags::STEP_REJECTED;
                 e.residual_norm = f64::NAN;
-                let why = format_args!("tick {tick}: sample refused: {why}");
-                log_refusal(&mut self.refusals_logged, &why);
+                self.refusals
+                    .note(&format_args!("tick {tick}: sample refused: {why}"));
             }
         }
         if self.status.silent_sensors != 0 {
@@ -568,6 +598,23 @@ pub fn health_flags(report: &crate::phases::StepReport) -> u32 {
 mod tests {
     use super::*;
     use crate::phases::StepReport;
+
+    #[test]
+    fn the_first_refusals_are_kept_with_their_reason_and_the_rest_counted() {
+        let mut r = FirstRefusals::default();
+        for tick in 0..25 {
+            r.note(&format_args!("tick {tick}: refused"));
+        }
+        r.note(&"x".repeat(1000));
+        let kept: Vec<&str> = r.iter().collect();
+        assert_eq!(kept.len(), REFUSALS_KEPT);
+        assert_eq!((kept[0], kept[19]), ("tick 0: refused", "tick 19: refused"));
+        assert_eq!(r.more, 6);
+        // a reason longer than the buffer is cut, not dropped
+        let mut long = FirstRefusals::default();
+        long.note(&"x".repeat(1000));
+        assert_eq!(long.iter().next().map(str::len), Some(REFUSAL_TEXT));
+    }
 
     #[test]
     fn unhealthy_steps_are_flagged_not_valid() {
