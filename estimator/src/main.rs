@@ -50,12 +50,8 @@ struct TimingArgs {
 struct RunArgs {
     #[arg(long)]
     model: PathBuf,
-    /// iceoryx2 resource prefix of this run (default: $SPACE_ROBOT_IOX_PREFIX)
-    #[arg(long)]
-    iox_prefix: Option<String>,
-    /// iceoryx2 config file (default: $SPACE_ROBOT_IOX_CONFIG, else built-in defaults)
-    #[arg(long)]
-    iox_config: Option<PathBuf>,
+    #[command(flatten)]
+    ipc: robot_ipc::IpcArgs,
     /// a sensor silent this long (ms) is reported in the status
     #[arg(long, default_value_t = 500)]
     sensor_deadline_ms: u64,
@@ -77,8 +73,7 @@ fn run(a: RunArgs) -> ExitCode {
     use estimator::runtime::{CheckpointOptions, ReliabilityOptions, RunOptions, Runtime};
     let RunArgs {
         model,
-        iox_prefix,
-        iox_config,
+        ipc,
         sensor_deadline_ms,
         max_message_age_ms,
         checkpoint,
@@ -92,7 +87,7 @@ fn run(a: RunArgs) -> ExitCode {
     }
     let opts = RunOptions {
         model,
-        ipc: robot_ipc::IpcSettings::resolve(iox_prefix, iox_config),
+        ipc: ipc.settings(),
         sensor_deadline: std::time::Duration::from_millis(sensor_deadline_ms.max(1)),
         status_every: 100,
         reliability: ReliabilityOptions {

@@ -9,8 +9,7 @@ use ground_monitor::pending::PendingByTick;
 use ground_monitor::record::{self, error_pct, Frame, RecordWriter, Row, RunSummary};
 use hdrhistogram::Histogram;
 use robot_ipc::{
-    create_node, monotonic_ns, FixedWaitSet, IpcSettings, Qos, Receiver, RingReader, Sender,
-    WaitOutcome,
+    create_node, monotonic_ns, FixedWaitSet, Qos, Receiver, RingReader, Sender, WaitOutcome,
 };
 use shared_types::messages::{
     estimate_flags, Estimates, EstimatorInfo, ProcessKind, ProcessState, Status, Truth, WirePhase,
@@ -45,12 +44,8 @@ struct Cli {
     /// seconds to wait for the estimator to come up
     #[arg(long, default_value_t = 30.0)]
     startup_timeout: f64,
-    /// iceoryx2 resource prefix of this run (default: $SPACE_ROBOT_IOX_PREFIX)
-    #[arg(long)]
-    iox_prefix: Option<String>,
-    /// iceoryx2 config file (default: $SPACE_ROBOT_IOX_CONFIG, else built-in defaults)
-    #[arg(long)]
-    iox_config: Option<PathBuf>,
+    #[command(flatten)]
+    ipc: robot_ipc::IpcArgs,
     /// no IPC: read a recorded run_record.postcard and print its summary
     #[arg(long, value_name = "RECORD")]
     read_record: Option<PathBuf>,
@@ -452,7 +447,7 @@ fn run(cli: Cli) -> Result<(), MonitorError> {
         return read_recorded(path, cli.rows_csv.as_deref());
     }
     std::fs::create_dir_all(&cli.out_dir).map_err(write_err(&cli.out_dir))?;
-    let settings = IpcSettings::resolve(cli.iox_prefix.clone(), cli.iox_config.clone());
+    let settings = cli.ipc.settings();
     let node = create_node(&settings.config()?, ProcessKind::GroundMonitor)?;
     let truth_rx = Receiver::<Truth>::new(&node, names::TRUTH_SERVICE, Qos::ESTIMATES)?;
     let sim_status_rx = Receiver::<Status>::new(&node, names::SIM_STATUS_SERVICE, Qos::STATUS)?;

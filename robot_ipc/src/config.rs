@@ -36,6 +36,24 @@ pub enum ConfigError {
     },
 }
 
+/// The iceoryx2 options of every process's command line (`#[command(flatten)]`).
+#[derive(Debug, Clone, Default, clap::Args)]
+pub struct IpcArgs {
+    /// iceoryx2 resource prefix of this run (default: $SPACE_ROBOT_IOX_PREFIX)
+    #[arg(long)]
+    pub iox_prefix: Option<String>,
+    /// iceoryx2 config file (default: $SPACE_ROBOT_IOX_CONFIG, else built-in defaults)
+    #[arg(long)]
+    pub iox_config: Option<PathBuf>,
+}
+
+impl IpcArgs {
+    /// The flags, falling back to the environment, then to the defaults.
+    pub fn settings(&self) -> IpcSettings {
+        IpcSettings::resolve(self.iox_prefix.clone(), self.iox_config.clone())
+    }
+}
+
 impl IpcSettings {
     /// From explicit flags, falling back to the environment, then to the defaults.
     pub fn resolve(prefix: Option<String>, config_file: Option<PathBuf>) -> IpcSettings {

@@ -13,7 +13,7 @@ pub mod waitset;
 
 pub use channel::{monotonic_ns, Qos, ReceiveError, Receiver, SendError, Sender, SetupError};
 pub use clock::{Clock, ManualClock, MonotonicClock, Wake};
-pub use config::{create_node, init_logging, ConfigError, IpcSettings};
+pub use config::{create_node, init_logging, ConfigError, IpcArgs, IpcSettings};
 pub use ring::{RingReader, RingWriter, Stamped};
 pub use waitset::{AttachmentId, FixedWaitSet, WaitEvent, WaitOutcome, WaitSetError};
 

@@ -75,12 +75,8 @@ struct LiveArgs {
     /// seconds to wait for the estimator (and monitor) to come up
     #[arg(long, default_value_t = 30.0)]
     startup_timeout: f64,
-    /// iceoryx2 resource prefix of this run (default: $SPACE_ROBOT_IOX_PREFIX)
-    #[arg(long)]
-    iox_prefix: Option<String>,
-    /// iceoryx2 config file (default: $SPACE_ROBOT_IOX_CONFIG, else built-in defaults)
-    #[arg(long)]
-    iox_config: Option<PathBuf>,
+    #[command(flatten)]
+    ipc: robot_ipc::IpcArgs,
     /// TEST ONLY, fault injection: poison one value of one sensor message in every N-th tick
     /// (NaN, inf, -inf, out of range; see sensor_sim::faults)
     #[arg(long, alias = "inject-nan-every")]
@@ -94,7 +90,7 @@ struct LiveArgs {
 impl LiveArgs {
     fn options(self) -> PublishOptions {
         PublishOptions {
-            ipc: robot_ipc::IpcSettings::resolve(self.iox_prefix, self.iox_config),
+            ipc: self.ipc.settings(),
             mode: self.mode,
             rate_hz: self.rate,
             overrun_tolerance: std::time::Duration::from_micros(self.overrun_tolerance_us),
