@@ -197,6 +197,24 @@ pub struct RunRecord {
     pub torn_tail_bytes: usize,
 }
 
+/// The body of the frame at `pos` and where the next frame starts; None when the bytes end
+/// at or inside it.
+fn frame_at(bytes: &[u8], pos: usize, index: usize) -> Result<Option<(&[u8], usize)>, RecordError> {
+    let Some(len) = bytes.get(pos..pos + 4) else {
+        return Ok(None);
+    };
+    let len = u32::from_le_bytes(len.try_into().expect("4 bytes")) as usize;
+    if len > MAX_FRAME_BYTES {
+        return Err(RecordError::FrameTooLong {
+            index,
+            offset: pos as u64,
+            len,
+        });
+    }
+    let end = pos + 4 + len;
+    Ok(bytes.get(pos + 4..end).map(|body| (body, end)))
+}
+
 /// Reads a whole record (tests and tools; the monitor itself never reads one back).
 pub fn read_record(mut input: impl Read) -> Result<RunRecord, RecordError> {
     let mut bytes = Vec::new();
@@ -205,27 +223,8 @@ pub fn read_record(mut input: impl Read) -> Result<RunRecord, RecordError> {
     let mut pos = 0usize;
     let mut index = 0usize;
     let mut info_seen = false;
-    while pos < bytes.len() {
+    while let Some((body, next)) = frame_at(&bytes, pos, index)? {
         let offset = pos as u64;
-        let len = bytes
-            .get(pos..pos + 4)
-            .map(|b| u32::from_le_bytes(b.try_into().expect("4 bytes")) as usize);
-        if len.is_some_and(|len| len > MAX_FRAME_BYTES) {
-            let len = len.unwrap_or_default();
-            return Err(RecordError::FrameTooLong { index, offset, len });
-        }
-        let Some(body) = len.and_then(|len| bytes.get(pos + 4..pos + 4 + len)) else {
-            // the writer was killed mid-frame: what came before is the record
-            if rec.totals.is_some() {
-                return Err(RecordError::Truncated { index, offset });
-            }
-            if index == 0 {
-                return Err(RecordError::NoHeader);
-            }
-            rec.torn_tail_bytes = bytes.len() - pos;
-            break;
-        };
-        let len = body.len();
         let frame: Frame = postcard::from_bytes(body).map_err(|source| RecordError::Decode {
             index,
             offset,
@@ -267,8 +266,18 @@ pub fn read_record(mut input: impl Read) -> Result<RunRecord, RecordError> {
             Frame::Resumed { tick } => rec.resumed_at.push(tick),
             Frame::End(t) => rec.totals = Some(t),
         }
-        pos += 4 + len;
+        pos = next;
         index += 1;
+    }
+    if pos < bytes.len() {
+        // the writer was killed mid-frame: what came before is the record
+        if rec.totals.is_some() {
+            return Err(RecordError::Truncated {
+                index,
+                offset: pos as u64,
+            });
+        }
+        rec.torn_tail_bytes = bytes.len() - pos;
     }
     if index == 0 {
         return Err(RecordError::NoHeader);
