@@ -102,7 +102,6 @@ struct Monitor {
     cli: Cli,
     tty: bool,
     info: Option<EstimatorInfo>,
-    model_name: String,
     /// counters and convergence, accumulated row by row (the rows go to `record`)
     summary: RunSummary,
     record: RecordFile,
@@ -146,9 +145,8 @@ impl Monitor {
             return Ok(());
         }
         let names: Vec<String> = info.names().map(str::to_string).collect();
-        self.model_name = info.model_name.as_str().to_string();
         self.write_frame(&Frame::Info {
-            model_name: self.model_name.clone(),
+            model_name: info.model_name.as_str().to_string(),
             names: names.clone(),
         })?;
         let path = self.csv_path();
@@ -291,7 +289,10 @@ impl Monitor {
         s.push_str("\x1b[H\x1b[2J");
         s.push_str(&format!(
             "space-robot inertia estimator — {}   tick {}  t = {:.2} s  phase: {}\n",
-            self.model_name, last.tick, last.t, phase
+            self.info.as_ref().map_or("", |i| i.model_name.as_str()),
+            last.tick,
+            last.t,
+            phase
         ));
         let sim = self
             .sim_status
@@ -490,7 +491,6 @@ fn run(cli: Cli) -> Result<(), MonitorError> {
     let mut m = Monitor {
         tty,
         info: None,
-        model_name: String::new(),
         summary: RunSummary::default(),
         record,
         truth: PendingByTick::new(TRUTH_PENDING_CAP),
