@@ -84,16 +84,15 @@ impl SensorRange {
 
     /// The range of `quantity` at generalized coordinate `dof`, with its key.
     pub fn limit(&self, quantity: Quantity, dof: usize) -> Option<(f64, &'static str)> {
-        let joint = dof >= BASE_DOF;
-        let (key, v) = match (quantity, joint) {
-            (Quantity::Position, _) => return None,
-            (Quantity::Rate, true) => ("joint_rate", self.joint_rate),
-            (Quantity::Acceleration, true) => ("joint_accel", self.joint_accel),
-            (Quantity::Force, true) => ("joint_torque", self.joint_torque),
-            (Quantity::Rate, false) => ("base_rate", self.base_rate),
-            (Quantity::Acceleration, false) => ("base_accel", self.base_accel),
-            (Quantity::Force, false) => ("base_force", self.base_force),
+        // `fields` order: the joint rate, acceleration, torque, then the same of the base
+        let q = match quantity {
+            Quantity::Position => return None,
+            Quantity::Rate => 0,
+            Quantity::Acceleration => 1,
+            Quantity::Force => 2,
         };
+        let base = if dof >= BASE_DOF { 0 } else { 3 };
+        let (key, v) = self.fields()[q + base];
         v.map(|v| (v, key))
     }
 
