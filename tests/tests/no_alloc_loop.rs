@@ -146,7 +146,9 @@ fn run_counted(tag: &str, seconds: f64, mode: Mode, rate_hz: f64) -> Counted {
 
     let allocations = ALLOCATIONS.with(Cell::get);
     eprintln!(
-        "{tag}: {counted_ticks} ticks counted, {allocations} heap allocations in the estimator loop"
+        "{tag}: {counted_ticks} ticks counted, {allocations} heap allocations in the estimator \
+         loop; {:?}",
+        summary.counters
     );
     Counted {
         summary,
