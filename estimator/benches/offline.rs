@@ -8,12 +8,12 @@
 //!
 //! `cargo bench -p estimator --bench offline`
 
-#[path = "support/baselines.rs"]
+#[path = "../../estimator_core/benches/support/baselines.rs"]
 mod baselines;
 
 use baselines::{robot, sample, Unknowns};
-use estimator::regressor::Regressor;
-use estimator::Estimator;
+use estimator_core::regressor::Regressor;
+use estimator_core::Estimator;
 use shared_types::{EstimatesCsvWriter, Sample, SampleLogReader, SampleLogWriter};
 use std::hint::black_box;
 use std::io::{BufRead, BufReader, BufWriter, Read, Write};

@@ -178,7 +178,7 @@ fn main() -> ExitCode {
             model,
             input,
             output,
-        } => match estimator::offline::run(&model, &input, &output) {
+        } => match estimator_core::offline::run(&model, &input, &output) {
             Ok(summary) => {
                 eprintln!(
                     "estimator: {} samples, {} parameters -> {}",

@@ -1,6 +1,7 @@
 //! `estimator offline` as a user runs it: INTERFACE.md files in, estimates CSV out, clear
 //! errors with non-zero exit on bad input.
 
+#[path = "../../estimator_core/tests/common/mod.rs"]
 mod common;
 
 use shared_types::{EstimatesTable, SampleLogWriter};

@@ -4,12 +4,14 @@
 
 pub mod estimates_csv;
 pub mod limits;
+#[cfg(feature = "ipc")]
 pub mod messages;
 pub mod model;
 pub mod params;
 pub mod sample_log;
 pub mod sensor_range;
 pub mod serde_arrays;
+#[cfg(feature = "ipc")]
 pub mod services;
 
 pub use estimates_csv::*;

@@ -11,8 +11,8 @@ pub mod timing;
 pub use persist::{CheckpointOptions, Checkpointer, Resume};
 
 use crate::assembler::{Assembler, AssemblerCounters, SensorMsg};
-use crate::checkpoint::CheckpointError;
-use crate::phases::{Estimator, EstimatorError, Phase};
+use estimator_core::checkpoint::CheckpointError;
+use estimator_core::phases::{Estimator, EstimatorError, Phase};
 use robot_ipc::{
     create_node, AttachmentId, ConfigError, FixedWaitSet, IpcSettings, MonotonicClock, Node, Qos,
     ReceiveError, Receiver, RingWriter, SendError, SetupError, WaitEvent, WaitOutcome,
@@ -580,7 +580,7 @@ impl Runtime {
 }
 
 /// The numerical-health bits of one accepted step: such estimates are flagged, never valid.
-pub fn health_flags(report: &crate::phases::StepReport) -> u32 {
+pub fn health_flags(report: &estimator_core::phases::StepReport) -> u32 {
     let mut f = 0;
     if report.captured_now {
         f |= estimate_flags::CAPTURED_NOW;
@@ -597,7 +597,7 @@ pub fn health_flags(report: &crate::phases::StepReport) -> u32 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::phases::StepReport;
+    use estimator_core::phases::StepReport;
 
     #[test]
     fn the_first_refusals_are_kept_with_their_reason_and_the_rest_counted() {

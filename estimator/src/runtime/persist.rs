@@ -7,8 +7,8 @@
 //! start-up (std passes short paths to the kernel through a stack buffer), so a checkpoint
 //! allocates nothing.
 
-use crate::checkpoint::{self, model_fingerprint, CheckpointError, CHECKPOINT_CAPACITY};
-use crate::phases::Estimator;
+use estimator_core::checkpoint::{self, model_fingerprint, CheckpointError, CHECKPOINT_CAPACITY};
+use estimator_core::phases::Estimator;
 use shared_types::ModelFile;
 use std::io::Write;
 use std::path::{Path, PathBuf};

@@ -5,7 +5,7 @@
 mod baselines;
 
 use baselines::{robot, samples, truth, NaiveDynamic, Unknowns, WholeSystem};
-use estimator::Estimator;
+use estimator_core::Estimator;
 use nalgebra::DMatrix;
 
 fn max_relative_difference(a: &[f64], b: &[f64]) -> f64 {
@@ -22,7 +22,7 @@ fn whole_system_regressor_equals_modular_regressor() {
         let model = robot(n, Unknowns::All);
         let whole = WholeSystem::new(&model);
         let g = model.robot.geometry();
-        let mut reg = estimator::regressor::Regressor::new();
+        let mut reg = estimator_core::regressor::Regressor::new();
         for s in samples(&model, 50).iter().step_by(7) {
             reg.build(&g, s);
             let y = whole.regressor(s);

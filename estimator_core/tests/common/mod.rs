@@ -4,7 +4,7 @@
 
 #![allow(dead_code)]
 
-use estimator::regressor::Regressor;
+use estimator_core::regressor::Regressor;
 use shared_types::{ModelFile, Sample, BASE_DOF, MAX_PARAMS};
 use std::path::Path;
 

@@ -6,7 +6,7 @@
 mod baselines;
 
 use baselines::{robot, samples, Unknowns};
-use estimator::Estimator;
+use estimator_core::Estimator;
 use std::hint::black_box;
 
 fn main() {

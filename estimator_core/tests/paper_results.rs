@@ -3,7 +3,7 @@
 //! `deploy/scenarios/`. Tolerances are the paper's claims; measured figures go to
 //! docs/RESULTS.md, not into looser asserts.
 
-use estimator::{Estimator, Phase};
+use estimator_core::{Estimator, Phase};
 use sensor_sim::{Scenario, SimOutput, Simulator};
 use std::path::PathBuf;
 

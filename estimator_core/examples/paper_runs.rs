@@ -2,10 +2,10 @@
 //! results table of docs/RESULTS.md: per scenario, the worst final error over the estimated
 //! IPs and, per parameter, the time after which its error stays below 1% and 0.2%.
 //!
-//! `cargo run --release -p estimator --example paper_runs [--forgetting L] [--prefilter HZ] [scenario.toml ...]`
+//! `cargo run --release -p estimator_core --example paper_runs [--forgetting L] [--prefilter HZ] [scenario.toml ...]`
 //! (`--forgetting` overrides the scenario's lambda, `--prefilter` adds the regressor low-pass).
 
-use estimator::Estimator;
+use estimator_core::Estimator;
 use sensor_sim::{Scenario, Simulator};
 use shared_types::{BodyParam, PrefilterConfig};
 

@@ -6,6 +6,7 @@
 //! checkpoint is never restored into an estimator of a different robot or configuration.
 
 use crate::phases::{Estimator, Phase};
+use crate::state::EstimatorState;
 use serde::ser::{SerializeSeq, Serializer};
 use serde::{Deserialize, Serialize};
 use shared_types::{ModelFile, MAX_PARAMS};
@@ -78,7 +79,8 @@ struct CheckpointRef<'a, I: Iterator<Item = f64>> {
     prefilter: Values<I>,
 }
 
-/// A decoded checkpoint.
+/// A decoded checkpoint: its header and the estimator state (postcard writes a nested struct
+/// as its fields in order, so this reads exactly what [`CheckpointRef`] wrote).
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 pub struct Checkpoint {
     pub version: u32,
@@ -86,19 +88,7 @@ pub struct Checkpoint {
     /// the tick of the last sample taken in
     pub tick: u64,
     pub t: f64,
-    pub post_capture: bool,
-    pub theta: Vec<f64>,
-    pub com: Vec<[f64; 2]>,
-    pub unknown: Vec<usize>,
-    pub rls_theta: Vec<f64>,
-    /// U-D factors of P: U's n x n block column-major, D's diagonal
-    pub rls_u: Vec<f64>,
-    pub rls_d: Vec<f64>,
-    pub residual_variance: f64,
-    pub weight: f64,
-    pub prefilter_primed: bool,
-    /// the regressor prefilter's state (empty without a prefilter)
-    pub prefilter: Vec<f64>,
+    pub state: EstimatorState,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -187,36 +177,37 @@ impl Estimator {
             });
         }
         let n_params = model.robot.n_params();
-        let n = c.unknown.len();
-        let consistent = c.theta.len() == n_params
-            && c.com.len() == model.robot.n_bodies()
+        let s = &c.state;
+        let n = s.unknown.len();
+        let consistent = s.theta.len() == n_params
+            && s.com.len() == model.robot.n_bodies()
             && n <= MAX_PARAMS
-            && c.unknown.iter().all(|&u| u < n_params)
-            && c.rls_theta.len() == n
-            && c.rls_u.len() == n * n
-            && c.rls_d.len() == n
-            && c.prefilter.len()
+            && s.unknown.iter().all(|&u| u < n_params)
+            && s.rls_theta.len() == n
+            && s.rls_u.len() == n * n
+            && s.rls_d.len() == n
+            && s.prefilter.len()
                 == model
                     .estimator
                     .prefilter
                     .map_or(0, |_| 2 * model.robot.n_dof() * (n_params + 1))
-            && c.theta
+            && s.theta
                 .iter()
-                .chain(&c.rls_theta)
-                .chain(&c.rls_u)
-                .chain(&c.rls_d)
+                .chain(&s.rls_theta)
+                .chain(&s.rls_u)
+                .chain(&s.rls_d)
                 .all(|v| v.is_finite());
         if !consistent {
             return Err(CheckpointError::Inconsistent(format!(
                 "{} parameters, {} bodies, {} unknowns for a model of {n_params} parameters",
-                c.theta.len(),
-                c.com.len(),
+                s.theta.len(),
+                s.com.len(),
                 n
             )));
         }
         let mut est =
             Estimator::new(model).map_err(|e| CheckpointError::Inconsistent(e.to_string()))?;
-        est.restore_state(&c);
+        est.restore_state(&c.state);
         Ok((est, c))
     }
 }

@@ -7,14 +7,14 @@
 //! After the criterion run it prints a summary table (medians and baseline / ours ratios)
 //! read back from criterion's `estimates.json` files written by this run.
 //!
-//! `cargo bench -p estimator --bench step -- --warm-up-time 0.5 --measurement-time 1`
+//! `cargo bench -p estimator_core --bench step -- --warm-up-time 0.5 --measurement-time 1`
 
 #[path = "support/baselines.rs"]
 mod baselines;
 
 use baselines::{robot, samples, NaiveDynamic, Unknowns, WholeSystem};
 use criterion::{BenchmarkId, Criterion};
-use estimator::Estimator;
+use estimator_core::Estimator;
 use shared_types::{Sample, MAX_LINKS};
 use std::hint::black_box;
 use std::path::PathBuf;

@@ -3,7 +3,7 @@
 //! kinetic energy built from CoM positions only,
 //! tau = M qdd + Mdot qd - 1/2 d/dq (qd' M qd),  M = sum m J'J + I Jw'Jw,  J = d com / d q.
 
-use estimator::regressor::Regressor;
+use estimator_core::regressor::Regressor;
 use shared_types::{Geometry, Sample, BASE_DOF, MAX_BODIES, MAX_PARAMS, PARAMS_PER_BODY};
 
 /// Deterministic pseudo-random numbers in [-1, 1).

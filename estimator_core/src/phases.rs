@@ -5,6 +5,7 @@
 use crate::prefilter::Prefilter;
 use crate::regressor::{KnownUnknownSplit, Regressor, RegressorMatrix};
 use crate::rls::Rls;
+use crate::state::EstimatorState;
 use shared_types::{
     column_name, Geometry, ModelFile, ParamId, PostCaptureConfig, Quantity, RangeViolation,
     RobotModel, Sample, SensorRange, MAX_DOF, MAX_PARAMS,
@@ -189,8 +190,8 @@ impl Estimator {
         self.split.unknown()
     }
 
-    /// Puts a decoded checkpoint's state in place (validated by the caller).
-    pub(crate) fn restore_state(&mut self, c: &crate::checkpoint::Checkpoint) {
+    /// Puts a saved state in place (validated by the caller against this model).
+    pub(crate) fn restore_state(&mut self, c: &EstimatorState) {
         self.theta[..c.theta.len()].copy_from_slice(&c.theta);
         self.geometry.com[..c.com.len()].copy_from_slice(&c.com);
         let ids: Vec<ParamId> = c.unknown.iter().map(|&u| ParamId::from_index(u)).collect();

@@ -4,7 +4,7 @@
 
 mod common;
 
-use estimator::{Estimator, Phase, StepError};
+use estimator_core::{Estimator, Phase, StepError};
 
 fn rel_err(est: &Estimator, truth: &[f64]) -> Vec<f64> {
     est.reported_params()
@@ -177,7 +177,8 @@ fn non_physical_estimates_are_counted() {
 #[test]
 fn ten_minute_zero_excitation_hold_neither_winds_up_nor_moves_estimates() {
     let model = common::model();
-    let cap = estimator::rls::WINDUP_CAP_FACTOR * model.estimator.p0 / model.estimator.forgetting;
+    let cap =
+        estimator_core::rls::WINDUP_CAP_FACTOR * model.estimator.p0 / model.estimator.forgetting;
     let moving = common::samples(3000, None);
     let mut est = Estimator::new(&model).unwrap();
     for s in &moving[..1500] {

@@ -4,7 +4,7 @@
 
 mod common;
 
-use estimator::Estimator;
+use estimator_core::Estimator;
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
@@ -36,8 +36,9 @@ fn estimator_step_allocates_nothing_over_thousands_of_samples() {
     let mut poisoned = samples[10];
     poisoned.ddq[4] = f64::NAN;
 
-    let fingerprint = estimator::checkpoint::model_fingerprint(&common::model_with_prefilter());
-    let mut checkpoint = vec![0u8; estimator::checkpoint::CHECKPOINT_CAPACITY];
+    let fingerprint =
+        estimator_core::checkpoint::model_fingerprint(&common::model_with_prefilter());
+    let mut checkpoint = vec![0u8; estimator_core::checkpoint::CHECKPOINT_CAPACITY];
 
     let before = ALLOCATIONS.load(Ordering::SeqCst);
     let mut captures = 0;
@@ -59,5 +60,5 @@ fn estimator_step_allocates_nothing_over_thousands_of_samples() {
     assert_eq!(captures, 1);
     assert!(checkpoint_bytes > 100);
     assert_eq!(rejected, samples.len());
-    assert_eq!(est.phase(), estimator::Phase::PostCapture);
+    assert_eq!(est.phase(), estimator_core::Phase::PostCapture);
 }

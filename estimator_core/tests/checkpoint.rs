@@ -3,8 +3,8 @@
 
 mod common;
 
-use estimator::checkpoint::{self, model_fingerprint, CheckpointError, CHECKPOINT_CAPACITY};
-use estimator::{Estimator, Phase};
+use estimator_core::checkpoint::{self, model_fingerprint, CheckpointError, CHECKPOINT_CAPACITY};
+use estimator_core::{Estimator, Phase};
 
 #[test]
 fn restored_estimator_continues_bit_identically_before_and_after_capture() {

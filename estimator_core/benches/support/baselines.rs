@@ -16,8 +16,8 @@
 
 #![allow(dead_code)]
 
-use estimator::kinematics::KinematicsData;
-use estimator::regressor::Regressor;
+use estimator_core::kinematics::KinematicsData;
+use estimator_core::regressor::Regressor;
 use nalgebra::{DMatrix, DVector};
 use shared_types::{ModelFile, Sample, BASE_DOF, MAX_PARAMS};
 use std::fmt::Write as _;

@@ -1,0 +1,66 @@
+//! The numerical core of the onboard inertia-parameter estimator for free-floating space robots
+//! (Nabavi Chashmi & Malaek 2016): planar kinematics, the modular regressor (paper eq. 26), the
+//! known/unknown split (eq. 31), RLS with forgetting, and the pre-/post-capture estimation
+//! process (Fig. 2). It has no IPC: the same core runs in tests, offline (`estimator offline`),
+//! in benchmarks and inside the `estimator` flight process, and can be embedded in any other
+//! flight framework or ground tool.
+//!
+//! # Embedding it
+//!
+//! Load a model (the TOML of `INTERFACE.md`: bodies, which IPs are unknown, RLS settings),
+//! build an [`Estimator`] once (every buffer is sized here), then feed it one [`Sample`] per
+//! sensor instant; [`Estimator::step`] never allocates. Each step leaves the estimates and their
+//! 1-sigma uncertainties in [`Estimator::estimates`] and [`Estimator::sigmas`], in the order of
+//! [`Estimator::reported_params`].
+//!
+//! ```
+//! use estimator_core::Estimator;
+//! use shared_types::{ModelFile, Sample};
+//! use std::path::Path;
+//!
+//! // The paper's robot after capturing the medium debris: base and arm + debris unknown,
+//! // guessed at their pre-capture values (Table V).
+//! let scenario = concat!(env!("CARGO_MANIFEST_DIR"), "/../deploy/scenarios/case2_postcapture_medium.toml");
+//! let scenario = sensor_sim::Scenario::load(Path::new(scenario)).unwrap();
+//! let model: ModelFile = scenario.prior_model();
+//! // (a flight system would read its own file: `ModelFile::load(Path::new("model.toml"))?`)
+//! let mut estimator = Estimator::new(&model).unwrap();
+//!
+//! // Samples: joint angles, rates, accelerations and commanded torques of one instant. Here
+//! // they come from the simulator (10 s at 100 Hz); onboard, from the resolvers, tachometers,
+//! // accelerometers and actuators, filled into `Sample::zeroed(n_links)`.
+//! for output in sensor_sim::Simulator::new(&scenario).unwrap().take(1000) {
+//!     let sample: Sample = output.unwrap().sample;
+//!     estimator.step(&sample).unwrap();
+//! }
+//!
+//! let truth = [2452.0, 6900.0, 934.45, 435.0];
+//! for (i, id) in estimator.reported_params().iter().enumerate() {
+//!     let (value, sigma) = (estimator.estimates()[i], estimator.sigmas()[i]);
+//!     println!("{} = {value:.3} +- {sigma:.1e}", model.robot.param_name(*id));
+//!     assert!((value - truth[i]).abs() < 1e-3 * truth[i]);
+//! }
+//! ```
+//!
+//! # Modules
+//! - [`kinematics`]: CoM positions, Jacobians `Jv_k`, `Jw_k`, CoM accelerations `a_k`.
+//! - [`regressor`]: per body a mass column and an inertia column (eq. 26); the known/unknown
+//!   split (eq. 31).
+//! - [`rls`]: RLS with forgetting in Bierman's U-D form, with a covariance windup guard.
+//! - [`phases`]: pre-capture -> capture -> post-capture ([`Estimator`]).
+//! - [`prefilter`]: identical low-pass on both sides of eq. 31 against accelerometer noise.
+//! - [`state`]: the estimator's dynamic state, restored from a checkpoint.
+//! - [`checkpoint`]: postcard snapshots of the whole estimator state, bound to the model.
+//! - [`offline`]: a sample log in, an estimates CSV out.
+
+pub mod checkpoint;
+pub mod kinematics;
+pub mod offline;
+pub mod phases;
+pub mod prefilter;
+pub mod regressor;
+pub mod rls;
+pub mod state;
+
+pub use phases::{Estimator, EstimatorError, Phase, StepError, StepReport};
+pub use shared_types::Sample;
