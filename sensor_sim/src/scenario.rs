@@ -146,6 +146,11 @@ pub struct RawScenarioEstimator {
     pub estimate: Vec<String>,
     pub p0: f64,
     pub forgetting: f64,
+    /// Handed to the estimator's model as `[estimator] method`, `force_hold_s` and
+    /// `[estimator.noise]` (INTERFACE.md, Extensions).
+    pub method: Option<shared_types::EstimationMethod>,
+    pub force_hold_s: Option<f64>,
+    pub noise: Option<shared_types::NoiseConfig>,
     pub prefilter: Option<shared_types::PrefilterConfig>,
     /// Handed to the estimator's model as `[estimator.sensor_range]`.
     pub sensor_range: Option<shared_types::SensorRange>,
@@ -644,6 +649,9 @@ fn prior_model(raw: &RawScenario, robot: &RobotModel) -> Result<ModelFile, Strin
             estimate: e.estimate.clone(),
             p0: e.p0,
             forgetting: e.forgetting,
+            method: e.method,
+            force_hold_s: e.force_hold_s,
+            noise: e.noise,
             prefilter: e.prefilter,
             sensor_range: e.sensor_range,
             post_capture: e.post_capture.clone(),

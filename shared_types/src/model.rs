@@ -287,6 +287,47 @@ pub struct PrefilterConfig {
     pub sample_rate_hz: f64,
 }
 
+/// `[estimator] method` (INTERFACE.md, Extensions).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum EstimationMethod {
+    /// The paper's RLS on the acceleration regressor, sample by sample (eq. 31).
+    #[default]
+    Rls,
+    /// Fits the measured trajectory, states and parameters together (output error).
+    Trajectory,
+}
+
+impl EstimationMethod {
+    pub const fn name(self) -> &'static str {
+        match self {
+            EstimationMethod::Rls => "rls",
+            EstimationMethod::Trajectory => "trajectory",
+        }
+    }
+}
+
+/// `[estimator.noise]` (INTERFACE.md, Extensions): 1-sigma white noise per sample on every
+/// coordinate of the sample log.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NoiseConfig {
+    /// rad on angles, m on x, y (resolvers, base navigation)
+    pub q: f64,
+    /// rad/s, m/s (tachometers, rate sensors)
+    pub dq: f64,
+    /// rad/s^2, m/s^2 (accelerometers)
+    pub ddq: f64,
+    /// rad: base attitude noise as a small rotation vector (spatial models only)
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub attitude: Option<f64>,
+}
+
+/// Largest accepted noise level: beyond it the sample carries nothing (a unit error).
+pub const MAX_NOISE_SD: f64 = 1.0e3;
+/// Longest accepted force hold (s).
+pub const MAX_FORCE_HOLD_S: f64 = 10.0;
+
 /// `[estimator]` as written in TOML.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -295,7 +336,13 @@ pub struct RawEstimator {
     pub p0: f64,
     pub forgetting: f64,
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub method: Option<EstimationMethod>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub force_hold_s: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub prefilter: Option<PrefilterConfig>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub noise: Option<NoiseConfig>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub sensor_range: Option<SensorRange>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -331,6 +378,13 @@ pub struct EstimatorConfig {
     pub p0: f64,
     /// RLS forgetting factor lambda.
     pub forgetting: f64,
+    /// Which estimator runs (default: the paper's RLS).
+    pub method: EstimationMethod,
+    /// The logged forces were applied as a zero-order hold of this length (s); None: smooth.
+    pub force_hold_s: Option<f64>,
+    /// Sensor noise of the samples (required by the trajectory estimator; for RLS it weights
+    /// the equations by their noise).
+    pub noise: Option<NoiseConfig>,
     /// Optional identical low-pass on both sides of eq. 31 (noise in the regressor).
     pub prefilter: Option<PrefilterConfig>,
     /// Full-scale ranges: a sample beyond one is refused (empty: no ranges).
@@ -430,6 +484,36 @@ impl ModelFile {
                 ));
             }
         }
+        let method = e.method.unwrap_or_default();
+        if let Some(h) = e.force_hold_s {
+            if !h.is_finite() || h <= 0.0 || h > MAX_FORCE_HOLD_S {
+                return Err(format!(
+                    "estimator.force_hold_s = {h}: must be in (0, {MAX_FORCE_HOLD_S}] s"
+                ));
+            }
+        }
+        if let Some(n) = &e.noise {
+            for (key, v) in [("q", n.q), ("dq", n.dq), ("ddq", n.ddq)] {
+                if !v.is_finite() || v <= 0.0 || v > MAX_NOISE_SD {
+                    return Err(format!(
+                        "estimator.noise.{key} = {v}: must be a 1-sigma level in (0, {MAX_NOISE_SD:e}]"
+                    ));
+                }
+            }
+            if let Some(a) = n.attitude {
+                return Err(format!(
+                    "estimator.noise.attitude = {a}: base attitude noise applies to spatial \
+                     models only; a planar model's theta takes noise.q"
+                ));
+            }
+        }
+        if method == EstimationMethod::Trajectory && e.noise.is_none() {
+            return Err(
+                "estimator.method = \"trajectory\" needs [estimator.noise]: the fit \
+                        weighs every measured coordinate by its noise"
+                    .to_string(),
+            );
+        }
         let sensor_range = e.sensor_range.unwrap_or_default();
         sensor_range.validate()?;
         let post_capture = match &e.post_capture {
@@ -470,6 +554,9 @@ impl ModelFile {
                 estimate,
                 p0: e.p0,
                 forgetting: e.forgetting,
+                method,
+                force_hold_s: e.force_hold_s,
+                noise: e.noise,
                 prefilter: e.prefilter,
                 sensor_range,
                 post_capture,
@@ -487,6 +574,10 @@ impl ModelFile {
                 estimate: self.estimator.estimate.iter().map(name).collect(),
                 p0: self.estimator.p0,
                 forgetting: self.estimator.forgetting,
+                method: (self.estimator.method != EstimationMethod::Rls)
+                    .then_some(self.estimator.method),
+                force_hold_s: self.estimator.force_hold_s,
+                noise: self.estimator.noise,
                 prefilter: self.estimator.prefilter,
                 sensor_range: (!self.estimator.sensor_range.is_empty())
                     .then_some(self.estimator.sensor_range),
@@ -606,6 +697,59 @@ com = { "link2" = [2.5, 0.8] }
         );
         let e = error_of(&text.replace("joint_rate = 0.5", "joint_speed = 0.5"));
         assert!(e.contains("joint_speed"), "{e}");
+    }
+
+    #[test]
+    fn method_noise_and_force_hold_parse_validate_and_round_trip() {
+        let m = parse(PAPER).unwrap();
+        assert_eq!(
+            (
+                m.estimator.method,
+                m.estimator.noise,
+                m.estimator.force_hold_s
+            ),
+            (EstimationMethod::Rls, None, None)
+        );
+        let text = PAPER.replace(
+            "forgetting = 0.99\n",
+            "forgetting = 0.99\nmethod = \"trajectory\"\nforce_hold_s = 0.001\n\
+             [estimator.noise]\nq = 1.745e-4\ndq = 5.236e-5\nddq = 1.0e-4\n",
+        );
+        let m = parse(&text).unwrap();
+        assert_eq!(m.estimator.method, EstimationMethod::Trajectory);
+        assert_eq!(m.estimator.force_hold_s, Some(0.001));
+        let n = m.estimator.noise.unwrap();
+        assert_eq!(
+            (n.q, n.dq, n.ddq, n.attitude),
+            (1.745e-4, 5.236e-5, 1.0e-4, None)
+        );
+        assert_eq!(parse(&m.to_toml()).unwrap(), m);
+        // the default method is not written: the canonical form (and fingerprint) of an RLS
+        // model is what it was before the key existed
+        assert!(!parse(PAPER).unwrap().to_toml().contains("method"));
+
+        let e = error_of(&text.replace("ddq = 1.0e-4", "ddq = 0.0"));
+        assert!(
+            e.contains("m.toml") && e.contains("estimator.noise.ddq = 0"),
+            "{e}"
+        );
+        let e = error_of(&text.replace("dq = 5.236e-5", "dq = nan"));
+        assert!(e.contains("estimator.noise.dq = NaN"), "{e}");
+        let e = error_of(&text.replace("force_hold_s = 0.001", "force_hold_s = -1.0"));
+        assert!(e.contains("estimator.force_hold_s = -1"), "{e}");
+        let e = error_of(&text.replace("ddq = 1.0e-4\n", "ddq = 1.0e-4\nattitude = 1e-3\n"));
+        assert!(
+            e.contains("estimator.noise.attitude") && e.contains("spatial"),
+            "{e}"
+        );
+        let e = error_of(&text.replace("method = \"trajectory\"", "method = \"ekf\""));
+        assert!(e.contains("ekf"), "{e}");
+        let no_noise = PAPER.replace(
+            "forgetting = 0.99\n",
+            "forgetting = 0.99\nmethod = \"trajectory\"\n",
+        );
+        let e = error_of(&no_noise);
+        assert!(e.contains("needs [estimator.noise]"), "{e}");
     }
 
     fn error_of(text: &str) -> String {

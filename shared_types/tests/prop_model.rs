@@ -99,22 +99,40 @@ fn raw_model() -> impl Strategy<Value = RawModelFile> {
                 pos_upto(shared_types::MAX_P0),
                 pos_upto(1.0),
                 proptest::option::of(post),
+                proptest::option::of(noise()),
+                proptest::option::of(pos_upto(shared_types::MAX_FORCE_HOLD_S)),
             )
         })
         .prop_map(
-            |(bodies, name, estimate, p0, forgetting, post_capture)| RawModelFile {
-                name,
-                bodies,
-                estimator: RawEstimator {
-                    estimate,
-                    p0,
-                    forgetting,
-                    prefilter: None,
-                    sensor_range: None,
-                    post_capture,
-                },
+            |(bodies, name, estimate, p0, forgetting, post_capture, noise, force_hold_s)| {
+                RawModelFile {
+                    name,
+                    bodies,
+                    estimator: RawEstimator {
+                        estimate,
+                        p0,
+                        forgetting,
+                        method: None,
+                        force_hold_s,
+                        noise,
+                        prefilter: None,
+                        sensor_range: None,
+                        post_capture,
+                    },
+                }
             },
         )
+}
+
+/// `[estimator.noise]` with valid levels.
+fn noise() -> impl Strategy<Value = shared_types::NoiseConfig> {
+    let sd = || pos_upto(shared_types::MAX_NOISE_SD);
+    (sd(), sd(), sd()).prop_map(|(q, dq, ddq)| shared_types::NoiseConfig {
+        q,
+        dq,
+        ddq,
+        attitude: None,
+    })
 }
 
 /// A TOML float literal that reads back to the same f64.
@@ -243,6 +261,30 @@ fn render(m: &RawModelFile) -> Vec<Line> {
         "estimator.forgetting".into(),
         true,
     ));
+    if let Some(h) = e.force_hold_s {
+        out.push(line(
+            format!("force_hold_s = {}", lit(h)),
+            Kind::Positive,
+            "estimator.force_hold_s".into(),
+            false,
+        ));
+    }
+    if let Some(n) = &e.noise {
+        out.push(line(
+            "[estimator.noise]".into(),
+            Kind::Other,
+            "estimator.noise".into(),
+            false,
+        ));
+        for (key, v) in [("q", n.q), ("dq", n.dq), ("ddq", n.ddq)] {
+            out.push(line(
+                format!("{key} = {}", lit(v)),
+                Kind::Positive,
+                format!("estimator.noise.{key}"),
+                true,
+            ));
+        }
+    }
     out
 }
 
