@@ -1,12 +1,14 @@
 //! iceoryx2 plumbing shared by the space-robot processes (`sensor_sim`, `estimator`,
 //! `ground_monitor`, the launcher): per-run configuration, typed channels with layout-version
-//! checks, an allocation-free wait set, signal handling and stale-resource cleanup.
+//! checks, an allocation-free wait set, signal handling, stale-resource cleanup and buffers
+//! that are resident from start-up.
 //! The numerical crates' library cores stay free of IPC; only their binaries use this.
 
 pub mod channel;
 pub mod cleanup;
 pub mod clock;
 pub mod config;
+pub mod resident;
 pub mod ring;
 pub mod signals;
 pub mod waitset;
@@ -14,6 +16,7 @@ pub mod waitset;
 pub use channel::{monotonic_ns, Qos, ReceiveError, Receiver, SendError, Sender, SetupError};
 pub use clock::{Clock, ManualClock, MonotonicClock, Wake};
 pub use config::{create_node, init_logging, ConfigError, IpcArgs, IpcSettings};
+pub use resident::{string_resident, touch_spare, vec_resident, ResidentWriter};
 pub use ring::{RingReader, RingWriter, Stamped};
 pub use waitset::{AttachmentId, FixedWaitSet, WaitEvent, WaitOutcome, WaitSetError};
 
