@@ -6,8 +6,10 @@
 //! - estimator -> monitor: the estimate written (its header's `sent_ns`) to read here;
 //! - end to end: the tick's last sensor message sent to its estimate read here.
 //!
-//! HdrHistograms (3 significant figures) over every tick received; `latency.tsv` holds them in
-//! ns for scripts (`deploy/bench-ipc`).
+//! HdrHistograms (3 significant figures, 1 ns to [`MAX_RECORDED_NS`]) over every tick received;
+//! `latency.tsv` holds them in ns for scripts (`deploy/bench-ipc`). Their counts are allocated
+//! for the whole range, and made resident, when the monitor starts: an auto-resizing histogram
+//! grows with the largest latency seen, which a loaded machine decides.
 
 use hdrhistogram::Histogram;
 use shared_types::messages::Estimates;
@@ -30,6 +32,18 @@ pub fn of_tick(e: &Estimates, estimate_sent_ns: u64, now_ns: u64) -> [u64; 4] {
     ]
 }
 
+/// The largest latency a histogram tells apart, ns (60 s); a larger one is counted as this.
+pub const MAX_RECORDED_NS: u64 = 60_000_000_000;
+
+/// A histogram over 1 ns ..= [`MAX_RECORDED_NS`], its counts resident: `clear` writes every
+/// count, so every page of the array is touched before the first value is recorded.
+pub fn resident_histogram() -> Histogram<u64> {
+    let mut h = Histogram::new_with_bounds(1, MAX_RECORDED_NS, 3)
+        .expect("1 ns ..= 60 s at 3 significant figures is a valid range");
+    h.clear();
+    h
+}
+
 /// A histogram per hop.
 pub struct Latencies {
     h: [Histogram<u64>; 4],
@@ -37,9 +51,8 @@ pub struct Latencies {
 
 impl Default for Latencies {
     fn default() -> Self {
-        let h = || Histogram::new(3).expect("3 significant figures is valid");
         Latencies {
-            h: [h(), h(), h(), h()],
+            h: std::array::from_fn(|_| resident_histogram()),
         }
     }
 }
@@ -47,9 +60,14 @@ impl Default for Latencies {
 impl Latencies {
     pub fn record(&mut self, ns: [u64; 4]) {
         for (h, v) in self.h.iter_mut().zip(ns) {
-            // histograms start at 1; a value past the auto-resized range cannot occur (u64)
-            let _ = h.record(v.max(1));
+            // the range starts at 1 ns; beyond 60 s a value counts as 60 s (fixed range)
+            h.saturating_record(v.max(1));
         }
+    }
+
+    /// Bytes of histogram counts, fixed at start-up.
+    pub fn counts_bytes(&self) -> usize {
+        self.h.iter().map(|h| h.distinct_values() * 8).sum()
     }
 
     pub fn hop(&self, i: usize) -> &Histogram<u64> {
@@ -128,5 +146,19 @@ mod tests {
             .unwrap()
             .starts_with("end to end\t10\t"));
         assert!(l.table().contains("sensor->estimator"));
+    }
+
+    #[test]
+    fn the_histograms_never_resize_and_saturate_at_their_range() {
+        let mut l = Latencies::default();
+        let bytes = l.counts_bytes();
+        // 1 ns ..= 60 s at 3 significant figures: 26 buckets of 2048 half-shared sub-buckets
+        assert_eq!(bytes, 4 * 27 * 1024 * 8);
+        // a latency of an hour (a stopped monitor), and u64::MAX (a corrupted stamp)
+        l.record([3_600_000_000_000, u64::MAX, 0, 5]);
+        assert_eq!(l.counts_bytes(), bytes, "no resize");
+        assert_eq!(l.hop(0).len(), 1);
+        assert!(l.hop(0).max() >= MAX_RECORDED_NS && l.hop(1).max() >= MAX_RECORDED_NS);
+        assert_eq!(l.hop(2).max(), 1, "0 counts as 1 ns");
     }
 }

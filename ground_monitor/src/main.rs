@@ -5,18 +5,21 @@
 
 use clap::Parser;
 use ground_monitor::latency::{self, Latencies};
-use ground_monitor::pending::PendingByTick;
+use ground_monitor::pending::{HeldRows, PendingByTick};
 use ground_monitor::record::{self, error_pct, Frame, RecordWriter, Row, RunSummary};
 use hdrhistogram::Histogram;
 use robot_ipc::{
-    create_node, monotonic_ns, FixedWaitSet, Qos, Receiver, RingReader, Sender, WaitOutcome,
+    create_node, monotonic_ns, FixedWaitSet, Qos, Receiver, ResidentWriter, RingReader, Sender,
+    WaitOutcome,
 };
 use shared_types::messages::{
     estimate_flags, Estimates, EstimatorInfo, ProcessKind, ProcessState, Status, Truth, WirePhase,
     LAYOUT_VERSION,
 };
+use shared_types::params::MAX_PARAMS;
 use shared_types::services as names;
 use shared_types::EstimatesCsvWriter;
+use std::fmt::Write as _;
 use std::io::{BufWriter, IsTerminal, Write};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -91,12 +94,18 @@ fn write_err(path: &Path) -> impl Fn(std::io::Error) -> MonitorError + '_ {
 /// estimate, e.g. no estimator) the oldest is dropped and counted.
 const TRUTH_PENDING_CAP: usize = 4096;
 /// Rows held for `estimates.csv` until the estimator's names arrive (its info is published
-/// before its first estimate, so this is a margin); beyond it rows are counted as unwritten.
-const CSV_PENDING_CAP: usize = 4096;
+/// before its first estimate, so this is a margin: the estimates ring's depth); beyond it rows
+/// are counted as unwritten (they are in the run record).
+const CSV_PENDING_CAP: usize = names::ESTIMATES_BUFFER;
+/// Output buffers of `run_record.postcard` and `estimates.csv`, bytes (resident from start-up).
+const FILE_BUFFER: usize = 64 << 10;
+/// The console text of one refresh (a full table of 18 parameters is ~3 KiB).
+const CONSOLE_BYTES: usize = 16 << 10;
 /// The record file is flushed at least this often, so a killed monitor loses at most this much.
 const RECORD_FLUSH: Duration = Duration::from_millis(record::RECORD_FLUSH_MS);
 
-type RecordFile = RecordWriter<BufWriter<std::fs::File>>;
+type RecordFile = RecordWriter<ResidentWriter<std::fs::File>>;
+type CsvFile = EstimatesCsvWriter<ResidentWriter<std::fs::File>>;
 
 struct Monitor {
     cli: Cli,
@@ -107,12 +116,19 @@ struct Monitor {
     record: RecordFile,
     /// truth by tick, until its estimate arrives
     truth: PendingByTick<Truth>,
-    csv: Option<EstimatesCsvWriter<BufWriter<std::fs::File>>>,
+    csv: Option<CsvFile>,
+    /// the buffer `estimates.csv` is written through, allocated before the file can be created
+    csv_buffer: Option<Vec<u8>>,
     /// rows (t, values) received before the estimator's names
-    csv_pending: Vec<(f64, Vec<f64>)>,
-    compute: Histogram<u64>,
-    latency: Histogram<u64>,
+    csv_pending: HeldRows,
+    /// per-hop latency histograms; hop 1 is the estimator's compute time, hop 2 the delivery
     hops: Latencies,
+    /// the row being recorded, its vectors reused from tick to tick
+    row: Row,
+    /// room for a row's truth while the row has none
+    truth_spare: Vec<f64>,
+    /// the console text of one refresh
+    console: String,
     last_tick: Option<u64>,
     est_status: Option<Status>,
     sim_status: Option<Status>,
@@ -151,11 +167,15 @@ impl Monitor {
         })?;
         let path = self.csv_path();
         let f = std::fs::File::create(&path).map_err(write_err(&path))?;
-        let mut w = EstimatesCsvWriter::new(BufWriter::new(f), &names).map_err(write_err(&path))?;
+        let out = match self.csv_buffer.take() {
+            Some(b) => ResidentWriter::with_buffer(b, f),
+            None => ResidentWriter::with_capacity(FILE_BUFFER, f),
+        };
+        let mut w = EstimatesCsvWriter::new(out, &names).map_err(write_err(&path))?;
         // rows that arrived before the names
-        for (t, values) in self.csv_pending.drain(..) {
-            w.write(t, &values).map_err(write_err(&path))?;
-        }
+        self.csv_pending
+            .drain(|t, values| w.write(t, values))
+            .map_err(write_err(&path))?;
         self.summary.set_names(names);
         self.csv = Some(w);
         self.info = Some(info);
@@ -195,46 +215,59 @@ impl Monitor {
             self.summary.totals.covariance_reset_rows += 1;
         }
         let hops = latency::of_tick(e, sent_ns, monotonic_ns());
-        let latency_ns = hops[2];
-        let _ = self.compute.record(e.compute_ns.max(1));
-        let _ = self.latency.record(latency_ns.max(1));
         self.hops.record(hops);
         let truth = self.truth.take(tick);
-        let truth_values = match (&self.info, truth) {
-            (Some(info), Some(tr)) => (0..info.n_params as usize)
-                .map(|i| info.param(i).and_then(|p| tr.value(p)))
-                .collect::<Option<Vec<f64>>>(),
-            _ => None,
-        };
         if e.flags & estimate_flags::CAPTURED_NOW != 0 {
             self.summary.totals.capture_t = Some(t);
         }
-        let row = Row {
-            tick,
-            t,
-            phase: e.phase,
-            flags: e.flags,
-            values: e.values().to_vec(),
-            sigmas: e.sigmas().to_vec(),
-            truth: truth_values,
-            residual_norm: e.residual_norm,
-            compute_ns: e.compute_ns,
-            latency_ns,
-            sensor_to_estimator_ns: hops[0],
-            end_to_end_ns: hops[3],
+        // the row's vectors are the previous row's: no allocation per estimate
+        let mut row = std::mem::replace(&mut self.row, Row::empty());
+        row.tick = tick;
+        row.t = t;
+        row.phase = e.phase;
+        row.flags = e.flags;
+        row.values.clear();
+        row.values.extend_from_slice(e.values());
+        row.sigmas.clear();
+        row.sigmas.extend_from_slice(e.sigmas());
+        row.residual_norm = e.residual_norm;
+        row.compute_ns = e.compute_ns;
+        row.latency_ns = hops[2];
+        row.sensor_to_estimator_ns = hops[0];
+        row.end_to_end_ns = hops[3];
+        let mut tv = row
+            .truth
+            .take()
+            .unwrap_or_else(|| std::mem::take(&mut self.truth_spare));
+        tv.clear();
+        let complete = match (&self.info, truth) {
+            (Some(info), Some(tr)) => (0..info.n_params as usize).all(|i| {
+                let v = info.param(i).and_then(|p| tr.value(p));
+                tv.extend(v);
+                v.is_some()
+            }),
+            _ => false,
         };
+        if complete {
+            row.truth = Some(tv);
+        } else {
+            self.truth_spare = tv;
+        }
         if row.flags & estimate_flags::STEP_REJECTED == 0 {
             if let Some(w) = &mut self.csv {
                 let path = self.cli.out_dir.join("estimates.csv");
                 w.write(row.t, &row.values).map_err(write_err(&path))?;
-            } else if self.csv_pending.len() < CSV_PENDING_CAP {
-                self.csv_pending.push((row.t, row.values.clone()));
-            } else {
+            } else if !self.csv_pending.push(row.t, &row.values) {
                 self.summary.totals.csv_unwritten += 1;
             }
         }
         self.summary.on_row(&row);
-        self.write_frame(&Frame::Row(row))
+        let frame = Frame::Row(row);
+        let written = self.write_frame(&frame);
+        if let Frame::Row(row) = frame {
+            self.row = row;
+        }
+        written
     }
 
     fn on_gap(&mut self, first: u64, last: u64) -> Result<(), MonitorError> {
@@ -242,7 +275,8 @@ impl Monitor {
         self.write_frame(&Frame::Gap { first, last })
     }
 
-    fn view(&mut self) -> String {
+    /// The console text, written into the monitor's resident console buffer.
+    fn view(&mut self) -> &str {
         let now = Instant::now();
         let dt = now.duration_since(self.rate_mark.0).as_secs_f64();
         if dt > 0.0 {
@@ -250,25 +284,30 @@ impl Monitor {
         }
         self.rate_mark = (now, self.summary.totals.rows);
         let q = |h: &Histogram<u64>, p: f64| h.value_at_quantile(p) as f64 / 1000.0;
-        let mut s = String::new();
+        let s = &mut self.console;
+        s.clear();
         let Some(last) = self.summary.last_row() else {
-            return format!(
-                "ground_monitor: waiting for estimates ({:.1} s)\n",
+            let _ = writeln!(
+                s,
+                "ground_monitor: waiting for estimates ({:.1} s)",
                 self.started.elapsed().as_secs_f64()
             );
+            return s;
         };
         let phase = WirePhase::from_u8(last.phase).map_or("?", WirePhase::name);
         let est = self
             .est_status
             .unwrap_or(Status::new(ProcessKind::Estimator));
+        let (compute, delivery) = (self.hops.hop(1), self.hops.hop(2));
         if !self.tty {
-            let mut line = format!(
+            let _ = write!(
+                s,
                 "tick {} t={:.2}s {} rate={:.0}/s gaps={} incomplete={} dup={} invalid={} stale={} ooo={} silent={:#04x} flags={} nonphys={} covreset={} compute p50={:.1}us p99={:.1}us max={:.1}us e2e p50={:.1}us p99={:.1}us budget_misses={} late={} sim_overruns={} sim_skipped={}",
                 last.tick, last.t, phase, self.rate, self.summary.totals.monitor_gaps + est.gaps,
                 est.incomplete, est.duplicates, est.invalid, est.stale, est.out_of_order,
-                est.silent_sensors, flag_text(last.flags), self.summary.totals.non_physical_rows,
+                est.silent_sensors, FlagText(last.flags), self.summary.totals.non_physical_rows,
                 self.summary.totals.covariance_reset_rows,
-                q(&self.compute, 0.5), q(&self.compute, 0.99), self.compute.max() as f64 / 1000.0,
+                q(compute, 0.5), q(compute, 0.99), compute.max() as f64 / 1000.0,
                 q(self.hops.hop(3), 0.5), q(self.hops.hop(3), 0.99),
                 est.budget_misses, est.late_ticks,
                 self.sim_status.map_or(0, |s| s.overruns), self.sim_status.map_or(0, |s| s.skipped),
@@ -278,74 +317,83 @@ impl Monitor {
                     .truth
                     .as_ref()
                     .and_then(|tr| error_pct(last.values[j], tr[j]));
-                match err {
-                    Some(e) => line.push_str(&format!(" {name}={:.6}({e:+.3}%)", last.values[j])),
-                    None => line.push_str(&format!(" {name}={:.6}", last.values[j])),
-                }
+                let _ = match err {
+                    Some(e) => write!(s, " {name}={:.6}({e:+.3}%)", last.values[j]),
+                    None => write!(s, " {name}={:.6}", last.values[j]),
+                };
             }
-            line.push('\n');
-            return line;
+            s.push('\n');
+            return s;
         }
         s.push_str("\x1b[H\x1b[2J");
-        s.push_str(&format!(
-            "space-robot inertia estimator — {}   tick {}  t = {:.2} s  phase: {}\n",
+        let _ = writeln!(
+            s,
+            "space-robot inertia estimator — {}   tick {}  t = {:.2} s  phase: {}",
             self.info.as_ref().map_or("", |i| i.model_name.as_str()),
             last.tick,
             last.t,
             phase
-        ));
+        );
         let sim = self
             .sim_status
             .map_or("?", |s| s.state().map_or("?", ProcessState::name));
-        s.push_str(&format!(
-            "rate {:.0} ticks/s   sim: {}   estimator: {}   silent sensors: {:#04x}\n",
+        let _ = writeln!(
+            s,
+            "rate {:.0} ticks/s   sim: {}   estimator: {}   silent sensors: {:#04x}",
             self.rate,
             sim,
             est.state().map_or("?", ProcessState::name),
             est.silent_sensors
-        ));
-        s.push_str(&format!(
-            "missing at monitor {}   estimator: incomplete {}  duplicates {}  gaps {}  invalid {}  deadline misses {}\n",
+        );
+        let _ = writeln!(
+            s,
+            "missing at monitor {}   estimator: incomplete {}  duplicates {}  gaps {}  invalid {}  deadline misses {}",
             self.summary.totals.monitor_gaps, est.incomplete, est.duplicates, est.gaps, est.invalid, est.deadline_misses
-        ));
-        s.push_str(&format!(
-            "refused: out of order {}  stale {}  layout {}   flags now: {}   non-physical rows {}  covariance resets {}{}\n",
-            est.out_of_order, est.stale, est.layout_mismatch, flag_text(last.flags),
+        );
+        let _ = writeln!(
+            s,
+            "refused: out of order {}  stale {}  layout {}   flags now: {}   non-physical rows {}  covariance resets {}{}",
+            est.out_of_order, est.stale, est.layout_mismatch, FlagText(last.flags),
             self.summary.totals.non_physical_rows, self.summary.totals.covariance_reset_rows,
             if last.flags & estimate_flags::NOT_VALID != 0 { "   ** ESTIMATE NOT VALID **" } else { "" }
-        ));
-        s.push_str(&format!(
-            "compute p50 {:.1} us  p99 {:.1} us  max {:.1} us    delivery latency p50 {:.1} us  p99 {:.1} us\n",
-            q(&self.compute, 0.5), q(&self.compute, 0.99), self.compute.max() as f64 / 1000.0,
-            q(&self.latency, 0.5), q(&self.latency, 0.99),
-        ));
+        );
+        let _ = writeln!(
+            s,
+            "compute p50 {:.1} us  p99 {:.1} us  max {:.1} us    delivery latency p50 {:.1} us  p99 {:.1} us",
+            q(compute, 0.5), q(compute, 0.99), compute.max() as f64 / 1000.0,
+            q(delivery, 0.5), q(delivery, 0.99),
+        );
         let sim_st = self
             .sim_status
             .unwrap_or(Status::new(ProcessKind::SensorSim));
-        s.push_str(&format!(
-            "sensor->estimator p50 {:.1} us  p99 {:.1} us   end to end p50 {:.1} us  p99 {:.1} us  max {:.1} us\n",
+        let _ = writeln!(
+            s,
+            "sensor->estimator p50 {:.1} us  p99 {:.1} us   end to end p50 {:.1} us  p99 {:.1} us  max {:.1} us",
             q(self.hops.hop(0), 0.5), q(self.hops.hop(0), 0.99),
             q(self.hops.hop(3), 0.5), q(self.hops.hop(3), 0.99), self.hops.hop(3).max() as f64 / 1000.0,
-        ));
-        s.push_str(&format!(
-            "deadlines: estimator budget misses {}  late ticks {}   sensor overruns {}  skipped {}\n\n",
+        );
+        let _ = writeln!(
+            s,
+            "deadlines: estimator budget misses {}  late ticks {}   sensor overruns {}  skipped {}\n",
             est.budget_misses, est.late_ticks, sim_st.overruns, sim_st.skipped,
-        ));
-        s.push_str(&format!(
-            "{:<14} {:>16} {:>16} {:>10} {:>14}\n",
+        );
+        let _ = writeln!(
+            s,
+            "{:<14} {:>16} {:>16} {:>10} {:>14}",
             "parameter", "estimate", "truth", "error %", "sigma"
-        ));
+        );
         for (j, name) in self.summary.names.iter().enumerate() {
             let tr = last.truth.as_ref().map(|t| t[j]);
-            s.push_str(&format!(
-                "{:<14} {:>16.6} {:>16} {:>10} {:>14.4e}\n",
-                name,
-                last.values[j],
-                tr.map_or("-".into(), |t| format!("{t:.6}")),
-                tr.and_then(|t| error_pct(last.values[j], t))
-                    .map_or("-".into(), |e| format!("{e:+.4}")),
-                last.sigmas[j],
-            ));
+            let _ = write!(s, "{:<14} {:>16.6} ", name, last.values[j]);
+            let _ = match tr {
+                Some(t) => write!(s, "{t:>16.6} "),
+                None => write!(s, "{:>16} ", "-"),
+            };
+            let _ = match tr.and_then(|t| error_pct(last.values[j], t)) {
+                Some(e) => write!(s, "{e:>+10.4} "),
+                None => write!(s, "{:>10} ", "-"),
+            };
+            let _ = writeln!(s, "{:>14.4e}", last.sigmas[j]);
         }
         s
     }
@@ -383,13 +431,14 @@ impl Monitor {
             totals.lockstep = Some(st.lockstep != 0);
         }
         let summary = self.summary.summary_text();
+        let (c, d) = (self.hops.hop(1), self.hops.hop(2));
         let compute = format!(
             "estimator compute time: p50 {:.1} us, p99 {:.1} us, max {:.1} us; delivery latency p50 {:.1} us, p99 {:.1} us\n",
-            self.compute.value_at_quantile(0.5) as f64 / 1000.0,
-            self.compute.value_at_quantile(0.99) as f64 / 1000.0,
-            self.compute.max() as f64 / 1000.0,
-            self.latency.value_at_quantile(0.5) as f64 / 1000.0,
-            self.latency.value_at_quantile(0.99) as f64 / 1000.0,
+            c.value_at_quantile(0.5) as f64 / 1000.0,
+            c.value_at_quantile(0.99) as f64 / 1000.0,
+            c.max() as f64 / 1000.0,
+            d.value_at_quantile(0.5) as f64 / 1000.0,
+            d.value_at_quantile(0.99) as f64 / 1000.0,
         );
         if self.tty {
             println!();
@@ -408,13 +457,23 @@ impl Monitor {
     }
 }
 
-/// The set flag names joined by `|`, or `-`.
-fn flag_text(flags: u32) -> String {
-    let names: Vec<&str> = estimate_flags::names(flags).collect();
-    if names.is_empty() {
-        "-".into()
-    } else {
-        names.join("|")
+/// The set flag names joined by `|`, or `-` (written without allocating).
+struct FlagText(u32);
+
+impl std::fmt::Display for FlagText {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let mut any = false;
+        for name in estimate_flags::names(self.0) {
+            if any {
+                f.write_str("|")?;
+            }
+            f.write_str(name)?;
+            any = true;
+        }
+        if !any {
+            f.write_str("-")?;
+        }
+        Ok(())
     }
 }
 
@@ -485,20 +544,28 @@ fn run(cli: Cli) -> Result<(), MonitorError> {
     let grace = Duration::from_millis(cli.grace_ms);
     let heartbeat = Duration::from_millis(names::HEARTBEAT_MS);
     let record_path = cli.out_dir.join("run_record.postcard");
+    // every bounded buffer of the loop is allocated, and resident, before it starts
     let record = std::fs::File::create(&record_path)
-        .and_then(|f| RecordWriter::new(BufWriter::new(f), LAYOUT_VERSION))
+        .and_then(|f| {
+            RecordWriter::new(
+                ResidentWriter::with_capacity(FILE_BUFFER, f),
+                LAYOUT_VERSION,
+            )
+        })
         .map_err(write_err(&record_path))?;
     let mut m = Monitor {
         tty,
         info: None,
-        summary: RunSummary::default(),
+        summary: RunSummary::preallocated(),
         record,
         truth: PendingByTick::new(TRUTH_PENDING_CAP),
         csv: None,
-        csv_pending: Vec::new(),
-        compute: Histogram::new(3).expect("3 significant figures is valid"),
-        latency: Histogram::new(3).expect("3 significant figures is valid"),
+        csv_buffer: Some(robot_ipc::vec_resident(FILE_BUFFER)),
+        csv_pending: HeldRows::new(CSV_PENDING_CAP, MAX_PARAMS),
         hops: Latencies::default(),
+        row: Row::with_capacity(MAX_PARAMS),
+        truth_spare: robot_ipc::vec_resident(MAX_PARAMS),
+        console: robot_ipc::string_resident(CONSOLE_BYTES),
         last_tick: None,
         est_status: None,
         sim_status: None,

@@ -23,6 +23,9 @@ pub const MAX_FRAME_BYTES: usize = 1 << 20;
 /// The monitor flushes the record at least this often, ms.
 pub const RECORD_FLUSH_MS: u64 = 250;
 
+/// Room for one encoded frame, allocated (resident) with the writer.
+const FRAME_SCRATCH_BYTES: usize = 4096;
+
 /// Gap ranges and resume ticks kept for the summary text (all are in the record file).
 pub const SHOWN_EVENTS: usize = 20;
 
@@ -45,6 +48,36 @@ pub struct Row {
     pub sensor_to_estimator_ns: u64,
     /// The tick's last sensor message sent to this estimate received by the monitor, ns.
     pub end_to_end_ns: u64,
+}
+
+impl Row {
+    /// A row with no values and no room: allocates nothing.
+    pub fn empty() -> Self {
+        Row {
+            tick: 0,
+            t: 0.0,
+            phase: 0,
+            flags: 0,
+            values: Vec::new(),
+            sigmas: Vec::new(),
+            truth: None,
+            residual_norm: 0.0,
+            compute_ns: 0,
+            latency_ns: 0,
+            sensor_to_estimator_ns: 0,
+            end_to_end_ns: 0,
+        }
+    }
+
+    /// A row with room (resident) for `n` values, sigmas and truth values.
+    pub fn with_capacity(n: usize) -> Self {
+        Row {
+            values: robot_ipc::vec_resident(n),
+            sigmas: robot_ipc::vec_resident(n),
+            truth: Some(robot_ipc::vec_resident(n)),
+            ..Row::empty()
+        }
+    }
 }
 
 /// The final counters of a run (the [`Frame::End`] of the record).
@@ -118,7 +151,8 @@ impl<W: Write> RecordWriter<W> {
     pub fn new(out: W, layout_version: u32) -> std::io::Result<Self> {
         let mut w = RecordWriter {
             out,
-            scratch: Vec::with_capacity(4096),
+            // resident from the start; a frame is at most ~1 KiB (8 links), so it never grows
+            scratch: robot_ipc::vec_resident(FRAME_SCRATCH_BYTES),
         };
         w.write(&Frame::Header {
             format: RECORD_FORMAT,
@@ -419,6 +453,16 @@ pub struct RunSummary {
 }
 
 impl RunSummary {
+    /// An empty summary whose lists of first gaps and resumes are allocated (resident) at their
+    /// full [`SHOWN_EVENTS`] now, for a monitor that must not grow while it runs.
+    pub fn preallocated() -> Self {
+        RunSummary {
+            first_gaps: robot_ipc::vec_resident(SHOWN_EVENTS),
+            first_resumes: robot_ipc::vec_resident(SHOWN_EVENTS),
+            ..Default::default()
+        }
+    }
+
     pub fn set_names(&mut self, names: Vec<String>) {
         self.settling = vec![Settling::default(); names.len()];
         self.names = names;
