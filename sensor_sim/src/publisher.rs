@@ -14,7 +14,7 @@ use crate::schedule::{OverrunPolicy, Schedule, ScheduleCounters, Slot};
 use crate::truth::Truth;
 use robot_ipc::{
     create_node, ConfigError, FixedWaitSet, IpcSettings, MonotonicClock, Node, Qos, ReceiveError,
-    Receiver, RingReader, SendError, Sender, SetupError, WaitOutcome, WaitSetError,
+    Receiver, ResidentWriter, RingReader, SendError, Sender, SetupError, WaitOutcome, WaitSetError,
 };
 use shared_types::messages::{
     self, Accelerometer, Actuator, BaseNav, Estimates, Name, ProcessKind, ProcessState, Resolver,
@@ -22,7 +22,6 @@ use shared_types::messages::{
 };
 use shared_types::services::{self as names, LOCKSTEP_WINDOW};
 use shared_types::{Sample, SampleLogWriter, MAX_BODIES};
-use std::io::BufWriter;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
@@ -104,6 +103,9 @@ struct Acker {
     mon_active: bool,
 }
 
+/// Output buffer of `--samples-out`, bytes (a sample row is ~500 B).
+const SAMPLES_OUT_BUFFER: usize = 64 << 10;
+
 /// The simulator's publishing side: one sender per sensor, truth and status.
 pub struct SamplePublisher {
     opts: PublishOptions,
@@ -117,7 +119,8 @@ pub struct SamplePublisher {
     est_status: RingReader<Status>,
     acker: Acker,
     status: Status,
-    log: Option<SampleLogWriter<BufWriter<std::fs::File>>>,
+    /// `--samples-out`, written through a buffer resident from start-up
+    log: Option<SampleLogWriter<ResidentWriter<std::fs::File>>>,
     started: Option<Instant>,
     clock: MonotonicClock,
     schedule: Schedule,
@@ -146,7 +149,8 @@ impl SamplePublisher {
                     source,
                 };
                 let f = std::fs::File::create(path).map_err(err)?;
-                Some(SampleLogWriter::new(BufWriter::new(f), n_links, with_gripper).map_err(err)?)
+                let out = ResidentWriter::with_capacity(SAMPLES_OUT_BUFFER, f);
+                Some(SampleLogWriter::new(out, n_links, with_gripper).map_err(err)?)
             }
         };
         let mut status = Status::new(ProcessKind::SensorSim);
