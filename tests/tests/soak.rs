@@ -4,8 +4,16 @@
 //! torques, case-1 estimator). Asserted: every process exits 0, no services left, the estimator
 //! processed every tick with 0 incomplete / duplicates / gaps / invalid, the monitor received
 //! every tick (0 missing) and streamed every one to its run record, and memory is bounded: the
-//! RSS of each of the three processes, sampled from `/proc/PID/status` (VmRSS) during the run,
-//! grows by less than 1 MiB after the warm-up and shows no growth trend (RELIABILITY.md, "Soak").
+//! anonymous resident memory (`RssAnon` of `/proc/PID/status`: heap, anonymous mappings, stack)
+//! of each of the three processes, sampled during the run, grows by less than
+//! [`GROWTH_BOUND`] after the warm-up and shows no trend (RELIABILITY.md, "Soak").
+//!
+//! Every bounded buffer of the three processes is allocated and made resident at start-up, so
+//! how far they fill (which depends on how far a process lags, i.e. on machine load) does not
+//! change their memory. The rest of VmRSS is printed, not bounded: `RssFile` (pages of the
+//! binaries, paged in as code first runs) and `RssShmem` (pages of the iceoryx2 segments this
+//! process touched) are bounded by the sizes of those files and segments, fixed at start-up,
+//! and say nothing about growth with the run's length.
 //!
 //!     SOAK=1 cargo test --release -p system_tests --test soak -- --nocapture --test-threads 1
 
@@ -16,10 +24,11 @@ use std::sync::Mutex;
 use std::time::{Duration, Instant};
 use system_tests::{bin, prefix, scenario, scenario_with_duration, scratch};
 
-/// RSS growth after the warm-up, bytes, of every process.
-const GROWTH_BOUND: i64 = 1 << 20;
-/// RSS trend bound: the late-quartile median over the early-quartile one, bytes.
-const TREND_BOUND: i64 = 256 << 10;
+/// Growth of the anonymous resident memory after the warm-up, bytes, of every process. A
+/// leak of one small allocation per tick is 60 001 x 32 B = 1.9 MiB in the CI lockstep run.
+const GROWTH_BOUND: i64 = 256 << 10;
+/// Trend bound: the late-quartile median of the anonymous resident memory over the early one.
+const TREND_BOUND: i64 = 128 << 10;
 
 /// The two soaks share 2 cores: one at a time, so the realtime one keeps its 10 ms ticks.
 static SERIAL: Mutex<()> = Mutex::new(());
@@ -54,19 +63,38 @@ fn children(pid: u32) -> BTreeMap<String, u32> {
     out
 }
 
-/// VmRSS of a process in bytes, None once it is gone.
-fn rss(pid: u32) -> Option<i64> {
+/// Resident memory of a process in bytes, None once it is gone.
+#[derive(Debug, Clone, Copy)]
+struct Rss {
+    /// VmRSS: all of it
+    total: i64,
+    /// RssAnon: the process's own memory (heap, anonymous mappings, stack)
+    anon: i64,
+    /// RssFile, RssShmem: pages of the binaries and of the shared-memory segments
+    file: i64,
+    shmem: i64,
+}
+
+fn rss(pid: u32) -> Option<Rss> {
     let s = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
-    let line = s.lines().find(|l| l.starts_with("VmRSS:"))?;
-    let kb: i64 = line.split_whitespace().nth(1)?.parse().ok()?;
-    Some(kb * 1024)
+    let field = |name: &str| -> Option<i64> {
+        let line = s.lines().find(|l| l.starts_with(name))?;
+        let kb: i64 = line.split_whitespace().nth(1)?.parse().ok()?;
+        Some(kb * 1024)
+    };
+    Some(Rss {
+        total: field("VmRSS:")?,
+        anon: field("RssAnon:")?,
+        file: field("RssFile:")?,
+        shmem: field("RssShmem:")?,
+    })
 }
 
 const NAMES: [&str; 3] = ["sensor_sim", "estimator", "ground_monitor"];
 
 struct Soak {
-    /// per process: (seconds since start, VmRSS bytes)
-    rss: BTreeMap<&'static str, Vec<(f64, i64)>>,
+    /// per process: (seconds since start, resident memory)
+    rss: BTreeMap<&'static str, Vec<(f64, Rss)>>,
     wall: f64,
     ticks: u64,
     summary: String,
@@ -100,7 +128,7 @@ fn soak(tag: &str, sc: &Path, mode: &str, ticks: u64, every: Duration, timeout: 
         .expect("spawn launcher");
     let start = Instant::now();
     let mut pids: BTreeMap<String, u32> = BTreeMap::new();
-    let mut series: BTreeMap<&'static str, Vec<(f64, i64)>> = BTreeMap::new();
+    let mut series: BTreeMap<&'static str, Vec<(f64, Rss)>> = BTreeMap::new();
     let status = loop {
         if let Some(s) = child.try_wait().expect("try_wait") {
             break s;
@@ -190,41 +218,56 @@ fn check(s: &Soak, mode: &str) {
         assert!(v.len() >= 8, "{name}: only {} RSS samples", v.len());
         // warm-up: the first 10 % of the samples (start-up, connecting, first pages touched)
         let post = &v[v.len() / 10..];
-        let first = post[0].1;
-        let last = post[post.len() - 1].1;
-        let max = post.iter().map(|x| x.1).max().unwrap();
-        let q = post.len() / 4;
-        let early = median(&mut post[..q.max(1)].iter().map(|x| x.1).collect::<Vec<_>>());
-        let late = median(
-            &mut post[post.len() - q.max(1)..]
-                .iter()
-                .map(|x| x.1)
-                .collect::<Vec<_>>(),
-        );
+        let stats = |f: fn(&Rss) -> i64| {
+            let first = f(&post[0].1);
+            let max = post.iter().map(|x| f(&x.1)).max().unwrap();
+            let q = (post.len() / 4).max(1);
+            let early = median(&mut post[..q].iter().map(|x| f(&x.1)).collect::<Vec<_>>());
+            let late = median(
+                &mut post[post.len() - q..]
+                    .iter()
+                    .map(|x| f(&x.1))
+                    .collect::<Vec<_>>(),
+            );
+            (first, max, early, late)
+        };
+        let (first, max, early, late) = stats(|r| r.anon);
+        let (t_first, t_max, t_early, t_late) = stats(|r| r.total);
+        let end = post[post.len() - 1].1;
         println!(
-            "  {name:<14} VmRSS: start {:>7} KiB, after warm-up {:>7} KiB, end {:>7} KiB, \
-             max {:>7} KiB, growth after warm-up {:>+6} KiB, early/late quartile median \
-             {} / {} KiB ({} samples)",
-            v[0].1 / 1024,
+            "  {name:<14} RssAnon: start {:>6} KiB, after warm-up {:>6} KiB, max {:>6} KiB, \
+             growth after warm-up {:>+5} KiB, early/late quartile median {} / {} KiB; \
+             VmRSS: after warm-up {} KiB, max {} KiB ({:+} KiB), quartile medians {} / {} KiB, \
+             end {} KiB = anon {} + file {} + shmem {} ({} samples)",
+            v[0].1.anon / 1024,
             first / 1024,
-            last / 1024,
             max / 1024,
             (max - first) / 1024,
             early / 1024,
             late / 1024,
+            t_first / 1024,
+            t_max / 1024,
+            (t_max - t_first) / 1024,
+            t_early / 1024,
+            t_late / 1024,
+            end.total / 1024,
+            end.anon / 1024,
+            end.file / 1024,
+            end.shmem / 1024,
             v.len()
         );
         assert!(
             max - first < GROWTH_BOUND,
-            "{name}: RSS grew by {} KiB after the warm-up (bound {} KiB)",
+            "{name}: anonymous resident memory grew by {} KiB after the warm-up (bound {} KiB)",
             (max - first) / 1024,
             GROWTH_BOUND / 1024
         );
         assert!(
             late - early < TREND_BOUND,
-            "{name}: RSS trend {} KiB -> {} KiB",
+            "{name}: anonymous resident memory trend {} KiB -> {} KiB (bound +{} KiB)",
             early / 1024,
-            late / 1024
+            late / 1024,
+            TREND_BOUND / 1024
         );
     }
 }
