@@ -6,21 +6,37 @@ mod common;
 
 use estimator::Estimator;
 use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::cell::Cell;
 
 struct Counting;
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+thread_local! {
+    // per thread: only the test's own allocations count, not those of the test harness's
+    // threads (its main thread allocates when it first waits for the result, which a loaded
+    // machine may schedule after the counting has begun)
+    static COUNTING: Cell<bool> = const { Cell::new(false) };
+    static ALLOCATIONS: Cell<u64> = const { Cell::new(0) };
+}
+
+fn count() {
+    if COUNTING.with(Cell::get) {
+        ALLOCATIONS.with(|a| a.set(a.get() + 1));
+    }
+}
 
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+        count();
         unsafe { System.alloc(layout) }
+    }
+    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
+        count();
+        unsafe { System.alloc_zeroed(layout) }
     }
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
         unsafe { System.dealloc(ptr, layout) }
     }
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+        count();
         unsafe { System.realloc(ptr, layout, new_size) }
     }
 }
@@ -39,7 +55,7 @@ fn estimator_step_allocates_nothing_over_thousands_of_samples() {
     let fingerprint = estimator::checkpoint::model_fingerprint(&common::model_with_prefilter());
     let mut checkpoint = vec![0u8; estimator::checkpoint::CHECKPOINT_CAPACITY];
 
-    let before = ALLOCATIONS.load(Ordering::SeqCst);
+    COUNTING.with(|c| c.set(true));
     let mut captures = 0;
     let mut rejected = 0;
     let mut checkpoint_bytes = 0;
@@ -53,7 +69,8 @@ fn estimator_step_allocates_nothing_over_thousands_of_samples() {
                 .len();
         }
     }
-    let allocations = ALLOCATIONS.load(Ordering::SeqCst) - before;
+    COUNTING.with(|c| c.set(false));
+    let allocations = ALLOCATIONS.with(Cell::get);
 
     assert_eq!(allocations, 0, "allocations in the per-sample path");
     assert_eq!(captures, 1);

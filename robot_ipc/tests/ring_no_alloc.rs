@@ -3,22 +3,39 @@
 use robot_ipc::{create_node, IpcSettings, Qos, Receiver, RingReader, RingWriter, Sender};
 use shared_types::messages::{Estimates, ProcessKind, Status};
 use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::cell::Cell;
 use std::time::Duration;
 
 struct Counting;
-static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
-static ON: AtomicBool = AtomicBool::new(false);
+thread_local! {
+    // per thread: only the test's own allocations count, not those of the test harness's
+    // main thread (it allocates when it first waits for the result, which a loaded machine
+    // may schedule after the counting has begun)
+    static ON: Cell<bool> = const { Cell::new(false) };
+    static ALLOCATIONS: Cell<u64> = const { Cell::new(0) };
+}
+
+fn count() {
+    if ON.with(Cell::get) {
+        ALLOCATIONS.with(|a| a.set(a.get() + 1));
+    }
+}
 
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        if ON.load(Ordering::SeqCst) {
-            ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
-        }
+        count();
         unsafe { System.alloc(layout) }
+    }
+    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
+        count();
+        unsafe { System.alloc_zeroed(layout) }
     }
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
         unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        count();
+        unsafe { System.realloc(ptr, layout, new_size) }
     }
 }
 
@@ -53,7 +70,7 @@ fn ring_is_lossless_within_n_counts_losses_beyond_and_never_allocates() {
     tx.send(0, 0.0, &st).unwrap();
     rx.receive().unwrap().unwrap();
 
-    ON.store(true, Ordering::SeqCst);
+    ON.with(|c| c.set(true));
     let mut got = Vec::with_capacity(0);
     let mut ticks = [0u64; 16];
     let mut n = 0;
@@ -80,10 +97,10 @@ fn ring_is_lossless_within_n_counts_losses_beyond_and_never_allocates() {
         later[m] = h.tick;
         m += 1;
     }
-    ON.store(false, Ordering::SeqCst);
+    ON.with(|c| c.set(false));
     got.extend_from_slice(&ticks[..n]);
     assert_eq!(got, [1, 2, 3, 4, 5, 6]);
     assert_eq!(&later[..m], &(19..=26).collect::<Vec<u64>>()[..]);
     assert_eq!(r.lost(), 12);
-    assert_eq!(ALLOCATIONS.load(Ordering::SeqCst), 0);
+    assert_eq!(ALLOCATIONS.with(Cell::get), 0);
 }
