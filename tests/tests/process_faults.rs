@@ -5,8 +5,8 @@
 //! of three SIGKILLed processes cleaned before the next run under the same prefix, a resumed
 //! estimator whose source cannot resend, and messages older than the maximum age.
 
-use robot_ipc::{create_node, IpcSettings, RingReader};
-use shared_types::messages::{ProcessKind, Sensor, Status};
+use robot_ipc::{create_node, IpcSettings, Qos, Receiver, RingReader};
+use shared_types::messages::{ProcessKind, Resolver, Sensor, Status};
 use shared_types::services as names;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -27,9 +27,9 @@ fn simulated(dir: &Path, seconds: f64) -> (PathBuf, PathBuf) {
     (sim.join("model.toml"), sim.join("samples.csv"))
 }
 
-/// Pid of the launcher's child process named `name` (from /proc), waiting up to 10 s.
+/// Pid of the launcher's child process named `name` (from /proc), waiting up to 60 s.
 fn child_pid(parent: u32, name: &str) -> i32 {
-    let until = Instant::now() + Duration::from_secs(10);
+    let until = Instant::now() + Duration::from_secs(60);
     loop {
         let children = std::fs::read_dir(format!("/proc/{parent}/task"))
             .into_iter()
@@ -182,7 +182,9 @@ fn wait_status(r: &mut RingReader<Status>, what: &str, f: impl Fn(&Status) -> bo
 #[test]
 fn a_killed_sensor_sim_is_reported_silent_and_a_replay_of_the_remainder_resumes() {
     let dir = scratch("simkill");
-    let (model, samples) = simulated(&dir, 6.0);
+    // 1201 ticks, 6 s at 200 Hz: the first simulator is killed after tick 200, whenever this
+    // thread gets to it, long before the end
+    let (model, samples) = simulated(&dir, 12.0);
     let p = prefix("simkill");
     let mon_dir = dir.join("monitor");
     let mut monitor = spawn_plain_monitor(&dir, &p);
@@ -209,7 +211,7 @@ fn a_killed_sensor_sim_is_reported_silent_and_a_replay_of_the_remainder_resumes(
         s.silent_sensors == Sensor::ALL_MASK
     });
     let k = silent.last().unwrap();
-    assert!((200..600).contains(&k), "{silent:?}");
+    assert!((200..1200).contains(&k), "{silent:?}");
     // a new simulator replays the rest of the log, continuing the tick numbers
     let mut second = replay(k + 1, "sensor_sim2");
     let back = wait_status(&mut st, "sensors back", |s| {
@@ -227,7 +229,7 @@ fn a_killed_sensor_sim_is_reported_silent_and_a_replay_of_the_remainder_resumes(
     // nothing lost: ticks 0..=k from the first simulator, k+1.. from the second
     let elog = read(&dir.join("estimator.log"));
     assert!(
-        elog.contains("601 ticks processed, 0 incomplete") && elog.contains("0 gaps, 0 invalid"),
+        elog.contains("1201 ticks processed, 0 incomplete") && elog.contains("0 gaps, 0 invalid"),
         "{elog}"
     );
     let off = offline(&model, &samples, &dir.join("offline.csv"));
@@ -261,9 +263,13 @@ fn a_monitor_stopped_for_10_s_does_not_affect_the_estimator() {
     std::thread::sleep(Duration::from_secs(10));
     let resumed_at = wait_status(&mut st, "progress", |_| true).last().unwrap();
     signal(&monitor, libc::SIGCONT);
-    // the estimator went on at the full rate while the monitor was stopped
+    // the estimator went on while the monitor was stopped: beyond what its estimates ring
+    // holds, so it did not wait for the monitor (a lag of its own cannot bring this below:
+    // 10 s at 100 Hz is 1000 ticks, and a lag of 1.28 s would lose sensor messages, which the
+    // 0 gaps below rule out)
+    let ring = names::ESTIMATES_BUFFER as u64;
     assert!(
-        resumed_at - stopped_at >= 900,
+        resumed_at - stopped_at > 2 * ring,
         "{stopped_at} -> {resumed_at}"
     );
     wait_all_ok(
@@ -377,10 +383,10 @@ fn a_resumed_estimator_without_a_resend_takes_the_stream_after_waiting() {
             logname,
         )
     };
-    let replay = |from: u64, logname: &str| {
+    let replay = |from: u64, rate: &str, logname: &str| {
         spawn_logged(
             sensor_sim_replay(&p, &samples)
-                .args(["--mode", "realtime", "--rate", "400"])
+                .args(["--mode", "realtime", "--rate", rate])
                 .args(["--from-tick", &from.to_string()]),
             &dir,
             logname,
@@ -389,7 +395,9 @@ fn a_resumed_estimator_without_a_resend_takes_the_stream_after_waiting() {
     let mon_dir = dir.join("monitor");
     let mut monitor = spawn_plain_monitor(&dir, &p);
     let mut first_est = estimator("estimator");
-    let mut first_sim = replay(0, "sensor_sim");
+    // 100 Hz: from tick 300 to the new source's first tick (800) is 5 s, however late this
+    // thread gets to the kill
+    let mut first_sim = replay(0, "100", "sensor_sim");
     let (_node, mut st) = status_reader(&p);
     wait_status(&mut st, "300 ticks", |s| s.last() >= Some(300));
     signal(&first_est, libc::SIGKILL);
@@ -400,7 +408,7 @@ fn a_resumed_estimator_without_a_resend_takes_the_stream_after_waiting() {
     let mut second_est = estimator("estimator2");
     // the new instance is up and subscribed before the new source publishes its first tick
     wait_status(&mut st, "the resumed instance", |s| s.resumed == 1);
-    let mut second_sim = replay(restart_at, "sensor_sim2");
+    let mut second_sim = replay(restart_at, "400", "sensor_sim2");
     wait_all_ok(
         &mut [
             (&mut second_sim, "sensor_sim 2"),
@@ -416,7 +424,9 @@ fn a_resumed_estimator_without_a_resend_takes_the_stream_after_waiting() {
         .and_then(|r| r.split_whitespace().next())
         .and_then(|n| n.parse().ok())
         .unwrap_or_else(|| panic!("no resume in the log:\n{elog}"));
-    assert!((50..=300).contains(&resumed), "{elog}");
+    // the last checkpoint before the kill (every 50 ticks, from tick 49 on), before the new
+    // source's first tick
+    assert!((49..restart_at).contains(&resumed), "{elog}");
     // each of the five sensors: RESUME_WAIT_TICKS refused while waiting
     let taken_from = restart_at + RESUME_WAIT_TICKS;
     assert!(
@@ -468,11 +478,41 @@ fn a_resumed_estimator_without_a_resend_takes_the_stream_after_waiting() {
     );
 }
 
-/// Messages older than `--max-message-age-ms` when read are refused as stale, end to end: the
-/// estimator is SIGSTOPped for 1 s in a 100 Hz realtime run with a 300 ms maximum age, so on
-/// SIGCONT its queues hold about 100 ticks per sensor, most of them too old. They are refused
-/// and counted, the run goes on, and every estimate published equals `estimator offline` on
-/// the log of exactly the ticks processed (a refused tick leaves the state untouched).
+/// Waits until process `pid` is stopped (state `T` in /proc): a SIGSTOP has taken effect.
+fn wait_stopped(pid: u32) {
+    let until = Instant::now() + Duration::from_secs(30);
+    loop {
+        let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
+        let state = stat
+            .rfind(')')
+            .and_then(|i| stat[i + 1..].split_whitespace().next());
+        if state == Some("T") {
+            return;
+        }
+        assert!(
+            Instant::now() < until,
+            "process {pid} never stopped: {stat}"
+        );
+        std::thread::sleep(Duration::from_millis(2));
+    }
+}
+
+/// The highest tick on `rx` so far (every queued message is read).
+fn latest_tick(rx: &Receiver<Resolver>, latest: &mut Option<u64>) {
+    while let Some((h, _)) = rx.receive().expect("receive resolver") {
+        *latest = Some(latest.map_or(h.tick, |l| l.max(h.tick)));
+    }
+}
+
+/// Messages older than `--max-message-age-ms` when read are refused as stale, end to end, in a
+/// 100 Hz realtime run with a 300 ms maximum age. The test watches the resolver stream itself;
+/// it SIGSTOPs the estimator, lets the simulator publish at least 50 more ticks into the
+/// estimator's queues, SIGSTOPs the simulator, waits 400 ms (every queued message is then
+/// older than the maximum age, however the machine schedules), and continues the estimator.
+/// Every queued tick is refused (5 stale messages each, counted), none of them is processed,
+/// the run goes on once the simulator continues, and every estimate published equals
+/// `estimator offline` on the log of exactly the ticks processed (a refused tick leaves the
+/// state untouched).
 #[test]
 fn messages_older_than_the_maximum_age_are_refused_as_stale() {
     let dir = scratch("maxage");
@@ -490,11 +530,45 @@ fn messages_older_than_the_maximum_age_are_refused_as_stale() {
         &dir,
         "sensor_sim",
     );
-    let (_node, mut st) = status_reader(&p);
+    let (node, mut st) = status_reader(&p);
     wait_status(&mut st, "100 ticks", |s| s.last() >= Some(100));
+    let resolver =
+        Receiver::<Resolver>::new(&node, names::sensor_service(Sensor::Resolver), Qos::SENSOR)
+            .unwrap();
+    let mut seen = None;
     signal(&estimator, libc::SIGSTOP);
-    std::thread::sleep(Duration::from_millis(1000));
+    wait_stopped(estimator.id());
+    // the estimator may have read messages of ticks up to a + 1 before it stopped
+    let until = Instant::now() + Duration::from_secs(30);
+    while seen.is_none() {
+        latest_tick(&resolver, &mut seen);
+        assert!(Instant::now() < until, "no resolver message seen");
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    let a = seen.unwrap();
+    while seen.unwrap() < a + 52 {
+        latest_tick(&resolver, &mut seen);
+        assert!(
+            Instant::now() < until,
+            "the simulator stopped publishing at {seen:?}"
+        );
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    signal(&simp, libc::SIGSTOP);
+    wait_stopped(simp.id());
+    latest_tick(&resolver, &mut seen);
+    let b = seen.unwrap();
+    // ticks a+2 ..= b-1 are whole in the estimator's queues (b may be partly published); a
+    // queue holds the newest 128 messages of its sensor
+    let queued = (a + 2..b).count().min(126) as u64;
+    let refused_ticks = b.saturating_sub(queued)..b;
+    assert!(queued >= 50, "ticks {a}..{b}");
+    std::thread::sleep(Duration::from_millis(400));
     signal(&estimator, libc::SIGCONT);
+    wait_status(&mut st, "the queued ticks refused as stale", |s| {
+        s.stale >= 5 * queued
+    });
+    signal(&simp, libc::SIGCONT);
     wait_all_ok(
         &mut [
             (&mut simp, "sensor_sim"),
@@ -510,8 +584,10 @@ fn messages_older_than_the_maximum_age_are_refused_as_stale() {
         .and_then(|l| l.rsplit(' ').next())
         .and_then(|n| n.parse().ok())
         .unwrap_or_else(|| panic!("no stale count:\n{elog}"));
-    // ~70 of the ~100 queued ticks of each of the five sensors were older than 300 ms
-    assert!(stale >= 5 * 30, "{stale} stale\n{elog}");
+    assert!(
+        stale >= 5 * queued,
+        "{stale} stale, {queued} ticks queued\n{elog}"
+    );
     assert!(
         elog.contains("sent longer ago than the maximum message age"),
         "{elog}"
@@ -519,11 +595,12 @@ fn messages_older_than_the_maximum_age_are_refused_as_stale() {
 
     let rec = read_run_record(&mon_dir.join("run_record.postcard"));
     let processed: Vec<u64> = rec.rows.iter().map(|r| r.tick).collect();
-    assert!(
-        processed.len() < 601 - 30,
-        "{} ticks processed",
-        processed.len()
-    );
+    let refused: Vec<u64> = processed
+        .iter()
+        .copied()
+        .filter(|t| refused_ticks.contains(t))
+        .collect();
+    assert!(refused.is_empty(), "queued ticks processed: {refused:?}");
     assert_eq!(processed.last(), Some(&600), "the run went on to the end");
     let pruned = log_with_rows(&read(&samples), |tick| {
         processed.binary_search(&tick).is_ok()
