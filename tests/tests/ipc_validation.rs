@@ -25,7 +25,13 @@ fn simulated(dir: &Path) -> (PathBuf, PathBuf) {
 fn lockstep_replay(dir: &Path, tag: &str, model: &Path, samples: &Path, sim_args: &[&str]) {
     let p = prefix(tag);
     let mut monitor = spawn_plain_monitor(dir, &p);
-    let mut estimator = spawn_logged(&mut estimator_run(&p, model), dir, "estimator");
+    // lockstep: no sensor is ever late by design, so no deadline can be missed except by a
+    // process the machine did not schedule for the default 500 ms; the counts below are exact
+    let mut estimator = spawn_logged(
+        estimator_run(&p, model).args(["--sensor-deadline-ms", "600000"]),
+        dir,
+        "estimator",
+    );
     let mut simp = spawn_logged(
         sensor_sim_replay(&p, samples)
             .args(["--mode", "lockstep", "--ack-monitor"])

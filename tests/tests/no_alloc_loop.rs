@@ -181,11 +181,14 @@ fn realtime_estimator_loop_allocates_nothing_either() {
     // 5 001 ticks paced at 500 Hz (10 s): the loop waits on its wait set with deadlines
     let c = run_counted("allocrt", 50.0, Mode::Realtime, 500.0);
     assert_eq!(c.published, 5_001);
-    // realtime: a descheduled loop may lose a queue's oldest messages (counted as gaps or
-    // incomplete), so the counts are bounds here, exact in lockstep
+    // realtime: a loop the machine does not schedule for longer than its queues hold (128
+    // messages, 256 ms at 500 Hz) loses the oldest (counted as gaps or incomplete), and a lost
+    // message may be a poisoned one, so the counts are bounds here (exact in lockstep): they
+    // fail only if the loop lost a tenth of the run, i.e. was not scheduled for more than a
+    // second in all
     let k = &c.summary.counters;
-    assert_eq!(k.invalid, 50, "{k:?}");
-    assert!(k.complete >= 5_001 - 50 - 20, "{k:?}");
-    assert!(c.counted_ticks >= 4_500, "{}", c.counted_ticks);
+    assert!((1..=50).contains(&k.invalid), "{k:?}");
+    assert!(k.complete >= 4_500 - 50, "{k:?}");
+    assert!(c.counted_ticks >= 4_000, "{}", c.counted_ticks);
     assert_eq!(c.allocations, 0, "the realtime estimator loop allocated");
 }

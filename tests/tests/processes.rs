@@ -188,6 +188,27 @@ fn spawn_three(
     [monitor, estimator, sim]
 }
 
+/// Waits (up to 120 s) until the run record a running monitor streams to `path` holds at
+/// least `rows` rows (it is flushed every 250 ms).
+fn wait_for_record_rows(path: &Path, rows: usize) {
+    let until = std::time::Instant::now() + Duration::from_secs(120);
+    loop {
+        let n = std::fs::File::open(path)
+            .ok()
+            .and_then(|f| ground_monitor::record::read_record(std::io::BufReader::new(f)).ok())
+            .map_or(0, |r| r.rows.len());
+        if n >= rows {
+            return;
+        }
+        assert!(
+            std::time::Instant::now() < until,
+            "{}: {n} rows, waited for {rows}",
+            path.display()
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
 fn monitor_killed(
     tag: &str,
     sc: Option<(&str, f64)>,
@@ -209,19 +230,9 @@ fn monitor_killed(
         spawn_three(&dir, &p, &sim.join("model.toml"), &sc, sim_args);
     // from when the run has begun (the monitor has an estimate, so the simulator saw it up):
     // a monitor stopped before the simulator subscribed to its status would never be waited
-    // for, and the simulator would time out at start-up
-    // (its plain console shows `tick N ...` lines once estimates arrive, flushed per line)
-    let console = dir.join("monitor.out.log");
-    let until = std::time::Instant::now() + Duration::from_secs(30);
-    while !std::fs::read_to_string(&console)
-        .is_ok_and(|t| t.lines().any(|l| l.starts_with("tick ")))
-    {
-        assert!(
-            std::time::Instant::now() < until,
-            "the monitor never received an estimate"
-        );
-        std::thread::sleep(Duration::from_millis(10));
-    }
+    // for, and the simulator would time out at start-up; and from when its record on disk
+    // holds a row, so the record of the killed monitor has rows however the machine schedules
+    wait_for_record_rows(&dir.join("monitor").join("run_record.postcard"), 1);
     std::thread::sleep(kill_after);
     // first stopped (a hung console), then killed
     signal(&monitor, libc::SIGSTOP);
@@ -293,7 +304,8 @@ fn ctrl_c_stops_every_process_and_leaves_no_services() {
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    std::thread::sleep(Duration::from_secs(3));
+    // interrupted once the monitor has recorded more than 50 estimates (0.5 s of the 60 s run)
+    wait_for_record_rows(&out.join("run_record.postcard"), 51);
     signal(&child, libc::SIGINT);
     let status = wait_for(&mut child, "launcher after SIGINT", Duration::from_secs(20));
     assert_eq!(status.code(), Some(130), "{status}");

@@ -1,6 +1,8 @@
 //! A sensor that goes silent is reported in the estimator's status (deadline on its wait set
 //! attachment) instead of the loop stalling silently; when it comes back the flag clears, and
-//! the ticks it missed are counted as incomplete.
+//! the ticks it missed are counted as incomplete. The test's publisher drops the actuator from
+//! tick 100 until the status names it (however long the machine takes to get there) and counts
+//! the ticks it dropped: the counts asserted are the ones it sent.
 
 use estimator::runtime::{RunOptions, Runtime};
 use robot_ipc::{create_node, IpcSettings, Qos, RingReader, Sender};
@@ -13,7 +15,7 @@ fn a_silent_sensor_is_flagged_in_the_status_and_cleared_when_it_returns() {
     let dir = system_tests::scratch("silent");
     let sim = dir.join("sim");
     system_tests::simulate(
-        &system_tests::scenario_with_duration("case2_postcapture_medium", 3.0, &dir),
+        &system_tests::scenario_with_duration("case2_postcapture_medium", 20.0, &dir),
         &sim,
     );
     let model = sim.join("model.toml");
@@ -48,12 +50,12 @@ fn a_silent_sensor_is_flagged_in_the_status_and_cleared_when_it_returns() {
             &node,
             names::ESTIMATOR_STATUS_SERVICE,
             1,
-            Duration::from_secs(10),
+            Duration::from_secs(60),
         )
         .unwrap();
         let wait_for =
             |est_status: &mut RingReader<Status>, what: &str, f: &dyn Fn(&Status) -> bool| {
-                let until = Instant::now() + Duration::from_secs(10);
+                let until = Instant::now() + Duration::from_secs(60);
                 loop {
                     if let Some((_, s)) = est_status.latest() {
                         if f(&s) {
@@ -70,45 +72,62 @@ fn a_silent_sensor_is_flagged_in_the_status_and_cleared_when_it_returns() {
         wait_for(&mut est_status, "running", &|s| {
             s.state() == Some(ProcessState::Running)
         });
+        let latest = |est_status: &mut RingReader<Status>| est_status.latest().map(|(_, s)| s);
         let mut seen = Vec::new();
+        // ticks 0..100 whole; then without the actuator until the status shows exactly it
+        // silent; then whole again until the flag is clear, and 20 more ticks
+        let (mut dropped, mut back_at, mut end_at, mut last) = (0u64, None, None, 0u64);
         for (tick, s) in samples.iter().enumerate() {
             let f = split_sample(s);
             let tick = tick as u64;
+            let silent_phase = tick >= 100 && seen.is_empty();
             r.send(tick, s.t, &f.resolver).unwrap();
             t.send(tick, s.t, &f.tachometer).unwrap();
             a.send(tick, s.t, &f.accelerometer).unwrap();
             b.send(tick, s.t, &f.base_nav).unwrap();
-            // the actuator telemetry drops out for ticks 100..150 (0.5 s)
-            if !(100..150).contains(&tick) {
+            if silent_phase {
+                dropped += 1;
+            } else {
                 act.send(tick, s.t, &f.actuator).unwrap();
             }
+            last = tick;
             std::thread::sleep(Duration::from_millis(5));
-            if tick == 149 {
-                let st = wait_for(&mut est_status, "the silent actuator", &|s| {
-                    s.silent_sensors & Sensor::Actuator.bit() != 0
-                });
-                seen.push(st.silent_sensors);
-            }
-            if tick == 170 {
-                let st = wait_for(&mut est_status, "the actuator back", &|s| {
-                    s.silent_sensors == 0 && s.last() >= Some(160)
-                });
-                seen.push(st.silent_sensors);
+            let st = latest(&mut est_status);
+            if silent_phase {
+                if let Some(st) = st.filter(|s| s.silent_sensors == Sensor::Actuator.bit()) {
+                    seen.push(st.silent_sensors);
+                    back_at = Some(tick + 1);
+                }
+            } else if let Some(from) = back_at {
+                if st.is_some_and(|s| s.silent_sensors == 0 && s.last() >= Some(from + 10)) {
+                    seen.push(0);
+                    back_at = None;
+                    end_at = Some(tick + 20);
+                }
+            } else if end_at.is_some_and(|e| tick >= e) {
+                break;
             }
         }
+        assert_eq!(
+            seen.len(),
+            2,
+            "the log ended first: {seen:?} after {dropped} dropped"
+        );
         let mut fin = Status::new(src);
         fin.state = ProcessState::Finished as u8;
         fin.has_tick = 1;
-        fin.last_tick = samples.len() as u64 - 1;
+        fin.last_tick = last;
         status_tx.send(fin.last_tick, 0.0, &fin).unwrap();
-        seen
+        (seen, dropped, last + 1)
     });
 
     let summary = runtime.run(|_| {}).unwrap();
-    let seen = publisher.join().unwrap();
+    let (seen, dropped, sent) = publisher.join().unwrap();
     assert_eq!(seen, [Sensor::Actuator.bit(), 0]);
+    // how many ticks the 150 ms took depends on the machine; at least one
+    assert!(dropped >= 1, "{dropped} ticks without the actuator");
     assert!(summary.deadline_misses >= 1, "{summary:?}");
-    assert_eq!(summary.counters.incomplete, 50, "{summary:?}");
-    assert_eq!(summary.counters.complete, 301 - 50, "{summary:?}");
+    assert_eq!(summary.counters.incomplete, dropped, "{summary:?}");
+    assert_eq!(summary.counters.complete, sent - dropped, "{summary:?}");
     assert_eq!(summary.counters.gaps, 0);
 }
