@@ -106,9 +106,9 @@ impl<W: Write> ResidentWriter<W> {
     /// Flushes the buffer and returns the inner writer.
     pub fn into_inner(mut self) -> std::io::Result<W> {
         self.flush_buf()?;
-        let mut me = std::mem::ManuallyDrop::new(self);
+        let me = std::mem::ManuallyDrop::new(self);
         // SAFETY: `me` is never used or dropped again: each field is moved out exactly once.
-        let (inner, buf) = unsafe { (std::ptr::read(&me.inner), std::ptr::read(&mut me.buf)) };
+        let (inner, buf) = unsafe { (std::ptr::read(&me.inner), std::ptr::read(&me.buf)) };
         drop(buf);
         Ok(inner)
     }
