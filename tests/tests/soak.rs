@@ -37,7 +37,8 @@ fn long() -> bool {
     std::env::var("SOAK").is_ok_and(|v| v == "1")
 }
 
-/// Children of `pid` by name (scans /proc/*/stat for the parent pid).
+/// Children of `pid` named in [`NAMES`] (scans /proc/*/stat for the parent pid). A child
+/// between fork and exec still has the launcher's name: it is not one of them yet.
 fn children(pid: u32) -> BTreeMap<String, u32> {
     let mut out = BTreeMap::new();
     let Ok(dir) = std::fs::read_dir("/proc") else {
@@ -56,7 +57,7 @@ fn children(pid: u32) -> BTreeMap<String, u32> {
         };
         let comm = &stat[open + 1..close];
         let ppid = stat[close + 1..].split_whitespace().nth(1);
-        if ppid.and_then(|p| p.parse::<u32>().ok()) == Some(pid) {
+        if ppid.and_then(|p| p.parse::<u32>().ok()) == Some(pid) && NAMES.contains(&comm) {
             out.insert(comm.to_string(), child);
         }
     }
