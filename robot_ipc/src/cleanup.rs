@@ -122,7 +122,8 @@ fn prefix_of(config: &Config) -> String {
 /// /dev/shm: after a run and [`release_domain`], there must be none.
 pub fn files_of_prefix(config: &Config) -> Vec<PathBuf> {
     let prefix = prefix_of(config);
-    let root = PathBuf::from(String::from_utf8_lossy(config.global.root_path().as_bytes()).as_ref());
+    let root =
+        PathBuf::from(String::from_utf8_lossy(config.global.root_path().as_bytes()).as_ref());
     let mut found = Vec::new();
     collect(&root, &prefix, true, &mut found);
     collect(Path::new(SHM_DIR), &prefix, false, &mut found);

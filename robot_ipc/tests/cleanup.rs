@@ -22,7 +22,11 @@ fn the_node_counter_segment_is_left_by_iceoryx2_and_removed_by_release_domain() 
         let _rx = Receiver::<Status>::new(&node, "t/status", Qos::STATUS).unwrap();
         let _tx =
             Sender::<Status>::new(&node, "t/status", Qos::STATUS, ProcessKind::SensorSim).unwrap();
-        assert!(files_of_prefix(&cfg).len() > 5, "{:?}", files_of_prefix(&cfg));
+        assert!(
+            files_of_prefix(&cfg).len() > 5,
+            "{:?}",
+            files_of_prefix(&cfg)
+        );
         // in use: kept
         let r = release_domain(&cfg).unwrap();
         assert_eq!((r.nodes_left, r.segment_removed), (1, false));
