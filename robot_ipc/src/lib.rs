@@ -5,6 +5,7 @@
 
 pub mod channel;
 pub mod cleanup;
+pub mod cli;
 pub mod clock;
 pub mod config;
 pub mod ring;
