@@ -18,11 +18,14 @@ struct Cli {
 enum Command {
     /// Estimate from a recorded sample log (INTERFACE.md) and write the estimates CSV.
     Offline {
-        #[arg(long)]
+        /// model file (TOML, INTERFACE.md): the robot and what to estimate
+        #[arg(long, value_name = "FILE")]
         model: PathBuf,
-        #[arg(long)]
+        /// sample log to estimate from (CSV, INTERFACE.md)
+        #[arg(long, value_name = "FILE")]
         input: PathBuf,
-        #[arg(long)]
+        /// estimates CSV to write, one row per sample
+        #[arg(long, value_name = "FILE")]
         output: PathBuf,
     },
     /// Run as the flight process: subscribe to the sensor services, publish estimates.
@@ -36,8 +39,9 @@ struct TimingArgs {
     /// this (us) is a budget miss
     #[arg(long, default_value_t = 1000)]
     budget_us: u64,
-    /// the sensor period (us): a message older than period + tolerance when received, or a
-    /// tick completed after the next tick's due time + tolerance, is late
+    /// the sensor period (us), 1e6 / the sensors' rate in Hz (the launcher passes the
+    /// scenario's or the replayed log's): a message older than period + tolerance when
+    /// received, or a tick completed after the next tick's due time + tolerance, is late
     #[arg(long, default_value_t = 10_000)]
     period_us: u64,
     /// tolerance on the lateness limits (us)
@@ -48,7 +52,8 @@ struct TimingArgs {
 /// `estimator run` options.
 #[derive(clap::Args)]
 struct RunArgs {
-    #[arg(long)]
+    /// model file (TOML, INTERFACE.md): the robot and what to estimate
+    #[arg(long, value_name = "FILE")]
     model: PathBuf,
     #[command(flatten)]
     ipc: robot_ipc::IpcArgs,
@@ -60,10 +65,15 @@ struct RunArgs {
     max_message_age_ms: u64,
     /// checkpoint file: written atomically every --checkpoint-every ticks; when it exists
     /// at start, the estimator resumes from it (after a restart)
-    #[arg(long)]
+    #[arg(long, value_name = "FILE")]
     checkpoint: Option<PathBuf>,
-    /// processed ticks between checkpoints
-    #[arg(long, default_value_t = 100, requires = "checkpoint")]
+    /// processed ticks between checkpoints (the launcher's default too)
+    #[arg(
+        long,
+        value_name = "TICKS",
+        default_value_t = 50,
+        requires = "checkpoint"
+    )]
     checkpoint_every: u64,
     #[command(flatten)]
     timing: TimingArgs,
@@ -103,6 +113,7 @@ fn run(a: RunArgs) -> ExitCode {
         period: std::time::Duration::from_micros(timing.period_us.max(1)),
         late_tolerance: std::time::Duration::from_micros(timing.late_tolerance_us),
     };
+    let period_us = timing.period.as_micros();
     let mut runtime = match Runtime::new(opts) {
         Ok(r) => r.with_timing(timing),
         Err(e) => {
@@ -111,9 +122,10 @@ fn run(a: RunArgs) -> ExitCode {
         }
     };
     eprintln!(
-        "estimator: running, estimating {} parameters of \"{}\"",
+        "estimator: running, estimating {} parameters of \"{}\", sensor period {} us",
         runtime.info().n_params,
-        runtime.info().model_name.as_str()
+        runtime.info().model_name.as_str(),
+        period_us
     );
     if let Some(r) = runtime.resumed() {
         eprintln!(
@@ -193,5 +205,17 @@ fn main() -> ExitCode {
                 ExitCode::FAILURE
             }
         },
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use clap::CommandFactory;
+
+    #[test]
+    fn the_command_line_follows_the_vocabulary() {
+        super::Cli::command().debug_assert();
+        let problems = robot_ipc::cli::vocabulary_problems(&super::Cli::command());
+        assert!(problems.is_empty(), "{problems:#?}");
     }
 }
