@@ -28,14 +28,14 @@ pub enum LiveError {
     },
 }
 
-/// Simulates `scenario` and publishes every output instant with its truth. With `model_out`,
-/// writes the scenario's prior model there first (what the estimator should load).
+/// Simulates `s` and publishes every output instant with its truth (in realtime at
+/// `opts.rate_hz`, normally `s.output_rate`). With `model_out`, writes the scenario's prior
+/// model there first (what the estimator should load).
 pub fn run_scenario(
-    scenario: &Path,
+    s: &Scenario,
     opts: PublishOptions,
     model_out: Option<&Path>,
 ) -> Result<PublishSummary, LiveError> {
-    let s = Scenario::load(scenario)?;
     if let Some(path) = model_out {
         std::fs::write(path, s.prior_model().to_toml()).map_err(|source| {
             LiveError::WriteModel {
@@ -44,7 +44,7 @@ pub fn run_scenario(
             }
         })?;
     }
-    let mut sim = Simulator::new(&s)?;
+    let mut sim = Simulator::new(s)?;
     let mut publisher = SamplePublisher::new(opts, s.robot.n_links(), sim.with_gripper())?;
     publisher.wait_for_consumers()?;
     let mut tick = 0;
@@ -81,6 +81,33 @@ pub fn replay_log(
     finish(publisher, result)
 }
 
+/// Rows of a log read to find its rate.
+const RATE_ROWS: usize = 1001;
+
+/// The sample rate of a recorded log, from its t column: 1 / the median interval between the
+/// first [`RATE_ROWS`] rows (robust to a few missing rows). A log of one row has no interval:
+/// [`crate::scenario::DEFAULT_OUTPUT_RATE`]. A row that cannot be read is the reader's error
+/// (the replay would fail on it too).
+pub fn log_rate_hz(input: &Path) -> Result<f64, LiveError> {
+    let n_links = links_in_log(input).map_err(LiveError::Log)?;
+    let reader = SampleLogReader::open(input, n_links)?;
+    let mut t = Vec::with_capacity(RATE_ROWS);
+    for sample in reader.take(RATE_ROWS) {
+        t.push(sample?.t);
+    }
+    Ok(rate_of(&t).unwrap_or(crate::scenario::DEFAULT_OUTPUT_RATE))
+}
+
+/// 1 / the median of the intervals of increasing times `t`; None with fewer than 2.
+pub fn rate_of(t: &[f64]) -> Option<f64> {
+    let mut dt: Vec<f64> = t.windows(2).map(|w| w[1] - w[0]).collect();
+    if dt.is_empty() {
+        return None;
+    }
+    dt.sort_by(f64::total_cmp);
+    Some(1.0 / dt[dt.len() / 2])
+}
+
 fn finish(
     publisher: SamplePublisher,
     result: Result<(), LiveError>,
@@ -92,5 +119,27 @@ fn finish(
             let _ = publisher.finish(Some(&e.to_string()));
             Err(e)
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::rate_of;
+
+    #[test]
+    fn the_rate_is_that_of_the_median_interval() {
+        let t: Vec<f64> = (0..101).map(|i| f64::from(i) / 50.0).collect();
+        assert!((rate_of(&t).unwrap() - 50.0).abs() < 1e-9);
+        // rows missing here and there do not change it
+        let holed: Vec<f64> = t
+            .iter()
+            .copied()
+            .enumerate()
+            .filter(|(i, _)| i % 7 != 3)
+            .map(|(_, t)| t)
+            .collect();
+        assert!((rate_of(&holed).unwrap() - 50.0).abs() < 1e-9);
+        assert_eq!(rate_of(&[0.0]), None);
+        assert_eq!(rate_of(&[]), None);
     }
 }

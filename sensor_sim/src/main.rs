@@ -1,5 +1,6 @@
 //! `sensor_sim simulate --scenario S.toml --output-dir DIR`: runs a scenario and writes
-//! `samples.csv`, `truth.csv` and `model.toml`.
+//! `samples.csv`, `truth.csv` and `model.toml`; `sensor_sim run` / `replay` publish a scenario
+//! or a sample log on the sensor services.
 
 use clap::{Args, Parser, Subcommand};
 use sensor_sim::publisher::{Mode, PublishOptions};
@@ -23,28 +24,32 @@ struct Cli {
 enum Command {
     /// Simulate a scenario and write samples.csv, truth.csv and model.toml.
     Simulate {
-        #[arg(long)]
+        /// scenario file (TOML, docs/SCENARIOS.md)
+        #[arg(long, value_name = "FILE")]
         scenario: PathBuf,
-        #[arg(long)]
+        /// directory to write samples.csv, truth.csv and model.toml into (created if missing)
+        #[arg(long, value_name = "DIR")]
         output_dir: PathBuf,
     },
     /// Simulate a scenario live and publish it on the sensor services.
     Run {
-        #[arg(long)]
+        /// scenario file (TOML, docs/SCENARIOS.md)
+        #[arg(long, value_name = "FILE")]
         scenario: PathBuf,
         /// write the scenario's prior model (what the estimator loads) here first
-        #[arg(long)]
-        model_out: Option<PathBuf>,
+        #[arg(long, value_name = "FILE", alias = "model-out")]
+        model_output: Option<PathBuf>,
         #[command(flatten)]
         live: LiveArgs,
     },
     /// Publish a recorded sample log on the sensor services.
     Replay {
-        #[arg(long)]
+        /// sample log to publish (CSV, INTERFACE.md), one tick per row
+        #[arg(long, value_name = "FILE")]
         input: PathBuf,
         /// start at this row (its tick number is its row index: a replay of the remainder of
         /// a run continues that run's tick sequence)
-        #[arg(long, default_value_t = 0)]
+        #[arg(long, value_name = "TICK", default_value_t = 0)]
         from_tick: u64,
         #[command(flatten)]
         live: LiveArgs,
@@ -56,9 +61,10 @@ struct LiveArgs {
     /// realtime: ticks on the wall clock; lockstep: as fast as possible, lossless
     #[arg(long, value_enum, default_value_t = Mode::Realtime)]
     mode: Mode,
-    /// ticks per second in realtime mode
-    #[arg(long, default_value_t = 100.0)]
-    rate: f64,
+    /// realtime: ticks per second (default: the scenario's output_rate; for a replay, the
+    /// rate of the log's t column)
+    #[arg(long, value_name = "HZ", alias = "rate", value_parser = positive_hz)]
+    rate_hz: Option<f64>,
     /// realtime: a tick published later than its due time + this (us) counts as an overrun
     #[arg(long, default_value_t = 1000)]
     overrun_tolerance_us: u64,
@@ -69,35 +75,51 @@ struct LiveArgs {
     /// lockstep: also wait for the ground monitor's acknowledgements
     #[arg(long)]
     ack_monitor: bool,
-    /// write every published sample to this sample log
-    #[arg(long)]
-    samples_out: Option<PathBuf>,
+    /// write every published sample to this sample log (CSV, INTERFACE.md)
+    #[arg(long, value_name = "FILE", alias = "samples-out")]
+    samples_output: Option<PathBuf>,
     /// seconds to wait for the estimator (and monitor) to come up
-    #[arg(long, default_value_t = 30.0)]
-    startup_timeout: f64,
+    #[arg(
+        long,
+        value_name = "SECONDS",
+        alias = "startup-timeout",
+        default_value_t = 30.0
+    )]
+    startup_timeout_s: f64,
     #[command(flatten)]
     ipc: robot_ipc::IpcArgs,
     /// TEST ONLY, fault injection: poison one value of one sensor message in every N-th tick
     /// (NaN, inf, -inf, out of range; see sensor_sim::faults)
-    #[arg(long, alias = "inject-nan-every")]
+    #[arg(long, value_name = "TICKS", alias = "inject-nan-every")]
     poison_every: Option<u64>,
     /// TEST ONLY, fault injection: every M-th tick, send a duplicate resolver message and the
     /// previous tick's tachometer message again (out of order)
-    #[arg(long)]
+    #[arg(long, value_name = "TICKS")]
     repeat_every: Option<u64>,
 }
 
+/// `--rate-hz`: a positive finite number.
+fn positive_hz(text: &str) -> Result<f64, String> {
+    match text.parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 && v <= 1e6 => Ok(v),
+        _ => Err(format!("{text:?} is not a rate in (0, 1e6] Hz")),
+    }
+}
+
 impl LiveArgs {
-    fn options(self) -> PublishOptions {
+    /// The options, publishing at `rate_hz` in realtime.
+    fn options(self, rate_hz: f64) -> PublishOptions {
         PublishOptions {
             ipc: self.ipc.settings(),
             mode: self.mode,
-            rate_hz: self.rate,
+            rate_hz,
             overrun_tolerance: std::time::Duration::from_micros(self.overrun_tolerance_us),
             overrun_policy: self.overrun_policy,
             ack_monitor: self.ack_monitor,
-            samples_out: self.samples_out,
-            startup_timeout: std::time::Duration::from_secs_f64(self.startup_timeout.max(0.0)),
+            samples_out: self.samples_output,
+            startup_timeout: std::time::Duration::from_secs_f64(
+                self.startup_timeout_s.clamp(0.0, 1e9),
+            ),
             faults: sensor_sim::faults::FaultPlan {
                 poison_every: self.poison_every,
                 repeat_every: self.repeat_every,
@@ -157,16 +179,24 @@ fn main() -> ExitCode {
     match cli.command {
         Command::Run {
             scenario,
-            model_out,
+            model_output,
             live: args,
         } => {
             if !install_signals() {
                 return ExitCode::FAILURE;
             }
+            let s = match Scenario::load(&scenario) {
+                Ok(s) => s,
+                Err(e) => {
+                    eprintln!("sensor_sim: error: {e}");
+                    return ExitCode::FAILURE;
+                }
+            };
+            let rate = args.rate_hz.unwrap_or(s.output_rate);
             live(sensor_sim::live::run_scenario(
-                &scenario,
-                args.options(),
-                model_out.as_deref(),
+                &s,
+                args.options(rate),
+                model_output.as_deref(),
             ))
         }
         Command::Replay {
@@ -177,10 +207,20 @@ fn main() -> ExitCode {
             if !install_signals() {
                 return ExitCode::FAILURE;
             }
+            let rate = match args.rate_hz {
+                Some(r) => r,
+                None => match sensor_sim::live::log_rate_hz(&input) {
+                    Ok(r) => r,
+                    Err(e) => {
+                        eprintln!("sensor_sim: error: {e}");
+                        return ExitCode::FAILURE;
+                    }
+                },
+            };
             live(sensor_sim::live::replay_log(
                 &input,
                 from_tick,
-                args.options(),
+                args.options(rate),
             ))
         }
         Command::Simulate {
@@ -210,5 +250,64 @@ fn main() -> ExitCode {
                 }
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use clap::{CommandFactory, Parser};
+
+    #[test]
+    fn the_command_line_follows_the_vocabulary() {
+        super::Cli::command().debug_assert();
+        let problems = robot_ipc::cli::vocabulary_problems(&super::Cli::command());
+        assert!(problems.is_empty(), "{problems:#?}");
+    }
+
+    #[test]
+    fn old_spellings_are_still_accepted() {
+        let old = super::Cli::try_parse_from([
+            "sensor_sim",
+            "run",
+            "--scenario",
+            "s.toml",
+            "--model-out",
+            "m.toml",
+            "--rate",
+            "50",
+            "--samples-out",
+            "x.csv",
+            "--startup-timeout",
+            "2",
+        ]);
+        let new = super::Cli::try_parse_from([
+            "sensor_sim",
+            "run",
+            "--scenario",
+            "s.toml",
+            "--model-output",
+            "m.toml",
+            "--rate-hz",
+            "50",
+            "--samples-output",
+            "x.csv",
+            "--startup-timeout-s",
+            "2",
+        ]);
+        let show = |c: super::Cli| match c.command {
+            super::Command::Run {
+                model_output, live, ..
+            } => {
+                format!(
+                    "{model_output:?} {:?} {:?} {}",
+                    live.rate_hz, live.samples_output, live.startup_timeout_s
+                )
+            }
+            _ => unreachable!(),
+        };
+        assert_eq!(show(old.unwrap()), show(new.unwrap()));
+        let bad =
+            super::Cli::try_parse_from(["sensor_sim", "run", "--scenario", "s", "--rate-hz", "0"]);
+        assert!(bad.is_err());
     }
 }
