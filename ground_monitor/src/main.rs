@@ -29,9 +29,10 @@ use std::time::{Duration, Instant};
     about = "Ground console of the inertia estimator"
 )]
 struct Cli {
-    /// directory for estimates.csv, run_record.postcard and summary.txt
-    #[arg(long, default_value = ".")]
-    out_dir: PathBuf,
+    /// directory for estimates.csv, run_record.postcard, summary.txt and latency.tsv
+    /// (created if missing)
+    #[arg(long, value_name = "DIR", alias = "out-dir", default_value = ".")]
+    output_dir: PathBuf,
     /// console refresh period, ms
     #[arg(long, default_value_t = 250)]
     refresh_ms: u64,
@@ -42,8 +43,13 @@ struct Cli {
     #[arg(long, default_value_t = 1000)]
     grace_ms: u64,
     /// seconds to wait for the estimator to come up
-    #[arg(long, default_value_t = 30.0)]
-    startup_timeout: f64,
+    #[arg(
+        long,
+        value_name = "SECONDS",
+        alias = "startup-timeout",
+        default_value_t = 30.0
+    )]
+    startup_timeout_s: f64,
     #[command(flatten)]
     ipc: robot_ipc::IpcArgs,
     /// no IPC: read a recorded run_record.postcard and print its summary
@@ -51,8 +57,13 @@ struct Cli {
     read_record: Option<PathBuf>,
     /// with --read-record: also write every recorded row (values, sigmas, truth, flags,
     /// latencies) to this CSV
-    #[arg(long, value_name = "CSV", requires = "read_record")]
-    rows_csv: Option<PathBuf>,
+    #[arg(
+        long,
+        value_name = "FILE",
+        alias = "rows-csv",
+        requires = "read_record"
+    )]
+    rows_output: Option<PathBuf>,
 }
 
 /// The monitor stopped on an error.
@@ -123,11 +134,11 @@ struct Monitor {
 
 impl Monitor {
     fn csv_path(&self) -> PathBuf {
-        self.cli.out_dir.join("estimates.csv")
+        self.cli.output_dir.join("estimates.csv")
     }
 
     fn record_path(&self) -> PathBuf {
-        self.cli.out_dir.join("run_record.postcard")
+        self.cli.output_dir.join("run_record.postcard")
     }
 
     fn write_frame(&mut self, frame: &Frame) -> Result<(), MonitorError> {
@@ -225,7 +236,7 @@ impl Monitor {
         };
         if row.flags & estimate_flags::STEP_REJECTED == 0 {
             if let Some(w) = &mut self.csv {
-                let path = self.cli.out_dir.join("estimates.csv");
+                let path = self.cli.output_dir.join("estimates.csv");
                 w.write(row.t, &row.values).map_err(write_err(&path))?;
             } else if self.csv_pending.len() < CSV_PENDING_CAP {
                 self.csv_pending.push((row.t, row.values.clone()));
@@ -391,14 +402,16 @@ impl Monitor {
             self.latency.value_at_quantile(0.5) as f64 / 1000.0,
             self.latency.value_at_quantile(0.99) as f64 / 1000.0,
         );
-        if self.tty {
-            println!();
-        }
         let hops = self.hops.table();
-        print!("{summary}{compute}{hops}");
-        let sp = self.cli.out_dir.join("summary.txt");
+        // the console may be gone (terminal closed: EIO): the files below are what counts
+        let _ = write!(
+            std::io::stdout(),
+            "{}{summary}{compute}{hops}",
+            if self.tty { "\n" } else { "" }
+        );
+        let sp = self.cli.output_dir.join("summary.txt");
         std::fs::write(&sp, format!("{summary}{compute}{hops}")).map_err(write_err(&sp))?;
-        let lp = self.cli.out_dir.join("latency.tsv");
+        let lp = self.cli.output_dir.join("latency.tsv");
         std::fs::write(&lp, self.hops.tsv()).map_err(write_err(&lp))?;
         let rp = self.record_path();
         self.record
@@ -445,9 +458,9 @@ fn read_recorded(path: &Path, rows_csv: Option<&Path>) -> Result<(), MonitorErro
 
 fn run(cli: Cli) -> Result<(), MonitorError> {
     if let Some(path) = &cli.read_record {
-        return read_recorded(path, cli.rows_csv.as_deref());
+        return read_recorded(path, cli.rows_output.as_deref());
     }
-    std::fs::create_dir_all(&cli.out_dir).map_err(write_err(&cli.out_dir))?;
+    std::fs::create_dir_all(&cli.output_dir).map_err(write_err(&cli.output_dir))?;
     let settings = cli.ipc.settings();
     let node = create_node(&settings.config()?, ProcessKind::GroundMonitor)?;
     let truth_rx = Receiver::<Truth>::new(&node, names::TRUTH_SERVICE, Qos::ESTIMATES)?;
@@ -462,7 +475,7 @@ fn run(cli: Cli) -> Result<(), MonitorError> {
     let mut status = Status::new(ProcessKind::GroundMonitor);
     status.state = ProcessState::Running as u8;
     status_tx.send(0, 0.0, &status)?;
-    let startup = Duration::from_secs_f64(cli.startup_timeout.max(0.0));
+    let startup = Duration::from_secs_f64(cli.startup_timeout_s.clamp(0.0, 1e9));
     let mut estimates = RingReader::<Estimates>::open(
         &node,
         names::ESTIMATES_SERVICE,
@@ -484,7 +497,7 @@ fn run(cli: Cli) -> Result<(), MonitorError> {
     let refresh = Duration::from_millis(cli.refresh_ms.max(20));
     let grace = Duration::from_millis(cli.grace_ms);
     let heartbeat = Duration::from_millis(names::HEARTBEAT_MS);
-    let record_path = cli.out_dir.join("run_record.postcard");
+    let record_path = cli.output_dir.join("run_record.postcard");
     let record = std::fs::File::create(&record_path)
         .and_then(|f| RecordWriter::new(BufWriter::new(f), LAYOUT_VERSION))
         .map_err(write_err(&record_path))?;
@@ -599,5 +612,17 @@ fn main() -> ExitCode {
             eprintln!("ground_monitor: error: {e}");
             ExitCode::FAILURE
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use clap::CommandFactory;
+
+    #[test]
+    fn the_command_line_follows_the_vocabulary() {
+        super::Cli::command().debug_assert();
+        let problems = robot_ipc::cli::vocabulary_problems(&super::Cli::command());
+        assert!(problems.is_empty(), "{problems:#?}");
     }
 }
