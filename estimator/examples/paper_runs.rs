@@ -2,30 +2,51 @@
 //! results table of docs/RESULTS.md: per scenario, the worst final error over the estimated
 //! IPs and, per parameter, the time after which its error stays below 1% and 0.2%.
 //!
-//! `cargo run --release -p estimator --example paper_runs [--forgetting L] [--prefilter HZ] [scenario.toml ...]`
+//! `cargo run --release -p estimator --example paper_runs -- [--forgetting L] [--prefilter HZ] [scenario.toml ...]`
 //! (`--forgetting` overrides the scenario's lambda, `--prefilter` adds the regressor low-pass).
 
 use estimator::Estimator;
 use sensor_sim::{Scenario, Simulator};
 use shared_types::{BodyParam, PrefilterConfig};
 
+/// `paper_runs` options: the scenarios, and estimator settings that override the scenarios'.
+#[derive(clap::Parser)]
+#[command(
+    name = "paper_runs",
+    version,
+    about = "Simulate and estimate scenarios in memory; print the results table of docs/RESULTS.md"
+)]
+struct Cli {
+    /// RLS forgetting factor lambda in (0, 1], instead of the scenario's
+    #[arg(long, value_name = "LAMBDA", value_parser = forgetting)]
+    forgetting: Option<f64>,
+    /// add the regressor low-pass with this cutoff (Hz) on both sides of eq. 31
+    #[arg(long, value_name = "HZ", value_parser = positive)]
+    prefilter: Option<f64>,
+    /// scenario files (default: every deploy/scenarios/*.toml)
+    #[arg(value_name = "SCENARIO")]
+    scenarios: Vec<PathBuf>,
+}
+
+fn forgetting(text: &str) -> Result<f64, String> {
+    match text.parse::<f64>() {
+        Ok(l) if l > 0.0 && l <= 1.0 => Ok(l),
+        _ => Err(format!("{text:?} is not in (0, 1]")),
+    }
+}
+
+fn positive(text: &str) -> Result<f64, String> {
+    match text.parse::<f64>() {
+        Ok(f) if f.is_finite() && f > 0.0 => Ok(f),
+        _ => Err(format!("{text:?} is not a positive number")),
+    }
+}
+
 /// Estimator settings that override the scenario's.
 #[derive(Default)]
 struct Overrides {
     forgetting: Option<f64>,
     prefilter_hz: Option<f64>,
-}
-
-/// Removes `--name VALUE` from `args` and parses VALUE.
-fn take_flag(args: &mut Vec<String>, name: &str, valid: impl Fn(f64) -> bool) -> Option<f64> {
-    let i = args.iter().position(|a| a == name)?;
-    let value = args.get(i + 1).and_then(|v| v.parse::<f64>().ok());
-    let Some(v) = value.filter(|v| valid(*v)) else {
-        eprintln!("{name}: missing or out-of-range value");
-        std::process::exit(2);
-    };
-    args.drain(i..i + 2);
-    Some(v)
 }
 use std::path::{Path, PathBuf};
 
@@ -97,13 +118,13 @@ fn fmt_time(t: Option<f64>) -> String {
     t.map_or("never".into(), |t| format!("{t:.2}"))
 }
 
-fn main() {
-    let mut args: Vec<String> = std::env::args().skip(1).collect();
+fn main() -> std::process::ExitCode {
+    let cli = <Cli as clap::Parser>::parse();
     let overrides = Overrides {
-        forgetting: take_flag(&mut args, "--forgetting", |l| l > 0.0 && l <= 1.0),
-        prefilter_hz: take_flag(&mut args, "--prefilter", |f| f > 0.0),
+        forgetting: cli.forgetting,
+        prefilter_hz: cli.prefilter,
     };
-    let mut paths: Vec<PathBuf> = args.into_iter().map(PathBuf::from).collect();
+    let mut paths = cli.scenarios;
     if paths.is_empty() {
         let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../deploy/scenarios");
         paths = std::fs::read_dir(&dir)
@@ -117,6 +138,7 @@ fn main() {
         "| scenario | parameter | final error % | stays < 1% from (s) | stays < 0.2% from (s) |"
     );
     println!("|---|---|---|---|---|");
+    let mut failed = 0;
     for p in &paths {
         match run(p, &overrides) {
             Ok(r) => {
@@ -131,7 +153,15 @@ fn main() {
                     );
                 }
             }
-            Err(e) => eprintln!("{}: {e}", p.display()),
+            Err(e) => {
+                eprintln!("paper_runs: error: {}: {e}", p.display());
+                failed += 1;
+            }
         }
+    }
+    if failed > 0 {
+        std::process::ExitCode::FAILURE
+    } else {
+        std::process::ExitCode::SUCCESS
     }
 }
