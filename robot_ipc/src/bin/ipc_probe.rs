@@ -21,53 +21,36 @@ use robot_ipc::{
 };
 use shared_types::messages::{Actuator, ProcessKind};
 use shared_types::MAX_LINKS;
-use std::path::PathBuf;
 use std::process::{Command, ExitCode};
 use std::time::{Duration, Instant};
 
 const SERVICE: &str = "space_robot/probe/actuator";
 
+/// `ipc_probe` options.
+#[derive(clap::Parser)]
+#[command(
+    name = "ipc_probe",
+    version,
+    about = "Latency of one raw iceoryx2 publish -> receive hop between two processes"
+)]
 struct Args {
+    /// internal: be the publishing child
+    #[arg(long, hide = true)]
     publish: bool,
+    /// messages to send
+    #[arg(long, value_name = "MESSAGES", default_value_t = 2000)]
     count: u64,
+    /// send period, us
+    #[arg(long, default_value_t = 10_000)]
     period_us: u64,
+    /// first messages not recorded (the first receive maps the publisher's data segment)
+    #[arg(long, value_name = "MESSAGES", default_value_t = 10)]
     warmup: u64,
+    /// hop name in the output row (default: "raw hop, P us period")
+    #[arg(long, value_name = "TEXT")]
     label: Option<String>,
-    prefix: Option<String>,
-    iox_config: Option<PathBuf>,
-}
-
-fn parse() -> Result<Args, String> {
-    let mut a = Args {
-        publish: false,
-        count: 2000,
-        period_us: 10_000,
-        warmup: 10,
-        label: None,
-        prefix: None,
-        iox_config: None,
-    };
-    let mut it = std::env::args().skip(1);
-    while let Some(k) = it.next() {
-        let mut val = || it.next().ok_or_else(|| format!("{k} needs a value"));
-        let num = |v: String| v.parse::<u64>().map_err(|e| format!("{k} {v}: {e}"));
-        match k.as_str() {
-            "--publish" => a.publish = true,
-            "--count" => a.count = num(val()?)?,
-            "--period-us" => a.period_us = num(val()?)?,
-            "--warmup" => a.warmup = num(val()?)?,
-            "--label" => a.label = Some(val()?),
-            "--iox-prefix" => a.prefix = Some(val()?),
-            "--iox-config" => a.iox_config = Some(PathBuf::from(val()?)),
-            "-h" | "--help" => {
-                return Err("usage: ipc_probe [--count N] [--period-us P] [--warmup W] \
-                            [--label TEXT] [--iox-config FILE]"
-                    .into())
-            }
-            other => return Err(format!("unknown argument {other}")),
-        }
-    }
-    Ok(a)
+    #[command(flatten)]
+    ipc: robot_ipc::IpcArgs,
 }
 
 fn payload() -> Actuator {
@@ -200,23 +183,18 @@ fn measure(a: &Args, settings: &IpcSettings) -> Result<(), String> {
 }
 
 fn main() -> ExitCode {
-    let a = match parse() {
-        Ok(a) => a,
-        Err(e) => {
-            eprintln!("ipc_probe: {e}");
-            return ExitCode::FAILURE;
-        }
-    };
+    let a = <Args as clap::Parser>::parse();
     robot_ipc::init_logging();
     if let Err(e) = robot_ipc::signals::install() {
         eprintln!("ipc_probe: cannot install signal handlers: {e}");
         return ExitCode::FAILURE;
     }
     let prefix = a
-        .prefix
+        .ipc
+        .iox_prefix
         .clone()
         .unwrap_or_else(|| format!("probe{}_", std::process::id()));
-    let settings = IpcSettings::resolve(Some(prefix), a.iox_config.clone());
+    let settings = IpcSettings::resolve(Some(prefix), a.ipc.iox_config.clone());
     let r = if a.publish {
         publish(&a, &settings)
     } else {
@@ -228,5 +206,17 @@ fn main() -> ExitCode {
             eprintln!("ipc_probe: {e}");
             ExitCode::FAILURE
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use clap::CommandFactory;
+
+    #[test]
+    fn the_command_line_follows_the_vocabulary() {
+        super::Args::command().debug_assert();
+        let problems = robot_ipc::cli::vocabulary_problems(&super::Args::command());
+        assert!(problems.is_empty(), "{problems:#?}");
     }
 }
