@@ -98,14 +98,17 @@ pub fn log_rate_hz(input: &Path) -> Result<f64, LiveError> {
     Ok(rate_of(&t).unwrap_or(crate::scenario::DEFAULT_OUTPUT_RATE))
 }
 
-/// 1 / the median of the intervals of increasing times `t`; None with fewer than 2.
+/// 1 / the median of the intervals of increasing times `t`, the interval taken to whole
+/// nanoseconds (the schedule's resolution; `0.01` written in a log is 0.01000000000000002 s
+/// apart from its neighbour); None with fewer than 2 times.
 pub fn rate_of(t: &[f64]) -> Option<f64> {
     let mut dt: Vec<f64> = t.windows(2).map(|w| w[1] - w[0]).collect();
     if dt.is_empty() {
         return None;
     }
     dt.sort_by(f64::total_cmp);
-    Some(1.0 / dt[dt.len() / 2])
+    let ns = (dt[dt.len() / 2] * 1e9).round().max(1.0);
+    Some(1e9 / ns)
 }
 
 fn finish(
@@ -129,7 +132,9 @@ mod tests {
     #[test]
     fn the_rate_is_that_of_the_median_interval() {
         let t: Vec<f64> = (0..101).map(|i| f64::from(i) / 50.0).collect();
-        assert!((rate_of(&t).unwrap() - 50.0).abs() < 1e-9);
+        assert_eq!(rate_of(&t), Some(50.0));
+        let t: Vec<f64> = (0..101).map(|i| f64::from(i) * 0.01).collect();
+        assert_eq!(rate_of(&t), Some(100.0));
         // rows missing here and there do not change it
         let holed: Vec<f64> = t
             .iter()
@@ -138,7 +143,7 @@ mod tests {
             .filter(|(i, _)| i % 7 != 3)
             .map(|(_, t)| t)
             .collect();
-        assert!((rate_of(&holed).unwrap() - 50.0).abs() < 1e-9);
+        assert_eq!(rate_of(&holed), Some(100.0));
         assert_eq!(rate_of(&[0.0]), None);
         assert_eq!(rate_of(&[]), None);
     }
