@@ -31,6 +31,15 @@ enum Command {
         #[arg(long, value_name = "DIR")]
         output_dir: PathBuf,
     },
+    /// Write a scenario's prior model (what the estimator loads) and exit.
+    Model {
+        /// scenario file (TOML, docs/SCENARIOS.md)
+        #[arg(long, value_name = "FILE")]
+        scenario: PathBuf,
+        /// model file to write (TOML, INTERFACE.md)
+        #[arg(long, value_name = "FILE")]
+        output: PathBuf,
+    },
     /// Simulate a scenario live and publish it on the sensor services.
     Run {
         /// scenario file (TOML, docs/SCENARIOS.md)
@@ -222,6 +231,21 @@ fn main() -> ExitCode {
                 from_tick,
                 args.options(rate),
             ))
+        }
+        Command::Model { scenario, output } => {
+            let written = Scenario::load(&scenario)
+                .map_err(|e| e.to_string())
+                .and_then(|s| {
+                    std::fs::write(&output, s.prior_model().to_toml())
+                        .map_err(|e| format!("model file {}: cannot write: {e}", output.display()))
+                });
+            match written {
+                Ok(()) => ExitCode::SUCCESS,
+                Err(e) => {
+                    eprintln!("sensor_sim: error: {e}");
+                    ExitCode::FAILURE
+                }
+            }
         }
         Command::Simulate {
             scenario,
