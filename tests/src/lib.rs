@@ -239,3 +239,31 @@ pub fn log_with_rows(text: &str, keep: impl Fn(u64) -> bool) -> String {
     }
     out
 }
+
+/// A `--bin-dir` for the launcher in which `sensor_sim` misbehaves: `estimator` and
+/// `ground_monitor` are the workspace's (symlinks), `sensor_sim` is a bash script with `body`
+/// (`$REAL` is the real sensor_sim). Created in `dir/bin`.
+pub fn bin_dir_with_sensor_sim(dir: &Path, body: &str) -> PathBuf {
+    use std::os::unix::fs::PermissionsExt;
+    let d = dir.join("bin");
+    std::fs::create_dir_all(&d).expect("create bin dir");
+    for name in ["estimator", "ground_monitor"] {
+        std::os::unix::fs::symlink(bin(name), d.join(name)).expect("symlink binary");
+    }
+    let script = d.join("sensor_sim");
+    std::fs::write(
+        &script,
+        format!(
+            "#!/usr/bin/env bash\nREAL={}\n{body}\n",
+            bin("sensor_sim").display()
+        ),
+    )
+    .expect("write sensor_sim script");
+    std::fs::set_permissions(&script, std::fs::Permissions::from_mode(0o755)).expect("chmod");
+    d
+}
+
+/// Files of `prefix` in the iceoryx2 folder and /dev/shm (there must be none after a run).
+pub fn iceoryx2_files(prefix: &str) -> Vec<PathBuf> {
+    robot_ipc::cleanup::files_of_prefix(&config(prefix))
+}

@@ -317,18 +317,34 @@ fn a_failing_process_is_named_and_stops_the_run() {
         &system_tests::scenario_with_duration("case2_postcapture_medium", 1.0, &dir),
         &sim,
     );
+    // (a missing replay log no longer gets this far: the launcher refuses it before starting)
+    let bins = system_tests::bin_dir_with_sensor_sim(
+        &dir,
+        "echo \"sensor_sim: error: injected failure\" >&2; exit 3",
+    );
     let p = prefix("fail");
     let o = launcher(&dir.join("run"), &p)
+        .arg("--bin-dir")
+        .arg(&bins)
         .arg("--replay")
-        .arg(dir.join("no_such_log.csv"))
+        .arg(sim.join("samples.csv"))
         .arg("--model")
         .arg(sim.join("model.toml"))
         .output()
         .unwrap();
     assert_eq!(o.status.code(), Some(1));
     let err = String::from_utf8_lossy(&o.stderr);
-    assert!(err.contains("sensor_sim failed"), "{err}");
+    assert!(
+        err.contains("sensor_sim failed (exit status 3: sensor_sim: error: injected failure)"),
+        "{err}"
+    );
     let log = read(&dir.join("run/sensor_sim.log"));
-    assert!(log.contains("no_such_log.csv"), "{log}");
+    assert!(log.contains("injected failure"), "{log}");
+    let launch = read(&dir.join("run/launch.toml"));
+    assert!(launch.contains("state = \"failed\""), "{launch}");
+    assert!(
+        launch.contains("sensor_sim_error = \"sensor_sim: error: injected failure\""),
+        "{launch}"
+    );
     assert_no_resources_left(&p);
 }
