@@ -23,7 +23,10 @@ pub enum RunDirError {
          run's): give a new --output-dir, or remove it"
     )]
     NotEmpty(PathBuf),
-    #[error("run directory {0} is being used by another run (it holds its {RECORD_FILE})")]
+    #[error(
+        "run directory {0} belongs to another run (it holds its {RECORD_FILE}): give a new \
+         --output-dir"
+    )]
     Claimed(PathBuf),
     #[error("run directory {0} exists and is not a directory")]
     NotADirectory(PathBuf),
@@ -73,14 +76,12 @@ fn create_given(dir: &Path) -> Result<RunDir, RunDirError> {
             if !dir.is_dir() {
                 return Err(RunDirError::NotADirectory(dir.to_path_buf()));
             }
+            if dir.join(RECORD_FILE).exists() {
+                return Err(RunDirError::Claimed(dir.to_path_buf()));
+            }
             let mut entries = std::fs::read_dir(dir).map_err(create_err(dir))?;
-            if let Some(first) = entries.next() {
-                let first = first.map_err(create_err(dir))?;
-                return Err(if first.file_name() == RECORD_FILE {
-                    RunDirError::Claimed(dir.to_path_buf())
-                } else {
-                    RunDirError::NotEmpty(dir.to_path_buf())
-                });
+            if entries.next().is_some() {
+                return Err(RunDirError::NotEmpty(dir.to_path_buf()));
             }
         }
         Err(e) => return Err(create_err(dir)(e)),
