@@ -404,8 +404,15 @@ impl Run<'_> {
     /// Writes the run's files, starts the processes and supervises them until they ended, a
     /// stop was requested, or one failed (the error).
     fn execute(&mut self) -> Result<(), LaunchError> {
+        // the model as given (byte for byte), or the scenario's prior model
         let model_path = self.out.join("model.toml");
-        std::fs::write(&model_path, self.checked.model.to_toml()).map_err(io_err(&model_path))?;
+        match &self.cli.model {
+            Some(m) => {
+                std::fs::copy(m, &model_path).map_err(io_err(&model_path))?;
+            }
+            None => std::fs::write(&model_path, self.checked.model.to_toml())
+                .map_err(io_err(&model_path))?,
+        }
         let iox_copy = self.out.join("iceoryx2.toml");
         match &self.settings.config_file {
             Some(f) => {
