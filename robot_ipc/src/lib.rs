@@ -6,6 +6,7 @@
 
 pub mod channel;
 pub mod cleanup;
+pub mod cli;
 pub mod clock;
 pub mod config;
 pub mod resident;
