@@ -1,0 +1,854 @@
+//! The drawing model: a [`Figure`] is a title, a figure-wide legend and a grid of panels, each an
+//! x-y plot ([`XyPanel`]: lines, bands, vertical markers, linear or log axes) or a map
+//! ([`HeatPanel`]: a value over a grid of two swept quantities). [`render`] draws one figure
+//! as PNG and / or SVG with plotters; the text comes from the embedded font
+//! ([`crate::font`]), so nothing on the machine is needed.
+//!
+//! The legend sits in the header, above the panels, so it never covers data: every panel of a
+//! figure shows the same kinds of series (estimate, band, truth, capture...).
+
+use crate::font::{self, FAMILY};
+use plotters::coord::ranged1d::{AsRangedCoord, ValueFormatter};
+use plotters::coord::Shift;
+use plotters::element::DashedPathElement;
+use plotters::prelude::*;
+use std::path::{Path, PathBuf};
+
+/// An output format.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Format {
+    Png,
+    Svg,
+}
+
+impl Format {
+    pub fn extension(self) -> &'static str {
+        match self {
+            Format::Png => "png",
+            Format::Svg => "svg",
+        }
+    }
+    /// PNG and SVG.
+    pub const BOTH: [Format; 2] = [Format::Png, Format::Svg];
+}
+
+/// A figure could not be drawn.
+#[derive(Debug, thiserror::Error)]
+pub enum DrawError {
+    #[error("{path}: cannot draw: {message}")]
+    Backend { path: PathBuf, message: String },
+    #[error("{path}: cannot create the directory: {source}")]
+    Dir {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("figure \"{title}\": {message}")]
+    Empty { title: String, message: String },
+    #[error("the embedded font cannot be loaded")]
+    Font,
+}
+
+/// The colours of successive series (the matplotlib "tab10" cycle).
+pub const PALETTE: [RGBColor; 8] = [
+    RGBColor(31, 119, 180),
+    RGBColor(255, 127, 14),
+    RGBColor(44, 160, 44),
+    RGBColor(214, 39, 40),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(23, 190, 207),
+];
+pub const TRUTH_COLOR: RGBColor = RGBColor(0, 0, 0);
+pub const CAPTURE_COLOR: RGBColor = RGBColor(200, 0, 0);
+pub const BOUND_COLOR: RGBColor = RGBColor(90, 90, 90);
+
+/// One line of an [`XyPanel`].
+#[derive(Debug, Clone)]
+pub struct Trace {
+    /// Legend text (traces of the same label in several panels have one legend entry).
+    pub label: String,
+    /// Points in order; a non-finite y breaks the line.
+    pub points: Vec<(f64, f64)>,
+    pub color: RGBColor,
+    pub dashed: bool,
+    pub width: u32,
+    /// Draw a marker at every point (sparse series such as a sweep or the bound rows).
+    pub markers: bool,
+}
+
+impl Trace {
+    pub fn line(label: impl Into<String>, points: Vec<(f64, f64)>, color: RGBColor) -> Trace {
+        Trace {
+            label: label.into(),
+            points,
+            color,
+            dashed: false,
+            width: 2,
+            markers: false,
+        }
+    }
+    pub fn dashed(mut self) -> Trace {
+        self.dashed = true;
+        self
+    }
+    pub fn with_markers(mut self) -> Trace {
+        self.markers = true;
+        self
+    }
+}
+
+/// A filled band between two curves (e.g. estimate +- sigma).
+#[derive(Debug, Clone)]
+pub struct Band {
+    pub label: String,
+    /// (x, low, high); a non-finite bound breaks the band.
+    pub points: Vec<(f64, f64, f64)>,
+    pub color: RGBColor,
+}
+
+/// A vertical marker (e.g. the capture instant).
+#[derive(Debug, Clone)]
+pub struct VLine {
+    pub label: String,
+    pub x: f64,
+    pub color: RGBColor,
+}
+
+/// An x-y plot.
+#[derive(Debug, Clone, Default)]
+pub struct XyPanel {
+    pub title: String,
+    pub x_label: String,
+    pub y_label: String,
+    pub log_x: bool,
+    pub log_y: bool,
+    pub traces: Vec<Trace>,
+    pub bands: Vec<Band>,
+    pub vlines: Vec<VLine>,
+    /// The x range (default: that of the traces).
+    pub x_range: Option<(f64, f64)>,
+    /// Traces whose y range the axis covers (default all); bands never widen it.
+    pub range_from: Option<Vec<usize>>,
+}
+
+/// A value over a grid of two quantities (a 2-D sweep), colour-coded with a scale.
+#[derive(Debug, Clone, Default)]
+pub struct HeatPanel {
+    pub title: String,
+    pub x_label: String,
+    pub y_label: String,
+    /// Legend of the colour scale.
+    pub value_label: String,
+    /// Cell centres, ascending.
+    pub xs: Vec<f64>,
+    pub ys: Vec<f64>,
+    /// values[iy][ix]; None leaves a cell blank.
+    pub values: Vec<Vec<Option<f64>>>,
+    /// A point to mark (e.g. the true CoM), with its legend text.
+    pub marker: Option<(f64, f64, String)>,
+}
+
+#[derive(Debug, Clone)]
+pub enum Panel {
+    Xy(XyPanel),
+    Heat(HeatPanel),
+}
+
+impl Panel {
+    fn title(&self) -> &str {
+        match self {
+            Panel::Xy(p) => &p.title,
+            Panel::Heat(p) => &p.title,
+        }
+    }
+}
+
+/// A titled grid of panels.
+#[derive(Debug, Clone)]
+pub struct Figure {
+    pub title: String,
+    pub panels: Vec<Panel>,
+    /// Panels per row (default: 1 for one panel, else 2).
+    pub columns: Option<usize>,
+    /// Size of one panel in pixels.
+    pub panel_size: (u32, u32),
+}
+
+impl Figure {
+    pub fn new(title: impl Into<String>, panels: Vec<Panel>) -> Figure {
+        Figure {
+            title: title.into(),
+            panels,
+            columns: None,
+            panel_size: (600, 380),
+        }
+    }
+
+    fn grid(&self) -> (usize, usize) {
+        let n = self.panels.len().max(1);
+        let cols = self
+            .columns
+            .unwrap_or(if n == 1 { 1 } else { 2 })
+            .clamp(1, n);
+        (n.div_ceil(cols), cols)
+    }
+
+    /// Legend entries of the whole figure, each label once, in order of appearance.
+    fn legend(&self) -> Vec<LegendEntry> {
+        let mut out: Vec<LegendEntry> = Vec::new();
+        let mut add = |e: LegendEntry| {
+            if !e.label.is_empty() && !out.iter().any(|o| o.label == e.label) {
+                out.push(e);
+            }
+        };
+        for p in &self.panels {
+            match p {
+                Panel::Xy(p) => {
+                    for b in &p.bands {
+                        add(LegendEntry {
+                            label: b.label.clone(),
+                            color: b.color,
+                            kind: Swatch::Fill,
+                        });
+                    }
+                    for t in &p.traces {
+                        add(LegendEntry {
+                            label: t.label.clone(),
+                            color: t.color,
+                            kind: if t.dashed {
+                                Swatch::Dashed
+                            } else {
+                                Swatch::Line
+                            },
+                        });
+                    }
+                    for v in &p.vlines {
+                        add(LegendEntry {
+                            label: v.label.clone(),
+                            color: v.color,
+                            kind: Swatch::Dashed,
+                        });
+                    }
+                }
+                Panel::Heat(h) => {
+                    if let Some((_, _, label)) = &h.marker {
+                        add(LegendEntry {
+                            label: label.clone(),
+                            color: TRUTH_COLOR,
+                            kind: Swatch::Cross,
+                        });
+                    }
+                }
+            }
+        }
+        out
+    }
+}
+
+#[derive(Debug, Clone, Copy)]
+enum Swatch {
+    Line,
+    Dashed,
+    Fill,
+    Cross,
+}
+
+#[derive(Debug, Clone)]
+struct LegendEntry {
+    label: String,
+    color: RGBColor,
+    kind: Swatch,
+}
+
+const TITLE_PX: u32 = 22;
+const LEGEND_PX: u32 = 15;
+const PANEL_TITLE_PX: u32 = 16;
+const TICK_PX: u32 = 13;
+const AXIS_PX: u32 = 15;
+
+/// Draws `fig` to `stem.<ext>` for every format; returns the files written.
+pub fn render(fig: &Figure, stem: &Path, formats: &[Format]) -> Result<Vec<PathBuf>, DrawError> {
+    font::ensure().map_err(|()| DrawError::Font)?;
+    if fig.panels.is_empty() {
+        return Err(DrawError::Empty {
+            title: fig.title.clone(),
+            message: "no panels".into(),
+        });
+    }
+    if let Some(dir) = stem.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|source| DrawError::Dir {
+            path: dir.to_path_buf(),
+            source,
+        })?;
+    }
+    let (rows, cols) = fig.grid();
+    let legend = fig.legend();
+    let width = fig.panel_size.0 * cols as u32;
+    let legend_rows = legend_layout(&legend, width).1;
+    let header = 16 + TITLE_PX + 8 + legend_rows * (LEGEND_PX + 10) + 6;
+    let size = (width, header + fig.panel_size.1 * rows as u32);
+    let mut written = Vec::new();
+    for &format in formats {
+        let path = stem.with_extension(format.extension());
+        let backend_err = |message: String| DrawError::Backend {
+            path: path.clone(),
+            message,
+        };
+        match format {
+            Format::Png => {
+                let root = BitMapBackend::new(&path, size).into_drawing_area();
+                draw_figure(&root, fig, &legend, header, (rows, cols)).map_err(backend_err)?;
+                root.present().map_err(|e| backend_err(e.to_string()))?;
+            }
+            Format::Svg => {
+                let root = SVGBackend::new(&path, size).into_drawing_area();
+                draw_figure(&root, fig, &legend, header, (rows, cols)).map_err(backend_err)?;
+                root.present().map_err(|e| backend_err(e.to_string()))?;
+            }
+        }
+        written.push(path);
+    }
+    Ok(written)
+}
+
+type DrawResult = Result<(), String>;
+
+fn err<E: std::fmt::Display>(e: E) -> String {
+    e.to_string()
+}
+
+/// Places the legend entries in rows across `width`: (x offset of each, number of rows).
+fn legend_layout(legend: &[LegendEntry], width: u32) -> (Vec<(u32, u32)>, u32) {
+    let mut pos = Vec::new();
+    let (mut x, mut row) = (20u32, 0u32);
+    for e in legend {
+        let w = 40 + font::text_width(&e.label, LEGEND_PX) + 28;
+        if x + w > width.saturating_sub(10) && x > 20 {
+            x = 20;
+            row += 1;
+        }
+        pos.push((x, row));
+        x += w;
+    }
+    (pos, if legend.is_empty() { 0 } else { row + 1 })
+}
+
+fn draw_figure<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    fig: &Figure,
+    legend: &[LegendEntry],
+    header: u32,
+    (rows, cols): (usize, usize),
+) -> DrawResult {
+    root.fill(&WHITE).map_err(err)?;
+    let (head, body) = root.split_vertically(header);
+    head.draw(&Text::new(
+        fig.title.clone(),
+        (20, 14),
+        (FAMILY, TITLE_PX).into_font().color(&BLACK),
+    ))
+    .map_err(err)?;
+    let (pos, _) = legend_layout(legend, root.dim_in_pixel().0);
+    let top = 14 + TITLE_PX as i32 + 12;
+    for (e, &(x, row)) in legend.iter().zip(&pos) {
+        let y = top + (row * (LEGEND_PX + 10)) as i32 + LEGEND_PX as i32 / 2;
+        let x = x as i32;
+        match e.kind {
+            Swatch::Line => head
+                .draw(&PathElement::new(
+                    vec![(x, y), (x + 32, y)],
+                    e.color.stroke_width(3),
+                ))
+                .map_err(err)?,
+            Swatch::Dashed => head
+                .draw(&DashedPathElement::new(
+                    vec![(x, y), (x + 32, y)],
+                    6,
+                    4,
+                    e.color.stroke_width(2),
+                ))
+                .map_err(err)?,
+            Swatch::Fill => head
+                .draw(&Rectangle::new(
+                    [(x, y - 6), (x + 32, y + 6)],
+                    e.color.mix(0.3).filled(),
+                ))
+                .map_err(err)?,
+            Swatch::Cross => head
+                .draw(&Cross::new((x + 16, y), 6, e.color.stroke_width(2)))
+                .map_err(err)?,
+        }
+        head.draw(&Text::new(
+            e.label.clone(),
+            (x + 40, y - LEGEND_PX as i32 / 2 - 1),
+            (FAMILY, LEGEND_PX).into_font().color(&BLACK),
+        ))
+        .map_err(err)?;
+    }
+    let areas = body.split_evenly((rows, cols));
+    for (area, panel) in areas.iter().zip(&fig.panels) {
+        match panel {
+            Panel::Xy(p) => draw_xy_panel(area, p),
+            Panel::Heat(h) => draw_heat_panel(area, h),
+        }
+        .map_err(|m| format!("panel \"{}\": {m}", panel.title()))?;
+    }
+    Ok(())
+}
+
+/// The range a set of values covers, widened so that it is never empty.
+fn padded(lo: f64, hi: f64, log: bool) -> Option<(f64, f64)> {
+    if !(lo.is_finite() && hi.is_finite()) {
+        return None;
+    }
+    if log {
+        let (lo, hi) = (lo.max(f64::MIN_POSITIVE), hi.max(f64::MIN_POSITIVE));
+        let a = 10f64.powf(lo.log10().floor());
+        let mut b = 10f64.powf(hi.log10().ceil());
+        if b <= a {
+            b = a * 10.0;
+        }
+        Some((a, b))
+    } else {
+        let span = hi - lo;
+        let pad = if span > 1e-9 * hi.abs().max(lo.abs()) && span > 0.0 {
+            0.05 * span
+        } else {
+            (0.01 * hi.abs()).max(1e-12)
+        };
+        Some((lo - pad, hi + pad))
+    }
+}
+
+/// Min and max of the finite values (positive only on a log axis).
+fn extent(values: impl Iterator<Item = f64>, log: bool) -> (f64, f64) {
+    values
+        .filter(|v| v.is_finite() && (!log || *v > 0.0))
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+            (a.min(v), b.max(v))
+        })
+}
+
+/// Tick label of a linear axis whose ticks are about `step` apart.
+fn linear_label(v: f64, step: f64) -> String {
+    let decimals = if step > 0.0 && step.is_finite() {
+        (-(step.log10().floor())).clamp(0.0, 12.0) as usize
+    } else {
+        3
+    };
+    let s = format!("{v:.decimals$}");
+    if s.starts_with('-') && s[1..].chars().all(|c| c == '0' || c == '.') {
+        s[1..].to_string()
+    } else {
+        s
+    }
+}
+
+/// Tick label of a log axis: the powers of ten only ("1e-6").
+fn log_label(v: f64) -> String {
+    let e = v.log10();
+    if (e - e.round()).abs() < 1e-6 {
+        let e = e.round() as i32;
+        match e {
+            0 => "1".into(),
+            1 => "10".into(),
+            2 => "100".into(),
+            _ => format!("1e{e}"),
+        }
+    } else {
+        String::new()
+    }
+}
+
+fn draw_xy_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &XyPanel) -> DrawResult {
+    let (xlo, xhi) = match p.x_range {
+        Some(r) => r,
+        None => extent(
+            p.traces
+                .iter()
+                .flat_map(|t| t.points.iter().map(|q| q.0))
+                .chain(p.bands.iter().flat_map(|b| b.points.iter().map(|q| q.0))),
+            p.log_x,
+        ),
+    };
+    let ranged: Vec<&Trace> = match &p.range_from {
+        Some(ix) => ix.iter().filter_map(|&i| p.traces.get(i)).collect(),
+        None => p.traces.iter().collect(),
+    };
+    let in_x = |x: f64| x >= xlo && x <= xhi;
+    let (ylo, yhi) = extent(
+        ranged
+            .iter()
+            .flat_map(|t| t.points.iter().filter(|q| in_x(q.0)).map(|q| q.1)),
+        p.log_y,
+    );
+    let (ylo, yhi) = padded(ylo, yhi, p.log_y)
+        .or_else(|| {
+            // only bands (or nothing finite): take the bands' range
+            let (a, b) = extent(
+                p.bands
+                    .iter()
+                    .flat_map(|b| b.points.iter().flat_map(|q| [q.1, q.2])),
+                p.log_y,
+            );
+            padded(a, b, p.log_y)
+        })
+        .ok_or_else(|| "no finite value to draw".to_string())?;
+    let (xlo, xhi) = if p.log_x {
+        padded(xlo, xhi, true)
+    } else if xhi > xlo {
+        Some((xlo, xhi))
+    } else {
+        padded(xlo, xhi, false)
+    }
+    .ok_or_else(|| "no finite x value".to_string())?;
+    match (p.log_x, p.log_y) {
+        (false, false) => xy_chart(area, p, xlo..xhi, ylo..yhi, (xlo, xhi), (ylo, yhi)),
+        (false, true) => xy_chart(
+            area,
+            p,
+            xlo..xhi,
+            (ylo..yhi).log_scale(),
+            (xlo, xhi),
+            (ylo, yhi),
+        ),
+        (true, false) => xy_chart(
+            area,
+            p,
+            (xlo..xhi).log_scale(),
+            ylo..yhi,
+            (xlo, xhi),
+            (ylo, yhi),
+        ),
+        (true, true) => xy_chart(
+            area,
+            p,
+            (xlo..xhi).log_scale(),
+            (ylo..yhi).log_scale(),
+            (xlo, xhi),
+            (ylo, yhi),
+        ),
+    }
+}
+
+/// Splits points at non-finite values into drawable runs, clamping y into the axis.
+fn runs(points: &[(f64, f64)], (ylo, yhi): (f64, f64)) -> Vec<Vec<(f64, f64)>> {
+    let mut out = Vec::new();
+    let mut cur = Vec::new();
+    for &(x, y) in points {
+        if x.is_finite() && y.is_finite() {
+            cur.push((x, y.clamp(ylo, yhi)));
+        } else if !cur.is_empty() {
+            out.push(std::mem::take(&mut cur));
+        }
+    }
+    if !cur.is_empty() {
+        out.push(cur);
+    }
+    out
+}
+
+/// At most this many points per drawn line: more are thinned to min/max per pixel column
+/// (the picture is the same, the SVG stays small).
+const MAX_POINTS: usize = 2400;
+
+/// Keeps the first, the last and the extreme points of each of `MAX_POINTS / 2` buckets.
+fn thin(points: Vec<(f64, f64)>) -> Vec<(f64, f64)> {
+    if points.len() <= MAX_POINTS {
+        return points;
+    }
+    let buckets = MAX_POINTS / 2;
+    let per = points.len().div_ceil(buckets);
+    let mut out = Vec::with_capacity(MAX_POINTS + 2);
+    for chunk in points.chunks(per) {
+        let (mut imin, mut imax) = (0, 0);
+        for (i, q) in chunk.iter().enumerate() {
+            if q.1 < chunk[imin].1 {
+                imin = i;
+            }
+            if q.1 > chunk[imax].1 {
+                imax = i;
+            }
+        }
+        let (a, b) = (imin.min(imax), imin.max(imax));
+        out.push(chunk[a]);
+        if b != a {
+            out.push(chunk[b]);
+        }
+    }
+    if out.last() != points.last() {
+        out.push(*points.last().expect("non-empty"));
+    }
+    out
+}
+
+fn xy_chart<DB, X, Y>(
+    area: &DrawingArea<DB, Shift>,
+    p: &XyPanel,
+    x_spec: X,
+    y_spec: Y,
+    (xlo, xhi): (f64, f64),
+    (ylo, yhi): (f64, f64),
+) -> DrawResult
+where
+    DB: DrawingBackend,
+    X: AsRangedCoord<Value = f64>,
+    Y: AsRangedCoord<Value = f64>,
+    X::CoordDescType: ValueFormatter<f64>,
+    Y::CoordDescType: ValueFormatter<f64>,
+{
+    let mut chart = ChartBuilder::on(area)
+        .caption(&p.title, (FAMILY, PANEL_TITLE_PX).into_font())
+        .margin_top(6)
+        .margin_left(8)
+        .margin_right(18)
+        .margin_bottom(6)
+        .x_label_area_size(44)
+        .y_label_area_size(78)
+        .build_cartesian_2d(x_spec, y_spec)
+        .map_err(err)?;
+    let xstep = (xhi - xlo) / 8.0;
+    let ystep = (yhi - ylo) / 8.0;
+    let (log_x, log_y) = (p.log_x, p.log_y);
+    let xfmt = move |v: &f64| {
+        if log_x {
+            log_label(*v)
+        } else {
+            linear_label(*v, xstep)
+        }
+    };
+    let yfmt = move |v: &f64| {
+        if log_y {
+            log_label(*v)
+        } else {
+            linear_label(*v, ystep)
+        }
+    };
+    chart
+        .configure_mesh()
+        .x_desc(&p.x_label)
+        .y_desc(&p.y_label)
+        .x_labels(8)
+        .y_labels(8)
+        .x_label_formatter(&xfmt)
+        .y_label_formatter(&yfmt)
+        .label_style((FAMILY, TICK_PX).into_font())
+        .axis_desc_style((FAMILY, AXIS_PX).into_font())
+        .light_line_style(RGBColor(235, 235, 235))
+        .bold_line_style(RGBColor(215, 215, 215))
+        .draw()
+        .map_err(err)?;
+    let clamp_y = |y: f64| y.clamp(ylo, yhi);
+    for b in &p.bands {
+        // one polygon per run of finite bounds
+        let mut start = 0;
+        while start < b.points.len() {
+            let end = b.points[start..]
+                .iter()
+                .position(|q| !(q.0.is_finite() && q.1.is_finite() && q.2.is_finite()))
+                .map_or(b.points.len(), |i| start + i);
+            if end > start + 1 {
+                let seg = &b.points[start..end];
+                let upper = thin(seg.iter().map(|q| (q.0, clamp_y(q.2))).collect());
+                let lower = thin(seg.iter().map(|q| (q.0, clamp_y(q.1))).collect());
+                let poly: Vec<(f64, f64)> =
+                    upper.into_iter().chain(lower.into_iter().rev()).collect();
+                chart
+                    .draw_series(std::iter::once(Polygon::new(poly, b.color.mix(0.25).filled())))
+                    .map_err(err)?;
+            }
+            start = end + 1;
+        }
+    }
+    for v in &p.vlines {
+        if v.x >= xlo && v.x <= xhi {
+            chart
+                .draw_series(DashedLineSeries::new(
+                    vec![(v.x, ylo), (v.x, yhi)],
+                    6,
+                    4,
+                    v.color.stroke_width(2),
+                ))
+                .map_err(err)?;
+        }
+    }
+    for t in &p.traces {
+        let style = t.color.stroke_width(t.width);
+        for run in runs(&t.points, (ylo, yhi)) {
+            let run = thin(run);
+            if t.markers {
+                chart
+                    .draw_series(run.iter().map(|&q| Circle::new(q, 3, t.color.filled())))
+                    .map_err(err)?;
+            }
+            if t.dashed {
+                chart
+                    .draw_series(DashedLineSeries::new(run, 8, 5, style))
+                    .map_err(err)?;
+            } else {
+                chart
+                    .draw_series(LineSeries::new(run, style))
+                    .map_err(err)?;
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Blue (negative) - white (0) - red (positive), `v` in -1..1.
+fn diverging(v: f64) -> RGBColor {
+    let v = v.clamp(-1.0, 1.0);
+    let (r, g, b) = if v < 0.0 {
+        let a = -v;
+        (1.0 - 0.8 * a, 1.0 - 0.6 * a, 1.0 - 0.1 * a)
+    } else {
+        (1.0 - 0.1 * v, 1.0 - 0.75 * v, 1.0 - 0.8 * v)
+    };
+    RGBColor((r * 255.0) as u8, (g * 255.0) as u8, (b * 255.0) as u8)
+}
+
+/// Cell edges around ascending centres.
+fn edges(c: &[f64]) -> Vec<f64> {
+    match c.len() {
+        0 => vec![],
+        1 => vec![c[0] - 0.5, c[0] + 0.5],
+        n => {
+            let mut e = Vec::with_capacity(n + 1);
+            e.push(c[0] - (c[1] - c[0]) / 2.0);
+            for i in 0..n - 1 {
+                e.push((c[i] + c[i + 1]) / 2.0);
+            }
+            e.push(c[n - 1] + (c[n - 1] - c[n - 2]) / 2.0);
+            e
+        }
+    }
+}
+
+fn draw_heat_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, h: &HeatPanel) -> DrawResult {
+    let (ex, ey) = (edges(&h.xs), edges(&h.ys));
+    if ex.is_empty() || ey.is_empty() {
+        return Err("empty grid".into());
+    }
+    let vmax = h
+        .values
+        .iter()
+        .flatten()
+        .flatten()
+        .filter(|v| v.is_finite())
+        .fold(0.0f64, |m, v| m.max(v.abs()));
+    if vmax == 0.0 && h.values.iter().flatten().flatten().next().is_none() {
+        return Err("no value in the grid".into());
+    }
+    let vmax = if vmax > 0.0 { vmax } else { 1.0 };
+    let (w, _) = area.dim_in_pixel();
+    let (plot, scale) = area.split_horizontally(w.saturating_sub(110));
+    let (x0, x1) = (ex[0], *ex.last().expect("edges"));
+    let (y0, y1) = (ey[0], *ey.last().expect("edges"));
+    let mut chart = ChartBuilder::on(&plot)
+        .caption(&h.title, (FAMILY, PANEL_TITLE_PX).into_font())
+        .margin(8)
+        .x_label_area_size(44)
+        .y_label_area_size(70)
+        .build_cartesian_2d(x0..x1, y0..y1)
+        .map_err(err)?;
+    let (xs, ys) = ((x1 - x0) / 8.0, (y1 - y0) / 8.0);
+    chart
+        .configure_mesh()
+        .disable_mesh()
+        .x_desc(&h.x_label)
+        .y_desc(&h.y_label)
+        .x_label_formatter(&|v| linear_label(*v, xs))
+        .y_label_formatter(&|v| linear_label(*v, ys))
+        .label_style((FAMILY, TICK_PX).into_font())
+        .axis_desc_style((FAMILY, AXIS_PX).into_font())
+        .draw()
+        .map_err(err)?;
+    let mut cells = Vec::new();
+    for (iy, row) in h.values.iter().enumerate() {
+        for (ix, v) in row.iter().enumerate() {
+            if let (Some(v), Some(&xa), Some(&xb), Some(&ya), Some(&yb)) =
+                (v, ex.get(ix), ex.get(ix + 1), ey.get(iy), ey.get(iy + 1))
+            {
+                cells.push(Rectangle::new(
+                    [(xa, ya), (xb, yb)],
+                    diverging(v / vmax).filled(),
+                ));
+            }
+        }
+    }
+    chart.draw_series(cells).map_err(err)?;
+    if let Some((mx, my, _)) = &h.marker {
+        chart
+            .draw_series(std::iter::once(Cross::new(
+                (*mx, *my),
+                7,
+                TRUTH_COLOR.stroke_width(3),
+            )))
+            .map_err(err)?;
+    }
+    // colour scale: -vmax .. vmax
+    let mut bar = ChartBuilder::on(&scale)
+        .margin_top(40)
+        .margin_bottom(52)
+        .margin_right(8)
+        .y_label_area_size(56)
+        .build_cartesian_2d(0.0..1.0, -vmax..vmax)
+        .map_err(err)?;
+    let vs = vmax / 4.0;
+    bar.configure_mesh()
+        .disable_mesh()
+        .disable_x_axis()
+        .y_desc(&h.value_label)
+        .y_labels(9)
+        .y_label_formatter(&|v| linear_label(*v, vs))
+        .label_style((FAMILY, TICK_PX).into_font())
+        .axis_desc_style((FAMILY, AXIS_PX).into_font())
+        .draw()
+        .map_err(err)?;
+    let steps = 64;
+    bar.draw_series((0..steps).map(|i| {
+        let a = -vmax + 2.0 * vmax * i as f64 / steps as f64;
+        let b = -vmax + 2.0 * vmax * (i + 1) as f64 / steps as f64;
+        Rectangle::new([(0.0, a), (1.0, b)], diverging((a + b) / 2.0 / vmax).filled())
+    }))
+    .map_err(err)?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn tick_labels_have_the_digits_of_the_step() {
+        assert_eq!(linear_label(2452.0, 20.0), "2452");
+        assert_eq!(linear_label(0.25, 0.05), "0.25");
+        assert_eq!(linear_label(-0.0001, 0.5), "0.0");
+        assert_eq!(log_label(1e-6), "1e-6");
+        assert_eq!(log_label(10.0), "10");
+        assert_eq!(log_label(3e-6), "");
+    }
+
+    #[test]
+    fn ranges_are_never_empty() {
+        assert_eq!(padded(5.0, 5.0, false), Some((4.95, 5.05)));
+        assert_eq!(padded(2e-7, 3e-3, true), Some((1e-7, 1e-2)));
+        assert_eq!(padded(1e-3, 1e-3, true), Some((1e-3, 1e-2)));
+        assert_eq!(padded(f64::INFINITY, f64::NEG_INFINITY, false), None);
+    }
+
+    #[test]
+    fn lines_break_at_non_finite_values_and_are_thinned() {
+        let r = runs(
+            &[(0.0, 1.0), (1.0, f64::NAN), (2.0, 3.0), (3.0, 9.0)],
+            (0.0, 5.0),
+        );
+        assert_eq!(r, vec![vec![(0.0, 1.0)], vec![(2.0, 3.0), (3.0, 5.0)]]);
+        let many: Vec<(f64, f64)> = (0..10_000).map(|i| (i as f64, (i % 7) as f64)).collect();
+        let t = thin(many);
+        assert!(t.len() <= MAX_POINTS + 1, "{}", t.len());
+        assert_eq!(t.last(), Some(&(9999.0, (9999 % 7) as f64)));
+        assert!(t.iter().any(|q| q.1 == 6.0) && t.iter().any(|q| q.1 == 0.0));
+    }
+}
