@@ -170,7 +170,9 @@ fn main() -> Result<(), Error> {
         match a.as_str() {
             "--out" => out = PathBuf::from(args.next().ok_or("--out needs a directory")?),
             "--com-sweep" => {
-                com_sweep = Some(PathBuf::from(args.next().ok_or("--com-sweep needs a file")?))
+                com_sweep = Some(PathBuf::from(
+                    args.next().ok_or("--com-sweep needs a file")?,
+                ))
             }
             other => return Err(format!("unknown argument {other}").into()),
         }
@@ -238,10 +240,15 @@ fn main() -> Result<(), Error> {
     )?;
 
     // Fig. 12: initial covariance P0
-    let p0: Vec<(String, RunData)> = [("1e2", "10²"), ("1e4", "10⁴"), ("1e6", "10⁶"), ("1e9", "10⁹")]
-        .iter()
-        .map(|(f, label)| Ok((format!("P0 = {label} I"), figs.run(&format!("p0_{f}"))?)))
-        .collect::<Result<_, Error>>()?;
+    let p0: Vec<(String, RunData)> = [
+        ("1e2", "10²"),
+        ("1e4", "10⁴"),
+        ("1e6", "10⁶"),
+        ("1e9", "10⁹"),
+    ]
+    .iter()
+    .map(|(f, label)| Ok((format!("P0 = {label} I"), figs.run(&format!("p0_{f}"))?)))
+    .collect::<Result<_, Error>>()?;
     let refs: Vec<(String, &RunData)> = p0.iter().map(|(l, r)| (l.clone(), r)).collect();
     figs.write(
         "fig12_p0",
@@ -335,9 +342,9 @@ fn main() -> Result<(), Error> {
                 figs.write(stem, fig)?;
             }
         }
-        None => eprintln!(
-            "Figs. 16-17: no CoM sweep table given (--com-sweep TABLE.csv); left out"
-        ),
+        None => {
+            eprintln!("Figs. 16-17: no CoM sweep table given (--com-sweep TABLE.csv); left out")
+        }
     }
     eprintln!("{} files in {}", figs.written.len(), figs.out.display());
     Ok(())

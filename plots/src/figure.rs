@@ -397,6 +397,8 @@ fn draw_figure<DB: DrawingBackend>(
     Ok(())
 }
 
+const LOG_END_SLACK: f64 = 1.02;
+
 /// The range a set of values covers, widened so that it is never empty.
 fn padded(lo: f64, hi: f64, log: bool) -> Option<(f64, f64)> {
     if !(lo.is_finite() && hi.is_finite()) {
@@ -409,7 +411,8 @@ fn padded(lo: f64, hi: f64, log: bool) -> Option<(f64, f64)> {
         if b <= a {
             b = a * 10.0;
         }
-        Some((a, b))
+        // a hair wider, so that the decades at the ends get their tick labels
+        Some((a / LOG_END_SLACK, b * LOG_END_SLACK))
     } else {
         let span = hi - lo;
         let pad = if span > 1e-9 * hi.abs().max(lo.abs()) && span > 0.0 {
@@ -655,7 +658,10 @@ where
                 let poly: Vec<(f64, f64)> =
                     upper.into_iter().chain(lower.into_iter().rev()).collect();
                 chart
-                    .draw_series(std::iter::once(Polygon::new(poly, b.color.mix(0.25).filled())))
+                    .draw_series(std::iter::once(Polygon::new(
+                        poly,
+                        b.color.mix(0.25).filled(),
+                    )))
                     .map_err(err)?;
             }
             start = end + 1;
@@ -810,7 +816,10 @@ fn draw_heat_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, h: &HeatPa
     bar.draw_series((0..steps).map(|i| {
         let a = -vmax + 2.0 * vmax * i as f64 / steps as f64;
         let b = -vmax + 2.0 * vmax * (i + 1) as f64 / steps as f64;
-        Rectangle::new([(0.0, a), (1.0, b)], diverging((a + b) / 2.0 / vmax).filled())
+        Rectangle::new(
+            [(0.0, a), (1.0, b)],
+            diverging((a + b) / 2.0 / vmax).filled(),
+        )
     }))
     .map_err(err)?;
     Ok(())
@@ -833,8 +842,15 @@ mod tests {
     #[test]
     fn ranges_are_never_empty() {
         assert_eq!(padded(5.0, 5.0, false), Some((4.95, 5.05)));
-        assert_eq!(padded(2e-7, 3e-3, true), Some((1e-7, 1e-2)));
-        assert_eq!(padded(1e-3, 1e-3, true), Some((1e-3, 1e-2)));
+        let decades = |lo: f64, hi: f64| {
+            let (a, b) = padded(lo, hi, true).unwrap();
+            (
+                (a * LOG_END_SLACK).log10().round(),
+                (b / LOG_END_SLACK).log10().round(),
+            )
+        };
+        assert_eq!(decades(2e-7, 3e-3), (-7.0, -2.0));
+        assert_eq!(decades(1e-3, 1e-3), (-3.0, -2.0));
         assert_eq!(padded(f64::INFINITY, f64::NEG_INFINITY, false), None);
     }
 

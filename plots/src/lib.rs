@@ -43,7 +43,11 @@ pub fn write_run_figures(
 ) -> Result<Vec<PathBuf>, DrawError> {
     let mut written = Vec::new();
     for (stem, fig) in run_figures(run) {
-        written.extend(render(&fig, &out_dir.join(format!("{prefix}{stem}")), formats)?);
+        written.extend(render(
+            &fig,
+            &out_dir.join(format!("{prefix}{stem}")),
+            formats,
+        )?);
     }
     Ok(written)
 }
@@ -59,7 +63,8 @@ pub fn plot_run(
     let default_dir = if path.is_dir() {
         path.to_path_buf()
     } else {
-        path.parent().map_or_else(|| PathBuf::from("."), Path::to_path_buf)
+        path.parent()
+            .map_or_else(|| PathBuf::from("."), Path::to_path_buf)
     };
     let dir = out_dir.map_or(default_dir, Path::to_path_buf);
     Ok(write_run_figures(&run, &dir, "figure_", formats)?)

@@ -105,14 +105,12 @@ impl CsvTable {
         if text.is_empty() {
             return Ok(None);
         }
-        text.parse::<f64>()
-            .map(Some)
-            .map_err(|_| LoadError::Value {
-                path: self.path.clone(),
-                line: *line,
-                column: self.headers[col].clone(),
-                value: text.to_string(),
-            })
+        text.parse::<f64>().map(Some).map_err(|_| LoadError::Value {
+            path: self.path.clone(),
+            line: *line,
+            column: self.headers[col].clone(),
+            value: text.to_string(),
+        })
     }
 
     /// The text in column `col` of row `row`.
@@ -364,7 +362,10 @@ pub fn from_record(rec: &RunRecord, name: String, path: &Path) -> Result<RunData
         });
     }
     for p in params.iter_mut() {
-        if p.truth.as_ref().is_some_and(|t| t.iter().all(|v| v.is_nan())) {
+        if p.truth
+            .as_ref()
+            .is_some_and(|t| t.iter().all(|v| v.is_nan()))
+        {
             p.truth = None;
         }
     }

@@ -107,19 +107,18 @@ pub fn estimate_panel(run: &RunData, p: &ParamSeries) -> XyPanel {
         ..XyPanel::default()
     };
     if let Some(sig) = &p.sigma {
-        let pts = p
-            .t
-            .iter()
-            .zip(&p.value)
-            .zip(sig)
-            .map(|((&t, &v), &s)| {
-                if s > 0.0 && s.is_finite() {
-                    (t, v - s, v + s)
-                } else {
-                    (t, f64::NAN, f64::NAN)
-                }
-            })
-            .collect();
+        let pts =
+            p.t.iter()
+                .zip(&p.value)
+                .zip(sig)
+                .map(|((&t, &v), &s)| {
+                    if s > 0.0 && s.is_finite() {
+                        (t, v - s, v + s)
+                    } else {
+                        (t, f64::NAN, f64::NAN)
+                    }
+                })
+                .collect();
         panel.bands.push(Band {
             label: "estimate ± 1σ (estimator)".into(),
             points: pts,
@@ -224,7 +223,11 @@ pub fn error_panel(run: &RunData, p: &ParamSeries) -> Option<XyPanel> {
 /// (`error == false`, with the truth of the first series that has one) or their errors on a
 /// log axis (`error == true`, relative in %). Series whose run lacks the parameter (or, for
 /// errors, its truth) are left out; None when none is left.
-pub fn overlay_panel(title: &str, items: &[(String, &RunData, &str)], error: bool) -> Option<XyPanel> {
+pub fn overlay_panel(
+    title: &str,
+    items: &[(String, &RunData, &str)],
+    error: bool,
+) -> Option<XyPanel> {
     let mut panel = XyPanel {
         title: title.to_string(),
         x_label: "t (s)".into(),
@@ -324,7 +327,13 @@ pub fn run_figures(run: &RunData) -> Vec<(String, Figure)> {
         .map(|p| Panel::Xy(estimate_panel(run, p)))
         .collect();
     let n = panels.len();
-    let mut fig = Figure::new(format!("{}: estimates{skipped}", run.name), panels);
+    let mut fig = Figure::new(
+        format!(
+            "{}: estimate against truth, per parameter{skipped}",
+            run.name
+        ),
+        panels,
+    );
     fig.columns = Some(columns(n));
     out.push(("estimates".to_string(), fig));
     let errors: Vec<Panel> = run
@@ -334,7 +343,10 @@ pub fn run_figures(run: &RunData) -> Vec<(String, Figure)> {
         .collect();
     if !errors.is_empty() {
         let n = errors.len();
-        let mut fig = Figure::new(format!("{}: estimation error{skipped}", run.name), errors);
+        let mut fig = Figure::new(
+            format!("{}: estimation error, per parameter{skipped}", run.name),
+            errors,
+        );
         fig.columns = Some(columns(n));
         out.push(("errors".to_string(), fig));
     }

@@ -343,7 +343,10 @@ pub fn map_figure(table: &CsvTable, spec: &MapSpec) -> Result<Figure, LoadError>
             ));
         }
         let axis = |k: usize| {
-            let mut v: Vec<f64> = cells.iter().map(|c| if k == 0 { c.0 } else { c.1 }).collect();
+            let mut v: Vec<f64> = cells
+                .iter()
+                .map(|c| if k == 0 { c.0 } else { c.1 })
+                .collect();
             v.sort_by(f64::total_cmp);
             v.dedup();
             v
