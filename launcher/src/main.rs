@@ -72,6 +72,9 @@ struct Cli {
     #[arg(long, default_value_t = MAX_ESTIMATOR_RESTARTS,
           value_parser = clap::value_parser!(u32).range(0..=i64::from(MAX_ESTIMATOR_RESTARTS)))]
     max_restarts: u32,
+    /// do not draw the run's figures (figure_*.png, figure_*.svg) into the run directory
+    #[arg(long)]
+    no_figures: bool,
 }
 
 /// A killed writer's ring entries stay claimed (iceoryx2 0.10), so each estimator instance
@@ -402,13 +405,18 @@ fn launch(cli: Cli) -> Result<(), LaunchError> {
         std::thread::sleep(Duration::from_millis(50));
     }
 
+    let figures = if cli.no_figures {
+        "figures = []\nfigures_skipped = true\n".to_string()
+    } else {
+        draw_figures(&out)
+    };
     // stale resources of processes that died (killed ones leave nodes behind)
     let after = cleanup::remove_dead_nodes(&config)?;
     let services = cleanup::list_services(&config)?;
     let record = format!(
         "mode = \"{}\"\niox_prefix = \"{prefix}\"\nwall_seconds = {}\ninterrupted = {interrupted}\n\
          stale_nodes_removed_before = {}\nstale_nodes_removed = {}\nservices_left = {:?}\n\
-         estimator_restarts = {}\nestimator_restart_ms = {:?}\n{}",
+         estimator_restarts = {}\nestimator_restart_ms = {:?}\n{figures}{}",
         cli.mode.name(),
         started.elapsed().as_secs_f64(),
         before.dead_nodes_removed,
@@ -442,6 +450,31 @@ fn launch(cli: Cli) -> Result<(), LaunchError> {
         out.display()
     );
     Ok(())
+}
+
+/// Draws the run's figures into its directory (plots::plot_run); returns the launch.toml
+/// lines that record them. A plotting failure (even a panic) is reported and recorded here and
+/// never changes the run's status.
+fn draw_figures(out: &Path) -> String {
+    let quoted = |s: String| toml::Value::String(s).to_string();
+    match std::panic::catch_unwind(|| plots::plot_run(out, None, &plots::Format::BOTH)) {
+        Ok(Ok(files)) => {
+            let names: Vec<String> = files
+                .iter()
+                .filter_map(|f| f.file_name())
+                .map(|n| quoted(n.to_string_lossy().into_owned()))
+                .collect();
+            format!("figures = [{}]\n", names.join(", "))
+        }
+        Ok(Err(e)) => {
+            eprintln!("launcher: warning: no figures: {e}");
+            format!("figures = []\nfigures_error = {}\n", quoted(e.to_string()))
+        }
+        Err(_) => {
+            eprintln!("launcher: warning: no figures: the plotting code panicked");
+            "figures = []\nfigures_error = \"the plotting code panicked\"\n".to_string()
+        }
+    }
 }
 
 fn main() -> ExitCode {

@@ -69,11 +69,19 @@ fn lockstep_capture_runs_are_byte_identical_and_equal_offline() {
             "estimator.log",
             "sensor_sim.log",
             "ground_monitor.log",
+            "figure_estimates.png",
+            "figure_estimates.svg",
+            "figure_errors.png",
+            "figure_errors.svg",
         ] {
             assert!(out.join(f).is_file(), "{} missing", out.join(f).display());
         }
         let launch = read(&out.join("launch.toml"));
         assert!(launch.contains("services_left = []"), "{launch}");
+        assert!(
+            launch.contains("figures = [\"figure_estimates.png\""),
+            "{launch}"
+        );
     }
     let e0 = read(&outs[0].join("estimates.csv"));
     assert_eq!(
@@ -330,5 +338,8 @@ fn a_failing_process_is_named_and_stops_the_run() {
     assert!(err.contains("sensor_sim failed"), "{err}");
     let log = read(&dir.join("run/sensor_sim.log"));
     assert!(log.contains("no_such_log.csv"), "{log}");
+    // nothing to draw: recorded, and the run's status (1) stands
+    let launch = read(&dir.join("run/launch.toml"));
+    assert!(launch.contains("figures_error = "), "{launch}");
     assert_no_resources_left(&p);
 }
