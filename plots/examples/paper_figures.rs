@@ -11,9 +11,9 @@
 //! of that parameter's estimate, %); other columns are ignored.
 
 use estimator_core::Estimator;
-use plots::figure::{Figure, Panel};
+use plots::figure::{Figure, Panel, RGBColor, PALETTE};
 use plots::load::CsvTable;
-use plots::run::{compare_panel, estimate_panel, overlay_panel, ParamSeries, RunData};
+use plots::run::{compare_panel, estimate_panel, overlay_panel, ParamSeries, RunData, Show};
 use plots::table::{map_figure, MapSpec};
 use plots::{render, Format};
 use sensor_sim::{Scenario, Simulator};
@@ -53,10 +53,10 @@ fn simulate(path: &Path) -> Result<RunData, Error> {
         if report.captured_now {
             capture_t = Some(o.sample.t);
         }
-        if report.non_physical > 0 || report.covariance_reset {
-            skipped += 1;
-            continue;
-        }
+        // not valid (as the flight estimator flags it): a gap in the lines
+        let valid = report.non_physical == 0 && !report.covariance_reset;
+        skipped += usize::from(!valid);
+        let nan_unless_valid = |v: f64| if valid { v } else { f64::NAN };
         for (j, p) in params.iter_mut().enumerate() {
             let truth = match body_of(&p.name) {
                 Some((k, ref q)) if q == "mass" => o.truth.mass[k],
@@ -66,8 +66,11 @@ fn simulate(path: &Path) -> Result<RunData, Error> {
                 _ => f64::NAN,
             };
             p.t.push(o.sample.t);
-            p.value.push(est.estimates()[j]);
-            p.sigma.as_mut().expect("set").push(est.sigmas()[j]);
+            p.value.push(nan_unless_valid(est.estimates()[j]));
+            p.sigma
+                .as_mut()
+                .expect("set")
+                .push(nan_unless_valid(est.sigmas()[j]));
             p.truth.as_mut().expect("set").push(truth);
         }
     }
@@ -101,8 +104,9 @@ impl Figures {
     }
 }
 
-/// A panel of one run's estimate of `param` over `0..until` s.
-fn zoomed(run: &RunData, param: &str, until: f64, label: &str) -> Panel {
+/// A panel of one run's estimate of `param` over `0..until` s, drawn in `color`, its
+/// estimate and band labelled with `label`.
+fn zoomed(run: &RunData, param: &str, until: f64, label: &str, color: RGBColor) -> Panel {
     let p = run
         .params
         .iter()
@@ -111,6 +115,14 @@ fn zoomed(run: &RunData, param: &str, until: f64, label: &str) -> Panel {
     let mut panel = estimate_panel(run, p);
     panel.title = format!("{label}: {param}");
     panel.x_range = Some((0.0, until));
+    for b in &mut panel.bands {
+        b.label = format!("{label}: ± 1σ (estimator)");
+        b.color = color;
+    }
+    for t in panel.traces.iter_mut().filter(|t| t.label == "estimate") {
+        t.label = label.to_string();
+        t.color = color;
+    }
     Panel::Xy(panel)
 }
 
@@ -123,18 +135,20 @@ fn cases_figure(
     medium: &RunData,
     heavy: &RunData,
 ) -> Result<Figure, Error> {
+    let cases = [
+        ("Case II (medium debris)".to_string(), medium),
+        ("Case III (heavy debris)".to_string(), heavy),
+    ];
     let mut panels = Vec::new();
     for p in params {
-        panels.push(zoomed(medium, p, 4.0, "Case II (medium debris)"));
-        panels.push(zoomed(heavy, p, 4.0, "Case III (heavy debris)"));
+        for (i, (label, run)) in cases.iter().enumerate() {
+            panels.push(zoomed(run, p, 4.0, label, PALETTE[i]));
+        }
     }
-    let both = [
-        ("Case II (medium)".to_string(), medium),
-        ("Case III (heavy)".to_string(), heavy),
-    ];
     for p in params {
         panels.push(Panel::Xy(
-            compare_panel(&format!("error: {p}"), p, &both, true).ok_or("no error panel")?,
+            compare_panel(&format!("error: {p}"), p, &cases, Show::Error)
+                .ok_or("no error panel")?,
         ));
     }
     Ok(Figure::new(title, panels))
@@ -151,15 +165,20 @@ fn sweep_figure(
     let mut panels = Vec::new();
     for p in params {
         panels.push(Panel::Xy(
-            compare_panel(&format!("estimate: {p}"), p, runs, false).ok_or("no panel")?,
+            compare_panel(&format!("estimate: {p}"), p, runs, Show::Estimate).ok_or("no panel")?,
         ));
     }
     for p in params.iter().chain(extra) {
         panels.push(Panel::Xy(
-            compare_panel(&format!("error: {p}"), p, runs, true).ok_or("no panel")?,
+            compare_panel(&format!("error: {p}"), p, runs, Show::Error).ok_or("no panel")?,
         ));
     }
-    Ok(Figure::new(title, panels))
+    let gaps = if runs.iter().any(|(_, r)| r.skipped_rows > 0) {
+        "; gaps: estimates flagged non-physical"
+    } else {
+        ""
+    };
+    Ok(Figure::new(format!("{title}{gaps}"), panels))
 }
 
 fn main() -> Result<(), Error> {
@@ -183,31 +202,27 @@ fn main() -> Result<(), Error> {
         written: Vec::new(),
     };
 
-    // Fig. 6: Case I, pre-capture refinement of all ten IPs
+    // Fig. 6: Case I, pre-capture refinement of all ten IPs: one colour per body
     let case1 = figs.run("case1_precapture")?;
-    let masses: Vec<&str> = case1
-        .params
-        .iter()
-        .map(|p| p.name.as_str())
-        .filter(|n| n.ends_with(".mass"))
-        .collect();
-    let izzs: Vec<&str> = case1
-        .params
-        .iter()
-        .map(|p| p.name.as_str())
-        .filter(|n| n.ends_with(".izz"))
-        .collect();
     let mut panels = Vec::new();
-    for p in ["link1.mass", "link1.izz"] {
-        panels.push(zoomed(&case1, p, 5.0, "Case I"));
-    }
-    for (what, group) in [("mass", &masses), ("izz", &izzs)] {
-        let items: Vec<(String, &RunData, &str)> =
-            group.iter().map(|n| (n.to_string(), &case1, *n)).collect();
-        panels.push(Panel::Xy(
-            overlay_panel(&format!("Case I: error of every {what}"), &items, true)
-                .ok_or("no panel")?,
-        ));
+    for (show, until) in [(Show::Ratio, 5.0), (Show::Error, 30.0)] {
+        for what in ["mass", "izz"] {
+            let items: Vec<(String, &RunData, &str)> = case1
+                .params
+                .iter()
+                .filter_map(|p| {
+                    let (body, param) = p.name.split_once('.')?;
+                    (param == what).then(|| (body.to_string(), &case1, p.name.as_str()))
+                })
+                .collect();
+            let title = match show {
+                Show::Ratio => format!("Case I: estimate / truth of every {what}"),
+                _ => format!("Case I: error of every {what}"),
+            };
+            let mut panel = overlay_panel(&title, &items, show).ok_or("no panel")?;
+            panel.x_range = Some((0.0, until));
+            panels.push(Panel::Xy(panel));
+        }
     }
     figs.write(
         "fig06_case1",

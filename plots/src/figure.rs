@@ -8,11 +8,13 @@
 //! figure shows the same kinds of series (estimate, band, truth, capture...).
 
 use crate::font::{self, FAMILY};
-use plotters::coord::ranged1d::{AsRangedCoord, ValueFormatter};
+use plotters::coord::ranged1d::{KeyPointHint, Ranged, ValueFormatter};
 use plotters::coord::Shift;
 use plotters::element::DashedPathElement;
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
+
+pub use plotters::style::RGBColor;
 
 /// An output format.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -298,12 +300,14 @@ pub fn render(fig: &Figure, stem: &Path, formats: &[Format]) -> Result<Vec<PathB
         match format {
             Format::Png => {
                 let root = BitMapBackend::new(&path, size).into_drawing_area();
-                draw_figure(&root, fig, &legend, header, (rows, cols)).map_err(backend_err)?;
+                draw_figure(&root, fig, &legend, header, (rows, cols), true)
+                    .map_err(backend_err)?;
                 root.present().map_err(|e| backend_err(e.to_string()))?;
             }
             Format::Svg => {
                 let root = SVGBackend::new(&path, size).into_drawing_area();
-                draw_figure(&root, fig, &legend, header, (rows, cols)).map_err(backend_err)?;
+                draw_figure(&root, fig, &legend, header, (rows, cols), false)
+                    .map_err(backend_err)?;
                 root.present().map_err(|e| backend_err(e.to_string()))?;
             }
         }
@@ -334,12 +338,16 @@ fn legend_layout(legend: &[LegendEntry], width: u32) -> (Vec<(u32, u32)>, u32) {
     (pos, if legend.is_empty() { 0 } else { row + 1 })
 }
 
+/// `segmented`: draw solid lines segment by segment. The bitmap backend joins the segments of
+/// a thick polyline with mitres, which at the sharp turns of a noisy trace become long spikes
+/// out of the plot; separate segments have no joins. SVG viewers join lines properly.
 fn draw_figure<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
     fig: &Figure,
     legend: &[LegendEntry],
     header: u32,
     (rows, cols): (usize, usize),
+    segmented: bool,
 ) -> DrawResult {
     root.fill(&WHITE).map_err(err)?;
     let (head, body) = root.split_vertically(header);
@@ -389,7 +397,7 @@ fn draw_figure<DB: DrawingBackend>(
     let areas = body.split_evenly((rows, cols));
     for (area, panel) in areas.iter().zip(&fig.panels) {
         match panel {
-            Panel::Xy(p) => draw_xy_panel(area, p),
+            Panel::Xy(p) => draw_xy_panel(area, p, segmented),
             Panel::Heat(h) => draw_heat_panel(area, h),
         }
         .map_err(|m| format!("panel \"{}\": {m}", panel.title()))?;
@@ -464,7 +472,11 @@ fn log_label(v: f64) -> String {
     }
 }
 
-fn draw_xy_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &XyPanel) -> DrawResult {
+fn draw_xy_panel<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    p: &XyPanel,
+    segmented: bool,
+) -> DrawResult {
     let (xlo, xhi) = match p.x_range {
         Some(r) => r,
         None => extent(
@@ -506,32 +518,146 @@ fn draw_xy_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &XyPanel)
         padded(xlo, xhi, false)
     }
     .ok_or_else(|| "no finite x value".to_string())?;
-    match (p.log_x, p.log_y) {
-        (false, false) => xy_chart(area, p, xlo..xhi, ylo..yhi, (xlo, xhi), (ylo, yhi)),
-        (false, true) => xy_chart(
-            area,
-            p,
-            xlo..xhi,
-            (ylo..yhi).log_scale(),
-            (xlo, xhi),
-            (ylo, yhi),
-        ),
-        (true, false) => xy_chart(
-            area,
-            p,
-            (xlo..xhi).log_scale(),
-            ylo..yhi,
-            (xlo, xhi),
-            (ylo, yhi),
-        ),
-        (true, true) => xy_chart(
-            area,
-            p,
-            (xlo..xhi).log_scale(),
-            (ylo..yhi).log_scale(),
-            (xlo, xhi),
-            (ylo, yhi),
-        ),
+    xy_chart(
+        area,
+        p,
+        Axis::new(xlo, xhi, p.log_x),
+        Axis::new(ylo, yhi, p.log_y),
+        segmented,
+    )
+}
+
+/// A linear or logarithmic axis with its own tick placement ([`Ticks`]).
+#[derive(Debug, Clone)]
+struct Axis {
+    lo: f64,
+    hi: f64,
+    ticks: Ticks,
+}
+
+impl Axis {
+    fn new(lo: f64, hi: f64, log: bool) -> Axis {
+        Axis {
+            lo,
+            hi,
+            // a log axis labels decades only: it can take a few more
+            ticks: Ticks::new(lo, hi, log, if log { 10 } else { 8 }),
+        }
+    }
+    fn scaled(&self, v: f64) -> f64 {
+        if self.ticks.log {
+            v.max(f64::MIN_POSITIVE).ln()
+        } else {
+            v
+        }
+    }
+}
+
+impl Ranged for Axis {
+    type FormatOption = plotters::coord::ranged1d::NoDefaultFormatting;
+    type ValueType = f64;
+
+    fn map(&self, value: &f64, limit: (i32, i32)) -> i32 {
+        let (a, b) = (self.scaled(self.lo), self.scaled(self.hi));
+        let frac = ((self.scaled(*value) - a) / (b - a)).clamp(-4.0, 5.0);
+        limit.0 + (frac * f64::from(limit.1 - limit.0)).round() as i32
+    }
+
+    fn key_points<H: KeyPointHint>(&self, hint: H) -> Vec<f64> {
+        if hint.weight().allow_light_points() {
+            self.ticks.light.clone()
+        } else {
+            self.ticks.bold.clone()
+        }
+    }
+
+    fn range(&self) -> std::ops::Range<f64> {
+        self.lo..self.hi
+    }
+}
+
+impl ValueFormatter<f64> for Axis {
+    fn format_ext(&self, value: &f64) -> String {
+        self.ticks.label(*value)
+    }
+}
+
+/// Tick marks of an axis: labelled ("bold") and grid-only ("light") positions, each an exact
+/// multiple of the step (plotters' own placement accumulates rounding error and drops the
+/// last tick of ranges far from 0, e.g. 434.75..435.05).
+#[derive(Debug, Clone, PartialEq)]
+struct Ticks {
+    bold: Vec<f64>,
+    light: Vec<f64>,
+    log: bool,
+    /// Distance between bold ticks (linear axes), for the label's decimals.
+    step: f64,
+}
+
+impl Ticks {
+    fn new(lo: f64, hi: f64, log: bool, max: usize) -> Ticks {
+        if log {
+            let (a, b) = (lo.log10().ceil() as i32, hi.log10().floor() as i32);
+            let decades = (b - a + 1).max(1) as usize;
+            let every = decades.div_ceil(max).max(1) as i32;
+            let bold: Vec<f64> = (a..=b)
+                .filter(|e| (e - a) % every == 0)
+                .map(|e| 10f64.powi(e))
+                .collect();
+            let mut light = Vec::new();
+            for e in (a - 1)..=b {
+                if every == 1 && decades <= 6 {
+                    light.extend((2..10).map(|m| f64::from(m) * 10f64.powi(e)));
+                }
+                light.push(10f64.powi(e));
+            }
+            light.retain(|v| *v >= lo && *v <= hi);
+            return Ticks {
+                bold,
+                light,
+                log,
+                step: 0.0,
+            };
+        }
+        let span = hi - lo;
+        if !(span > 0.0 && span.is_finite()) {
+            return Ticks {
+                bold: vec![lo],
+                light: vec![],
+                log,
+                step: 0.0,
+            };
+        }
+        let raw = span / max as f64;
+        let mag = 10f64.powf(raw.log10().floor());
+        let step = [1.0, 2.0, 5.0, 10.0]
+            .iter()
+            .map(|m| m * mag)
+            .find(|s| span / s <= max as f64)
+            .unwrap_or(10.0 * mag);
+        let multiples = |step: f64| -> Vec<f64> {
+            let (k0, k1) = ((lo / step).ceil() as i64, (hi / step).floor() as i64);
+            (k0..=k1).map(|k| k as f64 * step).collect()
+        };
+        let sub = if (step / mag - 2.0).abs() < 1e-9 {
+            4.0
+        } else {
+            5.0
+        };
+        Ticks {
+            bold: multiples(step),
+            light: multiples(step / sub),
+            log,
+            step,
+        }
+    }
+
+    fn label(&self, v: f64) -> String {
+        if self.log {
+            log_label(v)
+        } else {
+            linear_label(v, self.step)
+        }
     }
 }
 
@@ -554,7 +680,7 @@ fn runs(points: &[(f64, f64)], (ylo, yhi): (f64, f64)) -> Vec<Vec<(f64, f64)>> {
 
 /// At most this many points per drawn line: more are thinned to min/max per pixel column
 /// (the picture is the same, the SVG stays small).
-const MAX_POINTS: usize = 2400;
+const MAX_POINTS: usize = 1200;
 
 /// Keeps the first, the last and the extreme points of each of `MAX_POINTS / 2` buckets.
 fn thin(points: Vec<(f64, f64)>) -> Vec<(f64, f64)> {
@@ -586,21 +712,15 @@ fn thin(points: Vec<(f64, f64)>) -> Vec<(f64, f64)> {
     out
 }
 
-fn xy_chart<DB, X, Y>(
+fn xy_chart<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     p: &XyPanel,
-    x_spec: X,
-    y_spec: Y,
-    (xlo, xhi): (f64, f64),
-    (ylo, yhi): (f64, f64),
-) -> DrawResult
-where
-    DB: DrawingBackend,
-    X: AsRangedCoord<Value = f64>,
-    Y: AsRangedCoord<Value = f64>,
-    X::CoordDescType: ValueFormatter<f64>,
-    Y::CoordDescType: ValueFormatter<f64>,
-{
+    x: Axis,
+    y: Axis,
+    segmented: bool,
+) -> DrawResult {
+    let (xt, yt) = (x.ticks.clone(), y.ticks.clone());
+    let (xlo, xhi, ylo, yhi) = (x.lo, x.hi, y.lo, y.hi);
     let mut chart = ChartBuilder::on(area)
         .caption(&p.title, (FAMILY, PANEL_TITLE_PX).into_font())
         .margin_top(6)
@@ -609,31 +729,14 @@ where
         .margin_bottom(6)
         .x_label_area_size(44)
         .y_label_area_size(78)
-        .build_cartesian_2d(x_spec, y_spec)
+        .build_cartesian_2d(x, y)
         .map_err(err)?;
-    let xstep = (xhi - xlo) / 8.0;
-    let ystep = (yhi - ylo) / 8.0;
-    let (log_x, log_y) = (p.log_x, p.log_y);
-    let xfmt = move |v: &f64| {
-        if log_x {
-            log_label(*v)
-        } else {
-            linear_label(*v, xstep)
-        }
-    };
-    let yfmt = move |v: &f64| {
-        if log_y {
-            log_label(*v)
-        } else {
-            linear_label(*v, ystep)
-        }
-    };
+    let xfmt = |v: &f64| xt.label(*v);
+    let yfmt = |v: &f64| yt.label(*v);
     chart
         .configure_mesh()
         .x_desc(&p.x_label)
         .y_desc(&p.y_label)
-        .x_labels(8)
-        .y_labels(8)
         .x_label_formatter(&xfmt)
         .y_label_formatter(&yfmt)
         .label_style((FAMILY, TICK_PX).into_font())
@@ -691,6 +794,13 @@ where
             if t.dashed {
                 chart
                     .draw_series(DashedLineSeries::new(run, 8, 5, style))
+                    .map_err(err)?;
+            } else if segmented {
+                chart
+                    .draw_series(
+                        run.windows(2)
+                            .map(|w| PathElement::new(vec![w[0], w[1]], style)),
+                    )
                     .map_err(err)?;
             } else {
                 chart
@@ -756,16 +866,16 @@ fn draw_heat_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, h: &HeatPa
         .margin(8)
         .x_label_area_size(44)
         .y_label_area_size(70)
-        .build_cartesian_2d(x0..x1, y0..y1)
+        .build_cartesian_2d(Axis::new(x0, x1, false), Axis::new(y0, y1, false))
         .map_err(err)?;
-    let (xs, ys) = ((x1 - x0) / 8.0, (y1 - y0) / 8.0);
+    let (xa, ya) = (Ticks::new(x0, x1, false, 8), Ticks::new(y0, y1, false, 8));
     chart
         .configure_mesh()
         .disable_mesh()
         .x_desc(&h.x_label)
         .y_desc(&h.y_label)
-        .x_label_formatter(&|v| linear_label(*v, xs))
-        .y_label_formatter(&|v| linear_label(*v, ys))
+        .x_label_formatter(&|v| xa.label(*v))
+        .y_label_formatter(&|v| ya.label(*v))
         .label_style((FAMILY, TICK_PX).into_font())
         .axis_desc_style((FAMILY, AXIS_PX).into_font())
         .draw()
@@ -799,15 +909,14 @@ fn draw_heat_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, h: &HeatPa
         .margin_bottom(52)
         .margin_right(8)
         .y_label_area_size(56)
-        .build_cartesian_2d(0.0..1.0, -vmax..vmax)
+        .build_cartesian_2d(Axis::new(0.0, 1.0, false), Axis::new(-vmax, vmax, false))
         .map_err(err)?;
-    let vs = vmax / 4.0;
+    let vt = Ticks::new(-vmax, vmax, false, 8);
     bar.configure_mesh()
         .disable_mesh()
         .disable_x_axis()
         .y_desc(&h.value_label)
-        .y_labels(9)
-        .y_label_formatter(&|v| linear_label(*v, vs))
+        .y_label_formatter(&|v| vt.label(*v))
         .label_style((FAMILY, TICK_PX).into_font())
         .axis_desc_style((FAMILY, AXIS_PX).into_font())
         .draw()
@@ -837,6 +946,25 @@ mod tests {
         assert_eq!(log_label(1e-6), "1e-6");
         assert_eq!(log_label(10.0), "10");
         assert_eq!(log_label(3e-6), "");
+    }
+
+    #[test]
+    fn ticks_are_exact_multiples_and_keep_the_ends() {
+        let t = Ticks::new(434.72, 435.03, false, 8);
+        assert_eq!(t.step, 0.05);
+        assert_eq!(t.bold.first(), Some(&434.75));
+        assert_eq!(t.bold.last(), Some(&435.0));
+        assert_eq!(t.label(435.0), "435.00");
+        let t = Ticks::new(0.0, 30.0, false, 8);
+        assert_eq!(t.bold, [0.0, 5.0, 10.0, 15.0, 20.0, 25.0, 30.0]);
+        // 17 decades: every third labelled
+        let t = Ticks::new(1e-14 / 1.02, 100.0 * 1.02, true, 8);
+        assert_eq!(t.bold.len(), 6, "{:?}", t.bold);
+        assert_eq!((t.bold[0], t.bold[1]), (1e-14, 1e-11));
+        assert_eq!(t.label(1e-14), "1e-14");
+        let t = Ticks::new(0.0098, 1.02, true, 8);
+        assert_eq!(t.bold, [0.01, 0.1, 1.0]);
+        assert!(t.light.contains(&0.05));
     }
 
     #[test]

@@ -306,7 +306,7 @@ pub fn capture_from_samples(path: &Path) -> Result<Option<f64>, LoadError> {
 }
 
 /// The series of a run record: values, sigmas and truth per row; rows the estimator flagged
-/// not valid are left out (counted); the capture is the row flagged `captured`, else the first
+/// not valid are gaps (NaN values, counted); the capture is the row flagged `captured`, else the first
 /// post-capture row.
 pub fn from_record(rec: &RunRecord, name: String, path: &Path) -> Result<RunData, LoadError> {
     let n = rec
@@ -339,14 +339,18 @@ pub fn from_record(rec: &RunRecord, name: String, path: &Path) -> Result<RunData
             capture_t = Some(row.t);
         }
         last_phase = Some(row.phase);
-        if row.flags & estimate_flags::NOT_VALID != 0 || row.values.len() != n {
+        // a row flagged not valid is a gap: its time is kept, its values are not drawn
+        let valid = row.flags & estimate_flags::NOT_VALID == 0 && row.values.len() == n;
+        if !valid {
             skipped += 1;
-            continue;
         }
         for (j, p) in params.iter_mut().enumerate() {
             p.t.push(row.t);
-            p.value.push(row.values[j]);
-            let s = row.sigmas.get(j).copied().unwrap_or(f64::NAN);
+            p.value.push(if valid { row.values[j] } else { f64::NAN });
+            let s = match row.sigmas.get(j) {
+                Some(&s) if valid => s,
+                _ => f64::NAN,
+            };
             p.sigma.as_mut().expect("set above").push(s);
             let tr = row
                 .truth

@@ -29,8 +29,8 @@ pub struct RunData {
     pub params: Vec<ParamSeries>,
     /// The capture instant (s), if the run had one.
     pub capture_t: Option<f64>,
-    /// Rows left out because the estimator flagged them not valid (rejected step,
-    /// non-physical, covariance reset).
+    /// Rows the estimator flagged not valid (rejected step, non-physical, covariance reset):
+    /// their values are NaN, so lines break there.
     pub skipped_rows: usize,
 }
 
@@ -219,19 +219,29 @@ pub fn error_panel(run: &RunData, p: &ParamSeries) -> Option<XyPanel> {
     Some(panel)
 }
 
-/// Several series in one panel, each `(legend label, run, parameter)`: their estimates
-/// (`error == false`, with the truth of the first series that has one) or their errors on a
-/// log axis (`error == true`, relative in %). Series whose run lacks the parameter (or, for
-/// errors, its truth) are left out; None when none is left.
+/// What an overlay panel shows of each series.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Show {
+    /// The estimate, in the parameter's unit, with the truth (dashed).
+    Estimate,
+    /// Estimate / truth (1 = converged): parameters of different scales on one axis.
+    Ratio,
+    /// |estimate - truth| / truth in % (absolute for a zero truth) on a log axis.
+    Error,
+}
+
+/// Several series in one panel, each `(legend label, run, parameter)`, drawn as `show` says.
+/// Series whose run lacks the parameter (or, but for [`Show::Estimate`], its truth) are left
+/// out; None when none is left.
 pub fn overlay_panel(
     title: &str,
     items: &[(String, &RunData, &str)],
-    error: bool,
+    show: Show,
 ) -> Option<XyPanel> {
     let mut panel = XyPanel {
         title: title.to_string(),
         x_label: "t (s)".into(),
-        log_y: error,
+        log_y: show == Show::Error,
         ..XyPanel::default()
     };
     let mut truth: Option<Trace> = None;
@@ -241,32 +251,37 @@ pub fn overlay_panel(
             continue;
         };
         let color = PALETTE[i % PALETTE.len()];
-        if error {
-            let Some(e) = error_panel(run, p) else {
-                continue;
-            };
-            relative &= p.relative();
-            let mut tr = e.traces.into_iter().next().expect("error trace");
-            tr.label = label.clone();
-            tr.color = color;
-            panel.traces.push(tr);
-        } else {
-            panel.traces.push(Trace::line(
-                label.clone(),
-                p.t.iter().copied().zip(p.value.iter().copied()).collect(),
-                color,
-            ));
-            if truth.is_none() && p.has_truth() {
-                truth = Some(
-                    Trace::line(
-                        "truth",
-                        (0..p.t.len()).map(|i| (p.t[i], p.truth_at(i))).collect(),
-                        TRUTH_COLOR,
-                    )
-                    .dashed(),
-                );
+        let points: Vec<(f64, f64)> = match show {
+            Show::Error => {
+                let Some(e) = error_panel(run, p) else {
+                    continue;
+                };
+                relative &= p.relative();
+                e.traces.into_iter().next().expect("error trace").points
             }
-        }
+            Show::Ratio => {
+                if !p.has_truth() {
+                    continue;
+                }
+                (0..p.t.len())
+                    .map(|i| (p.t[i], p.value[i] / p.truth_at(i)))
+                    .collect()
+            }
+            Show::Estimate => {
+                if truth.is_none() && p.has_truth() {
+                    truth = Some(
+                        Trace::line(
+                            "truth",
+                            (0..p.t.len()).map(|i| (p.t[i], p.truth_at(i))).collect(),
+                            TRUTH_COLOR,
+                        )
+                        .dashed(),
+                    );
+                }
+                p.t.iter().copied().zip(p.value.iter().copied()).collect()
+            }
+        };
+        panel.traces.push(Trace::line(label.clone(), points, color));
         if !units.contains(param) {
             units.push(*param);
         }
@@ -275,18 +290,28 @@ pub fn overlay_panel(
         }
     }
     let first = *units.first()?;
-    let one_param = units.len() == 1;
     let unit = if units.iter().all(|u| unit_of(u) == unit_of(first)) {
         unit_of(first)
     } else {
         ""
     };
-    panel.y_label = match (error, relative) {
-        (true, true) => "|relative error| (%)".into(),
-        (true, false) => with_unit("|error|", unit),
-        (false, _) if one_param => with_unit(first, unit),
-        (false, _) => with_unit("estimate", unit),
+    panel.y_label = match show {
+        Show::Error if relative => "|relative error| (%)".into(),
+        Show::Error => with_unit("|error|", unit),
+        Show::Ratio => "estimate / truth".into(),
+        Show::Estimate if units.len() == 1 => with_unit(first, unit),
+        Show::Estimate => with_unit("estimate", unit),
     };
+    if show == Show::Ratio {
+        let (t0, t1) = panel
+            .traces
+            .iter()
+            .flat_map(|t| t.points.iter().map(|q| q.0))
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), t| {
+                (a.min(t), b.max(t))
+            });
+        truth = Some(Trace::line("truth", vec![(t0, 1.0), (t1, 1.0)], TRUTH_COLOR).dashed());
+    }
     panel.traces.extend(truth);
     (!panel.traces.is_empty()).then_some(panel)
 }
@@ -296,11 +321,11 @@ pub fn compare_panel(
     title: &str,
     param: &str,
     runs: &[(String, &RunData)],
-    error: bool,
+    show: Show,
 ) -> Option<XyPanel> {
     let items: Vec<(String, &RunData, &str)> =
         runs.iter().map(|(l, r)| (l.clone(), *r, param)).collect();
-    overlay_panel(title, &items, error)
+    overlay_panel(title, &items, show)
 }
 
 /// Panels per row for `n` parameter panels.
@@ -316,7 +341,7 @@ fn columns(n: usize) -> usize {
 /// truth) and, when there is truth, `errors`.
 pub fn run_figures(run: &RunData) -> Vec<(String, Figure)> {
     let skipped = if run.skipped_rows > 0 {
-        format!(" ({} rows flagged not valid left out)", run.skipped_rows)
+        format!(" ({} rows flagged not valid: gaps)", run.skipped_rows)
     } else {
         String::new()
     };

@@ -204,13 +204,15 @@ fn a_run_directory_is_read_from_its_record_and_plotted_into_it() {
         assert_eq!(run.capture_t, Some(0.1));
         assert_eq!(run.skipped_rows, 1);
         assert_eq!(run.params[1].name, "link4.mass");
-        assert_eq!(run.params[1].t.len(), 19);
+        // the row flagged non-physical is a gap
+        assert_eq!(run.params[1].t.len(), 20);
+        assert!(run.params[1].value[15].is_nan() && run.params[1].value[14].is_finite());
         assert_eq!(run.params[1].truth.as_ref().unwrap()[0], 20.0);
         let files = plot_run(d.path(), None, &[Format::Svg]).unwrap();
         assert_eq!(files.len(), 2);
         assert!(files.iter().all(|f| f.parent() == Some(d.path())));
         let s = svg_text(&files[0]);
-        assert!(s.contains("1 rows flagged not valid left out"));
+        assert!(s.contains("1 rows flagged not valid: gaps"));
         assert!(s.contains("link4.mass (kg)"));
     }
 }
