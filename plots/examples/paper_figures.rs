@@ -1,4 +1,4 @@
-//! The paper's Figs. 10-15 (and Fig. 6, Case I) regenerated from the scenarios of
+//! The paper's Figs. 10-15 (and Fig. 6, Case I, and the Fig. 2 process) regenerated from the scenarios of
 //! deploy/scenarios: each scenario simulated by sensor_sim and estimated by estimator_core in
 //! memory (the same code as `sensor_sim simulate` + `estimator offline`), drawn into
 //! docs/figures/ as PNG and SVG. Figs. 16-17 (the CoM sweep) are drawn from a sweep table when
@@ -13,7 +13,9 @@
 use estimator_core::Estimator;
 use plots::figure::{Figure, Panel, RGBColor, PALETTE};
 use plots::load::CsvTable;
-use plots::run::{compare_panel, estimate_panel, overlay_panel, ParamSeries, RunData, Show};
+use plots::run::{
+    compare_panel, estimate_panel, overlay_panel, run_figures, ParamSeries, RunData, Show,
+};
 use plots::table::{map_figure, MapSpec};
 use plots::{render, Format};
 use sensor_sim::{Scenario, Simulator};
@@ -182,7 +184,10 @@ fn sweep_figure(
 }
 
 fn main() -> Result<(), Error> {
-    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..");
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .ok_or("the plots crate sits in the workspace")?
+        .to_path_buf();
     let mut args = std::env::args().skip(1);
     let (mut out, mut com_sweep) = (root.join("docs/figures"), None);
     while let Some(a) = args.next() {
@@ -231,6 +236,15 @@ fn main() -> Result<(), Error> {
             panels,
         ),
     )?;
+
+    // Fig. 2's process (refine, capture, re-estimate) end to end: every parameter's error
+    let full = figs.run("full_capture_medium")?;
+    if let Some((_, fig)) = run_figures(&full)
+        .into_iter()
+        .find(|(stem, _)| stem == "errors")
+    {
+        figs.write("process_full_capture_medium_errors", fig)?;
+    }
 
     // Figs. 10, 11: post-capture, medium and heavy debris
     let medium = figs.run("case2_postcapture_medium")?;

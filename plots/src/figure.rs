@@ -606,7 +606,7 @@ impl Ticks {
                 .collect();
             let mut light = Vec::new();
             for e in (a - 1)..=b {
-                if every == 1 && decades <= 6 {
+                if every == 1 && decades <= 4 {
                     light.extend((2..10).map(|m| f64::from(m) * 10f64.powi(e)));
                 }
                 light.push(10f64.powi(e));
@@ -639,11 +639,8 @@ impl Ticks {
             let (k0, k1) = ((lo / step).ceil() as i64, (hi / step).floor() as i64);
             (k0..=k1).map(|k| k as f64 * step).collect()
         };
-        let sub = if (step / mag - 2.0).abs() < 1e-9 {
-            4.0
-        } else {
-            5.0
-        };
+        // one light grid line between labels (more only clutter the panel and the file)
+        let sub = 2.0;
         Ticks {
             bold: multiples(step),
             light: multiples(step / sub),
@@ -684,12 +681,27 @@ const MAX_POINTS: usize = 1200;
 
 /// Keeps the first, the last and the extreme points of each of `MAX_POINTS / 2` buckets.
 fn thin(points: Vec<(f64, f64)>) -> Vec<(f64, f64)> {
-    if points.len() <= MAX_POINTS {
+    thin_to(points, MAX_POINTS)
+}
+
+/// [`thin`] to at most about `max` points.
+fn thin_to(points: Vec<(f64, f64)>, max: usize) -> Vec<(f64, f64)> {
+    // the inner points of a flat stretch add nothing (a truth held constant, a known parameter)
+    let points: Vec<(f64, f64)> = (0..points.len())
+        .filter(|&i| {
+            i == 0
+                || i + 1 == points.len()
+                || points[i].1 != points[i - 1].1
+                || points[i].1 != points[i + 1].1
+        })
+        .map(|i| points[i])
+        .collect();
+    if points.len() <= max {
         return points;
     }
-    let buckets = MAX_POINTS / 2;
+    let buckets = (max / 2).max(1);
     let per = points.len().div_ceil(buckets);
-    let mut out = Vec::with_capacity(MAX_POINTS + 2);
+    let mut out = Vec::with_capacity(max + 2);
     for chunk in points.chunks(per) {
         let (mut imin, mut imax) = (0, 0);
         for (i, q) in chunk.iter().enumerate() {
@@ -756,8 +768,15 @@ fn xy_chart<DB: DrawingBackend>(
                 .map_or(b.points.len(), |i| start + i);
             if end > start + 1 {
                 let seg = &b.points[start..end];
-                let upper = thin(seg.iter().map(|q| (q.0, clamp_y(q.2))).collect());
-                let lower = thin(seg.iter().map(|q| (q.0, clamp_y(q.1))).collect());
+                // a soft fill: half the points of a line do
+                let upper = thin_to(
+                    seg.iter().map(|q| (q.0, clamp_y(q.2))).collect(),
+                    MAX_POINTS / 2,
+                );
+                let lower = thin_to(
+                    seg.iter().map(|q| (q.0, clamp_y(q.1))).collect(),
+                    MAX_POINTS / 2,
+                );
                 let poly: Vec<(f64, f64)> =
                     upper.into_iter().chain(lower.into_iter().rev()).collect();
                 chart
@@ -965,6 +984,7 @@ mod tests {
         let t = Ticks::new(0.0098, 1.02, true, 8);
         assert_eq!(t.bold, [0.01, 0.1, 1.0]);
         assert!(t.light.contains(&0.05));
+        assert_eq!(Ticks::new(0.0, 1.0, false, 8).light.len(), 11);
     }
 
     #[test]
@@ -989,6 +1009,8 @@ mod tests {
             (0.0, 5.0),
         );
         assert_eq!(r, vec![vec![(0.0, 1.0)], vec![(2.0, 3.0), (3.0, 5.0)]]);
+        let flat: Vec<(f64, f64)> = (0..100).map(|i| (i as f64, 1.0)).collect();
+        assert_eq!(thin(flat), vec![(0.0, 1.0), (99.0, 1.0)]);
         let many: Vec<(f64, f64)> = (0..10_000).map(|i| (i as f64, (i % 7) as f64)).collect();
         let t = thin(many);
         assert!(t.len() <= MAX_POINTS + 1, "{}", t.len());
