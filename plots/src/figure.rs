@@ -46,8 +46,8 @@ pub enum DrawError {
     },
     #[error("figure \"{title}\": {message}")]
     Empty { title: String, message: String },
-    #[error("the embedded font cannot be loaded")]
-    Font,
+    #[error(transparent)]
+    Font(#[from] font::FontError),
 }
 
 /// The colours of successive series (the matplotlib "tab10" cycle).
@@ -271,7 +271,7 @@ const AXIS_PX: u32 = 15;
 
 /// Draws `fig` to `stem.<ext>` for every format; returns the files written.
 pub fn render(fig: &Figure, stem: &Path, formats: &[Format]) -> Result<Vec<PathBuf>, DrawError> {
-    font::ensure().map_err(|()| DrawError::Font)?;
+    font::ensure()?;
     if fig.panels.is_empty() {
         return Err(DrawError::Empty {
             title: fig.title.clone(),

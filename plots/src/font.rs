@@ -11,8 +11,13 @@ pub const FAMILY: &str = "sans-serif";
 
 static DEJAVU_SANS: &[u8] = include_bytes!("../fonts/DejaVuSans.ttf");
 
+/// The embedded font could not be parsed (a corrupt build).
+#[derive(Debug, Clone, Copy, thiserror::Error)]
+#[error("the embedded font (DejaVu Sans) cannot be loaded")]
+pub struct FontError;
+
 /// Registers the embedded font with plotters (once per process).
-pub fn ensure() -> Result<(), ()> {
+pub fn ensure() -> Result<(), FontError> {
     static DONE: OnceLock<bool> = OnceLock::new();
     let ok = *DONE.get_or_init(|| {
         plotters::style::register_font(FAMILY, FontStyle::Normal, DEJAVU_SANS).is_ok()
@@ -20,7 +25,7 @@ pub fn ensure() -> Result<(), ()> {
     if ok {
         Ok(())
     } else {
-        Err(())
+        Err(FontError)
     }
 }
 

@@ -299,7 +299,7 @@ pub fn capture_from_samples(path: &Path) -> Result<Option<f64>, LoadError> {
     };
     for r in 0..s.rows.len() {
         if s.number(r, g)?.is_some_and(|v| v >= 0.5) {
-            return Ok(s.number(r, tc)?);
+            return s.number(r, tc);
         }
     }
     Ok(None)
