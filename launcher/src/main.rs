@@ -107,6 +107,9 @@ struct Cli {
     #[arg(long, default_value_t = MAX_ESTIMATOR_RESTARTS,
           value_parser = clap::value_parser!(u32).range(0..=i64::from(MAX_ESTIMATOR_RESTARTS)))]
     max_restarts: u32,
+    /// do not draw the run's figures (figure_*.png, figure_*.svg) into the run directory
+    #[arg(long)]
+    no_figures: bool,
 }
 
 /// A killed writer's ring entries stay claimed (iceoryx2 0.10), so each estimator instance
@@ -327,6 +330,9 @@ fn launch(cli: Cli) -> Result<(), LaunchError> {
         sensor_sim_error: None,
         log_errors: Vec::new(),
         record_space_reserved: dir.record.reserved,
+        figures: Vec::new(),
+        figures_skipped: false,
+        figures_error: None,
     };
     let mut run = Run {
         plan: plan(&cli, &checked, &dir.path),
@@ -531,6 +537,14 @@ impl Run<'_> {
                     .push(format!("{e} ({} lines lost)", tail.lines_lost));
             }
         }
+        if self.cli.no_figures {
+            self.record.figures_skipped = true;
+        } else {
+            match draw_figures(&self.out) {
+                Ok(files) => self.record.figures = files,
+                Err(e) => self.record.figures_error = Some(e),
+            }
+        }
         let record = &mut self.record;
         record.estimator_restarts = record.estimator_restart_ms.len();
         // the resources of the run: dead nodes, then the prefix itself once nothing uses it
@@ -603,6 +617,27 @@ fn ended(status: ExitStatus, tail: &child::Tail) -> String {
     match tail.last_error() {
         Some(e) => format!("{}: {e}", describe(status)),
         None => describe(status),
+    }
+}
+
+/// Draws the run's figures into its directory (plots::plot_run); returns their file names, or
+/// why none could be drawn. A plotting failure (even a panic) is reported here and recorded,
+/// and never changes the run's status.
+fn draw_figures(out: &Path) -> Result<Vec<String>, String> {
+    match std::panic::catch_unwind(|| plots::plot_run(out, None, &plots::Format::BOTH)) {
+        Ok(Ok(files)) => Ok(files
+            .iter()
+            .filter_map(|f| f.file_name())
+            .map(|n| n.to_string_lossy().into_owned())
+            .collect()),
+        Ok(Err(e)) => {
+            say!("launcher: warning: no figures: {e}");
+            Err(e.to_string())
+        }
+        Err(_) => {
+            say!("launcher: warning: no figures: the plotting code panicked");
+            Err("the plotting code panicked".to_string())
+        }
     }
 }
 

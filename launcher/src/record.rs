@@ -117,6 +117,13 @@ pub struct LaunchRecord {
     pub log_errors: Vec<String>,
     /// whether space for this record was reserved when the run started
     pub record_space_reserved: bool,
+    /// the run's figures drawn into the run directory (file names)
+    pub figures: Vec<String>,
+    /// `--no-figures` was given
+    pub figures_skipped: bool,
+    /// why no figures could be drawn (the run's status stands)
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub figures_error: Option<String>,
 }
 
 impl LaunchRecord {
