@@ -27,6 +27,10 @@ enum Command {
         /// estimates CSV to write, one row per sample
         #[arg(long, value_name = "FILE")]
         output: PathBuf,
+        /// also write the estimator's own 1-sigma uncertainty of every estimate: same header
+        /// and rows as --output, 0 for a parameter held known at that row
+        #[arg(long, value_name = "SIGMAS_CSV")]
+        sigmas: Option<PathBuf>,
     },
     /// Run as the flight process: subscribe to the sensor services, publish estimates.
     Run(RunArgs),
@@ -190,14 +194,26 @@ fn main() -> ExitCode {
             model,
             input,
             output,
-        } => match estimator_core::offline::run(&model, &input, &output) {
+            sigmas,
+        } => match (estimator_core::offline::OfflineRun {
+            model: &model,
+            input: &input,
+            output: &output,
+            sigmas: sigmas.as_deref(),
+        })
+        .run()
+        {
             Ok(summary) => {
                 eprintln!(
-                    "estimator: {} samples, {} parameters -> {}",
+                    "estimator: {} samples, {} parameters -> {}{}",
                     summary.samples,
                     summary.names.len(),
-                    output.display()
+                    output.display(),
+                    sigmas.map_or(String::new(), |s| format!(", sigmas -> {}", s.display()))
                 );
+                for w in &summary.warnings {
+                    eprintln!("estimator: warning: {w}");
+                }
                 ExitCode::SUCCESS
             }
             Err(e) => {

@@ -10,8 +10,12 @@ use std::process::Command;
 
 fn write_inputs(dir: &Path, samples: &[shared_types::Sample]) {
     std::fs::write(dir.join("model.toml"), common::MODEL).unwrap();
-    let file = std::fs::File::create(dir.join("samples.csv")).unwrap();
-    let mut w = SampleLogWriter::new(file, 3, true).unwrap();
+    write_log(&dir.join("samples.csv"), samples, true);
+}
+
+fn write_log(path: &Path, samples: &[shared_types::Sample], with_gripper: bool) {
+    let file = std::fs::File::create(path).unwrap();
+    let mut w = SampleLogWriter::new(file, 3, with_gripper).unwrap();
     for s in samples {
         w.write(s).unwrap();
     }
@@ -19,6 +23,10 @@ fn write_inputs(dir: &Path, samples: &[shared_types::Sample]) {
 }
 
 fn offline(dir: &Path, input: &str, output: &str) -> std::process::Output {
+    offline_with(dir, input, output, &[])
+}
+
+fn offline_with(dir: &Path, input: &str, output: &str, extra: &[&str]) -> std::process::Output {
     Command::new(env!("CARGO_BIN_EXE_estimator"))
         .args(["offline", "--model"])
         .arg(dir.join("model.toml"))
@@ -26,15 +34,23 @@ fn offline(dir: &Path, input: &str, output: &str) -> std::process::Output {
         .arg(dir.join(input))
         .arg("--output")
         .arg(dir.join(output))
+        .args(extra)
         .output()
         .unwrap()
+}
+
+fn stderr(out: &std::process::Output) -> String {
+    String::from_utf8_lossy(&out.stderr).into_owned()
 }
 
 #[test]
 fn writes_one_row_per_sample_in_reported_order_bit_identically() {
     let dir = tempfile::tempdir().unwrap();
     write_inputs(dir.path(), &common::samples(4000, Some(2000)));
-    assert!(offline(dir.path(), "samples.csv", "a.csv").status.success());
+    let first = offline(dir.path(), "samples.csv", "a.csv");
+    assert!(first.status.success());
+    // a sound run has nothing to warn about
+    assert!(!stderr(&first).contains("warning"), "{}", stderr(&first));
     assert!(offline(dir.path(), "samples.csv", "b.csv").status.success());
     let a = std::fs::read(dir.path().join("a.csv")).unwrap();
     assert_eq!(a, std::fs::read(dir.path().join("b.csv")).unwrap());
@@ -60,7 +76,8 @@ fn writes_one_row_per_sample_in_reported_order_bit_identically() {
     for (j, name) in table.names.iter().enumerate() {
         let id = common::model().robot.parse_param(name).unwrap();
         let err = (last[j] - truth[id.index()]) / truth[id.index()];
-        assert!(err.abs() < 1e-6, "{name}: {err:e}");
+        // measured 1.7e-12 (exact data)
+        assert!(err.abs() < 1e-11, "{name}: {err:e}");
     }
     // shortest round-trip numbers: re-formatting a parsed value gives the same text
     let text = String::from_utf8(a).unwrap();
@@ -150,4 +167,133 @@ fn bad_input_exits_non_zero_naming_file_line_and_field() {
         err.contains("model.toml") && err.contains("(link2).mass = 0"),
         "{err}"
     );
+}
+
+/// `--sigmas`: the header and t column of estimates.csv, each value the estimator's own sigma;
+/// 0 for the parameters held known after the capture; estimates.csv itself unchanged by it.
+#[test]
+fn sigmas_csv_has_the_estimates_rows_with_each_sigma() {
+    let dir = tempfile::tempdir().unwrap();
+    write_inputs(dir.path(), &common::samples(3000, Some(1500)));
+    assert!(offline(dir.path(), "samples.csv", "plain.csv")
+        .status
+        .success());
+    for (model, name) in [
+        (common::MODEL.to_string(), "unit-weight"),
+        (
+            format!("{}{}", common::MODEL, common::NOISE),
+            "noise-weighted",
+        ),
+    ] {
+        std::fs::write(dir.path().join("model.toml"), &model).unwrap();
+        let out = offline_with(
+            dir.path(),
+            "samples.csv",
+            "e.csv",
+            &["--sigmas", dir.path().join("s.csv").to_str().unwrap()],
+        );
+        assert!(out.status.success(), "{name}: {}", stderr(&out));
+        assert!(stderr(&out).contains("sigmas -> "), "{}", stderr(&out));
+        let est = EstimatesTable::load(&dir.path().join("e.csv")).unwrap();
+        let sig = EstimatesTable::load(&dir.path().join("s.csv")).unwrap();
+        assert_eq!((&sig.names, &sig.t), (&est.names, &est.t), "{name}");
+        let held: Vec<usize> = ["link1.mass", "link1.izz", "link2.mass", "link2.izz"]
+            .iter()
+            .map(|n| sig.column(n).unwrap())
+            .collect();
+        for (i, row) in sig.rows.iter().enumerate() {
+            for (j, &s) in row.iter().enumerate() {
+                if i >= 1500 && held.contains(&j) {
+                    assert_eq!(s, 0.0, "{name}: row {i} {} held known", sig.names[j]);
+                } else {
+                    assert!(s > 0.0 && s.is_finite(), "{name}: row {i} col {j}: {s}");
+                }
+            }
+        }
+        // converged on exact data: the sigmas at the end are small against the values
+        let (last_e, last_s) = (est.rows.last().unwrap(), sig.rows.last().unwrap());
+        for j in 0..est.names.len() {
+            assert!(last_s[j] < 1e-3 * last_e[j], "{name}: {}", est.names[j]);
+        }
+    }
+    // without --sigmas the estimates are the same bytes as with it (unit-weight model)
+    std::fs::write(dir.path().join("model.toml"), common::MODEL).unwrap();
+    let out = offline_with(
+        dir.path(),
+        "samples.csv",
+        "with.csv",
+        &["--sigmas", dir.path().join("s.csv").to_str().unwrap()],
+    );
+    assert!(out.status.success());
+    assert_eq!(
+        std::fs::read(dir.path().join("plain.csv")).unwrap(),
+        std::fs::read(dir.path().join("with.csv")).unwrap()
+    );
+}
+
+/// Runs that succeed but should not be trusted exit 0 and say why on stderr: no gripper
+/// column with a post-capture section, no excitation at all, non-physical estimates.
+#[test]
+fn doubtful_runs_exit_zero_with_a_warning() {
+    let dir = tempfile::tempdir().unwrap();
+    write_inputs(dir.path(), &common::samples(1200, None));
+
+    // a post-capture section, but no gripper column in the log
+    write_log(
+        &dir.path().join("no_gripper.csv"),
+        &common::samples(1200, None),
+        false,
+    );
+    let out = offline(dir.path(), "no_gripper.csv", "e.csv");
+    let err = stderr(&out);
+    assert!(out.status.success(), "{err}");
+    assert!(
+        err.contains("warning: the model has an [estimator.post_capture] section but the sample log has no `gripper` column"),
+        "{err}"
+    );
+    assert_eq!(err.matches("warning").count(), 1, "{err}");
+    // with the column (never closed) there is nothing to say
+    let out = offline(dir.path(), "samples.csv", "e.csv");
+    assert!(!stderr(&out).contains("warning"), "{}", stderr(&out));
+
+    // at rest, no torques: the regressor is zero, nothing can be learnt
+    let mut rest = common::samples(600, None);
+    for s in &mut rest {
+        s.q = rest_pose();
+        s.dq = [0.0; shared_types::MAX_DOF];
+        s.ddq = [0.0; shared_types::MAX_DOF];
+        s.tau = [0.0; shared_types::MAX_DOF];
+    }
+    write_log(&dir.path().join("rest.csv"), &rest, true);
+    let out = offline(dir.path(), "rest.csv", "e.csv");
+    let err = stderr(&out);
+    assert!(out.status.success(), "{err}");
+    assert!(
+        err.contains("warning: no excitation at all in the pre-capture phase: the variance of base.mass, base.izz, link1.mass"),
+        "{err}"
+    );
+
+    // the torques reversed: the data imply negative masses and inertias
+    let mut reversed = common::samples(1200, None);
+    for s in &mut reversed {
+        for f in &mut s.tau {
+            *f = -*f;
+        }
+    }
+    write_log(&dir.path().join("reversed.csv"), &reversed, true);
+    let out = offline(dir.path(), "reversed.csv", "e.csv");
+    let err = stderr(&out);
+    assert!(out.status.success(), "{err}");
+    assert!(
+        err.contains("warning: non-physical estimates (a mass or izz <= 0) in ")
+            && err.contains(" of 1200 rows, the first at t = ")
+            && err.contains("at the last row: base.mass = -"),
+        "{err}"
+    );
+}
+
+fn rest_pose() -> [f64; shared_types::MAX_DOF] {
+    let mut q = [0.0; shared_types::MAX_DOF];
+    q[..6].copy_from_slice(&[0.1, -0.2, 0.3, 0.5, -0.4, 0.6]);
+    q
 }

@@ -70,24 +70,43 @@ fn three_link_scenario() -> String {
     s
 }
 
+/// Noise-free: measured 6.5e-9 (upper.izz).
 #[test]
 fn three_links_with_base_forces_all_params_unknown() {
     let (name, worst) = simulate_and_estimate(&three_link_scenario());
-    assert!(worst < 1e-4, "{name}: final error {:.2e}%", worst * 100.0);
+    assert!(worst < 5e-8, "{name}: final error {:.2e}%", worst * 100.0);
 }
 
 /// The paper's middle noise levels on every sensor at once (resolver 0.05 deg, tachometer
 /// 0.003 deg/s, accelerometers 40 micro-g, navigation alike), estimated without forgetting
-/// (constant IPs: lambda = 1 averages the noise instead of tracking it).
+/// (constant IPs: lambda = 1 averages the noise instead of tracking it), by the paper's
+/// unit-weight RLS: biased by the noise in the regressor. The worst final error varies 5x
+/// between seeds (1.1-6.0% over seeds 1-48, median 2.1%), so one seed pins little: the median
+/// over seeds 41-48 is asserted (measured 2.1%; medians of 8 seeds range 1.8-3.0%).
 #[test]
 fn three_links_with_sensor_noise() {
-    let s = three_link_scenario().replace("forgetting = 0.995", "forgetting = 1.0")
-        + "[noise]\nseed = 42\nresolver_sd_deg = 0.05\ntachometer_sd_deg_s = 0.003\naccel_sd_ug = 40.0\nnav_position_sd = 0.001\nnav_angle_sd_deg = 0.05\nnav_velocity_sd = 0.0001\nnav_rate_sd_deg_s = 0.003\n";
-    let (name, worst) = simulate_and_estimate(&s);
-    assert!(worst < 0.05, "{name}: final error {:.2}%", worst * 100.0);
+    let mut worst: Vec<(String, f64)> = (41..=48)
+        .map(|seed| {
+            let s = three_link_scenario().replace("forgetting = 0.995", "forgetting = 1.0")
+                + &format!("[noise]\nseed = {seed}\nresolver_sd_deg = 0.05\ntachometer_sd_deg_s = 0.003\naccel_sd_ug = 40.0\nnav_position_sd = 0.001\nnav_angle_sd_deg = 0.05\nnav_velocity_sd = 0.0001\nnav_rate_sd_deg_s = 0.003\n");
+            simulate_and_estimate(&s)
+        })
+        .collect();
+    worst.sort_by(|a, b| a.1.total_cmp(&b.1));
+    let median = 0.5 * (worst[3].1 + worst[4].1);
     eprintln!(
-        "noisy 3-link: worst final error {name} {:.3}%",
-        worst * 100.0
+        "noisy 3-link: median worst final error {:.3}% (seeds 41-48: {})",
+        median * 100.0,
+        worst
+            .iter()
+            .map(|(n, w)| format!("{n} {:.2}%", w * 100.0))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    assert!(
+        (0.01..0.035).contains(&median),
+        "median worst final error {:.2}%",
+        median * 100.0
     );
 }
 
@@ -130,7 +149,8 @@ fn seven_links_with_capture_reconverges() {
     ];
     s += &format!("com = {{ \"l7\" = [{:?}, {:?}] }}\n", com[0], com[1]);
     let (name, worst) = simulate_and_estimate(&s);
-    assert!(worst < 1e-3, "{name}: final error {:.2e}%", worst * 100.0);
+    // measured 5.6e-9 (l7.izz)
+    assert!(worst < 5e-8, "{name}: final error {:.2e}%", worst * 100.0);
 }
 
 /// The largest robot the limits allow: 8 links, all 18 IPs unknown, base forces.
@@ -174,5 +194,6 @@ fn eight_links_all_eighteen_params_unknown() {
         prior.join(", ")
     );
     let (name, worst) = simulate_and_estimate(&s);
-    assert!(worst < 1e-3, "{name}: final error {:.2e}%", worst * 100.0);
+    // measured 5.5e-11 (a1.izz)
+    assert!(worst < 5e-10, "{name}: final error {:.2e}%", worst * 100.0);
 }

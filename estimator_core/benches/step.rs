@@ -1,6 +1,7 @@
 //! One estimator step (regressor + known/unknown split + RLS update: `Estimator::step`) for
-//! 1..=8 links, with 10 unknowns and with every parameter unknown, side by side with the two
-//! baselines of `support/baselines.rs` (same maths on heap-allocated `DMatrix`; the paper's
+//! 1..=8 links, with 10 unknowns and with every parameter unknown, with and without
+//! `[estimator.noise]` (noise weighting and bias compensation, `estimator_core::noise`), side
+//! by side with the two baselines of `support/baselines.rs` (same maths on heap-allocated `DMatrix`; the paper's
 //! whole-system formulation with explicit Jacobians and an explicit inverse).
 //! `tests/baselines.rs` checks that all three produce the same estimates.
 //!
@@ -41,7 +42,12 @@ fn config_id(n: usize, u: Unknowns) -> String {
     format!("{n}L-{nu}u")
 }
 
-const IMPLS: [&str; 3] = ["ours", "naive_dmatrix", "whole_system_inverse"];
+const IMPLS: [&str; 4] = [
+    "ours",
+    "naive_dmatrix",
+    "whole_system_inverse",
+    "ours_noise",
+];
 
 fn cycle<'a>(samples: &'a [Sample]) -> impl FnMut() -> &'a Sample {
     let mut i = 0;
@@ -75,6 +81,19 @@ fn bench_step(c: &mut Criterion) {
         let mut next = cycle(&stream);
         group.bench_function(BenchmarkId::new(IMPLS[2], &id), |b| {
             b.iter(|| whole.step(black_box(next())))
+        });
+
+        let mut noisy_model = model.clone();
+        noisy_model.estimator.noise = Some(shared_types::NoiseConfig {
+            q: 1.745e-4,
+            dq: 5.236e-5,
+            ddq: 1.0e-4,
+            attitude: None,
+        });
+        let mut weighted = Estimator::new(&noisy_model).unwrap();
+        let mut next = cycle(&stream);
+        group.bench_function(BenchmarkId::new(IMPLS[3], &id), |b| {
+            b.iter(|| weighted.step(black_box(next())).unwrap())
         });
     }
     group.finish();
@@ -118,8 +137,8 @@ fn print_summary(since: SystemTime) {
     println!();
     println!("## estimator step: median time per step (criterion), baseline / ours");
     println!();
-    println!("| links | unknowns | ours (ns) | naive DMatrix (ns) | whole-system + inverse (ns) | naive / ours | whole / ours |");
-    println!("|---:|---:|---:|---:|---:|---:|---:|");
+    println!("| links | unknowns | ours (ns) | naive DMatrix (ns) | whole-system + inverse (ns) | naive / ours | whole / ours | ours + [estimator.noise] (ns) |");
+    println!("|---:|---:|---:|---:|---:|---:|---:|---:|");
     for (n, u) in configs() {
         let id = config_id(n, u);
         let t: Vec<Option<f64>> = IMPLS.iter().map(|i| median_ns(i, &id, since)).collect();
@@ -132,13 +151,14 @@ fn print_summary(since: SystemTime) {
             _ => "-".to_string(),
         };
         println!(
-            "| {n} | {} | {} | {} | {} | {} | {} |",
+            "| {n} | {} | {} | {} | {} | {} | {} | {} |",
             robot(n, u).estimator.estimate.len(),
             cell(t[0]),
             cell(t[1]),
             cell(t[2]),
             ratio(t[1]),
             ratio(t[2]),
+            cell(t[3]),
         );
     }
 }

@@ -1,5 +1,6 @@
 //! Runs `Estimator::step` in a loop for profiling (callgrind / perf):
-//! `step_profile [links] [steps]`, paper robot with 10 unknowns (all for fewer than 5 bodies).
+//! `step_profile [links] [steps] [noise]`, paper robot with 10 unknowns (all for fewer than 5
+//! bodies); a third argument `noise` adds `[estimator.noise]` (the noise-weighted step).
 //! `valgrind --tool=callgrind target/release/examples/step_profile 4 20000`
 
 #[path = "../benches/support/baselines.rs"]
@@ -13,7 +14,15 @@ fn main() {
     let mut args = std::env::args().skip(1);
     let links: usize = args.next().map_or(4, |a| a.parse().expect("links"));
     let steps: usize = args.next().map_or(20_000, |a| a.parse().expect("steps"));
-    let model = robot(links, Unknowns::Ten);
+    let mut model = robot(links, Unknowns::Ten);
+    if args.next().as_deref() == Some("noise") {
+        model.estimator.noise = Some(shared_types::NoiseConfig {
+            q: 1.745e-4,
+            dq: 5.236e-5,
+            ddq: 1.0e-4,
+            attitude: None,
+        });
+    }
     let stream = samples(&model, 1000);
     let mut est = Estimator::new(&model).unwrap();
     for i in 0..steps {

@@ -13,9 +13,10 @@ use shared_types::{ModelFile, MAX_PARAMS};
 use std::path::Path;
 
 /// Bump when the checkpoint layout changes.
-pub const CHECKPOINT_VERSION: u32 = 3;
+pub const CHECKPOINT_VERSION: u32 = 4;
 /// A buffer this large holds the checkpoint of the largest robot (U: 18 x 18, prefilter
-/// states: 2 x 11 x 19 values, at most 10 bytes each in postcard).
+/// states: 2 x 11 x 19 values, or the noise weighting's 4 x 18 x 18 + 3 x 18 + 2 at most;
+/// 8 bytes each in postcard: 13 KB with U).
 pub const CHECKPOINT_CAPACITY: usize = 16 * 1024;
 
 /// FNV-1a over the canonical TOML form of the model: stable across builds and platforms.
@@ -61,7 +62,7 @@ impl<I: Iterator<Item = f64>> Serialize for Values<I> {
 
 #[derive(Serialize)]
 #[serde(bound(serialize = ""))]
-struct CheckpointRef<'a, I: Iterator<Item = f64>> {
+struct CheckpointRef<'a, I: Iterator<Item = f64>, J: Iterator<Item = f64>> {
     version: u32,
     model_fingerprint: u64,
     tick: u64,
@@ -77,6 +78,7 @@ struct CheckpointRef<'a, I: Iterator<Item = f64>> {
     weight: f64,
     prefilter_primed: bool,
     prefilter: Values<I>,
+    noise: Values<J>,
 }
 
 /// A decoded checkpoint: its header and the estimator state (postcard writes a nested struct
@@ -136,6 +138,13 @@ impl Estimator {
             .prefilter()
             .into_iter()
             .flat_map(move |f| f.state(n_dof, n_params));
+        let noise_len = self
+            .bias_compensation()
+            .map_or(0, crate::noise::BiasCompensation::state_len);
+        let noise_values = self
+            .bias_compensation()
+            .into_iter()
+            .flat_map(|bc| bc.state());
         let c = CheckpointRef {
             version: CHECKPOINT_VERSION,
             model_fingerprint: fingerprint,
@@ -156,6 +165,7 @@ impl Estimator {
             weight: rls.weight,
             prefilter_primed: primed,
             prefilter: Values(std::cell::RefCell::new(Some(filter_values)), filter_len),
+            noise: Values(std::cell::RefCell::new(Some(noise_values)), noise_len),
         };
         postcard::to_slice(&c, buf).map_err(CheckpointError::Encode)
     }
@@ -191,11 +201,16 @@ impl Estimator {
                     .estimator
                     .prefilter
                     .map_or(0, |_| 2 * model.robot.n_dof() * (n_params + 1))
+            && match model.estimator.noise {
+                None => s.noise.is_empty(),
+                Some(_) => crate::noise::BiasCompensation::is_state(n, n_params, &s.noise),
+            }
             && s.theta
                 .iter()
                 .chain(&s.rls_theta)
                 .chain(&s.rls_u)
                 .chain(&s.rls_d)
+                .chain(&s.noise)
                 .all(|v| v.is_finite());
         if !consistent {
             return Err(CheckpointError::Inconsistent(format!(

@@ -49,12 +49,15 @@
 //! - [`rls`]: RLS with forgetting in Bierman's U-D form, with a covariance windup guard.
 //! - [`phases`]: pre-capture -> capture -> post-capture ([`Estimator`]).
 //! - [`prefilter`]: identical low-pass on both sides of eq. 31 against accelerometer noise.
+//! - [`noise`]: with `[estimator.noise]`, eq. 31 weighed by its noise, the errors-in-variables
+//!   bias compensated, and the sigma that follows from the noise.
 //! - [`state`]: the estimator's dynamic state, restored from a checkpoint.
 //! - [`checkpoint`]: postcard snapshots of the whole estimator state, bound to the model.
 //! - [`offline`]: a sample log in, an estimates CSV out.
 
 pub mod checkpoint;
 pub mod kinematics;
+pub mod noise;
 pub mod offline;
 pub mod phases;
 pub mod prefilter;

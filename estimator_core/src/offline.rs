@@ -1,10 +1,21 @@
-//! `estimator offline`: a sample log in, an estimates CSV out (INTERFACE.md), through the same
-//! core the running process uses.
+//! `estimator offline`: a sample log in, an estimates CSV out (INTERFACE.md), and with
+//! `--sigmas` the estimator's own 1-sigma of every estimate, through the same core the running
+//! process uses. A run that succeeds but whose estimates should not be trusted says so:
+//! [`OfflineSummary::warnings`].
 
 use crate::phases::{Estimator, EstimatorError, Phase, StepError};
 use shared_types::{EstimatesCsvWriter, ModelError, ModelFile, SampleLogError, SampleLogReader};
+use std::fmt;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
+
+/// A parameter whose variance never fell below this share of the prior's p0 in a phase was not
+/// excited: the data carried less information on it than the prior.
+pub const EXCITATION_SHARE: f64 = 0.5;
+
+/// Non-physical estimates are worth a warning when they are in the last row, or in more than
+/// this share of the rows (a transient of the first step or two, from the wide prior, is not).
+pub const NON_PHYSICAL_SHARE: f64 = 0.01;
 
 /// Failure of an offline run; names the file, line and field.
 #[derive(Debug, thiserror::Error)]
@@ -33,6 +44,79 @@ pub enum OfflineError {
     },
 }
 
+/// Something about a successful run that makes its estimates doubtful.
+#[derive(Debug, Clone, PartialEq)]
+pub enum OfflineWarning {
+    /// Rows whose current unknowns include a mass or izz <= 0 (or NaN): at the last row, or
+    /// in more than [`NON_PHYSICAL_SHARE`] of the rows.
+    NonPhysical {
+        rows: usize,
+        samples: usize,
+        first_t: f64,
+        /// the parameters still non-physical at the last row, with their values
+        at_end: Vec<(String, f64)>,
+    },
+    /// `[estimator.post_capture]` is configured but the log has no `gripper` column: the
+    /// capture cannot be seen, every row was estimated pre-capture.
+    NoGripperColumn,
+    /// In `phase`, these parameters' variance never fell below [`EXCITATION_SHARE`] of p0.
+    NotExcited {
+        phase: Phase,
+        params: Vec<String>,
+        /// every unknown of the phase
+        all: bool,
+    },
+}
+
+impl fmt::Display for OfflineWarning {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            OfflineWarning::NonPhysical {
+                rows,
+                samples,
+                first_t,
+                at_end,
+            } => {
+                write!(
+                    f,
+                    "non-physical estimates (a mass or izz <= 0) in {rows} of {samples} rows, \
+                     the first at t = {first_t} s"
+                )?;
+                if at_end.is_empty() {
+                    write!(f, "; none at the last row")
+                } else {
+                    let list: Vec<String> =
+                        at_end.iter().map(|(n, v)| format!("{n} = {v}")).collect();
+                    write!(f, "; at the last row: {}", list.join(", "))
+                }
+            }
+            OfflineWarning::NoGripperColumn => write!(
+                f,
+                "the model has an [estimator.post_capture] section but the sample log has no \
+                 `gripper` column: a capture cannot be seen, every row was estimated pre-capture"
+            ),
+            OfflineWarning::NotExcited { phase, params, all } => {
+                if *all {
+                    write!(f, "no excitation at all in the {phase} phase: ")?;
+                } else {
+                    write!(f, "poor excitation in the {phase} phase: ")?;
+                }
+                write!(
+                    f,
+                    "the variance of {} never fell below {EXCITATION_SHARE} of the prior's p0 \
+                     (the data carried less information than the prior): {} the prior guess",
+                    params.join(", "),
+                    if params.len() == 1 {
+                        "its estimate is close to"
+                    } else {
+                        "their estimates are close to"
+                    }
+                )
+            }
+        }
+    }
+}
+
 /// What an offline run did.
 #[derive(Debug, Clone, PartialEq)]
 pub struct OfflineSummary {
@@ -40,45 +124,125 @@ pub struct OfflineSummary {
     pub capture_time: Option<f64>,
     pub names: Vec<String>,
     pub final_estimates: Vec<f64>,
+    pub final_sigmas: Vec<f64>,
+    pub warnings: Vec<OfflineWarning>,
+}
+
+/// The files of one offline run.
+#[derive(Debug, Clone, Copy)]
+pub struct OfflineRun<'a> {
+    pub model: &'a Path,
+    pub input: &'a Path,
+    pub output: &'a Path,
+    /// `--sigmas`: the estimator's own 1-sigma of every estimate, same header and rows as
+    /// `output` (0 for a parameter held known at that row)
+    pub sigmas: Option<&'a Path>,
 }
 
 /// Estimates every sample of `input` with the model at `model`, writing `output`.
 pub fn run(model: &Path, input: &Path, output: &Path) -> Result<OfflineSummary, OfflineError> {
-    let model_file = ModelFile::load(model)?;
-    let mut estimator = Estimator::new(&model_file).map_err(|source| OfflineError::Estimator {
-        path: model.to_path_buf(),
-        source,
-    })?;
-    let reader = SampleLogReader::open(input, model_file.robot.n_links())?;
+    OfflineRun {
+        model,
+        input,
+        output,
+        sigmas: None,
+    }
+    .run()
+}
+
+struct CsvOut {
+    path: PathBuf,
+    writer: EstimatesCsvWriter<BufWriter<std::fs::File>>,
+}
+
+impl CsvOut {
+    fn create(path: &Path, names: &[String]) -> Result<CsvOut, OfflineError> {
+        let err = |source| OfflineError::Write {
+            path: path.to_path_buf(),
+            source,
+        };
+        let file = std::fs::File::create(path).map_err(err)?;
+        let writer = EstimatesCsvWriter::new(BufWriter::new(file), names).map_err(err)?;
+        Ok(CsvOut {
+            path: path.to_path_buf(),
+            writer,
+        })
+    }
+
+    fn write(&mut self, t: f64, values: &[f64]) -> Result<(), OfflineError> {
+        self.writer
+            .write(t, values)
+            .map_err(|source| OfflineError::Write {
+                path: self.path.clone(),
+                source,
+            })
+    }
+
+    fn finish(self) -> Result<(), OfflineError> {
+        let path = self.path;
+        self.writer
+            .finish()
+            .and_then(|mut w| w.flush())
+            .map_err(|source| OfflineError::Write { path, source })
+    }
+}
+
+impl OfflineRun<'_> {
+    pub fn run(&self) -> Result<OfflineSummary, OfflineError> {
+        let model_file = ModelFile::load(self.model)?;
+        let mut estimator =
+            Estimator::new(&model_file).map_err(|source| OfflineError::Estimator {
+                path: self.model.to_path_buf(),
+                source,
+            })?;
+        let reader = SampleLogReader::open(self.input, model_file.robot.n_links())?;
+        let names: Vec<String> = estimator
+            .reported_params()
+            .iter()
+            .map(|id| model_file.robot.param_name(*id).to_string())
+            .collect();
+        let mut estimates = CsvOut::create(self.output, &names)?;
+        let mut sigmas = self
+            .sigmas
+            .map(|path| CsvOut::create(path, &names))
+            .transpose()?;
+        let summary = estimate_log(
+            &mut estimator,
+            &model_file,
+            reader,
+            self.input,
+            |t, values, sigma| {
+                estimates.write(t, values)?;
+                match &mut sigmas {
+                    Some(s) => s.write(t, sigma),
+                    None => Ok(()),
+                }
+            },
+        )?;
+        estimates.finish()?;
+        if let Some(s) = sigmas {
+            s.finish()?;
+        }
+        Ok(summary)
+    }
+}
+
+/// Runs the estimator over a log, handing `(t, estimates, sigmas)` after every sample to
+/// `emit`, and collects the summary and its warnings.
+pub fn estimate_log<R: std::io::BufRead>(
+    estimator: &mut Estimator,
+    model: &ModelFile,
+    mut reader: SampleLogReader<R>,
+    input: &Path,
+    mut emit: impl FnMut(f64, &[f64], &[f64]) -> Result<(), OfflineError>,
+) -> Result<OfflineSummary, OfflineError> {
     let names: Vec<String> = estimator
         .reported_params()
         .iter()
-        .map(|id| model_file.robot.param_name(*id).to_string())
+        .map(|id| model.robot.param_name(*id).to_string())
         .collect();
-    let write_err = |source| OfflineError::Write {
-        path: output.to_path_buf(),
-        source,
-    };
-    let file = std::fs::File::create(output).map_err(write_err)?;
-    let mut writer = EstimatesCsvWriter::new(BufWriter::new(file), &names).map_err(write_err)?;
-    let summary = estimate_log(&mut estimator, reader, input, |t, values| {
-        writer.write(t, values)
-    })?;
-    writer
-        .finish()
-        .and_then(|mut w| w.flush())
-        .map_err(write_err)?;
-    Ok(OfflineSummary { names, ..summary })
-}
-
-/// Runs the estimator over a log, handing `(t, estimates)` after every sample to `emit`.
-pub fn estimate_log<R: std::io::BufRead>(
-    estimator: &mut Estimator,
-    mut reader: SampleLogReader<R>,
-    input: &Path,
-    mut emit: impl FnMut(f64, &[f64]) -> std::io::Result<()>,
-) -> Result<OfflineSummary, OfflineError> {
-    let mut samples = 0;
+    let mut excitation = Excitation::new(names.len());
+    let (mut samples, mut non_physical_rows, mut first_non_physical) = (0, 0, None);
     let mut capture_time = None;
     while let Some(sample) = reader.next() {
         let sample = sample?;
@@ -91,11 +255,14 @@ pub fn estimate_log<R: std::io::BufRead>(
             })?;
         if report.captured_now {
             capture_time = Some(sample.t);
+            excitation.end_phase(Phase::PreCapture, &names);
         }
-        emit(sample.t, estimator.estimates()).map_err(|source| OfflineError::Write {
-            path: PathBuf::from("<estimates>"),
-            source,
-        })?;
+        excitation.take(estimator);
+        if report.non_physical > 0 {
+            non_physical_rows += 1;
+            first_non_physical.get_or_insert(sample.t);
+        }
+        emit(sample.t, estimator.estimates(), estimator.sigmas())?;
         samples += 1;
     }
     if samples == 0 {
@@ -104,10 +271,78 @@ pub fn estimate_log<R: std::io::BufRead>(
         });
     }
     debug_assert!(capture_time.is_none() || estimator.phase() == Phase::PostCapture);
+    let mut warnings = Vec::new();
+    let many = non_physical_rows as f64 > NON_PHYSICAL_SHARE * samples as f64;
+    if let Some(first_t) = first_non_physical.filter(|_| many || estimator.non_physical() > 0) {
+        let unknown = estimator.unknown();
+        let at_end = estimator
+            .reported_params()
+            .iter()
+            .zip(estimator.estimates())
+            .zip(&names)
+            .filter(|((id, v), _)| unknown.contains(&id.index()) && (v.is_nan() || **v <= 0.0))
+            .map(|((_, v), n)| (n.clone(), *v))
+            .collect();
+        warnings.push(OfflineWarning::NonPhysical {
+            rows: non_physical_rows,
+            samples,
+            first_t,
+            at_end,
+        });
+    }
+    if model.estimator.post_capture.is_some() && !reader.has_gripper() {
+        warnings.push(OfflineWarning::NoGripperColumn);
+    }
+    excitation.end_phase(estimator.phase(), &names);
+    warnings.extend(excitation.warnings);
     Ok(OfflineSummary {
         samples,
         capture_time,
-        names: Vec::new(),
+        names,
         final_estimates: estimator.estimates().to_vec(),
+        final_sigmas: estimator.sigmas().to_vec(),
+        warnings,
     })
+}
+
+/// Per phase, the smallest variance share of p0 each estimated parameter reached.
+struct Excitation {
+    least: Vec<Option<f64>>,
+    warnings: Vec<OfflineWarning>,
+}
+
+impl Excitation {
+    fn new(n: usize) -> Self {
+        Excitation {
+            least: vec![None; n],
+            warnings: Vec::new(),
+        }
+    }
+
+    fn take(&mut self, estimator: &Estimator) {
+        for (i, least) in self.least.iter_mut().enumerate() {
+            if let Some(share) = estimator.prior_share(i) {
+                *least = Some(least.map_or(share, |l: f64| l.min(share)));
+            }
+        }
+    }
+
+    fn end_phase(&mut self, phase: Phase, names: &[String]) {
+        let estimated = self.least.iter().filter(|l| l.is_some()).count();
+        let params: Vec<String> = self
+            .least
+            .iter()
+            .zip(names)
+            .filter(|(l, _)| l.is_some_and(|l| l.is_nan() || l >= EXCITATION_SHARE))
+            .map(|(_, n)| n.clone())
+            .collect();
+        if !params.is_empty() {
+            self.warnings.push(OfflineWarning::NotExcited {
+                phase,
+                all: params.len() == estimated,
+                params,
+            });
+        }
+        self.least.fill(None);
+    }
 }

@@ -2,6 +2,7 @@
 //! capture (gripper closes) the unknown set switches, restart values and the new CoM apply and
 //! the covariance of the unknowns is reset; post-capture estimation of the changed IPs.
 
+use crate::noise::{BiasCompensation, EquationNoise};
 use crate::prefilter::Prefilter;
 use crate::regressor::{KnownUnknownSplit, Regressor, RegressorMatrix};
 use crate::rls::Rls;
@@ -33,6 +34,12 @@ impl fmt::Display for Phase {
 pub enum EstimatorError {
     #[error("{0} unknowns requested; at most {MAX_PARAMS} supported")]
     TooManyUnknowns(usize),
+    #[error(
+        "estimator.prefilter and [estimator.noise] together: the noise weighting needs white \
+         noise per sample, which the prefilter correlates over samples; give one of them \
+         (the noise weighting also compensates the bias the prefilter only reduces)"
+    )]
+    NoiseWithPrefilter,
 }
 
 /// A sample was rejected; the estimator state is untouched.
@@ -82,10 +89,18 @@ pub struct Estimator {
     rls: Rls,
     regressor: Regressor,
     prefilter: Option<Prefilter>,
+    /// `[estimator.noise]`: the equations' noise (whitening) and the errors-in-variables
+    /// compensation (`noise`); None: the paper's unit-weight RLS
+    noise: Option<(EquationNoise, BiasCompensation)>,
+    /// the a-priori parameters (the noise weighting falls back on them when the current
+    /// estimates make the row covariance singular)
+    theta_prior: [f64; MAX_PARAMS],
     /// `[estimator.sensor_range]`: samples beyond it are refused
     sensor_range: SensorRange,
     tau: [f64; MAX_DOF],
     y_u: RegressorMatrix,
+    /// with `[estimator.noise]` after a capture: the held parameters' whitened columns
+    y_held: RegressorMatrix,
     rhs: [f64; MAX_DOF],
     reported: Vec<ParamId>,
     /// index among the current unknowns of each reported parameter (None while held known)
@@ -104,6 +119,9 @@ impl Estimator {
         if most > MAX_PARAMS {
             return Err(EstimatorError::TooManyUnknowns(most));
         }
+        if cfg.noise.is_some() && cfg.prefilter.is_some() {
+            return Err(EstimatorError::NoiseWithPrefilter);
+        }
         let mut theta = [0.0; MAX_PARAMS];
         model.robot.theta(&mut theta);
         let split = KnownUnknownSplit::new(&cfg.estimate);
@@ -112,6 +130,7 @@ impl Estimator {
             theta_u[j] = theta[c];
         }
         let reported = cfg.reported_params();
+        let n_unknown = split.unknown().len();
         let mut est = Estimator {
             robot: model.robot.clone(),
             geometry: model.robot.geometry(),
@@ -123,9 +142,18 @@ impl Estimator {
             split,
             regressor: Regressor::new(),
             prefilter: cfg.prefilter.as_ref().map(Prefilter::new),
+            noise: cfg.noise.as_ref().map(|n| {
+                let theta_u = &theta_u[..n_unknown];
+                (
+                    EquationNoise::new(n),
+                    BiasCompensation::new(theta_u, cfg.p0),
+                )
+            }),
+            theta_prior: theta,
             sensor_range: cfg.sensor_range,
             tau: [0.0; MAX_DOF],
             y_u: RegressorMatrix::zeros(),
+            y_held: RegressorMatrix::zeros(),
             rhs: [0.0; MAX_DOF],
             estimates: vec![0.0; reported.len()],
             sigmas: vec![0.0; reported.len()],
@@ -164,6 +192,17 @@ impl Estimator {
     /// Standard deviation from P for each reported parameter (0 while it is held known).
     pub fn sigmas(&self) -> &[f64] {
         &self.sigmas
+    }
+
+    /// For each reported parameter estimated in the current phase, its variance as a share of
+    /// the prior's `p0` (1 before any data; much less once the data inform it); None while it
+    /// is held known. With `[estimator.noise]` the variance of the reported (compensated)
+    /// estimate, else that of the RLS's P.
+    pub fn prior_share(&self, reported: usize) -> Option<f64> {
+        self.reported_slot[reported].map(|j| match &self.noise {
+            None => self.rls.variance(j) / self.p0,
+            Some((_, bc)) => bc.covariance()[(j, j)] / self.p0,
+        })
     }
 
     /// Every parameter's value in use, in regressor column order.
@@ -208,6 +247,9 @@ impl Estimator {
         if let Some(f) = &mut self.prefilter {
             f.restore(c.prefilter_primed, &c.prefilter, n_dof, n_params);
         }
+        if let Some((_, bc)) = &mut self.noise {
+            bc.restore(c.rls_theta.len(), &c.noise);
+        }
         self.phase = if c.post_capture {
             Phase::PostCapture
         } else {
@@ -219,6 +261,11 @@ impl Estimator {
     /// The RLS state of the current unknowns.
     pub fn rls(&self) -> &Rls {
         &self.rls
+    }
+
+    /// With `[estimator.noise]`: the bias-compensation state (`noise` module).
+    pub fn bias_compensation(&self) -> Option<&BiasCompensation> {
+        self.noise.as_ref().map(|(_, bc)| bc)
     }
 
     /// Takes in one sample (paper eq. 31 + RLS). A rejected sample leaves the state untouched.
@@ -245,11 +292,44 @@ impl Estimator {
             &mut self.y_u,
             &mut self.rhs,
         );
-        let update = self
-            .rls
-            .update(&self.y_u, &self.rhs, self.regressor.n_dof());
-        for (j, &c) in self.split.unknown().iter().enumerate() {
-            self.theta[c] = self.rls.theta()[j];
+        let rows = self.regressor.n_dof();
+        if let Some((equations, bc)) = &mut self.noise {
+            let (g, split, h) = (&self.geometry, &self.split, bc.covariance());
+            let theta = if equations.linearize(g, s, &self.theta, split, h) {
+                &self.theta
+            } else {
+                // the current estimates make R singular (e.g. non-physical): weigh by the prior
+                equations.linearize(g, s, &self.theta_prior, split, h);
+                &self.theta_prior
+            };
+            equations.whiten(&self.split, &mut self.y_u, &mut self.rhs, theta);
+        }
+        let update = self.rls.update(&self.y_u, &self.rhs, rows);
+        match &mut self.noise {
+            None => {
+                for (j, &c) in self.split.unknown().iter().enumerate() {
+                    self.theta[c] = self.rls.theta()[j];
+                }
+            }
+            Some((equations, bc)) => {
+                if update.covariance_reset {
+                    bc.restart();
+                } else {
+                    equations.whiten_columns(&self.regressor.y, bc.held(), &mut self.y_held);
+                    bc.accumulate(
+                        self.rls.forgetting(),
+                        &self.y_u,
+                        &self.y_held,
+                        rows,
+                        equations.bias_information(),
+                        equations.bias_offset(),
+                    );
+                }
+                bc.solve(&self.rls);
+                for (j, &c) in self.split.unknown().iter().enumerate() {
+                    self.theta[c] = bc.theta()[j];
+                }
+            }
         }
         self.publish();
         Ok(StepReport {
@@ -301,6 +381,8 @@ impl Estimator {
         for &(id, v) in &pc.initial {
             self.theta[id.index()] = v;
         }
+        let old_unknown: heapless::Vec<usize, MAX_PARAMS> =
+            self.split.unknown().iter().copied().collect();
         self.split = KnownUnknownSplit::new(&pc.estimate);
         let mut theta_u = [0.0; MAX_PARAMS];
         let n = self.split.unknown().len();
@@ -308,6 +390,13 @@ impl Estimator {
             theta_u[j] = self.theta[c];
         }
         self.rls.reset(&theta_u[..n], self.p0);
+        if let Some((_, bc)) = &mut self.noise {
+            // a held parameter given a restart value is held at that value, not at its estimate
+            let restarted: heapless::Vec<usize, MAX_PARAMS> =
+                pc.initial.iter().map(|(id, _)| id.index()).collect();
+            bc.hold(&old_unknown, &self.split, &restarted);
+            bc.reset(&theta_u[..n], self.p0);
+        }
         if let Some(f) = &mut self.prefilter {
             f.reset();
         }
@@ -325,7 +414,10 @@ impl Estimator {
     fn publish(&mut self) {
         for (i, id) in self.reported.iter().enumerate() {
             self.estimates[i] = self.theta[id.index()];
-            self.sigmas[i] = self.reported_slot[i].map_or(0.0, |j| self.rls.sigma(j));
+            self.sigmas[i] = self.reported_slot[i].map_or(0.0, |j| match &self.noise {
+                None => self.rls.sigma(j),
+                Some((_, bc)) => bc.sigma(j),
+            });
         }
     }
 }

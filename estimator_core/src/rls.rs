@@ -141,6 +141,22 @@ impl Rls {
         &self.theta[..self.n]
     }
 
+    /// The forgetting factor lambda.
+    pub fn forgetting(&self) -> f64 {
+        self.forgetting
+    }
+
+    /// The initial variance p0 (P0 = p0 I, and the value P is reset to).
+    pub fn p0(&self) -> f64 {
+        self.p0
+    }
+
+    /// The factors of `P = U D U'`: U unit upper triangular (strict upper part of the leading
+    /// n x n block in use), D's diagonal.
+    pub fn factors(&self) -> (&Covariance, &[f64]) {
+        (&self.u, &self.d[..self.n])
+    }
+
     /// P = U D U' (leading n x n block; zero elsewhere).
     pub fn covariance(&self) -> Covariance {
         let n = self.n;

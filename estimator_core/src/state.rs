@@ -25,4 +25,7 @@ pub struct EstimatorState {
     pub prefilter_primed: bool,
     /// the regressor prefilter's state (empty without a prefilter)
     pub prefilter: Vec<f64>,
+    /// with `[estimator.noise]`: the bias-compensation accumulators B, M (n x n column-major),
+    /// c (`noise::BiasCompensation::state`); empty without
+    pub noise: Vec<f64>,
 }

@@ -3,12 +3,19 @@
 
 mod common;
 
+#[path = "../benches/support/baselines.rs"]
+mod baselines;
+
 use estimator_core::checkpoint::{self, model_fingerprint, CheckpointError, CHECKPOINT_CAPACITY};
 use estimator_core::{Estimator, Phase};
 
 #[test]
 fn restored_estimator_continues_bit_identically_before_and_after_capture() {
-    for model in [common::model(), common::model_with_prefilter()] {
+    for model in [
+        common::model(),
+        common::model_with_prefilter(),
+        common::model_with_noise(),
+    ] {
         resume_bit_identically(&model);
     }
 }
@@ -66,4 +73,23 @@ fn refuses_another_model_another_version_and_garbage() {
 
     let err = Estimator::from_checkpoint(&model, &bytes[..bytes.len() / 2]).unwrap_err();
     assert!(matches!(err, CheckpointError::Decode(_)), "{err}");
+}
+
+/// The largest state fits the fixed checkpoint buffer: 8 links, all 18 parameters unknown,
+/// with the noise weighting's accumulators.
+#[test]
+fn the_largest_noise_weighted_state_fits_the_buffer() {
+    let mut model = baselines::robot(8, baselines::Unknowns::All);
+    model.estimator.noise = common::model_with_noise().estimator.noise;
+    let mut est = Estimator::new(&model).unwrap();
+    for s in &baselines::samples(&model, 50) {
+        est.step(s).unwrap();
+    }
+    let mut buf = [0u8; CHECKPOINT_CAPACITY];
+    let fp = model_fingerprint(&model);
+    let len = est.encode_checkpoint(fp, 49, 0.49, &mut buf).unwrap().len();
+    assert!(len > 10_000 && len <= CHECKPOINT_CAPACITY, "{len} bytes");
+    let (restored, _) = Estimator::from_checkpoint(&model, &buf[..len]).unwrap();
+    assert_eq!(restored.estimates(), est.estimates());
+    assert_eq!(restored.sigmas(), est.sigmas());
 }

@@ -1,10 +1,12 @@
-//! The per-sample path (regressor + known/unknown split + RLS + capture switch) allocates
-//! nothing, and neither does encoding a checkpoint: counted with a global allocator over
-//! thousands of samples.
+//! The per-sample path (regressor + known/unknown split + RLS + capture switch, with the
+//! prefilter or the noise weighting) allocates nothing, and neither does encoding a
+//! checkpoint: counted with a global allocator over thousands of samples, on the test's own
+//! thread only (the test harness's threads allocate whenever they like).
 
 mod common;
 
 use estimator_core::Estimator;
+use shared_types::ModelFile;
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 
@@ -46,16 +48,25 @@ static GLOBAL: Counting = Counting;
 
 #[test]
 fn estimator_step_allocates_nothing_over_thousands_of_samples() {
-    let samples = common::samples(6000, Some(3000));
     // with the regressor prefilter, so its path is counted too
-    let mut est = Estimator::new(&common::model_with_prefilter()).unwrap();
+    allocates_nothing(&common::model_with_prefilter());
+}
+
+#[test]
+fn noise_weighted_step_allocates_nothing_over_thousands_of_samples() {
+    allocates_nothing(&common::model_with_noise());
+}
+
+fn allocates_nothing(model: &ModelFile) {
+    let samples = common::samples(6000, Some(3000));
+    let mut est = Estimator::new(model).unwrap();
     let mut poisoned = samples[10];
     poisoned.ddq[4] = f64::NAN;
 
-    let fingerprint =
-        estimator_core::checkpoint::model_fingerprint(&common::model_with_prefilter());
+    let fingerprint = estimator_core::checkpoint::model_fingerprint(model);
     let mut checkpoint = vec![0u8; estimator_core::checkpoint::CHECKPOINT_CAPACITY];
 
+    let before = ALLOCATIONS.with(Cell::get);
     COUNTING.with(|c| c.set(true));
     let mut captures = 0;
     let mut rejected = 0;
@@ -71,7 +82,7 @@ fn estimator_step_allocates_nothing_over_thousands_of_samples() {
         }
     }
     COUNTING.with(|c| c.set(false));
-    let allocations = ALLOCATIONS.with(Cell::get);
+    let allocations = ALLOCATIONS.with(Cell::get) - before;
 
     assert_eq!(allocations, 0, "allocations in the per-sample path");
     assert_eq!(captures, 1);

@@ -23,7 +23,8 @@ fn converges_before_and_after_capture() {
     }
     assert_eq!(est.phase(), Phase::PreCapture);
     let pre = rel_err(&est, &common::truth(false));
-    assert!(pre.iter().all(|e| *e < 1e-6), "pre-capture errors {pre:?}");
+    // measured 1.4e-12 (exact data)
+    assert!(pre.iter().all(|e| *e < 1e-11), "pre-capture errors {pre:?}");
 
     let report = est.step(&samples[3000]).unwrap();
     assert!(report.captured_now);
@@ -35,7 +36,7 @@ fn converges_before_and_after_capture() {
     let post = rel_err(&est, &common::truth(true));
     // link1 and link2 were held at their refined pre-capture values
     assert!(
-        post.iter().all(|e| *e < 1e-6),
+        post.iter().all(|e| *e < 1e-11),
         "post-capture errors {post:?}"
     );
     let held = est
@@ -55,14 +56,60 @@ fn prefilter_keeps_exact_data_exact() {
         est.step(s).unwrap();
     }
     let pre = rel_err(&est, &common::truth(false));
-    assert!(pre.iter().all(|e| *e < 1e-6), "pre-capture errors {pre:?}");
+    // measured 1.4e-12 (exact data)
+    assert!(pre.iter().all(|e| *e < 1e-11), "pre-capture errors {pre:?}");
     for s in &samples[3000..] {
         est.step(s).unwrap();
     }
     let post = rel_err(&est, &common::truth(true));
     assert!(
-        post.iter().all(|e| *e < 1e-6),
+        post.iter().all(|e| *e < 1e-11),
         "post-capture errors {post:?}"
+    );
+}
+
+/// With `[estimator.noise]` on exact data the compensation removes a bias that is not there,
+/// so the estimate moves by about B / A: within its own sigma, which is small; through a
+/// capture, and held parameters report sigma 0.
+#[test]
+fn noise_weighting_stays_within_its_sigma_on_exact_data_through_a_capture() {
+    let samples = common::samples(6000, Some(3000));
+    let mut est = Estimator::new(&common::model_with_noise()).unwrap();
+    let within = |est: &Estimator, truth: &[f64]| {
+        for (j, id) in est.reported_params().iter().enumerate() {
+            let (e, sigma) = (est.estimates()[j] - truth[id.index()], est.sigmas()[j]);
+            if sigma > 0.0 {
+                // measured |e| / sigma <= 0.06, sigma <= 3.7e-4 of the value
+                assert!(e.abs() < 0.3 * sigma, "param {j}: error {e} sigma {sigma}");
+                assert!(sigma < 1e-3 * truth[id.index()], "param {j}: sigma {sigma}");
+            }
+        }
+    };
+    for s in &samples[..3000] {
+        est.step(s).unwrap();
+    }
+    within(&est, &common::truth(false));
+    assert!(est.bias_compensation().unwrap().compensated());
+    for s in &samples[3000..] {
+        est.step(s).unwrap();
+    }
+    within(&est, &common::truth(true));
+    let held = est
+        .reported_params()
+        .iter()
+        .position(|id| id.index() == 2)
+        .unwrap();
+    assert_eq!(est.sigmas()[held], 0.0);
+}
+
+#[test]
+fn noise_weighting_and_prefilter_together_are_refused() {
+    let mut model = common::model_with_noise();
+    model.estimator.prefilter = common::model_with_prefilter().estimator.prefilter;
+    let err = Estimator::new(&model).unwrap_err().to_string();
+    assert!(
+        err.contains("estimator.prefilter and [estimator.noise]"),
+        "{err}"
     );
 }
 
@@ -208,5 +255,6 @@ fn ten_minute_zero_excitation_hold_neither_winds_up_nor_moves_estimates() {
         est.step(s).unwrap();
     }
     let err = rel_err(&est, &common::truth(false));
-    assert!(err.iter().all(|e| *e < 1e-6), "after the hold: {err:?}");
+    // measured 4.5e-14
+    assert!(err.iter().all(|e| *e < 5e-13), "after the hold: {err:?}");
 }

@@ -406,6 +406,11 @@ impl Monitor {
             };
             let _ = writeln!(s, "{:>14.4e}", last.sigmas[j]);
         }
+        s.push_str(
+            "sigma: the estimator's own 1-sigma; with [estimator.noise] from the sensor noise, \
+             bias-compensated; without, from the force residuals only (blind to the noise \
+             bias: optimistic on noisy data)\n",
+        );
         s
     }
 

@@ -4,6 +4,8 @@
 
 #![allow(dead_code)]
 
+pub mod monte_carlo;
+
 use estimator_core::regressor::Regressor;
 use shared_types::{ModelFile, Sample, BASE_DOF, MAX_PARAMS};
 use std::path::Path;
@@ -56,6 +58,15 @@ pub fn model_with_prefilter() -> ModelFile {
     );
     ModelFile::parse(&text, Path::new("test-prefilter.toml")).unwrap()
 }
+
+/// The same model with `[estimator.noise]` (the noise-weighted, bias-compensated RLS).
+pub fn model_with_noise() -> ModelFile {
+    let text = format!("{MODEL}{NOISE}");
+    ModelFile::parse(&text, Path::new("test-noise.toml")).unwrap()
+}
+
+/// `[estimator.noise]` at the levels of `../shared/NOISE.md` (0.01 deg, 0.003 deg/s, 1e-4).
+pub const NOISE: &str = "[estimator.noise]\nq = 1.745e-4\ndq = 5.236e-5\nddq = 1.0e-4\n";
 
 /// True parameters before and after capture (link3 becomes arm + payload).
 pub fn truth(captured: bool) -> [f64; MAX_PARAMS] {
