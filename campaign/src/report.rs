@@ -1,0 +1,183 @@
+//! The files of a campaign, in its `--out` directory:
+//! - `campaign.csv`: one row per method, evaluation time and parameter, the columns `plot table`
+//!   reads by name (`method, parameter, t, rms_error, mean_error, bound, ratio, consistency`,
+//!   parameter units) and the same in % of the true value (`*_pct`), the number of draws and
+//!   the estimator's mean own sigma;
+//! - `campaign.md`: the same as a markdown table (methods side by side), with the settings;
+//! - `truth_model.toml`, `truth_samples.csv`: the true robot with the campaign's
+//!   `[estimator.noise]` and the noise-free run, the inputs of `estimator crb` for the bound.
+
+use crate::run::CampaignResult;
+use crate::stats::Row;
+use std::collections::BTreeSet;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+/// A report file that cannot be written.
+#[derive(Debug, thiserror::Error)]
+pub enum ReportError {
+    #[error("output directory {path}: cannot create: {source}")]
+    CreateDir {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{path}: cannot write: {source}")]
+    Write {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+}
+
+impl ReportError {
+    pub fn write(path: &Path) -> impl FnOnce(std::io::Error) -> ReportError {
+        let path = path.to_path_buf();
+        move |source| ReportError::Write { path, source }
+    }
+
+    pub fn create(path: &Path) -> impl FnOnce(std::io::Error) -> ReportError {
+        let path = path.to_path_buf();
+        move |source| ReportError::CreateDir { path, source }
+    }
+}
+
+/// The header of `campaign.csv`.
+pub const CSV_HEADER: &str = "method,parameter,t,draws,non_finite,truth,mean_error,rms_error,\
+mean_error_pct,rms_error_pct,bound,bound_pct,ratio,consistency,mean_sigma,mean_sigma_pct";
+
+fn field(v: Option<f64>) -> String {
+    v.map_or_else(String::new, |v| format!("{v}"))
+}
+
+/// `campaign.csv` as text.
+pub fn csv(rows: &[Row]) -> String {
+    let mut s = String::from(CSV_HEADER);
+    s.push('\n');
+    for r in rows {
+        let a = &r.stats;
+        let fields = [
+            r.method.clone(),
+            r.parameter.clone(),
+            format!("{}", r.t),
+            a.draws.to_string(),
+            a.non_finite.to_string(),
+            format!("{}", r.truth),
+            field(a.mean_error()),
+            field(a.rms_error()),
+            field(r.pct(a.mean_error())),
+            field(r.pct(a.rms_error())),
+            field(r.bound),
+            field(r.pct(r.bound)),
+            field(r.rms_over_bound()),
+            field(a.anees()),
+            field(a.mean_sigma()),
+            field(r.pct(a.mean_sigma())),
+        ];
+        s.push_str(&fields.join(","));
+        s.push('\n');
+    }
+    s
+}
+
+/// About three significant digits, exponent form outside 1e-3..1e5.
+pub fn short(v: Option<f64>) -> String {
+    let Some(v) = v else { return "-".into() };
+    if v == 0.0 || !v.is_finite() {
+        return format!("{v}");
+    }
+    let mag = v.abs().log10().floor();
+    if !(-3.0..5.0).contains(&mag) {
+        format!("{v:.2e}")
+    } else {
+        format!("{v:.*}", (2.0 - mag).max(0.0) as usize)
+    }
+}
+
+/// `campaign.md` as text.
+pub fn markdown(res: &CampaignResult) -> String {
+    let mut s = String::new();
+    let seeds = match (res.seeds.first(), res.seeds.last()) {
+        (Some(a), Some(b)) if res.seeds.len() > 1 => format!("seeds {a}..={b}"),
+        (Some(a), _) => format!("seed {a}"),
+        _ => String::new(),
+    };
+    let n = &res.settings.noise;
+    let p = &res.settings.prefilter;
+    let _ = writeln!(
+        s,
+        "**{}**: {} draws ({seeds}), lambda {}; rls+prefilter at {} Hz; [estimator.noise] q \
+         {:.3e}, dq {:.3e}, ddq {:.3e}; bound: {}",
+        res.scenario,
+        res.seeds.len(),
+        res.forgetting,
+        p.cutoff_hz,
+        n.q,
+        n.dq,
+        n.ddq,
+        res.bound_source.as_deref().unwrap_or("none given")
+    );
+    for note in &res.notes {
+        let _ = writeln!(s, "- {note}");
+    }
+    let _ = writeln!(s);
+    let methods: Vec<&str> = res.methods.iter().map(|m| m.name()).collect();
+    let _ = write!(s, "| t (s) | parameter | bound % |");
+    for m in &methods {
+        let _ = write!(s, " {m}: RMS % | mean % | RMS/bound | ANEES |");
+    }
+    let _ = writeln!(s);
+    let _ = write!(s, "|---|---|---|");
+    for _ in &methods {
+        let _ = write!(s, "---|---|---|---|");
+    }
+    let _ = writeln!(s);
+    // one line per (time, parameter), in time order, parameters in the first method's order
+    let mut keys: Vec<(f64, String)> = Vec::new();
+    let mut seen = BTreeSet::new();
+    for r in &res.rows {
+        if seen.insert((r.t.to_bits(), r.parameter.clone())) {
+            keys.push((r.t, r.parameter.clone()));
+        }
+    }
+    keys.sort_by(|a, b| a.0.total_cmp(&b.0));
+    for (t, param) in keys {
+        let of = |m: &str| {
+            res.rows
+                .iter()
+                .find(|r| r.method == m && r.t == t && r.parameter == param)
+        };
+        let bound = methods
+            .iter()
+            .filter_map(|m| of(m))
+            .find_map(|r| r.pct(r.bound));
+        let _ = write!(s, "| {t:.2} | {param} | {} |", short(bound));
+        for m in &methods {
+            match of(m) {
+                None => {
+                    let _ = write!(s, " - | - | - | - |");
+                }
+                Some(r) => {
+                    let a = &r.stats;
+                    let _ = write!(
+                        s,
+                        " {} | {} | {} | {} |",
+                        short(r.pct(a.rms_error())),
+                        short(r.pct(a.mean_error())),
+                        short(r.rms_over_bound()),
+                        short(a.anees())
+                    );
+                }
+            }
+        }
+        let _ = writeln!(s);
+    }
+    s
+}
+
+/// Writes `campaign.csv` and `campaign.md` into `dir`.
+pub fn write(res: &CampaignResult, dir: &Path) -> Result<(), ReportError> {
+    let path = dir.join("campaign.csv");
+    std::fs::write(&path, csv(&res.rows)).map_err(ReportError::write(&path))?;
+    let path = dir.join("campaign.md");
+    std::fs::write(&path, markdown(res)).map_err(ReportError::write(&path))?;
+    Ok(())
+}
