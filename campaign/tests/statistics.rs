@@ -1,0 +1,79 @@
+//! The figures over draws on synthetic errors of a known distribution.
+
+use campaign::stats::{Accumulator, DrawError, Row};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+
+#[test]
+fn exact_figures_on_a_small_set() {
+    let mut a = Accumulator::default();
+    for (error, sigma) in [(1.0, 1.0), (-1.0, 0.5), (3.0, 2.0)] {
+        a.add(DrawError { error, sigma });
+    }
+    assert_eq!(a.draws, 3);
+    assert_eq!(a.mean_error(), Some(1.0));
+    assert!((a.rms_error().unwrap() - (11.0_f64 / 3.0).sqrt()).abs() < 1e-15);
+    // (1 + 4 + 2.25) / 3
+    assert!((a.anees().unwrap() - 7.25 / 3.0).abs() < 1e-15);
+    assert!((a.mean_sigma().unwrap() - 3.5 / 3.0).abs() < 1e-15);
+    let row = Row {
+        method: "rls".into(),
+        parameter: "base.mass".into(),
+        t: 1.0,
+        truth: 50.0,
+        stats: a,
+        bound: Some(0.5),
+    };
+    assert!((row.rms_over_bound().unwrap() - 2.0 * (11.0_f64 / 3.0).sqrt()).abs() < 1e-14);
+    assert_eq!(row.pct(a.mean_error()), Some(2.0));
+}
+
+#[test]
+fn gaussian_errors_give_their_bias_rms_and_consistency() {
+    // errors N(mu, s^2) with an honest sigma s: ANEES -> 1 + (mu / s)^2, RMS -> sqrt(mu^2 + s^2)
+    let (mu, s, n) = (0.3, 2.0, 40_000);
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let dist = Normal::new(mu, s).unwrap();
+    let mut honest = Accumulator::default();
+    let mut overconfident = Accumulator::default();
+    for _ in 0..n {
+        let e = dist.sample(&mut rng);
+        honest.add(DrawError { error: e, sigma: s });
+        overconfident.add(DrawError {
+            error: e,
+            sigma: s / 3.0,
+        });
+    }
+    // 4-5 standard errors of each estimate
+    let se = s / (n as f64).sqrt();
+    assert!((honest.mean_error().unwrap() - mu).abs() < 5.0 * se);
+    let rms = (mu * mu + s * s).sqrt();
+    assert!((honest.rms_error().unwrap() / rms - 1.0).abs() < 0.02);
+    let anees = 1.0 + (mu / s).powi(2);
+    // var of (e/s)^2 for e/s ~ N(m, 1): 2 + 4 m^2
+    let se_anees = ((2.0 + 4.0 * (mu / s).powi(2)) / n as f64).sqrt();
+    assert!((honest.anees().unwrap() - anees).abs() < 5.0 * se_anees);
+    assert!((overconfident.anees().unwrap() / (9.0 * anees) - 1.0).abs() < 0.05);
+}
+
+#[test]
+fn no_draw_zero_sigma_and_non_finite_draws_are_said() {
+    let empty = Accumulator::default();
+    assert_eq!(empty.rms_error(), None);
+    assert_eq!(empty.anees(), None);
+
+    let mut a = Accumulator::default();
+    a.add(DrawError {
+        error: f64::NAN,
+        sigma: 1.0,
+    });
+    a.add(DrawError {
+        error: 2.0,
+        sigma: 0.0,
+    });
+    assert_eq!((a.draws, a.non_finite), (1, 1));
+    assert_eq!(a.rms_error(), Some(2.0));
+    // a zero sigma with a non-zero error is infinitely over-confident: no ANEES figure
+    assert_eq!(a.anees(), None);
+}
