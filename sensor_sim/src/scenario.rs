@@ -37,6 +37,9 @@ pub struct RawScenario {
     pub duration: f64,
     pub rk4_step: Option<f64>,
     pub output_rate: Option<f64>,
+    /// Zero-order hold of the commanded forces (s): each value applied from its instant for
+    /// this long. Absent: the forces vary smoothly within every RK4 step.
+    pub force_hold_s: Option<f64>,
     pub robot: RawRobot,
     #[serde(default)]
     pub initial: RawInitial,
@@ -146,9 +149,12 @@ pub struct RawScenarioEstimator {
     pub estimate: Vec<String>,
     pub p0: f64,
     pub forgetting: f64,
-    /// Handed to the estimator's model as `[estimator] method`, `force_hold_s` and
-    /// `[estimator.noise]` (INTERFACE.md, Extensions).
+    /// Handed to the estimator's model as `[estimator] method` and `[estimator.noise]`
+    /// (INTERFACE.md, Extensions).
     pub method: Option<shared_types::EstimationMethod>,
+    /// What the model's `[estimator] force_hold_s` says; default: the scenario's own
+    /// `force_hold_s` (give it only to tell the estimator something else than what was
+    /// simulated).
     pub force_hold_s: Option<f64>,
     pub noise: Option<shared_types::NoiseConfig>,
     pub prefilter: Option<shared_types::PrefilterConfig>,
@@ -191,6 +197,16 @@ impl FuelBurn {
     }
 }
 
+/// The zero-order hold of the forces, on the RK4 grid.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ForceHold {
+    /// hold length (s)
+    pub seconds: f64,
+    /// RK4 steps per hold: over steps `k * steps .. (k + 1) * steps` the forces are those of
+    /// the instant `k * steps * rk4_step`
+    pub steps: u64,
+}
+
 /// A validated scenario.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Scenario {
@@ -208,6 +224,8 @@ pub struct Scenario {
     pub initial_q: Dof,
     pub initial_dq: Dof,
     pub forces: ForceSchedule,
+    /// `force_hold_s`: the forces applied as a zero-order hold; None: smooth
+    pub force_hold: Option<ForceHold>,
     pub capture: Option<CaptureEvent>,
     pub fuel_burn: Option<FuelBurn>,
     pub noise: NoiseModel,
@@ -350,6 +368,10 @@ impl Scenario {
             ));
         }
         let steps_per_output = steps_per_output as u64;
+        let force_hold = match raw.force_hold_s {
+            None => None,
+            Some(h) => Some(force_hold(h, rk4_step, steps_per_output)?),
+        };
         let n_outputs = (duration * output_rate + 1e-9).floor() as u64 + 1;
         let t_last = (n_outputs - 1) as f64 / output_rate;
 
@@ -424,7 +446,7 @@ impl Scenario {
             Some(n) => NoiseModel::from_sensors(n_links, &sensor_sds(n)?),
         };
 
-        let prior = prior_model(&raw, &robot)?;
+        let prior = prior_model(&raw, &robot, force_hold.map(|h| h.seconds))?;
         if prior.estimator.post_capture.is_some() && capture.is_none() {
             return Err(
                 "estimator.post_capture given but the scenario has no [capture] event".into(),
@@ -443,6 +465,7 @@ impl Scenario {
             initial_q,
             initial_dq,
             forces,
+            force_hold,
             capture,
             fuel_burn,
             noise,
@@ -460,6 +483,30 @@ impl Scenario {
     pub fn output_time(&self, i: u64) -> f64 {
         i as f64 / self.output_rate
     }
+}
+
+/// `force_hold_s`: a whole number of RK4 steps (each step sees one held value), and a whole
+/// number of holds per output period (every sample instant starts a hold, so the logged forces
+/// are the applied ones).
+fn force_hold(h: f64, rk4_step: f64, steps_per_output: u64) -> Result<ForceHold, String> {
+    let h = positive("force_hold_s", h, shared_types::MAX_FORCE_HOLD_S)?;
+    let steps = (h / rk4_step).round();
+    if steps < 1.0 || (h / rk4_step - steps).abs() > 1e-6 * steps {
+        return Err(format!(
+            "force_hold_s = {h} s: must be a whole number of rk4_step = {rk4_step} s steps \
+             (it is {} steps)",
+            h / rk4_step
+        ));
+    }
+    let steps = steps as u64;
+    if steps_per_output % steps != 0 {
+        return Err(format!(
+            "force_hold_s = {h} s: the output period ({steps_per_output} rk4 steps) must be a \
+             whole number of holds ({steps} rk4 steps each), so that every sample instant \
+             starts a hold"
+        ));
+    }
+    Ok(ForceHold { seconds: h, steps })
 }
 
 fn initial_state(ini: &RawInitial, n_links: usize) -> Result<(Dof, Dof), String> {
@@ -619,7 +666,11 @@ fn sensor_sds(n: &RawNoise) -> Result<SensorSds, String> {
 }
 
 /// Builds and validates the a-priori model file from `[estimator]`.
-fn prior_model(raw: &RawScenario, robot: &RobotModel) -> Result<ModelFile, String> {
+fn prior_model(
+    raw: &RawScenario,
+    robot: &RobotModel,
+    force_hold_s: Option<f64>,
+) -> Result<ModelFile, String> {
     let e = &raw.estimator;
     let mut prior = robot.clone();
     for (name, &v) in &e.prior {
@@ -650,7 +701,7 @@ fn prior_model(raw: &RawScenario, robot: &RobotModel) -> Result<ModelFile, Strin
             p0: e.p0,
             forgetting: e.forgetting,
             method: e.method,
-            force_hold_s: e.force_hold_s,
+            force_hold_s: e.force_hold_s.or(force_hold_s),
             noise: e.noise,
             prefilter: e.prefilter,
             sensor_range: e.sensor_range,

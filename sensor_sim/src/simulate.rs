@@ -6,7 +6,7 @@ use crate::dynamics::{
     forward_dynamics, kinetic_energy, momentum, rk4_step, DynamicsError, Momentum, Robot, State,
 };
 use crate::forcing::ForceSchedule;
-use crate::scenario::{CaptureEvent, FuelBurn, Scenario};
+use crate::scenario::{CaptureEvent, ForceHold, FuelBurn, Scenario};
 use crate::sensors::Sensors;
 use crate::truth::{Truth, TruthWriter};
 use shared_types::{Sample, SampleLogWriter};
@@ -38,6 +38,7 @@ pub struct Simulator {
     steps_per_output: u64,
     n_outputs: u64,
     forces: ForceSchedule,
+    force_hold: Option<ForceHold>,
     fuel_burn: Option<FuelBurn>,
     capture: Option<CaptureEvent>,
     /// base mass and izz at t = 0 (start of any fuel-burn ramp)
@@ -63,6 +64,7 @@ impl Simulator {
             steps_per_output: s.steps_per_output,
             n_outputs: s.n_outputs,
             forces: s.forces.clone(),
+            force_hold: s.force_hold,
             fuel_burn: s.fuel_burn,
             capture: s.capture,
             base0: (robot.mass[0], robot.izz[0]),
@@ -140,12 +142,23 @@ impl Simulator {
         Ok(())
     }
 
+    /// The forces applied over the RK4 step `step`: with a zero-order hold, the value of the
+    /// instant that started the step's hold, for every stage of the step; without, None (the
+    /// stages evaluate the smooth forces at their own times).
+    pub fn held_force(&self, step: u64) -> Option<[f64; shared_types::MAX_DOF]> {
+        self.force_hold.map(|hold| {
+            let start = step / hold.steps * hold.steps;
+            self.forces.at(start as f64 * self.h)
+        })
+    }
+
     fn advance(&mut self) -> Result<(), SimError> {
         let t = self.step as f64 * self.h;
         let n = self.robot.n_dof();
+        let held = self.held_force(self.step);
         let (robot, fuel, base0, forces) = (self.robot, self.fuel_burn, self.base0, &self.forces);
         let next = rk4_step(n, &self.state, t, self.h, |t, q, dq| {
-            let tau = forces.at(t);
+            let tau = held.unwrap_or_else(|| forces.at(t));
             let r = robot_at(&robot, fuel.as_ref(), base0, t);
             forward_dynamics(&r, q, dq, &tau, t).map(|a| (a, tau))
         })
@@ -171,7 +184,10 @@ impl Simulator {
             }
             let t = self.next_row as f64 / self.output_rate;
             let robot = self.robot_at(t);
-            let tau = self.forces.at(t);
+            // with a hold every sample instant starts one: the logged forces are the applied
+            let tau = self
+                .held_force(self.step)
+                .unwrap_or_else(|| self.forces.at(t));
             let ddq = forward_dynamics(&robot, &self.state.q, &self.state.dq, &tau, t)
                 .map_err(|e| self.err(e))?;
             let mut truth_sample = Sample::zeroed(robot.n_links);
