@@ -42,8 +42,8 @@ struct RunArgs {
     times: Times,
     /// output directory (created): campaign.csv, campaign.md, truth_model.toml,
     /// truth_samples.csv
-    #[arg(long, value_name = "DIR")]
-    out: PathBuf,
+    #[arg(long, value_name = "DIR", alias = "out")]
+    output_dir: PathBuf,
     /// threads (default: every core)
     #[arg(long, value_name = "J")]
     jobs: Option<usize>,
@@ -105,7 +105,7 @@ fn main() -> ExitCode {
         seeds: (a.first_seed..=last).collect(),
         methods: a.methods.0,
         times: a.times.0,
-        out: a.out,
+        out: a.output_dir,
         jobs,
         bound: match (a.bound, a.compute_bound) {
             (Some(p), _) => BoundSource::File(p),
@@ -132,5 +132,36 @@ fn main() -> ExitCode {
             eprintln!("campaign: {e}");
             ExitCode::FAILURE
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use clap::{CommandFactory, Parser};
+
+    #[test]
+    fn the_command_line_follows_the_vocabulary() {
+        super::Cli::command().debug_assert();
+        let problems = robot_ipc::cli::vocabulary_problems(&super::Cli::command());
+        assert!(problems.is_empty(), "{problems:#?}");
+    }
+
+    #[test]
+    fn out_is_accepted_for_output_dir() {
+        let cli = super::Cli::try_parse_from([
+            "campaign",
+            "run",
+            "--scenario",
+            "s.toml",
+            "--seeds",
+            "3",
+            "--times",
+            "1,2",
+            "--out",
+            "d",
+        ])
+        .unwrap();
+        let super::Command::Run(a) = cli.command;
+        assert_eq!(a.output_dir, std::path::PathBuf::from("d"));
     }
 }
