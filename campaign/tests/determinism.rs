@@ -172,3 +172,36 @@ fn a_bound_file_gives_the_bound_and_the_ratio() {
     assert_eq!(f[11], "0.5"); // % of 6900
     assert_eq!(f[12].parse::<f64>().unwrap(), ratio);
 }
+
+#[test]
+fn after_a_capture_only_the_new_unknowns_count_against_the_new_truth() {
+    let d = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../deploy/scenarios/full_capture_medium.toml"
+    ))
+    .unwrap()
+    .replace("duration = 60.0", "duration = 31.0");
+    let path = d.path().join("capture.toml");
+    std::fs::write(&path, text).unwrap();
+    let mut cfg = config(&path, &d.path().join("out"), 2);
+    cfg.seeds = vec![1, 2];
+    cfg.methods = vec![Method::Rls];
+    cfg.times = vec![29.0, 30.5];
+    let res = run(&cfg).unwrap();
+    let at = |t: f64| -> Vec<(&str, f64)> {
+        res.rows
+            .iter()
+            .filter(|r| r.t == t)
+            .map(|r| (r.parameter.as_str(), r.truth))
+            .collect()
+    };
+    assert_eq!(at(29.0).len(), 10, "before: all ten unknown");
+    assert!(at(29.0).contains(&("link4.mass", 22.45)));
+    // after: the base (fuel burnt from 30 s on) and the lumped arm + debris, the rest held known
+    let after = at(30.5);
+    let names: Vec<&str> = after.iter().map(|a| a.0).collect();
+    assert_eq!(names, ["base.mass", "base.izz", "link4.mass", "link4.izz"]);
+    assert!((after[2].1 - 934.45).abs() < 1e-9, "{after:?}");
+    assert!(after[0].1 < 2552.0 && after[0].1 > 2452.0, "{after:?}");
+}
