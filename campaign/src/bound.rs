@@ -3,7 +3,7 @@
 //! bound from the samples up to t, for the parameters estimated in the phase in force at t), or
 //! computed in-process once `estimator_core` has the bound ([`compute_bound`]).
 
-use shared_types::{EstimatesCsvError, EstimatesTable, ModelFile, Sample};
+use shared_types::{ModelFile, Sample};
 use std::path::{Path, PathBuf};
 
 /// Rows of the bound at most this far (s) from an evaluation instant count as that instant.
@@ -23,8 +23,17 @@ pub struct Bound {
 /// A bound that cannot be used.
 #[derive(Debug, thiserror::Error)]
 pub enum BoundError {
-    #[error(transparent)]
-    Read(#[from] EstimatesCsvError),
+    #[error("bound file {path}: cannot read: {source}")]
+    Read {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("bound file {path}: line {line}: {message}")]
+    Format {
+        path: PathBuf,
+        line: usize,
+        message: String,
+    },
     #[error("bound file {path}: line {line}: column {column}: {value} is not a 1-sigma bound (must be a finite number >= 0)")]
     Negative {
         path: PathBuf,
@@ -57,34 +66,84 @@ pub enum BoundError {
 }
 
 impl Bound {
-    /// Reads a crb.csv; a value of 0 means "not estimated at this row" (as in sigmas.csv).
+    /// Reads a crb.csv. A parameter not estimated at a row (another phase) may be written as
+    /// 0 (as in sigmas.csv) or left empty.
     pub fn load(path: &Path) -> Result<Bound, BoundError> {
-        let table = EstimatesTable::load(path)?;
-        if table.t.is_empty() {
+        let text = std::fs::read_to_string(path).map_err(|source| BoundError::Read {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let format = |line: usize, message: String| BoundError::Format {
+            path: path.to_path_buf(),
+            line,
+            message,
+        };
+        let mut lines = text.lines().enumerate();
+        let header = lines.next().map_or("", |(_, h)| h);
+        let mut cols = header.split(',').map(|c| c.trim().to_string());
+        if cols.next().as_deref() != Some("t") {
+            return Err(format(
+                1,
+                "the first column must be t (the estimates.csv header)".into(),
+            ));
+        }
+        let names: Vec<String> = cols.collect();
+        let (mut t, mut rows) = (Vec::new(), Vec::new());
+        for (i, line) in lines {
+            let line_no = i + 1;
+            if line.trim().is_empty() {
+                continue;
+            }
+            let fields: Vec<&str> = line.split(',').map(str::trim).collect();
+            if fields.len() != names.len() + 1 {
+                return Err(format(
+                    line_no,
+                    format!(
+                        "{} fields, the header has {}",
+                        fields.len(),
+                        names.len() + 1
+                    ),
+                ));
+            }
+            let time: f64 = fields[0]
+                .parse()
+                .ok()
+                .filter(|v: &f64| v.is_finite())
+                .ok_or_else(|| format(line_no, format!("t = \"{}\" is not a time", fields[0])))?;
+            let mut row = Vec::with_capacity(names.len());
+            for (name, field) in names.iter().zip(&fields[1..]) {
+                if field.is_empty() {
+                    row.push(None);
+                    continue;
+                }
+                let v: f64 = field.parse().map_err(|_| {
+                    format(
+                        line_no,
+                        format!("column {name}: \"{field}\" is not a number"),
+                    )
+                })?;
+                if !v.is_finite() || v < 0.0 {
+                    return Err(BoundError::Negative {
+                        path: path.to_path_buf(),
+                        line: line_no,
+                        column: name.clone(),
+                        value: v,
+                    });
+                }
+                row.push((v > 0.0).then_some(v));
+            }
+            t.push(time);
+            rows.push(row);
+        }
+        if t.is_empty() {
             return Err(BoundError::Empty {
                 path: path.to_path_buf(),
             });
         }
-        let mut rows = Vec::with_capacity(table.rows.len());
-        for (i, row) in table.rows.iter().enumerate() {
-            let mut out = Vec::with_capacity(row.len());
-            for (j, &v) in row.iter().enumerate() {
-                if !v.is_finite() || v < 0.0 {
-                    return Err(BoundError::Negative {
-                        path: path.to_path_buf(),
-                        line: i + 2,
-                        column: table.names[j].clone(),
-                        value: v,
-                    });
-                }
-                out.push((v > 0.0).then_some(v));
-            }
-            rows.push(out);
-        }
         Ok(Bound {
             source: path.display().to_string(),
-            names: table.names,
-            t: table.t,
+            names,
+            t,
             rows,
         })
     }

@@ -56,6 +56,9 @@ proptest! {
             }
         }
         prop_assert!(b.at("c.mass", 0.0).is_err());
+        // an empty field is "not estimated at this row", like 0
+        let sparse = load(&text.replacen(&format!("0,{},", rows[0][0]), "0,,", 1)).unwrap();
+        prop_assert_eq!(sparse.at("a.mass", 0.0).unwrap(), None);
         prop_assert!(b.at("a.mass", rows.len() as f64 + 0.5).is_err());
     }
 }
