@@ -40,15 +40,16 @@ struct RunArgs {
     /// comma-separated evaluation times (s); each is the sample nearest to it
     #[arg(long, value_name = "T1,T2,..", value_parser = parse_times)]
     times: Times,
-    /// output directory (created): campaign.csv, campaign.md, truth_model.toml,
-    /// truth_samples.csv
+    /// output directory (created if absent; these files in it are replaced): campaign.csv,
+    /// campaign.md, and truth_model.toml, truth_samples.csv (the inputs of `estimator crb`)
     #[arg(long, value_name = "DIR", alias = "out")]
     output_dir: PathBuf,
     /// threads (default: every core)
     #[arg(long, value_name = "J")]
     jobs: Option<usize>,
-    /// the Cramer-Rao bound: a crb.csv (INTERFACE.md, `estimator crb`) for the scenario's
-    /// true robot and noise
+    /// the Cramer-Rao bound: a crb.csv (INTERFACE.md) for the scenario's true robot and noise,
+    /// e.g. `estimator crb --model DIR/truth_model.toml --input DIR/truth_samples.csv` of an
+    /// earlier campaign run, with rows at every --times
     #[arg(long, value_name = "CRB_CSV", conflicts_with = "compute_bound")]
     bound: Option<PathBuf>,
     /// compute the bound in-process (needs estimator_core's crb)
