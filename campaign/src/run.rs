@@ -249,6 +249,13 @@ pub fn run(cfg: &CampaignConfig) -> Result<CampaignResult, CampaignError> {
             names,
         });
     }
+    if sc.capture.is_some() || sc.fuel_burn.is_some() {
+        notes.push(
+            "truth_model.toml holds the true robot at t = 0: after the capture / during the \
+             fuel burn the truth differs from it (truth per row is used for the errors)"
+                .into(),
+        );
+    }
     if sc.noise == NoiseModel::none(sc.noise.seed) {
         notes.push("the scenario has no [noise]: every draw is the same".into());
     }
