@@ -10,7 +10,15 @@
 //!   tick's, or a send time older than the maximum message age: **stale**;
 //! - another layout version in the header: **layout mismatch**;
 //! - NaN / Inf or |value| > [`MAX_ABS_SAMPLE_VALUE`], a wrong link count, or a `t` that differs
-//!   from the other sensors' for the same tick: **invalid**.
+//!   from the other sensors' for the same tick: **invalid**;
+//! - a tick more than [`HORIZON_TICKS`] ahead of the first open one (or `u64::MAX`, the empty
+//!   slot's mark): **beyond horizon**. One such message (a corrupted or hostile header) would
+//!   otherwise abandon every tick up to it and leave every genuine tick after it stale. A stream
+//!   that really jumped that far is taken from where it is once every sensor's refused ticks
+//!   agree (all five beyond the horizon, within [`RING`] of each other).
+//!
+//! Abandoned ticks are counted arithmetically: the work per message is at most [`RING`] slot
+//! visits whatever the tick numbers, and every tick increment is checked.
 //!
 //! A rejected message never reaches the estimator, so a tick with one bad message stays
 //! incomplete and the estimator state is untouched by it. Storage is a fixed ring: no
@@ -30,6 +38,11 @@ pub const RING: usize = 256;
 /// never resends (a real sensor bus) is then taken from where it is: the ticks in between are
 /// counted as gaps, the ones refused while waiting as stale.
 pub const RESUME_WAIT_TICKS: u64 = 500;
+
+/// Ticks ahead of the first open tick a message may be (60 s at 100 Hz: more than a restart
+/// plus [`RESUME_WAIT_TICKS`]); a message further ahead is refused (counted
+/// `beyond_horizon`) unless every sensor has moved there.
+pub const HORIZON_TICKS: u64 = 6_000;
 
 /// One sensor message, as received.
 #[derive(Debug, Clone, Copy)]
@@ -103,6 +116,15 @@ pub enum AssembleError {
     },
     #[error("tick {tick}: second {sensor} message for this tick")]
     Duplicate { tick: u64, sensor: &'static str },
+    #[error(
+        "tick {tick}: {sensor} message is more than {HORIZON_TICKS} ticks ahead of the first \
+         open tick {next}"
+    )]
+    BeyondHorizon {
+        tick: u64,
+        sensor: &'static str,
+        next: u64,
+    },
 }
 
 /// What happened to the stream so far.
@@ -125,6 +147,9 @@ pub struct AssemblerCounters {
     pub gaps: u64,
     /// Messages refused (wrong link count, non-finite values, time mismatch).
     pub invalid: u64,
+    /// Messages refused for a tick more than [`HORIZON_TICKS`] ahead (and end-of-stream claims
+    /// beyond it, see [`Assembler::finish`]).
+    pub beyond_horizon: u64,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -149,6 +174,10 @@ pub struct Assembler {
     resuming: [bool; Sensor::ALL.len()],
     /// per sensor, the first tick refused while waiting for the resend
     resume_first: [Option<u64>; Sensor::ALL.len()],
+    /// per sensor, its latest tick refused beyond the horizon (None once it sends one within)
+    far: [Option<u64>; Sensor::ALL.len()],
+    /// slot visits by [`Assembler::abandon_until`] so far (bounded work, checked by tests)
+    visits: u64,
     counters: AssemblerCounters,
 }
 
@@ -168,6 +197,8 @@ impl Assembler {
             last_t: None,
             resuming: [false; Sensor::ALL.len()],
             resume_first: [None; Sensor::ALL.len()],
+            far: [None; Sensor::ALL.len()],
+            visits: 0,
             counters: AssemblerCounters::default(),
         }
     }
@@ -181,7 +212,8 @@ impl Assembler {
     /// `tick + 1` arrives or the stream goes backwards (the resend began at a later tick,
     /// the earlier ones being no longer retained).
     pub fn resume_after(&mut self, tick: u64, t: f64) {
-        self.next = tick + 1;
+        // a checkpoint's tick is below u64::MAX (checked at load); saturate all the same
+        self.next = tick.saturating_add(1);
         self.last_t = Some(t);
         self.resuming = [true; Sensor::ALL.len()];
         self.resume_first = [None; Sensor::ALL.len()];
@@ -231,6 +263,12 @@ impl Assembler {
         self.next
     }
 
+    /// Ring slots visited to abandon ticks so far: at most [`RING`] per message or
+    /// [`Assembler::finish`], whatever the ticks (tests bound the work with it).
+    pub fn slot_visits(&self) -> u64 {
+        self.visits
+    }
+
     /// Takes in one message; returns the tick's complete measurement when this completed it.
     pub fn accept(
         &mut self,
@@ -241,6 +279,10 @@ impl Assembler {
         let sensor = msg.sensor();
         let si = sensor as usize;
         let name = sensor.name();
+        if tick == u64::MAX || tick.saturating_sub(self.next) > HORIZON_TICKS {
+            return self.refuse_far(si, tick);
+        }
+        self.far[si] = None;
         if self.resuming[si] {
             let first = *self.resume_first[si].get_or_insert(tick);
             let resent = tick == self.next || self.last_seen[si].is_some_and(|l| tick < l);
@@ -297,8 +339,8 @@ impl Assembler {
         }
         self.last_seen[si] = Some(tick);
         // make room: ticks RING or more behind this one can no longer be held
-        while tick - self.next >= RING as u64 {
-            self.abandon_next();
+        if tick - self.next >= RING as u64 {
+            self.abandon_until(tick - (RING as u64 - 1));
         }
         let slot = &mut self.slots[(tick % RING as u64) as usize];
         if slot.tick != tick {
@@ -327,9 +369,8 @@ impl Assembler {
         }
         let sample = slot.sample;
         slot.tick = u64::MAX;
-        while self.next < tick {
-            self.abandon_next();
-        }
+        self.abandon_until(tick);
+        // tick < u64::MAX (refused above)
         self.next = tick + 1;
         self.last_t = Some(sample.t);
         self.counters.complete += 1;
@@ -337,21 +378,78 @@ impl Assembler {
     }
 
     /// The stream has ended at `last_tick` (inclusive): every tick still open is abandoned.
-    pub fn finish(&mut self, last_tick: u64) {
-        while self.next <= last_tick {
-            self.abandon_next();
+    /// A claimed end more than [`HORIZON_TICKS`] ahead (a corrupted status) is not believed:
+    /// ticks are abandoned up to the horizon only and the claim is counted `beyond_horizon`;
+    /// returns false then.
+    pub fn finish(&mut self, last_tick: u64) -> bool {
+        let horizon = self.next.saturating_add(HORIZON_TICKS);
+        let believed = last_tick <= horizon;
+        if !believed {
+            self.counters.beyond_horizon += 1;
         }
+        self.abandon_until(last_tick.min(horizon).saturating_add(1));
+        believed
     }
 
-    fn abandon_next(&mut self) {
-        let slot = &mut self.slots[(self.next % RING as u64) as usize];
-        if slot.tick == self.next {
-            self.counters.incomplete += 1;
-            slot.tick = u64::MAX;
-        } else {
-            self.counters.gaps += 1;
+    /// A message beyond the horizon: refused, unless with it every sensor's latest refused
+    /// tick lies beyond the horizon within [`RING`] of the others (the stream did move there):
+    /// then every tick up to the furthest of them is abandoned and the streams go on from there.
+    fn refuse_far(&mut self, si: usize, tick: u64) -> Result<Option<(u64, Sample)>, AssembleError> {
+        self.counters.beyond_horizon += 1;
+        let next = self.next;
+        let sensor = Sensor::ALL[si].name();
+        if tick == u64::MAX {
+            return Err(AssembleError::BeyondHorizon { tick, sensor, next });
         }
-        self.next += 1;
+        self.far[si] = Some(tick);
+        let (mut lo, mut hi) = (u64::MAX, 0);
+        for f in self.far {
+            let Some(f) = f else {
+                return Err(AssembleError::BeyondHorizon { tick, sensor, next });
+            };
+            (lo, hi) = (lo.min(f), hi.max(f));
+        }
+        if hi - lo < RING as u64 {
+            // hi < u64::MAX (refused above)
+            self.abandon_until(hi + 1);
+            for (s, f) in self.far.iter_mut().enumerate() {
+                self.last_seen[s] = f.take();
+                // no resend comes from that far
+                self.resuming[s] = false;
+            }
+        }
+        Err(AssembleError::BeyondHorizon { tick, sensor, next })
+    }
+
+    /// Abandons every open tick before `end`: those with some data count as incomplete, the
+    /// others as gaps, counted arithmetically (at most [`RING`] slot visits, however far `end`).
+    fn abandon_until(&mut self, end: u64) {
+        if end <= self.next {
+            return;
+        }
+        let span = end - self.next;
+        let mut incomplete = 0;
+        if span < RING as u64 {
+            for tick in self.next..end {
+                self.visits += 1;
+                let slot = &mut self.slots[(tick % RING as u64) as usize];
+                if slot.tick == tick {
+                    incomplete += 1;
+                    slot.tick = u64::MAX;
+                }
+            }
+        } else {
+            for slot in self.slots.iter_mut() {
+                self.visits += 1;
+                if slot.tick != u64::MAX && slot.tick >= self.next && slot.tick < end {
+                    incomplete += 1;
+                    slot.tick = u64::MAX;
+                }
+            }
+        }
+        self.counters.incomplete += incomplete;
+        self.counters.gaps += span - incomplete;
+        self.next = end;
     }
 }
 
@@ -611,5 +709,165 @@ mod tests {
         // a resend arriving after that is out of order, not processed again
         assert!(a.accept(5, 0.05, &msgs(5)[0]).is_err());
         assert_eq!(a.counters().out_of_order, 1);
+    }
+
+    /// Feeds one message of every sensor for `tick` with a made-up (far) tick number but a
+    /// plausible time: what a corrupted header looks like.
+    fn feed_as(a: &mut Assembler, tick: u64, which: &[usize], like: u64) -> Option<(u64, Sample)> {
+        let m = msgs(like);
+        let mut out = None;
+        for &i in which {
+            if let Ok(Some(done)) = a.accept(tick, like as f64 * 0.01, &m[i]) {
+                out = Some(done);
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn one_far_future_tick_is_refused_and_the_genuine_ticks_go_on() {
+        for far in [
+            u64::MAX,
+            u64::MAX - 1,
+            1 << 34,
+            1 << 40,
+            10 + HORIZON_TICKS + 1,
+        ] {
+            for sensor in 0..5 {
+                let mut a = Assembler::new(2);
+                for tick in 0..10 {
+                    feed(&mut a, tick, &[0, 1, 2, 3, 4]);
+                }
+                let e = a.accept(far, 0.105, &msgs(10)[sensor]).unwrap_err();
+                assert!(matches!(e, AssembleError::BeyondHorizon { .. }), "{e}");
+                assert!(e.to_string().contains("ahead"), "{e}");
+                for tick in 10..20 {
+                    assert_eq!(
+                        feed(&mut a, tick, &[0, 1, 2, 3, 4]).map(|d| d.0),
+                        Some(tick),
+                        "far {far}, sensor {sensor}"
+                    );
+                }
+                let c = a.counters();
+                assert_eq!((c.complete, c.beyond_horizon, c.gaps), (20, 1, 0), "{far}");
+                assert_eq!(a.slot_visits(), 0);
+            }
+        }
+    }
+
+    #[test]
+    fn a_tick_just_inside_the_horizon_is_taken_and_the_gap_counted_without_a_walk() {
+        let mut a = Assembler::new(2);
+        feed(&mut a, 0, &[0, 1, 2, 3, 4]);
+        let far = 1 + HORIZON_TICKS;
+        assert_eq!(feed(&mut a, far, &[0, 1, 2, 3, 4]).map(|d| d.0), Some(far));
+        let c = a.counters();
+        assert_eq!(
+            (c.complete, c.gaps, c.beyond_horizon),
+            (2, HORIZON_TICKS, 0)
+        );
+        // two abandons of at most RING slot visits each (make room, then complete)
+        assert!(a.slot_visits() <= 2 * RING as u64, "{}", a.slot_visits());
+    }
+
+    #[test]
+    fn a_stream_that_really_jumped_beyond_the_horizon_is_taken_once_every_sensor_is_there() {
+        let mut a = Assembler::new(2);
+        for tick in 0..10 {
+            feed(&mut a, tick, &[0, 1, 2, 3, 4]);
+        }
+        // e.g. a sensor bus back after 10 minutes: every sensor's first message is refused
+        let jump = 10 + 60_000;
+        assert!(feed_as(&mut a, jump, &[0, 1, 2, 3, 4], 10).is_none());
+        assert_eq!(a.counters().beyond_horizon, 5);
+        for tick in jump + 1..jump + 5 {
+            assert_eq!(
+                feed_as(&mut a, tick, &[0, 1, 2, 3, 4], tick - jump + 10).map(|d| d.0),
+                Some(tick)
+            );
+        }
+        let c = a.counters();
+        assert_eq!((c.complete, c.gaps, c.incomplete), (14, 60_001, 0));
+        assert!(a.slot_visits() <= RING as u64);
+    }
+
+    #[test]
+    fn a_bogus_end_of_stream_is_not_walked_to() {
+        for last in [u64::MAX, 1 << 40] {
+            let mut a = Assembler::new(2);
+            for tick in 0..10 {
+                feed(&mut a, tick, &[0, 1, 2, 3, 4]);
+            }
+            feed(&mut a, 10, &[0, 1]);
+            assert!(!a.finish(last));
+            let c = a.counters();
+            assert_eq!(c.beyond_horizon, 1);
+            assert_eq!((c.incomplete, c.gaps), (1, HORIZON_TICKS));
+            assert!(a.slot_visits() <= RING as u64);
+        }
+        let mut a = Assembler::new(2);
+        feed(&mut a, 0, &[0, 1, 2, 3, 4]);
+        assert!(a.finish(5));
+        assert_eq!(a.counters().gaps, 5);
+    }
+
+    mod arbitrary {
+        use super::*;
+        use proptest::prelude::*;
+
+        fn any_tick() -> impl Strategy<Value = u64> {
+            prop_oneof![
+                Just(u64::MAX),
+                Just(u64::MAX - 1),
+                Just(1u64 << 34),
+                any::<u64>(),
+                (0u64..3 * HORIZON_TICKS),
+            ]
+        }
+
+        proptest! {
+            /// Messages with arbitrary tick numbers: no panic, no overflow, at most RING slot
+            /// visits per message and per finish, and the counters add up.
+            #[test]
+            fn arbitrary_ticks_cost_bounded_work(
+                ticks in prop::collection::vec((any_tick(), 0usize..5), 1..60),
+                last in any::<u64>(),
+            ) {
+                let mut a = Assembler::new(2);
+                let mut calls = 0u64;
+                for (k, (tick, sensor)) in ticks.iter().enumerate() {
+                    let _ = a.accept(*tick, 0.01 * (k + 1) as f64, &msgs(k as u64)[*sensor]);
+                    calls += 1;
+                    prop_assert!(a.slot_visits() <= calls * 2 * RING as u64);
+                }
+                a.finish(last);
+                prop_assert!(a.slot_visits() <= (calls + 1) * 2 * RING as u64);
+            }
+
+            /// After 10 genuine ticks, any number of messages beyond the horizon from one sensor
+            /// each: the next 10 genuine ticks all complete, nothing is counted as a gap.
+            #[test]
+            fn far_ticks_never_stop_the_genuine_stream(
+                far in prop::collection::vec(
+                    (prop_oneof![Just(u64::MAX), (HORIZON_TICKS + 20)..=u64::MAX], 0usize..5),
+                    1..20,
+                ),
+            ) {
+                let mut a = Assembler::new(2);
+                for tick in 0..10 {
+                    feed(&mut a, tick, &[0, 1, 2, 3, 4]);
+                }
+                // at most four sensors are hostile: with all five the stream would be taken there
+                let hostile = far.iter().filter(|(_, s)| *s != 4);
+                for (tick, sensor) in hostile {
+                    prop_assert!(a.accept(*tick, 0.105, &msgs(10)[*sensor]).is_err());
+                }
+                for tick in 10..20 {
+                    prop_assert_eq!(feed(&mut a, tick, &[0, 1, 2, 3, 4]).map(|d| d.0), Some(tick));
+                }
+                let c = a.counters();
+                prop_assert_eq!((c.complete, c.gaps, c.incomplete), (20, 0, 0));
+            }
+        }
     }
 }

@@ -17,7 +17,7 @@ use crate::sample_log::Sample;
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Version of every layout in this module. Bump on any change to a payload or the header.
-pub const LAYOUT_VERSION: u32 = 3;
+pub const LAYOUT_VERSION: u32 = 4;
 
 /// Longest UTF-8 name (parameter, model, process message) carried in a payload.
 pub const NAME_LEN: usize = 48;
@@ -584,6 +584,16 @@ pub struct Status {
     pub overruns: u64,
     /// Sensor sim (realtime, skip policy): ticks not published because their slot had passed.
     pub skipped: u64,
+    /// Estimator: messages refused for a tick too far ahead of the current one (and a claimed
+    /// end of stream beyond it).
+    pub beyond_horizon: u64,
+    /// Estimator: checkpoints written, failed (I/O error; the loop goes on) and skipped (the
+    /// writer was still busy with the previous one).
+    pub checkpoints_written: u64,
+    pub checkpoint_failures: u64,
+    pub checkpoints_skipped: u64,
+    /// Estimator: gripper-bit changes that did not hold for the debounce count (ignored).
+    pub gripper_glitches: u64,
     /// Free text: the reason of a failure, or a note.
     pub message: Name,
 }
@@ -616,6 +626,11 @@ impl Status {
             late_ticks: 0,
             overruns: 0,
             skipped: 0,
+            beyond_horizon: 0,
+            checkpoints_written: 0,
+            checkpoint_failures: 0,
+            checkpoints_skipped: 0,
+            gripper_glitches: 0,
             message: Name::EMPTY,
         }
     }

@@ -411,7 +411,15 @@ impl Runtime {
                     self.drain_sensor(sensor, &mut on_tick)?;
                 }
                 if let Some(last) = last {
-                    self.assembler.finish(last);
+                    let next = self.assembler.next_tick();
+                    if !self.assembler.finish(last) {
+                        eprintln!(
+                            "estimator: the simulator's last tick {last} is more than {} ticks \
+                             ahead of the first open tick {next}: not believed, counted beyond \
+                             the horizon",
+                            crate::assembler::HORIZON_TICKS
+                        );
+                    }
                 }
                 break;
             }
@@ -572,6 +580,7 @@ impl Runtime {
         s.out_of_order = c.out_of_order;
         s.stale = c.stale;
         s.layout_mismatch = c.layout_mismatch;
+        s.beyond_horizon = c.beyond_horizon;
         s.non_physical = self.non_physical;
         s.covariance_resets = self.covariance_resets;
         self.status_tx.write(s.last_tick, self.last_t, s)?;

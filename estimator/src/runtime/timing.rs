@@ -117,7 +117,10 @@ impl<C: Clock> TickTiming<C> {
     pub fn received(&mut self, tick: u64, sent_ns: u64) -> u64 {
         let now = self.clock.now_ns();
         if self.realtime && now.saturating_sub(sent_ns) > self.period_ns + self.tolerance_ns {
-            self.late_mark[(tick % MARKS as u64) as usize] = tick + 1;
+            // u64::MAX is never a tick the assembler takes (nothing to mark then)
+            if let Some(mark) = tick.checked_add(1) {
+                self.late_mark[(tick % MARKS as u64) as usize] = mark;
+            }
         }
         now
     }
@@ -135,14 +138,17 @@ impl<C: Clock> TickTiming<C> {
         let (mut late_arrival, mut late_completion) = (false, false);
         if self.realtime {
             let slot = (tick % MARKS as u64) as usize;
-            late_arrival = self.late_mark[slot] == tick + 1;
+            late_arrival = tick.checked_add(1) == Some(self.late_mark[slot]);
             self.late_mark[slot] = 0;
             let p = self.period_ns as i128;
-            let here = sent_ns as i128 - tick as i128 * p;
+            // saturating i128: a made-up tick near u64::MAX with a huge period cannot overflow
+            let here = (sent_ns as i128).saturating_sub((tick as i128).saturating_mul(p));
             let origin = *self
                 .origin
                 .insert(self.origin.map_or(here, |o| o.min(here)));
-            let deadline = origin + (tick as i128 + 1) * p + self.tolerance_ns as i128;
+            let deadline = origin
+                .saturating_add((tick as i128 + 1).saturating_mul(p))
+                .saturating_add(self.tolerance_ns as i128);
             late_completion = now as i128 > deadline;
             c.late_arrivals += u64::from(late_arrival);
             c.late_completions += u64::from(late_completion);
@@ -272,6 +278,19 @@ mod tests {
             (c.late_arrivals, c.late_completions, c.late_ticks),
             (0, 1, 1)
         );
+    }
+
+    #[test]
+    fn the_largest_ticks_do_not_overflow() {
+        let clock = ManualClock::new(0);
+        let mut t = timing(&clock);
+        for tick in [u64::MAX, u64::MAX - 1] {
+            clock.set(100 * MS);
+            let recv = t.received(tick, 0);
+            let v = t.completed(tick, 0, recv);
+            // sent at 0 and received 100 ms later: late
+            assert_eq!(v.late_arrival, tick != u64::MAX, "{tick}");
+        }
     }
 
     #[test]
