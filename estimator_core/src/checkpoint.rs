@@ -1,6 +1,14 @@
 //! Checkpoints of the estimator state, so a restarted estimator process resumes where it
 //! stopped: postcard bytes, serialized into a buffer sized once (no allocation per checkpoint),
-//! written atomically (write to a temporary file, then rename).
+//! written atomically (write to a temporary file, `fdatasync`, rename, then `fsync` of the
+//! directory so the rename itself survives a power loss).
+//!
+//! Version 5 layout: the postcard payload, then the CRC-32 (IEEE, little-endian) of the payload.
+//! Loading checks, in order: the length, the CRC (a flipped bit anywhere is refused), the
+//! version, the model fingerprint, that nothing follows the payload, the sizes against the
+//! model, every float finite, D > 0 (the U-D factors of P) and the residual weight >= 0. The
+//! CRC comes from `crc32fast` (a small, widely used crate, already in the tree through the
+//! image encoder; allocation-free) rather than a hand-written table: one less thing to test.
 //!
 //! A checkpoint is bound to its model by a fingerprint of the model's canonical TOML: a
 //! checkpoint is never restored into an estimator of a different robot or configuration.
@@ -13,11 +21,13 @@ use shared_types::{ModelFile, MAX_PARAMS};
 use std::path::Path;
 
 /// Bump when the checkpoint layout changes.
-pub const CHECKPOINT_VERSION: u32 = 4;
+pub const CHECKPOINT_VERSION: u32 = 5;
 /// A buffer this large holds the checkpoint of the largest robot (U: 18 x 18, prefilter
 /// states: 2 x 11 x 19 values, or the noise weighting's 4 x 18 x 18 + 3 x 18 + 2 at most;
-/// 8 bytes each in postcard: 13 KB with U).
+/// 8 bytes each in postcard: 13 KB with U), plus the 4-byte CRC.
 pub const CHECKPOINT_CAPACITY: usize = 16 * 1024;
+/// Bytes of the CRC-32 after the payload.
+pub const CRC_LEN: usize = 4;
 
 /// FNV-1a over the canonical TOML form of the model: stable across builds and platforms.
 pub fn model_fingerprint(model: &ModelFile) -> u64 {
@@ -93,6 +103,7 @@ pub struct Checkpoint {
     pub state: EstimatorState,
 }
 
+/// A checkpoint could not be written or read back.
 #[derive(Debug, thiserror::Error)]
 pub enum CheckpointError {
     #[error("checkpoint buffer too small: {0}")]
@@ -107,14 +118,109 @@ pub enum CheckpointError {
         path: std::path::PathBuf,
         source: std::io::Error,
     },
-    #[error("checkpoint: not a valid checkpoint: {0}")]
+    /// Any of the errors below, found in the file `path`.
+    #[error("checkpoint {path}: {source}")]
+    InFile {
+        path: std::path::PathBuf,
+        source: Box<CheckpointError>,
+    },
+    #[error("truncated: {len} bytes, shorter than the {CRC_LEN}-byte CRC")]
+    Truncated { len: usize },
+    #[error(
+        "corrupted: CRC-32 of the {len}-byte payload is {computed:08x}, the file says \
+         {stored:08x}"
+    )]
+    Corrupt {
+        len: usize,
+        stored: u32,
+        computed: u32,
+    },
+    #[error("not a valid checkpoint: {0}")]
     Decode(postcard::Error),
-    #[error("checkpoint: layout version {found}, this build reads version {CHECKPOINT_VERSION}")]
+    #[error("{0} bytes after the checkpoint payload")]
+    Trailing(usize),
+    #[error("layout version {found}, this build reads version {CHECKPOINT_VERSION}")]
     Version { found: u32 },
-    #[error("checkpoint: written for another model (fingerprint {found:016x}, this model {expected:016x})")]
+    #[error("written for another model (fingerprint {found:016x}, this model {expected:016x})")]
     WrongModel { found: u64, expected: u64 },
-    #[error("checkpoint: inconsistent: {0}")]
+    #[error("{field}[{index}] = {value}: {rule}")]
+    BadValue {
+        field: &'static str,
+        index: usize,
+        value: f64,
+        rule: &'static str,
+    },
+    #[error("tick {0}: not a tick a checkpoint can hold")]
+    BadTick(u64),
+    #[error("inconsistent: {0}")]
     Inconsistent(String),
+}
+
+impl CheckpointError {
+    /// This error, found in the file `path`.
+    pub fn in_file(self, path: &Path) -> CheckpointError {
+        match self {
+            e @ (CheckpointError::Read { .. }
+            | CheckpointError::Write { .. }
+            | CheckpointError::InFile { .. }) => e,
+            e => CheckpointError::InFile {
+                path: path.to_path_buf(),
+                source: Box::new(e),
+            },
+        }
+    }
+}
+
+/// Every float of the state finite, D > 0, the residual statistics >= 0.
+fn check_values(c: &Checkpoint) -> Result<(), CheckpointError> {
+    let s = &c.state;
+    let bad = |field, index, value, rule| CheckpointError::BadValue {
+        field,
+        index,
+        value,
+        rule,
+    };
+    let finite: [(&'static str, &[f64]); 6] = [
+        ("theta", &s.theta),
+        ("rls_theta", &s.rls_theta),
+        ("rls_u", &s.rls_u),
+        ("rls_d", &s.rls_d),
+        ("prefilter", &s.prefilter),
+        ("noise", &s.noise),
+    ];
+    for (field, values) in finite {
+        if let Some((i, &v)) = values.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+            return Err(bad(field, i, v, "must be finite"));
+        }
+    }
+    for (i, v) in s.com.iter().flatten().enumerate() {
+        if !v.is_finite() {
+            return Err(bad("com", i, *v, "must be finite"));
+        }
+    }
+    if !c.t.is_finite() {
+        return Err(bad("t", 0, c.t, "must be finite"));
+    }
+    if let Some((i, &v)) = s
+        .rls_d
+        .iter()
+        .enumerate()
+        .find(|(_, v)| v.is_nan() || **v <= 0.0)
+    {
+        return Err(bad("rls_d", i, v, "D of P = U D U^T must be > 0"));
+    }
+    for (field, v) in [
+        ("residual_variance", s.residual_variance),
+        ("weight", s.weight),
+    ] {
+        if !(v.is_finite() && v >= 0.0) {
+            return Err(bad(field, 0, v, "must be finite and >= 0"));
+        }
+    }
+    if c.tick == u64::MAX {
+        return Err(CheckpointError::BadTick(c.tick));
+    }
+    Ok(())
 }
 
 impl Estimator {
@@ -167,7 +273,13 @@ impl Estimator {
             prefilter: Values(std::cell::RefCell::new(Some(filter_values)), filter_len),
             noise: Values(std::cell::RefCell::new(Some(noise_values)), noise_len),
         };
-        postcard::to_slice(&c, buf).map_err(CheckpointError::Encode)
+        let room = buf.len().saturating_sub(CRC_LEN);
+        let n = postcard::to_slice(&c, &mut buf[..room])
+            .map_err(CheckpointError::Encode)?
+            .len();
+        let crc = crc32fast::hash(&buf[..n]);
+        buf[n..n + CRC_LEN].copy_from_slice(&crc.to_le_bytes());
+        Ok(&mut buf[..n + CRC_LEN])
     }
 
     /// Rebuilds an estimator for `model` from checkpoint bytes.
@@ -175,9 +287,32 @@ impl Estimator {
         model: &ModelFile,
         bytes: &[u8],
     ) -> Result<(Estimator, Checkpoint), CheckpointError> {
-        let c: Checkpoint = postcard::from_bytes(bytes).map_err(CheckpointError::Decode)?;
+        let Some(len) = bytes.len().checked_sub(CRC_LEN) else {
+            return Err(CheckpointError::Truncated { len: bytes.len() });
+        };
+        let (payload, tail) = bytes.split_at(len);
+        let stored = u32::from_le_bytes([tail[0], tail[1], tail[2], tail[3]]);
+        let computed = crc32fast::hash(payload);
+        if stored != computed {
+            // an older layout (no CRC) is told as such, not as corruption
+            if let Ok((found, _)) = postcard::take_from_bytes::<u32>(bytes) {
+                if found < CHECKPOINT_VERSION {
+                    return Err(CheckpointError::Version { found });
+                }
+            }
+            return Err(CheckpointError::Corrupt {
+                len,
+                stored,
+                computed,
+            });
+        }
+        let (c, rest): (Checkpoint, _) =
+            postcard::take_from_bytes(payload).map_err(CheckpointError::Decode)?;
         if c.version != CHECKPOINT_VERSION {
             return Err(CheckpointError::Version { found: c.version });
+        }
+        if !rest.is_empty() {
+            return Err(CheckpointError::Trailing(rest.len()));
         }
         let expected = model_fingerprint(model);
         if c.model_fingerprint != expected {
@@ -204,14 +339,7 @@ impl Estimator {
             && match model.estimator.noise {
                 None => s.noise.is_empty(),
                 Some(_) => crate::noise::BiasCompensation::is_state(n, n_params, &s.noise),
-            }
-            && s.theta
-                .iter()
-                .chain(&s.rls_theta)
-                .chain(&s.rls_u)
-                .chain(&s.rls_d)
-                .chain(&s.noise)
-                .all(|v| v.is_finite());
+            };
         if !consistent {
             return Err(CheckpointError::Inconsistent(format!(
                 "{} parameters, {} bodies, {} unknowns for a model of {n_params} parameters",
@@ -220,6 +348,7 @@ impl Estimator {
                 n
             )));
         }
+        check_values(&c)?;
         let mut est =
             Estimator::new(model).map_err(|e| CheckpointError::Inconsistent(e.to_string()))?;
         est.restore_state(&c.state);
@@ -229,14 +358,26 @@ impl Estimator {
 
 /// Writes `bytes` to `path` atomically: a reader sees the old file or the new one, never half.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
-    use std::io::Write;
     let mut tmp = path.as_os_str().to_owned();
     tmp.push(".tmp");
-    let tmp = std::path::PathBuf::from(tmp);
-    let mut f = std::fs::File::create(&tmp)?;
+    write_atomic_via(&std::path::PathBuf::from(tmp), path, bytes)
+}
+
+/// [`write_atomic`] through the temporary file `tmp` (same directory as `path`): create,
+/// write, `fdatasync`, rename over `path`, `fsync` of the directory (else the rename may be
+/// lost in a power cut and the old checkpoint come back).
+pub fn write_atomic_via(tmp: &Path, path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    use std::io::Write;
+    let mut f = std::fs::File::create(tmp)?;
     f.write_all(bytes)?;
     f.sync_data()?;
-    std::fs::rename(&tmp, path)
+    drop(f);
+    std::fs::rename(tmp, path)?;
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    };
+    std::fs::File::open(dir)?.sync_all()
 }
 
 /// Reads a checkpoint file.

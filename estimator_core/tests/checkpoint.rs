@@ -72,7 +72,7 @@ fn refuses_another_model_another_version_and_garbage() {
     assert!(err.to_string().contains("layout version 0"), "{err}");
 
     let err = Estimator::from_checkpoint(&model, &bytes[..bytes.len() / 2]).unwrap_err();
-    assert!(matches!(err, CheckpointError::Decode(_)), "{err}");
+    assert!(matches!(err, CheckpointError::Corrupt { .. }), "{err}");
 }
 
 /// The largest state fits the fixed checkpoint buffer: 8 links, all 18 parameters unknown,
@@ -92,4 +92,110 @@ fn the_largest_noise_weighted_state_fits_the_buffer() {
     let (restored, _) = Estimator::from_checkpoint(&model, &buf[..len]).unwrap();
     assert_eq!(restored.estimates(), est.estimates());
     assert_eq!(restored.sigmas(), est.sigmas());
+}
+
+/// A small checkpoint (2 links, pre-capture) and its model.
+fn small() -> (shared_types::ModelFile, Estimator, Vec<u8>) {
+    let model = common::model();
+    let mut est = Estimator::new(&model).unwrap();
+    for s in &common::samples(20, None) {
+        est.step(s).unwrap();
+    }
+    let mut buf = [0u8; CHECKPOINT_CAPACITY];
+    let bytes = est
+        .encode_checkpoint(model_fingerprint(&model), 19, 0.19, &mut buf)
+        .unwrap()
+        .to_vec();
+    (model, est, bytes)
+}
+
+#[test]
+fn every_single_bit_flip_is_refused() {
+    let (model, _, bytes) = small();
+    assert!(Estimator::from_checkpoint(&model, &bytes).is_ok());
+    for bit in 0..bytes.len() * 8 {
+        let mut b = bytes.clone();
+        b[bit / 8] ^= 1 << (bit % 8);
+        match Estimator::from_checkpoint(&model, &b) {
+            Err(CheckpointError::Corrupt { .. }) => {}
+            // a flip in the version varint that reads as an older version is told as such
+            Err(CheckpointError::Version { found }) if bit < 8 => assert!(found < 5),
+            other => panic!("bit {bit}: {:?}", other.map(|(_, c)| c.tick)),
+        }
+    }
+}
+
+#[test]
+fn every_truncation_is_refused() {
+    let (model, _, bytes) = small();
+    for len in 0..bytes.len() {
+        let err = Estimator::from_checkpoint(&model, &bytes[..len]).unwrap_err();
+        assert!(
+            matches!(
+                err,
+                CheckpointError::Truncated { .. } | CheckpointError::Corrupt { .. }
+            ),
+            "{len}: {err}"
+        );
+    }
+    let err = Estimator::from_checkpoint(&model, &bytes[..2]).unwrap_err();
+    assert!(err.to_string().contains("truncated: 2 bytes"), "{err}");
+}
+
+/// Replaces the first occurrence of `from` (8 bytes of an f64) in the payload and re-seals the
+/// CRC: a state that passes the integrity check but holds a bad value.
+fn reseal_with(bytes: &[u8], from: f64, to: f64) -> Vec<u8> {
+    let mut payload = bytes[..bytes.len() - checkpoint::CRC_LEN].to_vec();
+    let at = payload
+        .windows(8)
+        .position(|w| w == from.to_le_bytes())
+        .expect("value in the payload");
+    payload[at..at + 8].copy_from_slice(&to.to_le_bytes());
+    let crc = crc32fast::hash(&payload);
+    payload.extend_from_slice(&crc.to_le_bytes());
+    payload
+}
+
+#[test]
+fn non_finite_values_and_a_non_positive_d_are_refused_with_their_field() {
+    let (model, est, bytes) = small();
+    let theta0 = est.rls().state().theta[0];
+    for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+        let err = Estimator::from_checkpoint(&model, &reseal_with(&bytes, theta0, bad))
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("must be finite"), "{err}");
+    }
+    let d0 = est.rls().state().d[0];
+    for bad in [0.0, -1.0, -0.0, f64::NAN] {
+        let err = Estimator::from_checkpoint(&model, &reseal_with(&bytes, d0, bad))
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("rls_d[0] = "), "{bad}: {err}");
+    }
+    // bytes after the payload, with a valid CRC over all of them
+    let mut long = bytes[..bytes.len() - checkpoint::CRC_LEN].to_vec();
+    long.push(0);
+    let crc = crc32fast::hash(&long);
+    long.extend_from_slice(&crc.to_le_bytes());
+    let err = Estimator::from_checkpoint(&model, &long).unwrap_err();
+    assert!(matches!(err, CheckpointError::Trailing(1)), "{err}");
+}
+
+#[test]
+fn an_error_in_a_file_names_the_file() {
+    let (model, _, bytes) = small();
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("estimator.ckpt");
+    let mut b = bytes.clone();
+    b[10] ^= 4;
+    checkpoint::write_atomic(&path, &b).unwrap();
+    let err = Estimator::from_checkpoint(&model, &checkpoint::read(&path).unwrap())
+        .unwrap_err()
+        .in_file(&path)
+        .to_string();
+    assert!(
+        err.starts_with(&format!("checkpoint {}: corrupted: CRC-32", path.display())),
+        "{err}"
+    );
 }

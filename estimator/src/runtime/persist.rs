@@ -10,7 +10,6 @@
 use estimator_core::checkpoint::{self, model_fingerprint, CheckpointError, CHECKPOINT_CAPACITY};
 use estimator_core::phases::Estimator;
 use shared_types::ModelFile;
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 /// Where and how often to checkpoint.
@@ -64,7 +63,8 @@ impl Checkpointer {
             return Ok(None);
         }
         let bytes = checkpoint::read(&opts.path)?;
-        let (est, c) = Estimator::from_checkpoint(model, &bytes)?;
+        let (est, c) =
+            Estimator::from_checkpoint(model, &bytes).map_err(|e| e.in_file(&opts.path))?;
         Ok(Some((
             est,
             Resume {
@@ -85,7 +85,7 @@ impl Checkpointer {
         let n = est
             .encode_checkpoint(self.fingerprint, tick, t, &mut self.buf)?
             .len();
-        write_atomic(&self.tmp, &self.path, &self.buf[..n]).map_err(|source| {
+        checkpoint::write_atomic_via(&self.tmp, &self.path, &self.buf[..n]).map_err(|source| {
             CheckpointError::Write {
                 path: self.path.clone(),
                 source,
@@ -103,11 +103,4 @@ impl Checkpointer {
     pub fn path(&self) -> &Path {
         &self.path
     }
-}
-
-fn write_atomic(tmp: &Path, path: &Path, bytes: &[u8]) -> std::io::Result<()> {
-    let mut f = std::fs::File::create(tmp)?;
-    f.write_all(bytes)?;
-    f.sync_data()?;
-    std::fs::rename(tmp, path)
 }
