@@ -203,7 +203,10 @@ fn sigmas_csv_has_the_estimates_rows_with_each_sigma() {
             .collect();
         for (i, row) in sig.rows.iter().enumerate() {
             for (j, &s) in row.iter().enumerate() {
-                if i >= 1500 && held.contains(&j) {
+                // the gripper closes at row 1500; the capture is where it has held for the
+                // default 3 samples
+                let captured = 1500 + shared_types::DEFAULT_GRIPPER_DEBOUNCE as usize - 1;
+                if i >= captured && held.contains(&j) {
                     assert_eq!(s, 0.0, "{name}: row {i} {} held known", sig.names[j]);
                 } else {
                     assert!(s > 0.0 && s.is_finite(), "{name}: row {i} col {j}: {s}");

@@ -78,6 +78,8 @@ struct CheckpointRef<'a, I: Iterator<Item = f64>, J: Iterator<Item = f64>> {
     tick: u64,
     t: f64,
     post_capture: bool,
+    gripper_run: u32,
+    gripper_glitches: u64,
     theta: &'a [f64],
     com: &'a [[f64; 2]],
     unknown: &'a [usize],
@@ -257,6 +259,8 @@ impl Estimator {
             tick,
             t,
             post_capture: self.phase() == Phase::PostCapture,
+            gripper_run: self.gripper_run(),
+            gripper_glitches: self.gripper_glitches(),
             theta: self.theta(),
             com: &self.geometry().com[..n_bodies],
             unknown: self.unknown(),
@@ -324,7 +328,9 @@ impl Estimator {
         let n_params = model.robot.n_params();
         let s = &c.state;
         let n = s.unknown.len();
-        let consistent = s.theta.len() == n_params
+        let consistent = (s.post_capture
+            || s.gripper_run < model.estimator.gripper_debounce_samples)
+            && s.theta.len() == n_params
             && s.com.len() == model.robot.n_bodies()
             && n <= MAX_PARAMS
             && s.unknown.iter().all(|&u| u < n_params)

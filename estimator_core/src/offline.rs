@@ -59,6 +59,9 @@ pub enum OfflineWarning {
     /// `[estimator.post_capture]` is configured but the log has no `gripper` column: the
     /// capture cannot be seen, every row was estimated pre-capture.
     NoGripperColumn,
+    /// Runs of the gripper bit shorter than `gripper_debounce_samples` before the capture:
+    /// ignored (no capture), but the log's gripper signal is suspect.
+    GripperGlitches { count: u64, debounce: u32 },
     /// In `phase`, these parameters' variance never fell below [`EXCITATION_SHARE`] of p0.
     NotExcited {
         phase: Phase,
@@ -94,6 +97,11 @@ impl fmt::Display for OfflineWarning {
                 f,
                 "the model has an [estimator.post_capture] section but the sample log has no \
                  `gripper` column: a capture cannot be seen, every row was estimated pre-capture"
+            ),
+            OfflineWarning::GripperGlitches { count, debounce } => write!(
+                f,
+                "the gripper bit was set for fewer than gripper_debounce_samples = {debounce} \
+                 samples in a row {count} time(s) before the capture: ignored as glitches"
             ),
             OfflineWarning::NotExcited { phase, params, all } => {
                 if *all {
@@ -292,6 +300,12 @@ pub fn estimate_log<R: std::io::BufRead>(
     }
     if model.estimator.post_capture.is_some() && !reader.has_gripper() {
         warnings.push(OfflineWarning::NoGripperColumn);
+    }
+    if estimator.gripper_glitches() > 0 {
+        warnings.push(OfflineWarning::GripperGlitches {
+            count: estimator.gripper_glitches(),
+            debounce: model.estimator.gripper_debounce_samples,
+        });
     }
     excitation.end_phase(estimator.phase(), &names);
     warnings.extend(excitation.warnings);

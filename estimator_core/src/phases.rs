@@ -73,6 +73,9 @@ pub struct StepReport {
     /// Number of current unknowns outside their physical bounds (mass or izz <= 0): such
     /// estimates must not be used as valid.
     pub non_physical: usize,
+    /// The gripper bit is set but has not held for `gripper_debounce_samples` yet: the sample
+    /// was not taken in (estimates unchanged).
+    pub gripper_pending: bool,
 }
 
 /// Online estimator: the constant model plus its per-step workspace; `step` never allocates.
@@ -83,6 +86,12 @@ pub struct Estimator {
     p0: f64,
     post_capture: Option<PostCaptureConfig>,
     phase: Phase,
+    /// `gripper_debounce_samples`: closed samples in a row that make the capture
+    debounce: u32,
+    /// closed samples in a row so far (pre-capture)
+    gripper_run: u32,
+    /// runs of closed samples shorter than `debounce` (ignored)
+    gripper_glitches: u64,
     /// every parameter's value in use: known values and current estimates (paper eq. 30)
     theta: [f64; MAX_PARAMS],
     split: KnownUnknownSplit,
@@ -137,6 +146,9 @@ impl Estimator {
             p0: cfg.p0,
             post_capture: cfg.post_capture.clone(),
             phase: Phase::PreCapture,
+            debounce: cfg.gripper_debounce_samples.max(1),
+            gripper_run: 0,
+            gripper_glitches: 0,
             theta,
             rls: Rls::new(&theta_u[..split.unknown().len()], cfg.p0, cfg.forgetting),
             split,
@@ -177,6 +189,16 @@ impl Estimator {
 
     pub fn phase(&self) -> Phase {
         self.phase
+    }
+
+    /// Pre-capture runs of the gripper bit shorter than `gripper_debounce_samples`: ignored.
+    pub fn gripper_glitches(&self) -> u64 {
+        self.gripper_glitches
+    }
+
+    /// Closed gripper samples in a row so far, before the capture (checkpointed).
+    pub fn gripper_run(&self) -> u32 {
+        self.gripper_run
     }
 
     /// Every parameter estimated in any phase (estimates.csv column order).
@@ -255,6 +277,8 @@ impl Estimator {
         } else {
             Phase::PreCapture
         };
+        self.gripper_run = c.gripper_run;
+        self.gripper_glitches = c.gripper_glitches;
         self.publish();
     }
 
@@ -272,12 +296,32 @@ impl Estimator {
     pub fn step(&mut self, s: &Sample) -> Result<StepReport, StepError> {
         self.validate(s)?;
         let mut captured_now = false;
-        if s.gripper && self.phase == Phase::PreCapture {
-            if self.post_capture.is_none() {
-                return Err(StepError::CaptureWithoutPostCapture);
+        if self.phase == Phase::PreCapture {
+            // the capture is the sample at which the bit has been set for `debounce` samples in
+            // a row; the samples before it are not taken in (pre- or post-capture physics is
+            // not known yet). A shorter run is a glitch (a contact bounce, a flipped bit).
+            if s.gripper {
+                let run = self.gripper_run.saturating_add(1);
+                if run < self.debounce {
+                    self.gripper_run = run;
+                    return Ok(StepReport {
+                        residual_norm: 0.0,
+                        captured_now: false,
+                        covariance_reset: false,
+                        non_physical: self.non_physical(),
+                        gripper_pending: true,
+                    });
+                }
+                if self.post_capture.is_none() {
+                    return Err(StepError::CaptureWithoutPostCapture);
+                }
+                self.gripper_run = 0;
+                self.capture();
+                captured_now = true;
+            } else if self.gripper_run > 0 {
+                self.gripper_run = 0;
+                self.gripper_glitches += 1;
             }
-            self.capture();
-            captured_now = true;
         }
         self.regressor.build(&self.geometry, s);
         self.tau = s.tau;
@@ -337,6 +381,7 @@ impl Estimator {
             captured_now,
             covariance_reset: update.covariance_reset,
             non_physical: self.non_physical(),
+            gripper_pending: false,
         })
     }
 

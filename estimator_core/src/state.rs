@@ -9,6 +9,10 @@ use serde::Deserialize;
 pub struct EstimatorState {
     /// the capture happened: the post-capture unknowns are in force
     pub post_capture: bool,
+    /// closed gripper samples in a row so far (pre-capture debounce)
+    pub gripper_run: u32,
+    /// gripper glitches counted so far
+    pub gripper_glitches: u64,
     /// every parameter's value in use, in regressor column order
     pub theta: Vec<f64>,
     /// each body's CoM in use (the capture changes the outmost body's)

@@ -150,14 +150,16 @@ fn post_capture_medium_and_heavy_within_1_percent_by_3_s() {
 }
 
 /// Paper Fig. 2: pre-capture refinement, capture, post-capture re-convergence with arms 1-3
-/// held at their refined values. Measured: 1.2e-13 at the last sample before the capture,
-/// <= 1.2e-7 from 15 s after it, 1.2e-13 at the end.
+/// held at their refined values. Measured: 1.2e-13 at the last sample before the gripper
+/// closes, <= 1.2e-7 from 15 s after the capture, 1.2e-13 at the end. The capture takes effect
+/// once the gripper bit has held for `gripper_debounce_samples` (default 3) samples.
 #[test]
 fn full_capture_run_reconverges_after_capture() {
     let r = run("full_capture_medium");
     let tc = r.capture_time.expect("the scenario captures");
     let last = *r.t.last().unwrap();
-    r.assert_within(&[], 1e-12, tc - 0.01, tc - 0.01);
+    let closed = tc - 0.01 * f64::from(shared_types::DEFAULT_GRIPPER_DEBOUNCE - 1);
+    r.assert_within(&[], 1e-12, closed - 0.01, closed - 0.01);
     r.assert_within(
         &["base.mass", "base.izz", "link4.mass", "link4.izz"],
         1e-6,

@@ -26,11 +26,15 @@ fn converges_before_and_after_capture() {
     // measured 1.4e-12 (exact data)
     assert!(pre.iter().all(|e| *e < 1e-11), "pre-capture errors {pre:?}");
 
-    let report = est.step(&samples[3000]).unwrap();
+    // the gripper closes at 3000; the capture is where it has held for the default 3 samples
+    for s in &samples[3000..3002] {
+        assert!(est.step(s).unwrap().gripper_pending);
+    }
+    let report = est.step(&samples[3002]).unwrap();
     assert!(report.captured_now);
     assert_eq!(est.phase(), Phase::PostCapture);
     assert_eq!(est.geometry().com[3], [0.9, 0.3]);
-    for s in &samples[3001..] {
+    for s in &samples[3003..] {
         assert!(!est.step(s).unwrap().captured_now);
     }
     let post = rel_err(&est, &common::truth(true));
@@ -189,8 +193,10 @@ fn capture_without_post_capture_config_is_an_error() {
     for s in &samples[..10] {
         est.step(s).unwrap();
     }
+    est.step(&samples[10]).unwrap();
+    est.step(&samples[11]).unwrap();
     assert_eq!(
-        est.step(&samples[10]),
+        est.step(&samples[12]),
         Err(StepError::CaptureWithoutPostCapture)
     );
     assert_eq!(est.phase(), Phase::PreCapture);

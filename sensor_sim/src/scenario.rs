@@ -649,6 +649,7 @@ fn prior_model(raw: &RawScenario, robot: &RobotModel) -> Result<ModelFile, Strin
             estimate: e.estimate.clone(),
             p0: e.p0,
             forgetting: e.forgetting,
+            gripper_debounce_samples: None,
             method: e.method,
             force_hold_s: e.force_hold_s,
             noise: e.noise,

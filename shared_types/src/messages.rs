@@ -24,7 +24,7 @@ pub const NAME_LEN: usize = 48;
 
 /// The user header of every message: sequence number and times.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("space_robot.MsgHeader.v3")]
+#[type_name("space_robot.MsgHeader.v4")]
 #[repr(C)]
 pub struct MsgHeader {
     /// [`LAYOUT_VERSION`] of the sender.
@@ -116,7 +116,7 @@ impl Sensor {
 
 /// Resolvers: joint angles q1..qn (rad, unwrapped).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("space_robot.Resolver.v3")]
+#[type_name("space_robot.Resolver.v4")]
 #[repr(C)]
 pub struct Resolver {
     pub n_links: u32,
@@ -125,7 +125,7 @@ pub struct Resolver {
 
 /// Tachometers: joint rates dq1..dqn (rad/s).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("space_robot.Tachometer.v3")]
+#[type_name("space_robot.Tachometer.v4")]
 #[repr(C)]
 pub struct Tachometer {
     pub n_links: u32,
@@ -134,7 +134,7 @@ pub struct Tachometer {
 
 /// Accelerometers: joint accelerations ddq1..ddqn (rad/s^2) and base ddx, ddy, ddtheta.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("space_robot.Accelerometer.v3")]
+#[type_name("space_robot.Accelerometer.v4")]
 #[repr(C)]
 pub struct Accelerometer {
     pub n_links: u32,
@@ -144,7 +144,7 @@ pub struct Accelerometer {
 
 /// Base navigation: pose x, y, theta (m, m, rad) and rates dx, dy, dtheta.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("space_robot.BaseNav.v3")]
+#[type_name("space_robot.BaseNav.v4")]
 #[repr(C)]
 pub struct BaseNav {
     pub pose: [f64; BASE_DOF],
@@ -154,7 +154,7 @@ pub struct BaseNav {
 /// Actuator telemetry: applied joint torques, base generalized forces fx, fy, torque_base,
 /// gripper state (1 = closed / captured).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("space_robot.Actuator.v3")]
+#[type_name("space_robot.Actuator.v4")]
 #[repr(C)]
 pub struct Actuator {
     pub n_links: u32,
@@ -281,7 +281,7 @@ impl Actuator {
 
 /// A fixed-capacity UTF-8 name.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
-#[type_name("space_robot.Name.v3")]
+#[type_name("space_robot.Name.v4")]
 #[repr(C)]
 pub struct Name {
     pub len: u32,
@@ -351,6 +351,9 @@ pub mod estimate_flags {
     pub const COVARIANCE_RESET: u32 = 1 << 4;
     /// The estimator resumed from a checkpoint at this tick (first estimate after a restart).
     pub const RESUMED: u32 = 1 << 5;
+    /// The gripper bit is set but has not held for `gripper_debounce_samples` yet: this tick's
+    /// sample was not taken in (estimates unchanged).
+    pub const GRIPPER_PENDING: u32 = 1 << 6;
     /// Any of these bits means the row must not be used as a valid estimate.
     pub const NOT_VALID: u32 = STEP_REJECTED | NON_PHYSICAL | COVARIANCE_RESET;
 
@@ -363,6 +366,7 @@ pub mod estimate_flags {
             (NON_PHYSICAL, "non-physical"),
             (COVARIANCE_RESET, "covariance-reset"),
             (RESUMED, "resumed"),
+            (GRIPPER_PENDING, "gripper-pending"),
         ]
         .into_iter()
         .filter(move |(b, _)| flags & b != 0)
@@ -372,7 +376,7 @@ pub mod estimate_flags {
 
 /// One estimator output per tick: every reported parameter, its standard deviation from P.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("space_robot.Estimates.v3")]
+#[type_name("space_robot.Estimates.v4")]
 #[repr(C)]
 pub struct Estimates {
     /// Number of valid entries in `value` / `sigma` (the reported parameters, in order).
@@ -422,7 +426,7 @@ impl Estimates {
 /// What the estimator estimates: published once with history, so a late monitor still knows
 /// the column names of the estimates CSV.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("space_robot.EstimatorInfo.v3")]
+#[type_name("space_robot.EstimatorInfo.v4")]
 #[repr(C)]
 pub struct EstimatorInfo {
     pub n_links: u32,
@@ -475,7 +479,7 @@ impl EstimatorInfo {
 
 /// The simulator's true inertia parameters at a tick (evaluation runs only).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("space_robot.Truth.v3")]
+#[type_name("space_robot.Truth.v4")]
 #[repr(C)]
 pub struct Truth {
     pub n_bodies: u32,
@@ -530,7 +534,7 @@ impl ProcessState {
 
 /// Heartbeat and counters of one process (each process has its own status service).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("space_robot.Status.v3")]
+#[type_name("space_robot.Status.v4")]
 #[repr(C)]
 pub struct Status {
     /// [`ProcessKind`] as u32.

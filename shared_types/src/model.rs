@@ -328,6 +328,13 @@ pub const MAX_NOISE_SD: f64 = 1.0e3;
 /// Longest accepted force hold (s).
 pub const MAX_FORCE_HOLD_S: f64 = 10.0;
 
+/// Samples the gripper bit must hold before the capture switches the phase, when the model
+/// does not say (`[estimator] gripper_debounce_samples`): 30 ms at 100 Hz, longer than a
+/// contact bounce or a flipped bit, short against the seconds a capture manoeuvre lasts.
+pub const DEFAULT_GRIPPER_DEBOUNCE: u32 = 3;
+/// Longest accepted gripper debounce (10 s at 100 Hz).
+pub const MAX_GRIPPER_DEBOUNCE: u32 = 1000;
+
 /// `[estimator]` as written in TOML.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -335,6 +342,8 @@ pub struct RawEstimator {
     pub estimate: Vec<String>,
     pub p0: f64,
     pub forgetting: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gripper_debounce_samples: Option<u32>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub method: Option<EstimationMethod>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -389,6 +398,10 @@ pub struct EstimatorConfig {
     pub prefilter: Option<PrefilterConfig>,
     /// Full-scale ranges: a sample beyond one is refused (empty: no ranges).
     pub sensor_range: SensorRange,
+    /// Consecutive samples with the gripper bit set before the capture takes effect (at the
+    /// last of them); a shorter run is a glitch, counted and ignored. 1: the first closed
+    /// sample is the capture.
+    pub gripper_debounce_samples: u32,
     pub post_capture: Option<PostCaptureConfig>,
 }
 
@@ -516,6 +529,15 @@ impl ModelFile {
         }
         let sensor_range = e.sensor_range.unwrap_or_default();
         sensor_range.validate()?;
+        let gripper_debounce_samples = e
+            .gripper_debounce_samples
+            .unwrap_or(DEFAULT_GRIPPER_DEBOUNCE);
+        if !(1..=MAX_GRIPPER_DEBOUNCE).contains(&gripper_debounce_samples) {
+            return Err(format!(
+                "estimator.gripper_debounce_samples = {gripper_debounce_samples}: must be in \
+                 1..={MAX_GRIPPER_DEBOUNCE} (samples the gripper bit must hold)"
+            ));
+        }
         let post_capture = match &e.post_capture {
             None => None,
             Some(pc) => {
@@ -559,6 +581,7 @@ impl ModelFile {
                 noise: e.noise,
                 prefilter: e.prefilter,
                 sensor_range,
+                gripper_debounce_samples,
                 post_capture,
             },
         })
@@ -574,6 +597,9 @@ impl ModelFile {
                 estimate: self.estimator.estimate.iter().map(name).collect(),
                 p0: self.estimator.p0,
                 forgetting: self.estimator.forgetting,
+                gripper_debounce_samples: (self.estimator.gripper_debounce_samples
+                    != DEFAULT_GRIPPER_DEBOUNCE)
+                    .then_some(self.estimator.gripper_debounce_samples),
                 method: (self.estimator.method != EstimationMethod::Rls)
                     .then_some(self.estimator.method),
                 force_hold_s: self.estimator.force_hold_s,
@@ -754,6 +780,40 @@ com = { "link2" = [2.5, 0.8] }
 
     fn error_of(text: &str) -> String {
         parse(text).unwrap_err().to_string()
+    }
+
+    #[test]
+    fn gripper_debounce_defaults_validates_and_round_trips() {
+        let m = parse(PAPER).unwrap();
+        assert_eq!(
+            m.estimator.gripper_debounce_samples,
+            DEFAULT_GRIPPER_DEBOUNCE
+        );
+        // the default is not written: the canonical form of older models is unchanged
+        assert!(!m.to_toml().contains("gripper_debounce_samples"));
+        let five = PAPER.replace(
+            "forgetting = 0.99\n",
+            "forgetting = 0.99\ngripper_debounce_samples = 5\n",
+        );
+        let m = parse(&five).unwrap();
+        assert_eq!(m.estimator.gripper_debounce_samples, 5);
+        assert_eq!(parse(&m.to_toml()).unwrap(), m);
+        for bad in ["0", "1001"] {
+            let e = error_of(&five.replace("= 5", &format!("= {bad}")));
+            assert!(
+                e.contains(&format!(
+                    "estimator.gripper_debounce_samples = {bad}: must be in 1..=1000"
+                )),
+                "{e}"
+            );
+        }
+        for bad in ["-1", "2.5", "\"3\""] {
+            let e = error_of(&five.replace("= 5", &format!("= {bad}")));
+            assert!(
+                e.contains("line") && e.contains("gripper_debounce_samples"),
+                "{bad}: {e}"
+            );
+        }
     }
 
     #[test]

@@ -112,6 +112,7 @@ fn raw_model() -> impl Strategy<Value = RawModelFile> {
                         estimate,
                         p0,
                         forgetting,
+                        gripper_debounce_samples: None,
                         method: None,
                         force_hold_s,
                         noise,

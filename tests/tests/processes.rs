@@ -130,7 +130,10 @@ fn lockstep_capture_runs_are_byte_identical_and_equal_offline() {
         .as_ref()
         .expect("a finished monitor writes the end frame");
     assert_eq!((totals.rows, totals.monitor_gaps), (6001, 0));
-    assert_eq!(totals.capture_t, Some(30.0));
+    // the gripper closes at t = 30 s; the capture is where it has held for the default 3
+    // samples (t = 30.02 s)
+    let tc = totals.capture_t.expect("a capture");
+    assert!((tc - 30.02).abs() < 1e-9, "capture at {tc}");
     let no_truth: Vec<u64> = rec
         .rows
         .iter()

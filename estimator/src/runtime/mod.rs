@@ -581,6 +581,7 @@ impl Runtime {
         s.stale = c.stale;
         s.layout_mismatch = c.layout_mismatch;
         s.beyond_horizon = c.beyond_horizon;
+        s.gripper_glitches = self.estimator.gripper_glitches();
         s.non_physical = self.non_physical;
         s.covariance_resets = self.covariance_resets;
         self.status_tx.write(s.last_tick, self.last_t, s)?;
@@ -599,6 +600,9 @@ pub fn health_flags(report: &estimator_core::phases::StepReport) -> u32 {
     }
     if report.covariance_reset {
         f |= estimate_flags::COVARIANCE_RESET;
+    }
+    if report.gripper_pending {
+        f |= estimate_flags::GRIPPER_PENDING;
     }
     f
 }
@@ -632,6 +636,7 @@ mod tests {
             captured_now: false,
             covariance_reset: false,
             non_physical: 0,
+            gripper_pending: false,
         };
         assert_eq!(health_flags(&ok) & estimate_flags::NOT_VALID, 0);
         let f = health_flags(&StepReport {
