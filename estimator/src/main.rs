@@ -152,12 +152,16 @@ fn run(a: RunArgs) -> ExitCode {
     }
     match result {
         Ok(s) => {
+            if let Some(why) = &s.checkpoint_failure {
+                eprintln!("estimator: first checkpoint failure: {why}");
+            }
             let c = s.counters;
             eprintln!(
                 "estimator: {} ticks processed, {} incomplete, {} duplicates, {} gaps, {} invalid, \
                  {} rejected, {} deadline misses, {} out of order, {} stale, {} layout mismatch, \
-                 {} non-physical, {} covariance resets, {} checkpoints; {} budget misses, {} late ticks ({} late \
-                 arrivals, {} late completions), longest tick {:.1} us{}",
+                 {} non-physical, {} covariance resets, {} beyond the horizon, {} gripper glitches, \
+                 {} checkpoints ({} failed, {} skipped: writer busy); {} budget misses, {} late \
+                 ticks ({} late arrivals, {} late completions), longest tick {:.1} us{}",
                 c.complete,
                 c.incomplete,
                 c.duplicates,
@@ -170,7 +174,11 @@ fn run(a: RunArgs) -> ExitCode {
                 c.layout_mismatch,
                 s.non_physical,
                 s.covariance_resets,
-                s.checkpoints_written,
+                c.beyond_horizon,
+                s.gripper_glitches,
+                s.checkpoints.written,
+                s.checkpoints.failures,
+                s.checkpoints.skipped,
                 s.timing.budget_misses,
                 s.timing.late_ticks,
                 s.timing.late_arrivals,

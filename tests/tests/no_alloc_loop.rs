@@ -171,7 +171,11 @@ fn estimator_loop_allocates_nothing_over_10k_ticks_through_iceoryx2() {
     assert_eq!(summary.counters.gaps, 0);
     assert_eq!(summary.counters.duplicates, 44);
     assert_eq!(summary.counters.out_of_order, 44);
-    assert_eq!(summary.checkpoints_written, (11_001 - 110) / 500);
+    // every 500th processed tick is handed to the writer thread; one still being written
+    // when the next is due (a loaded disk) is skipped, never waited for
+    let k = summary.checkpoints;
+    assert_eq!(k.written + k.skipped, (11_001 - 110) / 500, "{k:?}");
+    assert!(k.written >= 1 && k.failures == 0, "{k:?}");
     assert!(c.counted_ticks >= 10_000, "{}", c.counted_ticks);
     assert_eq!(c.allocations, 0, "the estimator loop allocated");
 }

@@ -8,7 +8,7 @@
 
 mod persist;
 pub mod timing;
-pub use persist::{CheckpointOptions, Checkpointer, Resume};
+pub use persist::{CheckpointCounters, CheckpointOptions, Checkpointer, Resume};
 
 use crate::assembler::{Assembler, AssemblerCounters, SensorMsg};
 use estimator_core::checkpoint::CheckpointError;
@@ -81,10 +81,12 @@ pub enum RunError {
     Receive(#[from] ReceiveError),
     #[error(transparent)]
     Checkpoint(#[from] CheckpointError),
+    #[error("cannot start the checkpoint writer thread: {0}")]
+    CheckpointWriter(std::io::Error),
 }
 
 /// How a run ended.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq)]
 pub struct RunSummary {
     pub counters: AssemblerCounters,
     /// Core step rejections (sample refused by the estimator).
@@ -97,9 +99,13 @@ pub struct RunSummary {
     /// Estimates published flagged non-physical, and covariance resets.
     pub non_physical: u64,
     pub covariance_resets: u64,
-    /// The checkpoint this instance resumed from, and checkpoints written.
+    /// The checkpoint this instance resumed from, and what became of the checkpoints.
     pub resumed_tick: Option<u64>,
-    pub checkpoints_written: u64,
+    pub checkpoints: CheckpointCounters,
+    /// The first failed checkpoint write, as logged.
+    pub checkpoint_failure: Option<String>,
+    /// Gripper-bit runs shorter than the debounce count (ignored).
+    pub gripper_glitches: u64,
 }
 
 struct Sensors {
@@ -203,7 +209,7 @@ impl Runtime {
                     estimator = est;
                     resumed = Some(at);
                 }
-                Some(Checkpointer::new(c, &model))
+                Some(Checkpointer::new(c, &model).map_err(RunError::CheckpointWriter)?)
             }
         };
         let config = opts.ipc.config()?;
@@ -424,6 +430,10 @@ impl Runtime {
                 break;
             }
         }
+        // what was handed to the checkpoint writer is on disk (or failed) before the end
+        if let Some(c) = &self.checkpointer {
+            c.flush();
+        }
         self.status.state = ProcessState::Finished as u8;
         if terminated {
             self.status.message = Name::new("terminated by signal");
@@ -438,7 +448,15 @@ impl Runtime {
             non_physical: self.non_physical,
             covariance_resets: self.covariance_resets,
             resumed_tick: self.resumed.map(|r| r.tick),
-            checkpoints_written: self.checkpointer.as_ref().map_or(0, Checkpointer::written),
+            checkpoints: self
+                .checkpointer
+                .as_ref()
+                .map_or_else(CheckpointCounters::default, Checkpointer::counters),
+            checkpoint_failure: self
+                .checkpointer
+                .as_ref()
+                .and_then(Checkpointer::first_failure),
+            gripper_glitches: self.estimator.gripper_glitches(),
         })
     }
 
@@ -551,17 +569,19 @@ impl Runtime {
         e.sensor_sent_ns = h.sent_ns;
         e.received_ns = recv_ns;
         self.estimates_tx.write(tick, sample.t, &self.estimates)?;
-        self.timing.completed(tick, h.sent_ns, recv_ns);
         self.status.has_tick = 1;
         self.status.last_tick = tick;
         self.status.ticks += 1;
         self.last_t = sample.t;
         if let Some(c) = &mut self.checkpointer {
-            c.tick(&self.estimator, tick, sample.t)?;
+            // hands the encoded state to the writer thread; never waits (skipped if busy)
+            c.tick(&self.estimator, tick, sample.t);
         }
         if self.status.ticks % self.opts.status_every.max(1) == 0 {
             self.publish_status()?;
         }
+        // the tick's processing ends here: assembly, step, publication, checkpoint, status
+        self.timing.completed(tick, h.sent_ns, recv_ns);
         on_tick(tick);
         Ok(())
     }
@@ -582,6 +602,12 @@ impl Runtime {
         s.layout_mismatch = c.layout_mismatch;
         s.beyond_horizon = c.beyond_horizon;
         s.gripper_glitches = self.estimator.gripper_glitches();
+        if let Some(cp) = &self.checkpointer {
+            let k = cp.counters();
+            s.checkpoints_written = k.written;
+            s.checkpoint_failures = k.failures;
+            s.checkpoints_skipped = k.skipped;
+        }
         s.non_physical = self.non_physical;
         s.covariance_resets = self.covariance_resets;
         self.status_tx.write(s.last_tick, self.last_t, s)?;

@@ -1,16 +1,21 @@
 //! Periodic checkpoints of the flight loop's estimator (`estimator run --checkpoint PATH
 //! --checkpoint-every N`) and the resume of a restarted process from the last one.
 //!
-//! Written every N processed ticks, atomically (temporary file in the same directory, then
-//! rename): a process killed at any instant leaves the previous or the new checkpoint, never a
-//! torn one. Encoding goes into a buffer sized once; the file calls use the paths prepared at
-//! start-up (std passes short paths to the kernel through a stack buffer), so a checkpoint
-//! allocates nothing.
+//! The loop only encodes: every N processed ticks it serializes the state into its own buffer
+//! (sized once) and hands it to a writer thread by swapping buffers under a `try_lock`, so it
+//! never waits and never allocates. If the writer still holds the previous checkpoint (a slow
+//! disk), this one is skipped and counted. The writer does the durable part off the tick path:
+//! temporary file in the same directory, `fdatasync`, rename, `fsync` of the directory; a
+//! process killed at any instant leaves the previous or the new checkpoint, never a torn one.
+//! A failed write (full disk, I/O error) is counted, logged once by the writer, and the loop
+//! goes on: a checkpoint is not worth stopping the estimation for.
 
 use estimator_core::checkpoint::{self, model_fingerprint, CheckpointError, CHECKPOINT_CAPACITY};
 use estimator_core::phases::Estimator;
 use shared_types::ModelFile;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Condvar, Mutex};
 
 /// Where and how often to checkpoint.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -20,15 +25,49 @@ pub struct CheckpointOptions {
     pub every: u64,
 }
 
-/// Checkpoint writer of one run.
+/// What became of the checkpoints so far.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct CheckpointCounters {
+    /// Written durably (renamed into place, directory synced).
+    pub written: u64,
+    /// Handed to the writer but not written: an I/O error (logged once, then only counted).
+    pub failures: u64,
+    /// Not taken: the writer was still busy with the previous one (the loop does not wait).
+    pub skipped: u64,
+}
+
+/// The buffer between the loop and the writer thread.
+struct Slot {
+    buf: Box<[u8]>,
+    len: usize,
+    /// `buf` holds a checkpoint the writer has not taken yet
+    full: bool,
+    /// the writer is writing the last one it took
+    busy: bool,
+    stop: bool,
+}
+
+struct Shared {
+    slot: Mutex<Slot>,
+    /// wakes the writer (new checkpoint, stop) and the flushing side (writer idle)
+    changed: Condvar,
+    written: AtomicU64,
+    failures: AtomicU64,
+    /// the first failure's text (for the summary)
+    first_failure: Mutex<Option<String>>,
+}
+
+/// Checkpoint writer of one run: the loop side, and the writer thread it feeds.
 pub struct Checkpointer {
     path: PathBuf,
-    tmp: PathBuf,
     every: u64,
     fingerprint: u64,
+    /// the loop's encode buffer (swapped with the slot's on hand-over)
     buf: Box<[u8]>,
     since: u64,
-    written: u64,
+    skipped: u64,
+    shared: Arc<Shared>,
+    writer: Option<std::thread::JoinHandle<()>>,
 }
 
 /// Where a restarted estimator resumes.
@@ -40,18 +79,40 @@ pub struct Resume {
 }
 
 impl Checkpointer {
-    pub fn new(opts: &CheckpointOptions, model: &ModelFile) -> Checkpointer {
+    /// Prepares both buffers and starts the writer thread.
+    pub fn new(opts: &CheckpointOptions, model: &ModelFile) -> std::io::Result<Checkpointer> {
         let mut tmp = opts.path.as_os_str().to_owned();
         tmp.push(".tmp");
-        Checkpointer {
+        let tmp = PathBuf::from(tmp);
+        let shared = Arc::new(Shared {
+            slot: Mutex::new(Slot {
+                buf: vec![0u8; CHECKPOINT_CAPACITY].into_boxed_slice(),
+                len: 0,
+                full: false,
+                busy: false,
+                stop: false,
+            }),
+            changed: Condvar::new(),
+            written: AtomicU64::new(0),
+            failures: AtomicU64::new(0),
+            first_failure: Mutex::new(None),
+        });
+        let writer = {
+            let (shared, path) = (Arc::clone(&shared), opts.path.clone());
+            std::thread::Builder::new()
+                .name("checkpoint-writer".into())
+                .spawn(move || write_loop(&shared, &tmp, &path))?
+        };
+        Ok(Checkpointer {
             path: opts.path.clone(),
-            tmp: PathBuf::from(tmp),
             every: opts.every.max(1),
             fingerprint: model_fingerprint(model),
             buf: vec![0u8; CHECKPOINT_CAPACITY].into_boxed_slice(),
             since: 0,
-            written: 0,
-        }
+            skipped: 0,
+            shared,
+            writer: Some(writer),
+        })
     }
 
     /// If an earlier instance left a checkpoint for this model, the estimator rebuilt from it.
@@ -74,33 +135,127 @@ impl Checkpointer {
         )))
     }
 
-    /// Counts one processed tick; every `every` ticks writes the state after `tick`.
-    /// Returns whether a checkpoint was written.
-    pub fn tick(&mut self, est: &Estimator, tick: u64, t: f64) -> Result<bool, CheckpointError> {
+    /// Counts one processed tick; every `every` ticks encodes the state after `tick` and hands
+    /// it to the writer. Never waits, never allocates. Returns whether it was handed over
+    /// (false: not due, or skipped because the writer is busy).
+    pub fn tick(&mut self, est: &Estimator, tick: u64, t: f64) -> bool {
         self.since += 1;
         if self.since < self.every {
-            return Ok(false);
+            return false;
         }
         self.since = 0;
-        let n = est
-            .encode_checkpoint(self.fingerprint, tick, t, &mut self.buf)?
-            .len();
-        checkpoint::write_atomic_via(&self.tmp, &self.path, &self.buf[..n]).map_err(|source| {
-            CheckpointError::Write {
-                path: self.path.clone(),
-                source,
+        let n = match est.encode_checkpoint(self.fingerprint, tick, t, &mut self.buf) {
+            Ok(b) => b.len(),
+            // the buffer holds the largest state (estimator_core tests); counted all the same
+            Err(_) => {
+                self.shared.failures.fetch_add(1, Ordering::Relaxed);
+                return false;
             }
-        })?;
-        self.written += 1;
-        Ok(true)
+        };
+        let Ok(mut slot) = self.shared.slot.try_lock() else {
+            self.skipped += 1;
+            return false;
+        };
+        if slot.full || slot.busy {
+            self.skipped += 1;
+            return false;
+        }
+        std::mem::swap(&mut slot.buf, &mut self.buf);
+        slot.len = n;
+        slot.full = true;
+        drop(slot);
+        self.shared.changed.notify_all();
+        true
+    }
+
+    /// Waits until the writer has written (or failed) everything handed to it. Not for the
+    /// tick path: at the end of a run, and in tests.
+    pub fn flush(&self) {
+        let mut slot = lock(&self.shared.slot);
+        while slot.full || slot.busy {
+            slot = self
+                .shared
+                .changed
+                .wait(slot)
+                .unwrap_or_else(|e| e.into_inner());
+        }
+    }
+
+    pub fn counters(&self) -> CheckpointCounters {
+        CheckpointCounters {
+            written: self.shared.written.load(Ordering::Relaxed),
+            failures: self.shared.failures.load(Ordering::Relaxed),
+            skipped: self.skipped,
+        }
     }
 
     /// Checkpoints written so far.
     pub fn written(&self) -> u64 {
-        self.written
+        self.counters().written
+    }
+
+    /// The first failed write, as logged.
+    pub fn first_failure(&self) -> Option<String> {
+        lock(&self.shared.first_failure).clone()
     }
 
     pub fn path(&self) -> &Path {
         &self.path
+    }
+}
+
+impl Drop for Checkpointer {
+    /// Lets the writer finish what it holds, then stops it.
+    fn drop(&mut self) {
+        lock(&self.shared.slot).stop = true;
+        self.shared.changed.notify_all();
+        if let Some(w) = self.writer.take() {
+            let _ = w.join();
+        }
+    }
+}
+
+fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// The writer thread: takes the slot's buffer, writes it durably, counts the outcome.
+fn write_loop(shared: &Shared, tmp: &Path, path: &Path) {
+    let mut own = vec![0u8; CHECKPOINT_CAPACITY].into_boxed_slice();
+    loop {
+        let len = {
+            let mut slot = lock(&shared.slot);
+            while !slot.full && !slot.stop {
+                slot = shared.changed.wait(slot).unwrap_or_else(|e| e.into_inner());
+            }
+            if !slot.full {
+                return;
+            }
+            std::mem::swap(&mut slot.buf, &mut own);
+            slot.full = false;
+            slot.busy = true;
+            slot.len
+        };
+        match checkpoint::write_atomic_via(tmp, path, &own[..len]) {
+            Ok(()) => {
+                shared.written.fetch_add(1, Ordering::Relaxed);
+            }
+            Err(source) => {
+                let failures = shared.failures.fetch_add(1, Ordering::Relaxed) + 1;
+                if failures == 1 {
+                    let e = CheckpointError::Write {
+                        path: path.to_path_buf(),
+                        source,
+                    };
+                    eprintln!(
+                        "estimator: {e}; estimation goes on, later failures are only counted \
+                         (status checkpoint_failures)"
+                    );
+                    *lock(&shared.first_failure) = Some(e.to_string());
+                }
+            }
+        }
+        lock(&shared.slot).busy = false;
+        shared.changed.notify_all();
     }
 }
