@@ -8,7 +8,7 @@ use crate::regressor::{KnownUnknownSplit, Regressor, RegressorMatrix};
 use crate::rls::Rls;
 use crate::state::EstimatorState;
 use shared_types::{
-    column_name, Geometry, ModelFile, ParamId, PostCaptureConfig, Quantity, RangeViolation,
+    ColumnName, Geometry, ModelFile, ParamId, PostCaptureConfig, Quantity, RangeViolation,
     RobotModel, Sample, SensorRange, MAX_DOF, MAX_PARAMS,
 };
 use std::fmt;
@@ -49,7 +49,7 @@ pub enum StepError {
     LinkCount { got: usize, expected: usize },
     #[error("sample time t = {0} is not finite")]
     NonFiniteTime(f64),
-    #[error("{} = {value} is not finite", column_name(*quantity, *dof))]
+    #[error("{} = {value} is not finite", ColumnName(*quantity, *dof))]
     NonFinite {
         quantity: Quantity,
         dof: usize,

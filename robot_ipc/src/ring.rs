@@ -46,12 +46,20 @@ pub struct Stamped<T: Copy> {
 // SAFETY: repr(C), Copy, made only of ZeroCopySend fields (u64, MsgHeader, T).
 unsafe impl<T: ZeroCopySend + Copy> ZeroCopySend for Stamped<T> {}
 
+/// How a writer wakes the readers.
+enum Wake {
+    /// its own notifier, from the writing thread (allocates when the readers changed)
+    Inline(Box<Notifier<ipc::Service>>),
+    /// through a [`crate::notify::NotifyThread`] (allocation-free on the writing thread)
+    Deferred(crate::notify::NotifyHandle),
+}
+
 /// Writing side of a ring (one per service; created by the writer).
 pub struct RingWriter<T: ZeroCopySend + Copy + Debug + 'static> {
     service: &'static str,
     source: ProcessKind,
     entries: Vec<EntryHandleMut<ipc::Service, u64, Stamped<T>>>,
-    notifier: Notifier<ipc::Service>,
+    wake: Wake,
     seq: u64,
     _writer: iceoryx2::port::writer::Writer<ipc::Service, u64>,
     _service: iceoryx2::service::port_factory::blackboard::PortFactory<ipc::Service, u64>,
@@ -72,7 +80,7 @@ fn layout() -> (AttributeKey, AttributeValue) {
     )
 }
 
-fn event(
+pub(crate) fn event(
     node: &Node<ipc::Service>,
     service: &str,
 ) -> Result<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>, SetupError> {
@@ -165,14 +173,23 @@ impl<T: ZeroCopySend + Copy + Debug + 'static> RingWriter<T> {
             service,
             source,
             entries,
-            notifier,
+            wake: Wake::Inline(Box::new(notifier)),
             seq,
             _writer: writer,
             _service: factory,
         })
     }
 
-    /// Writes the next message and wakes the readers. Allocation-free.
+    /// From now on the readers are woken by `notify` (a [`crate::notify::NotifyThread`]'s
+    /// handle for this service) instead of this writer's own notifier: then [`RingWriter::write`]
+    /// never allocates, even when readers come and go.
+    pub fn notify_from(mut self, notify: crate::notify::NotifyHandle) -> Self {
+        self.wake = Wake::Deferred(notify);
+        self
+    }
+
+    /// Writes the next message and wakes the readers. Allocation-free while the set of readers
+    /// stays the same; always with [`RingWriter::notify_from`].
     pub fn write(&mut self, tick: u64, t: f64, payload: &T) -> Result<(), crate::SendError> {
         self.seq += 1;
         let slot = (self.seq % self.entries.len() as u64) as usize;
@@ -187,13 +204,19 @@ impl<T: ZeroCopySend + Copy + Debug + 'static> RingWriter<T> {
             },
             payload: *payload,
         });
-        self.notifier
-            .notify_with_custom_event_id(EventId::new(EVENT_SENT))
-            .map(|_| ())
-            .map_err(|e| crate::SendError::Send {
-                service: self.service,
-                reason: format!("{e:?}"),
-            })
+        match &self.wake {
+            Wake::Inline(n) => n
+                .notify_with_custom_event_id(EventId::new(EVENT_SENT))
+                .map(|_| ())
+                .map_err(|e| crate::SendError::Send {
+                    service: self.service,
+                    reason: format!("{e:?}"),
+                }),
+            Wake::Deferred(h) => {
+                h.notify();
+                Ok(())
+            }
+        }
     }
 
     pub fn service(&self) -> &'static str {

@@ -60,18 +60,29 @@ impl Quantity {
 
 /// The header name of generalized coordinate `dof` for a quantity (`x`, `dq2`, `ddtheta`, `tau1`).
 pub fn column_name(quantity: Quantity, dof: usize) -> String {
-    const BASE: [[&str; 3]; 4] = [
-        ["x", "y", "theta"],
-        ["dx", "dy", "dtheta"],
-        ["ddx", "ddy", "ddtheta"],
-        ["fx", "fy", "torque_base"],
-    ];
-    let qi = quantity as usize;
-    if dof < BASE_DOF {
-        BASE[qi][dof].to_string()
-    } else {
-        let prefix = ["q", "dq", "ddq", "tau"][qi];
-        format!("{prefix}{}", dof - BASE_DOF + 1)
+    ColumnName(quantity, dof).to_string()
+}
+
+/// The column name of `quantity` of generalized coordinate `dof`, displayed without allocating
+/// (error messages on the flight loop's tick path format it into fixed buffers).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ColumnName(pub Quantity, pub usize);
+
+impl std::fmt::Display for ColumnName {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        const BASE: [[&str; 3]; 4] = [
+            ["x", "y", "theta"],
+            ["dx", "dy", "dtheta"],
+            ["ddx", "ddy", "ddtheta"],
+            ["fx", "fy", "torque_base"],
+        ];
+        let (qi, dof) = (self.0 as usize, self.1);
+        if dof < BASE_DOF {
+            f.write_str(BASE[qi][dof])
+        } else {
+            let prefix = ["q", "dq", "ddq", "tau"][qi];
+            write!(f, "{prefix}{}", dof - BASE_DOF + 1)
+        }
     }
 }
 

@@ -7,7 +7,7 @@
 //! unwrapped and the base drifts freely.
 
 use crate::limits::BASE_DOF;
-use crate::sample_log::{column_name, Quantity, Sample};
+use crate::sample_log::{ColumnName, Quantity, Sample};
 use serde::{Deserialize, Serialize};
 
 /// `[estimator.sensor_range]`: the largest magnitude each measured quantity can take.
@@ -38,7 +38,7 @@ pub struct SensorRange {
 #[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
 #[error(
     "{} = {value}: beyond the sensor range {limit} (estimator.sensor_range.{field})",
-    column_name(*quantity, *dof)
+    ColumnName(*quantity, *dof)
 )]
 pub struct RangeViolation {
     pub quantity: Quantity,

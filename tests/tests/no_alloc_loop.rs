@@ -2,17 +2,23 @@
 //! on the loop's thread over thousands of ticks that arrive through real iceoryx2 services
 //! (shared memory + event listeners), published by the simulator's publisher on another thread,
 //! in lockstep (11 001 ticks) and in realtime (5 001 ticks paced at 500 Hz: the deadline and
-//! wait-timeout paths), both with poisoned, duplicate and out-of-order messages.
+//! wait-timeout paths), both with poisoned, duplicate and out-of-order messages, samples the
+//! core refuses (beyond `[estimator.sensor_range]`, from tick 601 on, the first 20 formatted
+//! with their reason), checkpoints, and a monitor that connects to the estimator's rings,
+//! disconnects and reconnects three times while the allocations are counted.
 
 use estimator::runtime::{CheckpointOptions, ReliabilityOptions, RunOptions, Runtime};
-use robot_ipc::IpcSettings;
+use robot_ipc::{create_node, IpcSettings, RingReader};
 use sensor_sim::faults::FaultPlan;
 use sensor_sim::publisher::{Mode, PublishOptions, SamplePublisher};
 use sensor_sim::schedule::OverrunPolicy;
 use sensor_sim::{Scenario, Simulator};
+use shared_types::messages::{Estimates, ProcessKind, Status};
+use shared_types::services as names;
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::Arc;
 use std::time::Duration;
 
 struct Counting;
@@ -70,6 +76,55 @@ struct Counted {
     published: u64,
     counted_ticks: u64,
     allocations: u64,
+    /// estimates the monitor received in each of its connections
+    monitor_received: Vec<u64>,
+}
+
+/// Ticks the monitor stays connected, then away, per cycle.
+const MONITOR_TICKS: u64 = 300;
+
+/// A ground monitor that connects to the estimator's rings once counting has begun, reads
+/// for [`MONITOR_TICKS`], disconnects (node and ports dropped), waits as long, and comes back:
+/// three times. Returns the estimates received per connection.
+fn monitor(ipc: IpcSettings, progress: Arc<AtomicU64>, done: Arc<AtomicBool>) -> Vec<u64> {
+    let cfg = ipc.config().unwrap();
+    let wait_until = |tick: u64| {
+        while progress.load(Ordering::SeqCst) < tick && !done.load(Ordering::SeqCst) {
+            std::thread::sleep(Duration::from_millis(1));
+        }
+    };
+    let mut received = Vec::new();
+    let mut at = WARM_UP + 100;
+    for _ in 0..3 {
+        wait_until(at);
+        let node = create_node(&cfg, ProcessKind::GroundMonitor).unwrap();
+        let open = Duration::from_secs(10);
+        let mut est = RingReader::<Estimates>::open(
+            &node,
+            names::ESTIMATES_SERVICE,
+            names::ESTIMATES_BUFFER,
+            open,
+        )
+        .unwrap();
+        let mut status =
+            RingReader::<Status>::open(&node, names::ESTIMATOR_STATUS_SERVICE, 1, open).unwrap();
+        let start = progress.load(Ordering::SeqCst);
+        let mut n = 0;
+        while progress.load(Ordering::SeqCst) < start + MONITOR_TICKS
+            && !done.load(Ordering::SeqCst)
+        {
+            est.drain_events().unwrap();
+            while est.take_next().is_some() {
+                n += 1;
+            }
+            status.latest();
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        received.push(n);
+        drop((est, status, node));
+        at = progress.load(Ordering::SeqCst) + MONITOR_TICKS;
+    }
+    received
 }
 
 /// The paper's capture scenario stretched to `seconds` (capture at 30 s) through the real
@@ -79,11 +134,16 @@ fn run_counted(tag: &str, seconds: f64, mode: Mode, rate_hz: f64) -> Counted {
     let scenario = system_tests::scenario_with_duration("full_capture_medium", seconds, &dir);
     let s = Scenario::load(&scenario).unwrap();
     let model = dir.join("model.toml");
-    std::fs::write(&model, s.prior_model().to_toml()).unwrap();
+    // |dq1| exceeds 0.06 rad/s from t = 6.01 s (tick 601) on, in most later ticks: the
+    // core refuses them (StepError::OutOfRange), the first 20 kept with their reason
+    let mut prior = s.prior_model();
+    prior.estimator.sensor_range.joint_rate = Some(0.06);
+    std::fs::write(&model, prior.to_toml()).unwrap();
     let ipc = IpcSettings {
         prefix: system_tests::prefix(tag),
         config_file: None,
     };
+    let ipc_monitor = ipc.clone();
 
     let mut runtime = Runtime::new(RunOptions {
         model,
@@ -129,10 +189,18 @@ fn run_counted(tag: &str, seconds: f64, mode: Mode, rate_hz: f64) -> Counted {
         tick
     });
 
+    let progress = Arc::new(AtomicU64::new(0));
+    let done = Arc::new(AtomicBool::new(false));
+    let monitor = {
+        let (ipc, progress, done) = (ipc_monitor, Arc::clone(&progress), Arc::clone(&done));
+        std::thread::spawn(move || monitor(ipc, progress, done))
+    };
+
     let mut counted_ticks = 0u64;
     let summary = runtime
         .run(|tick| {
             TICK.store(tick, Ordering::SeqCst);
+            progress.store(tick, Ordering::SeqCst);
             if tick == WARM_UP {
                 COUNTING.with(|c| c.set(true));
             }
@@ -142,7 +210,9 @@ fn run_counted(tag: &str, seconds: f64, mode: Mode, rate_hz: f64) -> Counted {
         })
         .unwrap();
     COUNTING.with(|c| c.set(false));
+    done.store(true, Ordering::SeqCst);
     let published = publisher.join().unwrap();
+    let monitor_received = monitor.join().unwrap();
 
     let allocations = ALLOCATIONS.with(Cell::get);
     eprintln!(
@@ -150,11 +220,16 @@ fn run_counted(tag: &str, seconds: f64, mode: Mode, rate_hz: f64) -> Counted {
          loop; {:?}",
         summary.counters
     );
+    eprintln!(
+        "{tag}: {} samples refused by the core, monitor received {monitor_received:?}",
+        summary.rejected
+    );
     Counted {
         summary,
         published,
         counted_ticks,
         allocations,
+        monitor_received,
     }
 }
 
@@ -177,6 +252,15 @@ fn estimator_loop_allocates_nothing_over_10k_ticks_through_iceoryx2() {
     assert_eq!(k.written + k.skipped, (11_001 - 110) / 500, "{k:?}");
     assert!(k.written >= 1 && k.failures == 0, "{k:?}");
     assert!(c.counted_ticks >= 10_000, "{}", c.counted_ticks);
+    // the core refused samples beyond the sensor range (measured 7 094 of 10 891)
+    assert!(summary.rejected > 1_000, "{}", summary.rejected);
+    // the monitor connected three times and was served each time
+    assert_eq!(c.monitor_received.len(), 3, "{:?}", c.monitor_received);
+    assert!(
+        c.monitor_received.iter().all(|n| *n > 0),
+        "{:?}",
+        c.monitor_received
+    );
     assert_eq!(c.allocations, 0, "the estimator loop allocated");
 }
 
@@ -194,5 +278,7 @@ fn realtime_estimator_loop_allocates_nothing_either() {
     assert!((1..=50).contains(&k.invalid), "{k:?}");
     assert!(k.complete >= 4_500 - 50, "{k:?}");
     assert!(c.counted_ticks >= 4_000, "{}", c.counted_ticks);
+    assert!(c.summary.rejected > 0, "{}", c.summary.rejected);
+    assert_eq!(c.monitor_received.len(), 3, "{:?}", c.monitor_received);
     assert_eq!(c.allocations, 0, "the realtime estimator loop allocated");
 }

@@ -14,9 +14,9 @@ use crate::assembler::{Assembler, AssemblerCounters, SensorMsg};
 use estimator_core::checkpoint::CheckpointError;
 use estimator_core::phases::{Estimator, EstimatorError, Phase};
 use robot_ipc::{
-    create_node, AttachmentId, ConfigError, FixedWaitSet, IpcSettings, MonotonicClock, Node, Qos,
-    ReceiveError, Receiver, RingWriter, SendError, SetupError, WaitEvent, WaitOutcome,
-    WaitSetError,
+    create_node, AttachmentId, ConfigError, FixedWaitSet, IpcSettings, MonotonicClock, Node,
+    NotifyError, NotifyThread, Qos, ReceiveError, Receiver, RingWriter, SendError, SetupError,
+    WaitEvent, WaitOutcome, WaitSetError,
 };
 use shared_types::messages::{
     estimate_flags, Accelerometer, Actuator, BaseNav, Estimates, EstimatorInfo, MsgHeader, Name,
@@ -81,6 +81,8 @@ pub enum RunError {
     Receive(#[from] ReceiveError),
     #[error(transparent)]
     Checkpoint(#[from] CheckpointError),
+    #[error(transparent)]
+    Notify(#[from] NotifyError),
     #[error("cannot start the checkpoint writer thread: {0}")]
     CheckpointWriter(std::io::Error),
 }
@@ -190,6 +192,8 @@ pub struct Runtime {
     pending_flags: u32,
     timing: TickTiming<MonotonicClock>,
     last_t: f64,
+    /// wakes the readers of the three rings (iceoryx2's notify allocates when they change)
+    notify: NotifyThread,
     _node: Node<robot_ipc::ipc::Service>,
 }
 
@@ -232,22 +236,36 @@ impl Runtime {
         let sim_status = Receiver::new(&node, names::SIM_STATUS_SERVICE, Qos::STATUS)?;
         let src = ProcessKind::Estimator;
         let robot = &model.robot;
+        let rings = [
+            names::ESTIMATES_SERVICE,
+            names::ESTIMATOR_STATUS_SERVICE,
+            names::ESTIMATOR_INFO_SERVICE,
+        ];
+        let notify = NotifyThread::spawn(&config, src, &rings)?;
+        let handle = |service| {
+            notify
+                .handle(service)
+                .expect("the notify thread serves every ring of the list")
+        };
         let estimates_tx = RingWriter::create(
             &node,
             names::ESTIMATES_SERVICE,
             names::ESTIMATES_BUFFER,
             Estimates::zeroed(),
             src,
-        )?;
+        )?
+        .notify_from(handle(names::ESTIMATES_SERVICE));
         let status_tx = RingWriter::create(
             &node,
             names::ESTIMATOR_STATUS_SERVICE,
             1,
             Status::new(src),
             src,
-        )?;
+        )?
+        .notify_from(handle(names::ESTIMATOR_STATUS_SERVICE));
         let empty_info = EstimatorInfo::new("", 0, &[], |_| String::new());
-        let info_tx = RingWriter::create(&node, names::ESTIMATOR_INFO_SERVICE, 1, empty_info, src)?;
+        let info_tx = RingWriter::create(&node, names::ESTIMATOR_INFO_SERVICE, 1, empty_info, src)?
+            .notify_from(handle(names::ESTIMATOR_INFO_SERVICE));
         let info = EstimatorInfo::new(
             &robot.name,
             robot.n_links(),
@@ -291,6 +309,7 @@ impl Runtime {
             },
             resumed,
             last_t: resumed.map_or(0.0, |r| r.t),
+            notify,
             opts,
             _node: node,
         })
@@ -439,6 +458,10 @@ impl Runtime {
             self.status.message = Name::new("terminated by signal");
         }
         self.publish_status()?;
+        // the final status reaches the readers before the process goes
+        if !self.notify.flush(Duration::from_secs(2)) {
+            eprintln!("estimator: the final wake-ups of the readers were not sent within 2 s");
+        }
         Ok(RunSummary {
             counters: self.assembler.counters(),
             rejected: self.rejected,
