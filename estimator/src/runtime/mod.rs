@@ -546,9 +546,16 @@ impl Runtime {
         on_tick: &mut impl FnMut(u64),
     ) -> Result<(), RunError> {
         let recv_ns = self.timing.received(h.tick, h.sent_ns);
+        // a lockstep stream runs ahead by design: a starved estimator's queued messages are
+        // old, not stale (the simulator waits for their estimates); realtime only
+        let max_age_ns = if self.timing.realtime() {
+            self.max_age_ns
+        } else {
+            u64::MAX
+        };
         let accepted = self
             .assembler
-            .accept_received(&h, recv_ns, self.max_age_ns, &msg);
+            .accept_received(&h, recv_ns, max_age_ns, &msg);
         let (tick, sample) = match accepted {
             Ok(Some(done)) => done,
             Ok(None) => return Ok(()),
