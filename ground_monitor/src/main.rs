@@ -370,6 +370,12 @@ impl Monitor {
         );
         let _ = writeln!(
             s,
+            "beyond horizon {}  gripper glitches {}   checkpoints: {} written  {} failed  {} skipped (writer busy)",
+            est.beyond_horizon, est.gripper_glitches, est.checkpoints_written, est.checkpoint_failures,
+            est.checkpoints_skipped
+        );
+        let _ = writeln!(
+            s,
             "compute p50 {:.1} us  p99 {:.1} us  max {:.1} us    delivery latency p50 {:.1} us  p99 {:.1} us",
             q(compute, 0.5), q(compute, 0.99), compute.max() as f64 / 1000.0,
             q(delivery, 0.5), q(delivery, 0.99),
