@@ -104,3 +104,61 @@ fn ring_is_lossless_within_n_counts_losses_beyond_and_never_allocates() {
     assert_eq!(r.lost(), 12);
     assert_eq!(ALLOCATIONS.with(Cell::get), 0);
 }
+
+/// With its wake-ups sent by a `NotifyThread`, a ring writer allocates nothing even while
+/// readers connect, leave and come back between its writes (the inline notifier allocates
+/// then: iceoryx2 0.10 rebuilds its listener connections inside `notify`); every message
+/// still reaches a reader, and the wake-ups are sent (`flush`).
+#[test]
+fn a_deferred_ring_writer_allocates_nothing_while_readers_come_and_go() {
+    use robot_ipc::NotifyThread;
+    let cfg = IpcSettings {
+        prefix: format!("rd_{}", std::process::id()),
+        config_file: None,
+    }
+    .config()
+    .unwrap();
+    let node = create_node(&cfg, ProcessKind::Estimator).unwrap();
+    let notify = NotifyThread::spawn(&cfg, ProcessKind::Estimator, &["t/dring"]).unwrap();
+    let mut w = RingWriter::create(
+        &node,
+        "t/dring",
+        8,
+        Estimates::zeroed(),
+        ProcessKind::Estimator,
+    )
+    .unwrap()
+    .notify_from(notify.handle("t/dring").unwrap());
+    assert!(notify.handle("t/other").is_none());
+    let e = Estimates::zeroed();
+    let mut tick = 0;
+    let mut allocations = 0;
+    for _ in 0..3 {
+        // a reader connects (its own node, as a monitor process would)
+        let rnode = create_node(&cfg, ProcessKind::GroundMonitor).unwrap();
+        let mut r =
+            RingReader::<Estimates>::open(&rnode, "t/dring", 8, Duration::from_secs(1)).unwrap();
+        ON.with(|c| c.set(true));
+        for _ in 0..5 {
+            tick += 1;
+            w.write(tick, 0.0, &e).unwrap();
+        }
+        ON.with(|c| c.set(false));
+        assert!(notify.flush(Duration::from_secs(10)));
+        let mut got = 0;
+        while r.take_next().is_some() {
+            got += 1;
+        }
+        assert!(got >= 5, "{got}");
+        r.drain_events().unwrap();
+        // ... and leaves
+        drop((r, rnode));
+        ON.with(|c| c.set(true));
+        tick += 1;
+        w.write(tick, 0.0, &e).unwrap();
+        ON.with(|c| c.set(false));
+        allocations += ALLOCATIONS.with(|a| a.replace(0));
+    }
+    assert_eq!(allocations, 0);
+    assert_eq!(notify.failures(), 0);
+}
