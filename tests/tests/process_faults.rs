@@ -345,7 +345,8 @@ fn stale_resources_of_three_killed_processes_are_cleaned_before_the_next_run() {
         let _ = c.wait();
     }
     let cfg = config(&p);
-    assert_eq!(robot_ipc::cleanup::count_nodes(&cfg).unwrap(), 3);
+    // the estimator has two nodes: its loop's and its notify thread's (robot_ipc::notify)
+    assert_eq!(robot_ipc::cleanup::count_nodes(&cfg).unwrap(), 4);
     assert!(!robot_ipc::cleanup::list_services(&cfg).unwrap().is_empty());
     let out = dir.join("run");
     let mut l = launcher(&out, &p, &short, "lockstep");
@@ -353,7 +354,7 @@ fn stale_resources_of_three_killed_processes_are_cleaned_before_the_next_run() {
     assert!(s.success(), "{s}");
     let launch = read(&out.join("launch.toml"));
     assert!(
-        launch.contains("stale_nodes_removed_before = 3"),
+        launch.contains("stale_nodes_removed_before = 4"),
         "{launch}"
     );
     assert!(launch.contains("services_left = []"), "{launch}");
