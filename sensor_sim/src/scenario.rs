@@ -700,6 +700,7 @@ fn prior_model(
             estimate: e.estimate.clone(),
             p0: e.p0,
             forgetting: e.forgetting,
+            gripper_debounce_samples: None,
             method: e.method,
             force_hold_s: e.force_hold_s.or(force_hold_s),
             noise: e.noise,

@@ -8,15 +8,15 @@
 
 mod persist;
 pub mod timing;
-pub use persist::{CheckpointOptions, Checkpointer, Resume};
+pub use persist::{CheckpointCounters, CheckpointOptions, Checkpointer, Resume};
 
 use crate::assembler::{Assembler, AssemblerCounters, SensorMsg};
 use estimator_core::checkpoint::CheckpointError;
 use estimator_core::phases::{Estimator, EstimatorError, Phase};
 use robot_ipc::{
-    create_node, AttachmentId, ConfigError, FixedWaitSet, IpcSettings, MonotonicClock, Node, Qos,
-    ReceiveError, Receiver, RingWriter, SendError, SetupError, WaitEvent, WaitOutcome,
-    WaitSetError,
+    create_node, AttachmentId, ConfigError, FixedWaitSet, IpcSettings, MonotonicClock, Node,
+    NotifyError, NotifyThread, Qos, ReceiveError, Receiver, RingWriter, SendError, SetupError,
+    WaitEvent, WaitOutcome, WaitSetError,
 };
 use shared_types::messages::{
     estimate_flags, Accelerometer, Actuator, BaseNav, Estimates, EstimatorInfo, MsgHeader, Name,
@@ -81,10 +81,14 @@ pub enum RunError {
     Receive(#[from] ReceiveError),
     #[error(transparent)]
     Checkpoint(#[from] CheckpointError),
+    #[error(transparent)]
+    Notify(#[from] NotifyError),
+    #[error("cannot start the checkpoint writer thread: {0}")]
+    CheckpointWriter(std::io::Error),
 }
 
 /// How a run ended.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq)]
 pub struct RunSummary {
     pub counters: AssemblerCounters,
     /// Core step rejections (sample refused by the estimator).
@@ -97,9 +101,13 @@ pub struct RunSummary {
     /// Estimates published flagged non-physical, and covariance resets.
     pub non_physical: u64,
     pub covariance_resets: u64,
-    /// The checkpoint this instance resumed from, and checkpoints written.
+    /// The checkpoint this instance resumed from, and what became of the checkpoints.
     pub resumed_tick: Option<u64>,
-    pub checkpoints_written: u64,
+    pub checkpoints: CheckpointCounters,
+    /// The first failed checkpoint write, as logged.
+    pub checkpoint_failure: Option<String>,
+    /// Gripper-bit runs shorter than the debounce count (ignored).
+    pub gripper_glitches: u64,
 }
 
 struct Sensors {
@@ -184,6 +192,8 @@ pub struct Runtime {
     pending_flags: u32,
     timing: TickTiming<MonotonicClock>,
     last_t: f64,
+    /// wakes the readers of the three rings (iceoryx2's notify allocates when they change)
+    notify: NotifyThread,
     _node: Node<robot_ipc::ipc::Service>,
 }
 
@@ -203,7 +213,7 @@ impl Runtime {
                     estimator = est;
                     resumed = Some(at);
                 }
-                Some(Checkpointer::new(c, &model))
+                Some(Checkpointer::new(c, &model).map_err(RunError::CheckpointWriter)?)
             }
         };
         let config = opts.ipc.config()?;
@@ -226,22 +236,36 @@ impl Runtime {
         let sim_status = Receiver::new(&node, names::SIM_STATUS_SERVICE, Qos::STATUS)?;
         let src = ProcessKind::Estimator;
         let robot = &model.robot;
+        let rings = [
+            names::ESTIMATES_SERVICE,
+            names::ESTIMATOR_STATUS_SERVICE,
+            names::ESTIMATOR_INFO_SERVICE,
+        ];
+        let notify = NotifyThread::spawn(&config, src, &rings)?;
+        let handle = |service| {
+            notify
+                .handle(service)
+                .expect("the notify thread serves every ring of the list")
+        };
         let estimates_tx = RingWriter::create(
             &node,
             names::ESTIMATES_SERVICE,
             names::ESTIMATES_BUFFER,
             Estimates::zeroed(),
             src,
-        )?;
+        )?
+        .notify_from(handle(names::ESTIMATES_SERVICE));
         let status_tx = RingWriter::create(
             &node,
             names::ESTIMATOR_STATUS_SERVICE,
             1,
             Status::new(src),
             src,
-        )?;
+        )?
+        .notify_from(handle(names::ESTIMATOR_STATUS_SERVICE));
         let empty_info = EstimatorInfo::new("", 0, &[], |_| String::new());
-        let info_tx = RingWriter::create(&node, names::ESTIMATOR_INFO_SERVICE, 1, empty_info, src)?;
+        let info_tx = RingWriter::create(&node, names::ESTIMATOR_INFO_SERVICE, 1, empty_info, src)?
+            .notify_from(handle(names::ESTIMATOR_INFO_SERVICE));
         let info = EstimatorInfo::new(
             &robot.name,
             robot.n_links(),
@@ -285,6 +309,7 @@ impl Runtime {
             },
             resumed,
             last_t: resumed.map_or(0.0, |r| r.t),
+            notify,
             opts,
             _node: node,
         })
@@ -411,16 +436,32 @@ impl Runtime {
                     self.drain_sensor(sensor, &mut on_tick)?;
                 }
                 if let Some(last) = last {
-                    self.assembler.finish(last);
+                    let next = self.assembler.next_tick();
+                    if !self.assembler.finish(last) {
+                        eprintln!(
+                            "estimator: the simulator's last tick {last} is more than {} ticks \
+                             ahead of the first open tick {next}: not believed, counted beyond \
+                             the horizon",
+                            crate::assembler::HORIZON_TICKS
+                        );
+                    }
                 }
                 break;
             }
+        }
+        // what was handed to the checkpoint writer is on disk (or failed) before the end
+        if let Some(c) = &self.checkpointer {
+            c.flush();
         }
         self.status.state = ProcessState::Finished as u8;
         if terminated {
             self.status.message = Name::new("terminated by signal");
         }
         self.publish_status()?;
+        // the final status reaches the readers before the process goes
+        if !self.notify.flush(Duration::from_secs(2)) {
+            eprintln!("estimator: the final wake-ups of the readers were not sent within 2 s");
+        }
         Ok(RunSummary {
             counters: self.assembler.counters(),
             rejected: self.rejected,
@@ -430,7 +471,15 @@ impl Runtime {
             non_physical: self.non_physical,
             covariance_resets: self.covariance_resets,
             resumed_tick: self.resumed.map(|r| r.tick),
-            checkpoints_written: self.checkpointer.as_ref().map_or(0, Checkpointer::written),
+            checkpoints: self
+                .checkpointer
+                .as_ref()
+                .map_or_else(CheckpointCounters::default, Checkpointer::counters),
+            checkpoint_failure: self
+                .checkpointer
+                .as_ref()
+                .and_then(Checkpointer::first_failure),
+            gripper_glitches: self.estimator.gripper_glitches(),
         })
     }
 
@@ -497,9 +546,16 @@ impl Runtime {
         on_tick: &mut impl FnMut(u64),
     ) -> Result<(), RunError> {
         let recv_ns = self.timing.received(h.tick, h.sent_ns);
+        // a lockstep stream runs ahead by design: a starved estimator's queued messages are
+        // old, not stale (the simulator waits for their estimates); realtime only
+        let max_age_ns = if self.timing.realtime() {
+            self.max_age_ns
+        } else {
+            u64::MAX
+        };
         let accepted = self
             .assembler
-            .accept_received(&h, recv_ns, self.max_age_ns, &msg);
+            .accept_received(&h, recv_ns, max_age_ns, &msg);
         let (tick, sample) = match accepted {
             Ok(Some(done)) => done,
             Ok(None) => return Ok(()),
@@ -543,17 +599,19 @@ impl Runtime {
         e.sensor_sent_ns = h.sent_ns;
         e.received_ns = recv_ns;
         self.estimates_tx.write(tick, sample.t, &self.estimates)?;
-        self.timing.completed(tick, h.sent_ns, recv_ns);
         self.status.has_tick = 1;
         self.status.last_tick = tick;
         self.status.ticks += 1;
         self.last_t = sample.t;
         if let Some(c) = &mut self.checkpointer {
-            c.tick(&self.estimator, tick, sample.t)?;
+            // hands the encoded state to the writer thread; never waits (skipped if busy)
+            c.tick(&self.estimator, tick, sample.t);
         }
         if self.status.ticks % self.opts.status_every.max(1) == 0 {
             self.publish_status()?;
         }
+        // the tick's processing ends here: assembly, step, publication, checkpoint, status
+        self.timing.completed(tick, h.sent_ns, recv_ns);
         on_tick(tick);
         Ok(())
     }
@@ -572,6 +630,14 @@ impl Runtime {
         s.out_of_order = c.out_of_order;
         s.stale = c.stale;
         s.layout_mismatch = c.layout_mismatch;
+        s.beyond_horizon = c.beyond_horizon;
+        s.gripper_glitches = self.estimator.gripper_glitches();
+        if let Some(cp) = &self.checkpointer {
+            let k = cp.counters();
+            s.checkpoints_written = k.written;
+            s.checkpoint_failures = k.failures;
+            s.checkpoints_skipped = k.skipped;
+        }
         s.non_physical = self.non_physical;
         s.covariance_resets = self.covariance_resets;
         self.status_tx.write(s.last_tick, self.last_t, s)?;
@@ -590,6 +656,9 @@ pub fn health_flags(report: &estimator_core::phases::StepReport) -> u32 {
     }
     if report.covariance_reset {
         f |= estimate_flags::COVARIANCE_RESET;
+    }
+    if report.gripper_pending {
+        f |= estimate_flags::GRIPPER_PENDING;
     }
     f
 }
@@ -623,6 +692,7 @@ mod tests {
             captured_now: false,
             covariance_reset: false,
             non_physical: 0,
+            gripper_pending: false,
         };
         assert_eq!(health_flags(&ok) & estimate_flags::NOT_VALID, 0);
         let f = health_flags(&StepReport {
