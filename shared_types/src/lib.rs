@@ -13,6 +13,7 @@ pub mod sensor_range;
 pub mod serde_arrays;
 #[cfg(feature = "ipc")]
 pub mod services;
+pub mod spatial;
 
 pub use estimates_csv::*;
 pub use limits::*;
