@@ -54,6 +54,8 @@
 //! - [`state`]: the estimator's dynamic state, restored from a checkpoint.
 //! - [`checkpoint`]: postcard snapshots of the whole estimator state, bound to the model.
 //! - [`offline`]: a sample log in, an estimates CSV out.
+//! - [`spatial`]: 3-D robots (floating base with quaternion attitude, revolute joints with any
+//!   axis): kinematics, the modular regressor with ten parameters per body.
 
 pub mod checkpoint;
 pub mod kinematics;
@@ -63,6 +65,7 @@ pub mod phases;
 pub mod prefilter;
 pub mod regressor;
 pub mod rls;
+pub mod spatial;
 pub mod state;
 
 pub use phases::{Estimator, EstimatorError, Phase, StepError, StepReport};

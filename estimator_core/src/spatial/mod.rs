@@ -1,0 +1,13 @@
+//! Spatial (3-D) robots (INTERFACE.md Extensions): a floating base with a unit-quaternion
+//! attitude and a serial chain of revolute joints with arbitrary axes.
+//!
+//! - [`kinematics`]: body poses, the Jacobians of each body's origin velocity and angular
+//!   velocity, and the origin / angular accelerations (forward recursion).
+//! - [`regressor`]: the modular regressor in 3-D (paper eq. 26 with ten barycentric parameters
+//!   per body, the gyroscopic terms w x (I w) included) and its known/unknown split (eq. 31).
+
+pub mod kinematics;
+pub mod regressor;
+
+pub use kinematics::{SpatialGeometry, SpatialKinematics};
+pub use regressor::{SpatialRegressor, SpatialRegressorMatrix};
