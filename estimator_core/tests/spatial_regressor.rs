@@ -172,3 +172,43 @@ fn each_body_owns_its_columns() {
     reg2.build(&SpatialGeometry::new(&other), &s);
     assert_eq!(reg.y, reg2.y);
 }
+
+/// An independent formulation: the simulator's recursive Newton-Euler about the CoMs (with the
+/// inertia about the CoM, wrenches passed back across the joints) gives the accelerations of
+/// random torques and base wrenches; the regressor with the barycentric parameters must give
+/// those forces back from them.
+#[test]
+fn regressor_reproduces_the_simulators_newton_euler_dynamics() {
+    use sensor_sim::spatial::{SpatialChain, SpatialState};
+    let mut rng = Rng(0x5eed_0003);
+    for n in [1usize, 3, 7] {
+        let robot = random_robot(&mut rng, n);
+        let mut s = random_sample(&mut rng, n);
+        let chain = SpatialChain::new(&robot);
+        let mut st = SpatialState::at_rest();
+        st.position = DVec3::new(s.q[0], s.q[1], s.q[2]);
+        st.attitude = DQuat::from_xyzw(s.q[4], s.q[5], s.q[6], s.q[3]);
+        st.q[..n].copy_from_slice(&s.q[7..7 + n]);
+        st.u[..6 + n].copy_from_slice(&s.dq[..6 + n]);
+        let mut tau = [0.0; 13];
+        for t in tau.iter_mut().take(6 + n) {
+            *t = rng.uniform(-50.0, 50.0);
+        }
+        let du = chain.accelerations(&st, &tau);
+        s.ddq[..6 + n].copy_from_slice(&du[..6 + n]);
+        let mut reg = SpatialRegressor::new();
+        reg.build(&SpatialGeometry::new(&robot), &s);
+        let mut theta = vec![0.0; robot.n_params()];
+        robot.barycentric_theta(&mut theta);
+        let mut got = [0.0; 13];
+        reg.generalized_forces(&theta, &mut got);
+        for i in 0..6 + n {
+            assert!(
+                (got[i] - tau[i]).abs() < 1e-9 * 50.0,
+                "n = {n} dof {i}: regressor {} vs applied {}",
+                got[i],
+                tau[i]
+            );
+        }
+    }
+}

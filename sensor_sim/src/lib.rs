@@ -14,6 +14,7 @@ pub mod scenario;
 pub mod schedule;
 pub mod sensors;
 pub mod simulate;
+pub mod spatial;
 pub mod truth;
 
 pub use scenario::{Scenario, ScenarioError};
