@@ -5,6 +5,7 @@
 use clap::{Args, Parser, Subcommand};
 use sensor_sim::publisher::{Mode, PublishOptions};
 use sensor_sim::schedule::OverrunPolicy;
+use sensor_sim::spatial::{simulate_spatial_to_dir, SpatialScenario};
 use sensor_sim::{simulate_to_dir, Scenario};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -107,6 +108,14 @@ struct LiveArgs {
     repeat_every: Option<u64>,
 }
 
+/// Whether a scenario file says `kind = "spatial"` (unreadable files go the planar way, whose
+/// loader reports the error).
+fn is_spatial(path: &std::path::Path) -> bool {
+    std::fs::read_to_string(path).is_ok_and(|t| {
+        shared_types::spatial::model_kind(&t) == Ok(shared_types::spatial::ModelKind::Spatial)
+    })
+}
+
 /// `--rate-hz`: a positive finite number.
 fn positive_hz(text: &str) -> Result<f64, String> {
     match text.parse::<f64>() {
@@ -186,6 +195,14 @@ fn install_signals() -> bool {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.command {
+        Command::Run { scenario, .. } if is_spatial(&scenario) => {
+            eprintln!(
+                "sensor_sim: error: scenario file {}: a spatial scenario can be simulated \
+                 (sensor_sim simulate) but not yet published: the sensor services carry planar samples",
+                scenario.display()
+            );
+            ExitCode::FAILURE
+        }
         Command::Run {
             scenario,
             model_output,
@@ -231,6 +248,48 @@ fn main() -> ExitCode {
                 from_tick,
                 args.options(rate),
             ))
+        }
+        Command::Model { scenario, output } if is_spatial(&scenario) => {
+            let written = SpatialScenario::load(&scenario)
+                .map_err(|e| e.to_string())
+                .and_then(|s| {
+                    std::fs::write(&output, s.prior_model.to_toml())
+                        .map_err(|e| format!("model file {}: cannot write: {e}", output.display()))
+                });
+            match written {
+                Ok(()) => ExitCode::SUCCESS,
+                Err(e) => {
+                    eprintln!("sensor_sim: error: {e}");
+                    ExitCode::FAILURE
+                }
+            }
+        }
+        Command::Simulate {
+            scenario,
+            output_dir,
+        } if is_spatial(&scenario) => {
+            let run = SpatialScenario::load(&scenario)
+                .map_err(|e| e.to_string())
+                .and_then(|s| simulate_spatial_to_dir(&s, &output_dir));
+            match run {
+                Ok(sum) => {
+                    println!(
+                        "{}: {} rows to t = {} s{} -> {}",
+                        scenario.display(),
+                        sum.rows,
+                        sum.t_end,
+                        sum.capture_time
+                            .map(|t| format!(", capture at t = {t} s"))
+                            .unwrap_or_default(),
+                        output_dir.display()
+                    );
+                    ExitCode::SUCCESS
+                }
+                Err(e) => {
+                    eprintln!("sensor_sim: {e}");
+                    ExitCode::FAILURE
+                }
+            }
         }
         Command::Model { scenario, output } => {
             let written = Scenario::load(&scenario)

@@ -247,7 +247,7 @@ fn positive(field: &str, v: f64, max: f64) -> Result<f64, String> {
     Ok(v)
 }
 
-fn bounded(field: &str, v: f64, max: f64) -> Result<f64, String> {
+pub(crate) fn bounded(field: &str, v: f64, max: f64) -> Result<f64, String> {
     finite(field, v)?;
     if v.abs() > max {
         return Err(format!("{field} = {v}: implausibly large (limit {max:e})"));
@@ -535,6 +535,11 @@ fn force(f: &RawForce, i: usize, n_links: usize) -> Result<(usize, Profile), Str
             "{at}.channel = \"{channel}\": unknown channel (use fx, fy, torque_base or tau1..tau{n_links})"
         )
     })?;
+    Ok((dof, profile(f, &at)?))
+}
+
+/// The validated time profile of a `[[forces]]` entry (its channel is the caller's).
+pub(crate) fn profile(f: &RawForce, at: &str) -> Result<Profile, String> {
     let profile = match f {
         RawForce::Constant { value, .. } => Profile::Constant {
             value: bounded(&format!("{at}.value"), *value, MAX_ABS_FORCE)?,
@@ -572,7 +577,7 @@ fn force(f: &RawForce, i: usize, n_links: usize) -> Result<(usize, Profile), Str
             }
         }
     };
-    Ok((dof, profile))
+    Ok(profile)
 }
 
 fn sensor_sds(n: &RawNoise) -> Result<SensorSds, String> {
