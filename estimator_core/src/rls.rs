@@ -29,36 +29,39 @@
 //! `p0 / lambda` acted as a pseudo-prior renewed every step, which left a 2e-5 error floor in
 //! Case I and held the heavy-debris post-capture run 0.2-0.4% off (docs/RESULTS.md).
 
-use crate::regressor::RegressorMatrix;
 use nalgebra::SMatrix;
-use shared_types::MAX_PARAMS;
+use shared_types::{MAX_DOF, MAX_PARAMS};
 
 pub type Covariance = SMatrix<f64, MAX_PARAMS, MAX_PARAMS>;
+
+/// The planar estimator's RLS: up to `MAX_PARAMS` unknowns, `MAX_DOF` equations per sample.
+pub type Rls = RlsN<MAX_PARAMS, MAX_DOF>;
 
 /// Windup guard: no variance exceeds this multiple of the first inflated prior `p0 / lambda`.
 pub const WINDUP_CAP_FACTOR: f64 = 1.0e3;
 
-/// RLS state over the unknown IPs (leading `n` entries / block are in use).
+/// RLS state over the unknown IPs (leading `n` entries / block are in use), for at most `P`
+/// unknowns and `R` equations per update (the spatial estimator uses its own sizes).
 #[derive(Debug, Clone)]
-pub struct Rls {
+pub struct RlsN<const P: usize, const R: usize> {
     n: usize,
-    theta: [f64; MAX_PARAMS],
+    theta: [f64; P],
     /// unit upper triangular factor of P (strict upper part in use; the diagonal is 1)
-    u: Covariance,
+    u: SMatrix<f64, P, P>,
     /// diagonal factor of P
-    d: [f64; MAX_PARAMS],
+    d: [f64; P],
     forgetting: f64,
     /// windup guard: bound on every variance P_ii, 1e3 p0 / lambda
     variance_cap: f64,
     p0: f64,
     /// theta before the update in progress, restored if the update breaks down
-    theta_before: [f64; MAX_PARAMS],
+    theta_before: [f64; P],
     covariance_resets: u64,
-    scale: [f64; MAX_PARAMS],
+    scale: [f64; P],
     // Bierman scratch: f = U' y, v = D f, b = unscaled gain
-    f: [f64; MAX_PARAMS],
-    v: [f64; MAX_PARAMS],
-    b: [f64; MAX_PARAMS],
+    f: [f64; P],
+    v: [f64; P],
+    b: [f64; P],
     /// forgetting-weighted mean square of the a-posteriori residual per equation
     residual_variance: f64,
     weight: f64,
@@ -87,23 +90,23 @@ pub struct RlsUpdate {
     pub covariance_reset: bool,
 }
 
-impl Rls {
+impl<const P: usize, const R: usize> RlsN<P, R> {
     /// P0 = p0 * I (paper: "initial covariance"), theta0 the initial guesses.
     pub fn new(theta0: &[f64], p0: f64, forgetting: f64) -> Self {
-        let mut rls = Rls {
+        let mut rls = RlsN {
             n: 0,
-            theta: [0.0; MAX_PARAMS],
-            u: Covariance::identity(),
-            d: [0.0; MAX_PARAMS],
+            theta: [0.0; P],
+            u: SMatrix::<f64, P, P>::identity(),
+            d: [0.0; P],
             forgetting,
             variance_cap: 0.0,
             p0,
-            theta_before: [0.0; MAX_PARAMS],
+            theta_before: [0.0; P],
             covariance_resets: 0,
-            scale: [1.0; MAX_PARAMS],
-            f: [0.0; MAX_PARAMS],
-            v: [0.0; MAX_PARAMS],
-            b: [0.0; MAX_PARAMS],
+            scale: [1.0; P],
+            f: [0.0; P],
+            v: [0.0; P],
+            b: [0.0; P],
             residual_variance: 0.0,
             weight: 0.0,
         };
@@ -114,7 +117,7 @@ impl Rls {
     /// Restarts from new guesses with P = p0 * I (e.g. at capture).
     pub fn reset(&mut self, theta0: &[f64], p0: f64) {
         self.n = theta0.len();
-        self.theta = [0.0; MAX_PARAMS];
+        self.theta = [0.0; P];
         self.theta[..self.n].copy_from_slice(theta0);
         self.reset_covariance(p0);
         self.variance_cap = WINDUP_CAP_FACTOR * p0 / self.forgetting;
@@ -124,8 +127,8 @@ impl Rls {
     }
 
     fn reset_covariance(&mut self, p0: f64) {
-        self.u = Covariance::identity();
-        self.d = [0.0; MAX_PARAMS];
+        self.u = SMatrix::<f64, P, P>::identity();
+        self.d = [0.0; P];
         self.d[..self.n].fill(p0);
     }
 
@@ -153,14 +156,14 @@ impl Rls {
 
     /// The factors of `P = U D U'`: U unit upper triangular (strict upper part of the leading
     /// n x n block in use), D's diagonal.
-    pub fn factors(&self) -> (&Covariance, &[f64]) {
+    pub fn factors(&self) -> (&SMatrix<f64, P, P>, &[f64]) {
         (&self.u, &self.d[..self.n])
     }
 
     /// P = U D U' (leading n x n block; zero elsewhere).
-    pub fn covariance(&self) -> Covariance {
+    pub fn covariance(&self) -> SMatrix<f64, P, P> {
         let n = self.n;
-        let mut p = Covariance::zeros();
+        let mut p = SMatrix::<f64, P, P>::zeros();
         for j in 0..n {
             for i in 0..=j {
                 // P_ij = sum_{k >= j} U_ik D_k U_jk  (U_kk = 1, U upper triangular)
@@ -211,7 +214,7 @@ impl Rls {
     }
 
     /// One RLS step with the `rows` equations `y_u[r, ..n] theta = rhs[r]`.
-    pub fn update(&mut self, y_u: &RegressorMatrix, rhs: &[f64], rows: usize) -> RlsUpdate {
+    pub fn update(&mut self, y_u: &SMatrix<f64, R, P>, rhs: &[f64], rows: usize) -> RlsUpdate {
         let n = self.n;
         self.forget();
         let innovation2 = self.residual2(y_u, rhs, rows);
@@ -271,7 +274,7 @@ impl Rls {
 
     /// Bierman's scalar update for row r of `y_u` with unit measurement variance. Returns
     /// false on numerical breakdown.
-    fn bierman_row(&mut self, y_u: &RegressorMatrix, r: usize, target: f64) -> bool {
+    fn bierman_row(&mut self, y_u: &SMatrix<f64, R, P>, r: usize, target: f64) -> bool {
         let n = self.n;
         // f = U' y, v = D f
         for j in 0..n {
@@ -315,7 +318,7 @@ impl Rls {
         RlsState {
             theta: &self.theta[..self.n],
             u: self.u.as_slice(),
-            stride: MAX_PARAMS,
+            stride: P,
             d: &self.d[..self.n],
             residual_variance: self.residual_variance,
             weight: self.weight,
@@ -334,20 +337,20 @@ impl Rls {
         let n = theta.len();
         self.n = n;
         self.theta[..n].copy_from_slice(theta);
-        self.u = Covariance::identity();
+        self.u = SMatrix::<f64, P, P>::identity();
         for j in 0..n {
             for i in 0..j {
                 self.u[(i, j)] = u[j * n + i];
             }
         }
-        self.d = [0.0; MAX_PARAMS];
+        self.d = [0.0; P];
         self.d[..n].copy_from_slice(d);
         self.residual_variance = residual_variance;
         self.weight = weight;
     }
 
     /// Sum of squared errors `rhs - Y theta` at the current theta.
-    fn residual2(&self, y_u: &RegressorMatrix, rhs: &[f64], rows: usize) -> f64 {
+    fn residual2(&self, y_u: &SMatrix<f64, R, P>, rhs: &[f64], rows: usize) -> f64 {
         let mut sum = 0.0;
         for (r, &target) in rhs.iter().enumerate().take(rows) {
             let e = target
@@ -363,6 +366,7 @@ impl Rls {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::regressor::RegressorMatrix;
     use nalgebra::{DMatrix, DVector};
 
     struct Lcg(u64);

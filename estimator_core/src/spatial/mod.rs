@@ -4,10 +4,17 @@
 //! - [`kinematics`]: body poses, the Jacobians of each body's origin velocity and angular
 //!   velocity, and the origin / angular accelerations (forward recursion).
 //! - [`regressor`]: the modular regressor in 3-D (paper eq. 26 with ten barycentric parameters
-//!   per body, the gyroscopic terms w x (I w) included) and its known/unknown split (eq. 31).
+//!   per body, the gyroscopic terms w x (I w) included).
+//! - [`estimator`]: RLS on the unknowns (reported names, linear map to the barycentric
+//!   columns), capture phases, refusal of unidentifiable sets.
+//! - [`identifiability`]: the parameter combinations no motion identifies (stacked-regressor
+//!   SVD, joint by joint as in the Recursive Parameter Nullspace Algorithm).
 
+pub mod estimator;
+pub mod identifiability;
 pub mod kinematics;
 pub mod regressor;
 
+pub use estimator::{SpatialEstimator, SpatialEstimatorError, SpatialRls};
 pub use kinematics::{SpatialGeometry, SpatialKinematics};
 pub use regressor::{SpatialRegressor, SpatialRegressorMatrix};

@@ -1,0 +1,75 @@
+//! The spatial per-sample path (3-D regressor + unknown map + RLS + capture switch + refusal
+//! of a bad sample) allocates nothing: counted with a global allocator over thousands of
+//! samples of the 7-joint capture run, on the test's own thread only.
+
+use estimator_core::spatial::SpatialEstimator;
+use sensor_sim::spatial::{SpatialScenario, SpatialSimulator};
+use std::path::Path;
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+
+struct Counting;
+thread_local! {
+    // per thread: only the test's own allocations count, not those of the test harness's
+    // threads (its main thread allocates when it first waits for the result, which a loaded
+    // machine may schedule after the counting has begun)
+    static COUNTING: Cell<bool> = const { Cell::new(false) };
+    static ALLOCATIONS: Cell<u64> = const { Cell::new(0) };
+}
+
+fn count() {
+    if COUNTING.with(Cell::get) {
+        ALLOCATIONS.with(|a| a.set(a.get() + 1));
+    }
+}
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        count();
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
+        count();
+        unsafe { System.alloc_zeroed(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        count();
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+#[test]
+fn spatial_step_allocates_nothing_through_the_capture() {
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../deploy/scenarios/spatial/arm7_capture.toml"
+    );
+    let sc = SpatialScenario::load(Path::new(path)).unwrap();
+    let samples: Vec<_> = SpatialSimulator::new(&sc)
+        .take(2600)
+        .map(|o| o.sample)
+        .collect();
+    let mut est = SpatialEstimator::new(&sc.prior_model).unwrap();
+    let mut poisoned = samples[10];
+    poisoned.ddq[8] = f64::NAN;
+    let before = ALLOCATIONS.with(Cell::get);
+    COUNTING.with(|c| c.set(true));
+    let (mut captures, mut rejected) = (0, 0);
+    for s in &samples {
+        captures += usize::from(est.step(s).unwrap().captured);
+        rejected += usize::from(est.step(&poisoned).is_err());
+    }
+    COUNTING.with(|c| c.set(false));
+    let allocations = ALLOCATIONS.with(Cell::get) - before;
+    assert_eq!(allocations, 0, "allocations in the spatial per-sample path");
+    assert_eq!(captures, 1);
+    assert_eq!(rejected, samples.len());
+    assert!(est.is_post_capture());
+}
