@@ -189,7 +189,50 @@ fn run(a: RunArgs) -> ExitCode {
 
 fn main() -> ExitCode {
     match Cli::parse().command {
+        Command::Run(args) if is_spatial(&args.model) => {
+            eprintln!(
+                "estimator: error: model file {}: a spatial model can be estimated offline \
+                 (estimator offline) but not yet run as the flight process: the sensor services \
+                 carry planar samples",
+                args.model.display()
+            );
+            ExitCode::FAILURE
+        }
         Command::Run(args) => run(args),
+        Command::Offline {
+            model,
+            input,
+            output,
+            sigmas,
+        } if is_spatial(&model) => {
+            if let Some(s) = sigmas {
+                eprintln!(
+                    "estimator: error: --sigmas {}: not available for spatial models yet \
+                     (model file {})",
+                    s.display(),
+                    model.display()
+                );
+                return ExitCode::FAILURE;
+            }
+            match estimator_core::spatial::offline::run_spatial(&model, &input, &output) {
+                Ok(summary) => {
+                    eprintln!(
+                        "estimator: {} spatial samples, {} parameters -> {}{}",
+                        summary.samples,
+                        summary.names.len(),
+                        output.display(),
+                        summary
+                            .capture_time
+                            .map_or(String::new(), |t| format!(", capture at t = {t} s"))
+                    );
+                    ExitCode::SUCCESS
+                }
+                Err(e) => {
+                    eprintln!("estimator: error: {e}");
+                    ExitCode::FAILURE
+                }
+            }
+        }
         Command::Offline {
             model,
             input,
@@ -222,6 +265,14 @@ fn main() -> ExitCode {
             }
         },
     }
+}
+
+/// Whether a model file says `kind = "spatial"` (an unreadable file goes the planar way,
+/// whose loader reports the error).
+fn is_spatial(path: &std::path::Path) -> bool {
+    std::fs::read_to_string(path).is_ok_and(|t| {
+        shared_types::spatial::model_kind(&t) == Ok(shared_types::spatial::ModelKind::Spatial)
+    })
 }
 
 #[cfg(test)]

@@ -7,12 +7,14 @@
 //!   per body, the gyroscopic terms w x (I w) included).
 //! - [`estimator`]: RLS on the unknowns (reported names, linear map to the barycentric
 //!   columns), capture phases, refusal of unidentifiable sets.
+//! - [`offline`]: `estimator offline` on a spatial model and log.
 //! - [`identifiability`]: the parameter combinations no motion identifies (stacked-regressor
 //!   SVD, joint by joint as in the Recursive Parameter Nullspace Algorithm).
 
 pub mod estimator;
 pub mod identifiability;
 pub mod kinematics;
+pub mod offline;
 pub mod regressor;
 
 pub use estimator::{SpatialEstimator, SpatialEstimatorError, SpatialRls};

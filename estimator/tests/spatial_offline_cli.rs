@@ -1,0 +1,82 @@
+//! `estimator offline` on a spatial model and log, as a user runs it: the estimates CSV in the
+//! INTERFACE.md form converges to the simulator's truth, and bad input is refused naming the
+//! file, line and field.
+
+use sensor_sim::spatial::{simulate_spatial_to_dir, SpatialScenario};
+use shared_types::EstimatesTable;
+use std::path::Path;
+use std::process::Command;
+
+fn offline(dir: &Path, model: &str) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_estimator"))
+        .args(["offline", "--model"])
+        .arg(dir.join(model))
+        .arg("--input")
+        .arg(dir.join("samples.csv"))
+        .arg("--output")
+        .arg(dir.join("estimates.csv"))
+        .output()
+        .unwrap()
+}
+
+#[test]
+fn offline_estimates_a_spatial_log() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../deploy/scenarios/spatial/small.toml"
+    );
+    let sc = SpatialScenario::load(Path::new(path)).unwrap();
+    simulate_spatial_to_dir(&sc, dir.path()).unwrap();
+    let out = offline(dir.path(), "model.toml");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let table = EstimatesTable::load(&dir.path().join("estimates.csv")).unwrap();
+    assert_eq!(table.rows.len(), 801);
+    assert_eq!(table.names[0], "link2.mass");
+    assert_eq!(table.names.len(), 10);
+    let last = table.rows.last().unwrap();
+    let mass = last[table.column("link2.mass").unwrap()];
+    assert!(
+        (mass - 50.0).abs() < 1e-6 * 50.0,
+        "link2 + payload mass {mass}"
+    );
+    let before = &table.rows[399];
+    let mass = before[table.column("link2.mass").unwrap()];
+    assert!(
+        (mass - 10.0).abs() < 1e-6 * 10.0,
+        "pre-capture link2 mass {mass}"
+    );
+
+    // an unidentifiable set, a planar log, a broken row
+    let model = std::fs::read_to_string(dir.path().join("model.toml")).unwrap();
+    let both = model.replacen(
+        "estimate = [\"link2.mass\"",
+        "estimate = [\"link1.mass\", \"link1.com_x\", \"link1.com_y\", \"link1.com_z\", \"link1.ixx\", \"link1.iyy\", \"link1.izz\", \"link1.ixy\", \"link1.ixz\", \"link1.iyz\", \"link2.mass\"",
+        1,
+    );
+    std::fs::write(dir.path().join("both.toml"), both).unwrap();
+    let out = offline(dir.path(), "both.toml");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && err.contains("both.toml") && err.contains("cannot be identified"),
+        "{err}"
+    );
+    let log = std::fs::read_to_string(dir.path().join("samples.csv")).unwrap();
+    let mut lines: Vec<&str> = log.lines().collect();
+    let broken = lines[5].replacen(',', ",x", 1);
+    lines[5] = &broken;
+    std::fs::write(dir.path().join("samples.csv"), lines.join("\n")).unwrap();
+    let out = offline(dir.path(), "model.toml");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success()
+            && err.contains("samples.csv")
+            && err.contains("line 6")
+            && err.contains("column x"),
+        "{err}"
+    );
+}
