@@ -167,3 +167,74 @@ fn mass_matrix_is_symmetric_positive_definite_and_gives_the_energy() {
     let t = chain.kinetic_energy(&st);
     assert!((0.5 * quad - t).abs() < 1e-11 * t, "{} vs {t}", 0.5 * quad);
 }
+
+/// The spatial simulator against the planar one (two independent implementations): a spatial
+/// robot whose joints all turn about z, with CoMs and joints in the plane, moving in the plane
+/// must have the planar robot's accelerations, and nothing out of the plane.
+#[test]
+fn planar_motion_matches_the_planar_simulator() {
+    use shared_types::spatial::{SpatialBody, SpatialRobot};
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../deploy/scenarios/case2_postcapture_medium.toml"
+    );
+    let planar = sensor_sim::Scenario::load(std::path::Path::new(path))
+        .unwrap()
+        .robot;
+    let mut bodies = Vec::new();
+    for (k, b) in planar.bodies.iter().enumerate() {
+        let joint_pos = if k == 0 {
+            [0.0; 3]
+        } else {
+            let j = planar.bodies[k - 1].joint;
+            [j[0], j[1], 0.0]
+        };
+        bodies.push(SpatialBody {
+            name: b.name.clone(),
+            mass: b.mass,
+            com: [b.com[0], b.com[1], 0.0],
+            inertia: [0.6 * b.izz, 0.5 * b.izz, b.izz, 0.0, 0.0, 0.0],
+            joint_pos,
+            joint_axis: if k == 0 { [0.0; 3] } else { [0.0, 0.0, 1.0] },
+            tool: [0.0; 3],
+        });
+    }
+    let spatial = SpatialChain::new(&SpatialRobot {
+        name: "planar".into(),
+        bodies,
+    });
+    let robot = sensor_sim::dynamics::Robot::from_model(&planar);
+    let n = planar.n_links();
+    let mut rng = Rng(0x5eed_0105);
+    for _ in 0..20 {
+        let (mut q, mut dq, mut tau) = ([0.0; 11], [0.0; 11], [0.0; 11]);
+        for i in 0..3 + n {
+            q[i] = rng.uniform(-2.0, 2.0);
+            dq[i] = rng.uniform(-0.5, 0.5);
+            tau[i] = rng.uniform(-5.0, 5.0);
+        }
+        let ddq = sensor_sim::dynamics::forward_dynamics(&robot, &q, &dq, &tau, 0.0).unwrap();
+        let mut st = SpatialState::at_rest();
+        st.position = DVec3::new(q[0], q[1], 0.0);
+        st.attitude = glam::DQuat::from_rotation_z(q[2]);
+        st.q[..n].copy_from_slice(&q[3..3 + n]);
+        st.u[..6 + n]
+            .copy_from_slice(&[&[dq[0], dq[1], 0.0, 0.0, 0.0, dq[2]][..], &dq[3..3 + n]].concat());
+        let mut f = [0.0; SPATIAL_MAX_DOF];
+        f[0] = tau[0];
+        f[1] = tau[1];
+        f[5] = tau[2];
+        f[6..6 + n].copy_from_slice(&tau[3..3 + n]);
+        let du = spatial.accelerations(&st, &f);
+        let expect = [&[ddq[0], ddq[1], 0.0, 0.0, 0.0, ddq[2]][..], &ddq[3..3 + n]].concat();
+        let scale = expect.iter().fold(1e-3f64, |a, x| a.max(x.abs()));
+        for i in 0..6 + n {
+            assert!(
+                (du[i] - expect[i]).abs() < 1e-9 * scale,
+                "dof {i}: spatial {} vs planar {}",
+                du[i],
+                expect[i]
+            );
+        }
+    }
+}

@@ -115,3 +115,20 @@ fn bad_scenarios_name_the_field() {
         assert!(e.contains("s.toml") && e.contains(expect), "{to}: {e}");
     }
 }
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig { cases: 256, ..Default::default() })]
+
+    /// Untrusted scenario text (a cut valid file plus junk) never panics the parser; errors
+    /// name the file.
+    #[test]
+    fn scenario_parser_never_panics(cut in 0usize..4000, junk in "[a-z0-9_=\\[\\]., \"\n-]{0,60}") {
+        let (_, text) = small();
+        let cut = cut.min(text.len());
+        let mut t = text[..cut].to_string(); // ASCII file: any cut is a char boundary
+        t.push_str(&junk);
+        if let Err(e) = SpatialScenario::parse(&t, Path::new("s.toml")) {
+            proptest::prop_assert!(e.to_string().contains("s.toml"));
+        }
+    }
+}
