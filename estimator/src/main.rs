@@ -34,6 +34,13 @@ enum Command {
     },
     /// Run as the flight process: subscribe to the sensor services, publish estimates.
     Run(RunArgs),
+    /// Spatial models: print the parameter combinations no motion identifies (three per
+    /// revolute joint) and whether each phase's unknowns are identifiable.
+    Identifiability {
+        /// spatial model file (TOML, INTERFACE.md Extensions, kind = "spatial")
+        #[arg(long, value_name = "FILE")]
+        model: PathBuf,
+    },
 }
 
 /// Deadline accounting (realtime): see `estimator::runtime::timing`.
@@ -189,6 +196,7 @@ fn run(a: RunArgs) -> ExitCode {
 
 fn main() -> ExitCode {
     match Cli::parse().command {
+        Command::Identifiability { model } => identifiability(&model),
         Command::Run(args) if is_spatial(&args.model) => {
             eprintln!(
                 "estimator: error: model file {}: a spatial model can be estimated offline \
@@ -264,6 +272,53 @@ fn main() -> ExitCode {
                 ExitCode::FAILURE
             }
         },
+    }
+}
+
+/// `estimator identifiability`: the chain's null directions joint by joint, then the check of
+/// each phase's unknowns (what `estimator offline` would refuse).
+fn identifiability(path: &std::path::Path) -> ExitCode {
+    use estimator_core::spatial::identifiability::{
+        analyse_chain, describe_chain_direction, regroupings,
+    };
+    let model = match shared_types::spatial::SpatialModelFile::load(path) {
+        Ok(m) => m,
+        Err(e) => {
+            eprintln!("estimator: error: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    let robot = &model.robot;
+    let report = analyse_chain(robot);
+    println!(
+        "{}: {} parameters, rank {} over random motion; unidentifiable directions:",
+        path.display(),
+        robot.n_params(),
+        report.rank
+    );
+    for (k, dirs) in report.per_joint.iter().enumerate() {
+        println!(
+            "  joint {} ({} - {}): {} direction(s)",
+            k + 1,
+            robot.bodies[k].name,
+            robot.bodies[k + 1].name,
+            dirs.len()
+        );
+        // the numerical null space (dirs) is spanned by the analytic regroupings
+        // (estimator_core/tests/spatial_estimation.rs), which read better
+        for (what, d) in regroupings(robot, k + 1) {
+            println!("    {what}: {}", describe_chain_direction(robot, &d));
+        }
+    }
+    match estimator_core::spatial::SpatialEstimator::new(&model) {
+        Ok(_) => {
+            println!("every phase's unknowns are identifiable");
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("estimator: error: model file {}: {e}", path.display());
+            ExitCode::FAILURE
+        }
     }
 }
 

@@ -59,6 +59,33 @@ fn offline_estimates_a_spatial_log() {
         1,
     );
     std::fs::write(dir.path().join("both.toml"), both).unwrap();
+    let ident = |model: &str| {
+        Command::new(env!("CARGO_BIN_EXE_estimator"))
+            .args(["identifiability", "--model"])
+            .arg(dir.path().join(model))
+            .output()
+            .unwrap()
+    };
+    let out = ident("model.toml");
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(text.contains("rank 24"), "{text}");
+    assert_eq!(
+        text.matches("a point mass at the joint").count(),
+        2,
+        "{text}"
+    );
+    assert!(
+        text.contains("every phase's unknowns are identifiable"),
+        "{text}"
+    );
+    let out = ident("both.toml");
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("cannot be identified"));
     let out = offline(dir.path(), "both.toml");
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(

@@ -8,7 +8,7 @@ mod spatial_common;
 use estimator_core::spatial::identifiability::*;
 use estimator_core::spatial::{SpatialEstimator, SpatialEstimatorError};
 use sensor_sim::spatial::{SpatialScenario, SpatialSimulator};
-use shared_types::spatial::{parallel_axis, SpatialModelFile, SpatialParam, SpatialRobot};
+use shared_types::spatial::{SpatialModelFile, SpatialParam};
 use spatial_common::*;
 use std::path::Path;
 
@@ -88,50 +88,6 @@ fn seven_joint_arm_capturing_a_tumbling_target_converges_to_the_goals() {
     assert!(end < 1e-6, "end {end:e}");
 }
 
-/// The three analytic regroupings across joint k (child k, parent k - 1, joint at r in the
-/// parent's frame, axis a), in barycentric columns: a point mass at the joint; a first moment
-/// along the axis; inertia perpendicular to the axis. Each can be moved from parent to child.
-fn analytic_directions(robot: &SpatialRobot, k: usize) -> [Vec<f64>; 3] {
-    let b = &robot.bodies[k];
-    let (r, a) = (b.joint_pos, b.joint_axis);
-    let mut d = [(); 3].map(|_| vec![0.0; robot.n_params()]);
-    let (c, p) = (10 * k, 10 * (k - 1));
-    // point mass at the joint
-    d[0][c] = 1.0;
-    d[0][p] = -1.0;
-    let sr = parallel_axis(r);
-    for i in 0..3 {
-        d[0][p + 1 + i] = -r[i];
-    }
-    for j in 0..6 {
-        d[0][p + 4 + j] = -sr[j];
-    }
-    // first moment along the axis: S(r + s a) = S(r) + s B(r, a) + s^2 S(a)
-    let ra: f64 = (0..3).map(|i| r[i] * a[i]).sum();
-    let bilinear = [
-        2.0 * ra - 2.0 * r[0] * a[0],
-        2.0 * ra - 2.0 * r[1] * a[1],
-        2.0 * ra - 2.0 * r[2] * a[2],
-        -(r[0] * a[1] + a[0] * r[1]),
-        -(r[0] * a[2] + a[0] * r[2]),
-        -(r[1] * a[2] + a[1] * r[2]),
-    ];
-    for i in 0..3 {
-        d[1][c + 1 + i] = a[i];
-        d[1][p + 1 + i] = -a[i];
-    }
-    for j in 0..6 {
-        d[1][p + 4 + j] = -bilinear[j];
-    }
-    // inertia perpendicular to the axis
-    let sa = parallel_axis(a);
-    for j in 0..6 {
-        d[2][c + 4 + j] = sa[j];
-        d[2][p + 4 + j] = -sa[j];
-    }
-    d
-}
-
 #[test]
 fn three_directions_regroup_across_each_joint_and_nothing_else() {
     let mut rng = Rng(0x5eed_0301);
@@ -158,7 +114,7 @@ fn three_directions_regroup_across_each_joint_and_nothing_else() {
         // and the analytic regroupings are in it: Y d = 0 for each
         let y = stacked_regressor(&robot);
         for k in 1..=n {
-            for (i, d) in analytic_directions(&robot, k).iter().enumerate() {
+            for (i, (_, d)) in regroupings(&robot, k).iter().enumerate() {
                 let d = nalgebra::DVector::from_column_slice(d);
                 let yd = (&y * &d).norm();
                 let scale = y.norm() * d.norm();

@@ -12,7 +12,7 @@
 use super::kinematics::SpatialGeometry;
 use super::regressor::SpatialRegressor;
 use nalgebra::DMatrix;
-use shared_types::spatial::{SpatialParam, SpatialRobot, SpatialSample};
+use shared_types::spatial::{parallel_axis, SpatialParam, SpatialRobot, SpatialSample};
 
 /// Singular values below this fraction of the largest (unit-norm columns) count as zero.
 pub const NULL_TOLERANCE: f64 = 1.0e-9;
@@ -183,4 +183,68 @@ pub fn analyse_chain(robot: &SpatialRobot) -> ChainReport {
         chain,
         per_joint,
     }
+}
+
+/// The three regroupings across joint k (child k, parent k - 1; joint at r in the parent's
+/// frame, unit axis a), as barycentric directions of the whole chain: what the child may gain
+/// and the parent lose without changing any generalized force, since the two bodies share the
+/// joint's axis:
+/// - a point mass at the joint: child m + 1; parent m - 1, m c - r, I_O - S(r);
+/// - a first moment along the axis: child m c + a; parent m c - a, I_O - B(r, a), with
+///   S(r + s a) = S(r) + s B(r, a) + s^2 S(a);
+/// - inertia perpendicular to the axis, S(a) = 1 - a a': child + S(a), parent - S(a).
+///
+/// `S(c) = |c|^2 1 - c c'`. The tests check these against the numerical null space.
+pub fn regroupings(robot: &SpatialRobot, k: usize) -> [(&'static str, Vec<f64>); 3] {
+    let b = &robot.bodies[k];
+    let (r, a) = (b.joint_pos, b.joint_axis);
+    let mut d = [(); 3].map(|_| vec![0.0; robot.n_params()]);
+    let (c, p) = (10 * k, 10 * (k - 1));
+    d[0][c] = 1.0;
+    d[0][p] = -1.0;
+    let sr = parallel_axis(r);
+    for i in 0..3 {
+        d[0][p + 1 + i] = -r[i];
+    }
+    for j in 0..6 {
+        d[0][p + 4 + j] = -sr[j];
+    }
+    let ra: f64 = (0..3).map(|i| r[i] * a[i]).sum();
+    let bilinear = [
+        2.0 * ra - 2.0 * r[0] * a[0],
+        2.0 * ra - 2.0 * r[1] * a[1],
+        2.0 * ra - 2.0 * r[2] * a[2],
+        -(r[0] * a[1] + a[0] * r[1]),
+        -(r[0] * a[2] + a[0] * r[2]),
+        -(r[1] * a[2] + a[1] * r[2]),
+    ];
+    for i in 0..3 {
+        d[1][c + 1 + i] = a[i];
+        d[1][p + 1 + i] = -a[i];
+    }
+    for j in 0..6 {
+        d[1][p + 4 + j] = -bilinear[j];
+    }
+    let sa = parallel_axis(a);
+    for j in 0..6 {
+        d[2][c + 4 + j] = sa[j];
+        d[2][p + 4 + j] = -sa[j];
+    }
+    let [d0, d1, d2] = d;
+    [
+        ("a point mass at the joint", d0),
+        ("a first moment along the joint axis", d1),
+        ("inertia perpendicular to the joint axis", d2),
+    ]
+}
+
+/// `1 link2.m -1 link1.m -0.8 link1.m*com_x ...` for a chain direction (terms above 1e-12).
+pub fn describe_chain_direction(robot: &SpatialRobot, d: &[f64]) -> String {
+    let terms = d
+        .iter()
+        .enumerate()
+        .filter(|(_, v)| v.abs() > 1e-12)
+        .map(|(c, v)| (c, *v))
+        .collect();
+    NullDirection { terms }.describe(&|c| barycentric_column_name(robot, c))
 }
