@@ -106,6 +106,12 @@ fn bad_scenarios_name_the_field() {
             "estimator.prior.\"link9.mass\"",
         ),
         ("output_rate = 100.0", "output_rate = 300.0", "whole number"),
+        (
+            "output_rate = 100.0",
+            "output_rate = 1e-20",
+            "1 to 1e9 steps",
+        ),
+        ("output_rate = 100.0", "output_rate = 1e5", "1 to 1e9 steps"),
     ];
     for (from, to, expect) in cases {
         assert!(text.contains(from), "{from}");

@@ -237,7 +237,13 @@ impl SpatialScenario {
             ));
         }
         let per_output = 1.0 / (output_rate * rk4_step);
-        if (per_output - per_output.round()).abs() > 1e-9 * per_output || per_output.round() < 1.0 {
+        if !(1.0..=1.0e9).contains(&per_output.round()) {
+            return Err(format!(
+                "output_rate = {output_rate} Hz: the output period is {per_output:e} rk4_step = {rk4_step} s \
+                 steps; it must be 1 to 1e9 steps"
+            ));
+        }
+        if (per_output - per_output.round()).abs() > 1e-9 * per_output {
             return Err(format!(
                 "output_rate = {output_rate}: 1 / output_rate must be a whole number of rk4_step = {rk4_step} s"
             ));
