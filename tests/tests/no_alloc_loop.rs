@@ -80,13 +80,26 @@ struct Counted {
     monitor_received: Vec<u64>,
 }
 
-/// Ticks the monitor stays connected, then away, per cycle.
+/// The monitor's k-th connection (k = 0, 1, 2) spans ticks `connect_tick(k)` to
+/// `connect_tick(k) + MONITOR_TICKS`: the loop waits at those two ticks (in `on_tick`, on its
+/// own thread, allocation-free) until the monitor is connected / gone, so every connection
+/// and disconnection happens while the loop runs and counts, however the machine schedules.
 const MONITOR_TICKS: u64 = 300;
 
-/// A ground monitor that connects to the estimator's rings once counting has begun, reads
-/// for [`MONITOR_TICKS`], disconnects (node and ports dropped), waits as long, and comes back:
-/// three times. Returns the estimates received per connection.
-fn monitor(ipc: IpcSettings, progress: Arc<AtomicU64>, done: Arc<AtomicBool>) -> Vec<u64> {
+fn connect_tick(k: u64) -> u64 {
+    // not a multiple of the fault plan's 100 or 250: these ticks complete and reach `on_tick`
+    1_000 * (k + 1) + 37
+}
+
+/// A ground monitor that connects to the estimator's rings (a node of its own), reads, drops
+/// node and ports, and comes back: three times. `phase` is 2k + 1 while connected the k-th
+/// time, 2k + 2 after it left. Returns the estimates received per connection.
+fn monitor(
+    ipc: IpcSettings,
+    progress: Arc<AtomicU64>,
+    phase: Arc<AtomicU64>,
+    done: Arc<AtomicBool>,
+) -> Vec<u64> {
     let cfg = ipc.config().unwrap();
     let wait_until = |tick: u64| {
         while progress.load(Ordering::SeqCst) < tick && !done.load(Ordering::SeqCst) {
@@ -94,9 +107,9 @@ fn monitor(ipc: IpcSettings, progress: Arc<AtomicU64>, done: Arc<AtomicBool>) ->
         }
     };
     let mut received = Vec::new();
-    let mut at = WARM_UP + 100;
-    for _ in 0..3 {
-        wait_until(at);
+    for k in 0..3 {
+        // connect a little before the loop waits for it, so it usually need not
+        wait_until(connect_tick(k) - 100);
         let node = create_node(&cfg, ProcessKind::GroundMonitor).unwrap();
         let open = Duration::from_secs(10);
         let mut est = RingReader::<Estimates>::open(
@@ -108,23 +121,44 @@ fn monitor(ipc: IpcSettings, progress: Arc<AtomicU64>, done: Arc<AtomicBool>) ->
         .unwrap();
         let mut status =
             RingReader::<Status>::open(&node, names::ESTIMATOR_STATUS_SERVICE, 1, open).unwrap();
-        let start = progress.load(Ordering::SeqCst);
+        phase.store(2 * k + 1, Ordering::SeqCst);
+        let leave = connect_tick(k) + MONITOR_TICKS - 50;
         let mut n = 0;
-        while progress.load(Ordering::SeqCst) < start + MONITOR_TICKS
-            && !done.load(Ordering::SeqCst)
-        {
+        loop {
+            let last_round =
+                progress.load(Ordering::SeqCst) >= leave || done.load(Ordering::SeqCst);
             est.drain_events().unwrap();
             while est.take_next().is_some() {
                 n += 1;
             }
             status.latest();
+            if last_round {
+                break;
+            }
             std::thread::sleep(Duration::from_millis(1));
         }
         received.push(n);
         drop((est, status, node));
-        at = progress.load(Ordering::SeqCst) + MONITOR_TICKS;
+        phase.store(2 * k + 2, Ordering::SeqCst);
     }
     received
+}
+
+/// In the loop's `on_tick`: holds the loop at the monitor's connect and leave ticks until the
+/// monitor has done so.
+fn hold_for_monitor(tick: u64, phase: &AtomicU64) {
+    for k in 0..3 {
+        let need = if tick == connect_tick(k) {
+            2 * k + 1
+        } else if tick == connect_tick(k) + MONITOR_TICKS {
+            2 * k + 2
+        } else {
+            continue;
+        };
+        while phase.load(Ordering::SeqCst) < need {
+            std::thread::yield_now();
+        }
+    }
 }
 
 /// The paper's capture scenario stretched to `seconds` (capture at 30 s) through the real
@@ -190,10 +224,16 @@ fn run_counted(tag: &str, seconds: f64, mode: Mode, rate_hz: f64) -> Counted {
     });
 
     let progress = Arc::new(AtomicU64::new(0));
+    let phase = Arc::new(AtomicU64::new(0));
     let done = Arc::new(AtomicBool::new(false));
     let monitor = {
-        let (ipc, progress, done) = (ipc_monitor, Arc::clone(&progress), Arc::clone(&done));
-        std::thread::spawn(move || monitor(ipc, progress, done))
+        let (ipc, progress, phase, done) = (
+            ipc_monitor,
+            Arc::clone(&progress),
+            Arc::clone(&phase),
+            Arc::clone(&done),
+        );
+        std::thread::spawn(move || monitor(ipc, progress, phase, done))
     };
 
     let mut counted_ticks = 0u64;
@@ -201,6 +241,7 @@ fn run_counted(tag: &str, seconds: f64, mode: Mode, rate_hz: f64) -> Counted {
         .run(|tick| {
             TICK.store(tick, Ordering::SeqCst);
             progress.store(tick, Ordering::SeqCst);
+            hold_for_monitor(tick, &phase);
             if tick == WARM_UP {
                 COUNTING.with(|c| c.set(true));
             }
