@@ -199,3 +199,37 @@ fn an_error_in_a_file_names_the_file() {
         "{err}"
     );
 }
+
+mod arbitrary {
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        /// Any bytes: an error, never a panic, never an estimator.
+        #[test]
+        fn arbitrary_bytes_are_refused(bytes in prop::collection::vec(any::<u8>(), 0..2000)) {
+            let model = common::model();
+            prop_assert!(Estimator::from_checkpoint(&model, &bytes).is_err());
+        }
+
+        /// 1-8 random edits (overwrite, insert, delete) of a valid checkpoint: refused.
+        #[test]
+        fn edited_checkpoints_are_refused(
+            edits in prop::collection::vec((0u8..3, any::<prop::sample::Index>(), any::<u8>()), 1..8),
+        ) {
+            let (model, _, bytes) = small();
+            let mut b = bytes.clone();
+            for (kind, at, v) in edits {
+                let i = at.index(b.len().max(1));
+                match kind {
+                    0 if !b.is_empty() => b[i] = v,
+                    1 => b.insert(i.min(b.len()), v),
+                    _ if !b.is_empty() => { b.remove(i); }
+                    _ => {}
+                }
+            }
+            prop_assume!(b != bytes);
+            prop_assert!(Estimator::from_checkpoint(&model, &b).is_err());
+        }
+    }
+}
