@@ -15,7 +15,10 @@
 //!   slot's mark): **beyond horizon**. One such message (a corrupted or hostile header) would
 //!   otherwise abandon every tick up to it and leave every genuine tick after it stale. A stream
 //!   that really jumped that far is taken from where it is once every sensor's refused ticks
-//!   agree (all five beyond the horizon, within [`RING`] of each other).
+//!   agree (all five beyond the horizon, within [`RING`] of each other). A tick [`RING`] or
+//!   more ahead (it would abandon the open ticks) is taken only when another sensor's last
+//!   tick, taken or refused, is within [`RING`] of it; else it is refused and counted the
+//!   same way (a silent sensor's peers, a resumed or a stalled stream corroborate each other).
 //!
 //! Abandoned ticks are counted arithmetically: the work per message is at most [`RING`] slot
 //! visits whatever the tick numbers, and every tick increment is checked.
@@ -121,6 +124,15 @@ pub enum AssembleError {
          open tick {next}"
     )]
     BeyondHorizon {
+        tick: u64,
+        sensor: &'static str,
+        next: u64,
+    },
+    #[error(
+        "tick {tick}: {sensor} message is {RING} or more ticks ahead of the first open tick \
+         {next} and no other sensor is near it"
+    )]
+    Uncorroborated {
         tick: u64,
         sensor: &'static str,
         next: u64,
@@ -282,7 +294,6 @@ impl Assembler {
         if tick == u64::MAX || tick.saturating_sub(self.next) > HORIZON_TICKS {
             return self.refuse_far(si, tick);
         }
-        self.far[si] = None;
         if self.resuming[si] {
             let first = *self.resume_first[si].get_or_insert(tick);
             let resent = tick == self.next || self.last_seen[si].is_some_and(|l| tick < l);
@@ -301,6 +312,18 @@ impl Assembler {
                 });
             }
         }
+        // a tick RING or more ahead would abandon every open tick up to RING before it: taken
+        // only when another sensor is there too (one bad header must not skip the stream)
+        if tick - self.next.min(tick) >= RING as u64 && !self.corroborated(si, tick) {
+            self.counters.beyond_horizon += 1;
+            self.far[si] = Some(tick);
+            return Err(AssembleError::Uncorroborated {
+                tick,
+                sensor: name,
+                next: self.next,
+            });
+        }
+        self.far[si] = None;
         match self.last_seen[si] {
             Some(last) if tick == last => {
                 self.counters.duplicates += 1;
@@ -389,6 +412,15 @@ impl Assembler {
         }
         self.abandon_until(last_tick.min(horizon).saturating_add(1));
         believed
+    }
+
+    /// Another sensor's last tick (taken or refused far ahead) is within [`RING`] of `tick`.
+    fn corroborated(&self, si: usize, tick: u64) -> bool {
+        (0..Sensor::ALL.len())
+            .filter(|&s| s != si)
+            .flat_map(|s| [self.last_seen[s], self.far[s]])
+            .flatten()
+            .any(|other| other.abs_diff(tick) < RING as u64)
     }
 
     /// A message beyond the horizon: refused, unless with it every sensor's latest refused
@@ -756,18 +788,49 @@ mod tests {
     }
 
     #[test]
-    fn a_tick_just_inside_the_horizon_is_taken_and_the_gap_counted_without_a_walk() {
+    fn a_tick_far_ahead_from_every_sensor_is_taken_and_the_gap_counted_without_a_walk() {
         let mut a = Assembler::new(2);
         feed(&mut a, 0, &[0, 1, 2, 3, 4]);
         let far = 1 + HORIZON_TICKS;
-        assert_eq!(feed(&mut a, far, &[0, 1, 2, 3, 4]).map(|d| d.0), Some(far));
+        // the first sensor there is refused (no other sensor near it yet), the others are
+        // taken: that tick stays incomplete, the next one completes
+        assert_eq!(feed(&mut a, far, &[0, 1, 2, 3, 4]), None);
+        assert_eq!(
+            feed(&mut a, far + 1, &[0, 1, 2, 3, 4]).map(|d| d.0),
+            Some(far + 1)
+        );
         let c = a.counters();
         assert_eq!(
-            (c.complete, c.gaps, c.beyond_horizon),
-            (2, HORIZON_TICKS, 0)
+            (c.complete, c.gaps, c.incomplete, c.beyond_horizon),
+            (2, HORIZON_TICKS, 1, 1)
         );
-        // two abandons of at most RING slot visits each (make room, then complete)
-        assert!(a.slot_visits() <= 2 * RING as u64, "{}", a.slot_visits());
+        // abandons of at most RING slot visits each
+        assert!(a.slot_visits() <= 3 * RING as u64, "{}", a.slot_visits());
+    }
+
+    #[test]
+    fn one_sensor_far_ahead_within_the_horizon_cannot_abandon_the_stream() {
+        for ahead in [RING as u64, 300, 1_000, HORIZON_TICKS] {
+            let mut a = Assembler::new(2);
+            for tick in 0..10 {
+                feed(&mut a, tick, &[0, 1, 2, 3, 4]);
+            }
+            let e = a.accept(10 + ahead, 0.105, &msgs(10)[2]).unwrap_err();
+            assert!(matches!(e, AssembleError::Uncorroborated { .. }), "{e}");
+            for tick in 10..20 {
+                assert_eq!(
+                    feed(&mut a, tick, &[0, 1, 2, 3, 4]).map(|d| d.0),
+                    Some(tick),
+                    "{ahead}"
+                );
+            }
+            let c = a.counters();
+            assert_eq!(
+                (c.complete, c.gaps, c.beyond_horizon),
+                (20, 0, 1),
+                "{ahead}"
+            );
+        }
     }
 
     #[test]
@@ -844,12 +907,13 @@ mod tests {
                 prop_assert!(a.slot_visits() <= (calls + 1) * 2 * RING as u64);
             }
 
-            /// After 10 genuine ticks, any number of messages beyond the horizon from one sensor
-            /// each: the next 10 genuine ticks all complete, nothing is counted as a gap.
+            /// After 10 genuine ticks, any number of messages RING or more ahead from one
+            /// sensor: the next 10 genuine ticks all complete, nothing is counted as a gap.
             #[test]
             fn far_ticks_never_stop_the_genuine_stream(
+                sensor in 0usize..5,
                 far in prop::collection::vec(
-                    (prop_oneof![Just(u64::MAX), (HORIZON_TICKS + 20)..=u64::MAX], 0usize..5),
+                    prop_oneof![Just(u64::MAX), (RING as u64 + 20)..=u64::MAX],
                     1..20,
                 ),
             ) {
@@ -857,10 +921,8 @@ mod tests {
                 for tick in 0..10 {
                     feed(&mut a, tick, &[0, 1, 2, 3, 4]);
                 }
-                // at most four sensors are hostile: with all five the stream would be taken there
-                let hostile = far.iter().filter(|(_, s)| *s != 4);
-                for (tick, sensor) in hostile {
-                    prop_assert!(a.accept(*tick, 0.105, &msgs(10)[*sensor]).is_err());
+                for tick in &far {
+                    prop_assert!(a.accept(*tick, 0.105, &msgs(10)[sensor]).is_err());
                 }
                 for tick in 10..20 {
                     prop_assert_eq!(feed(&mut a, tick, &[0, 1, 2, 3, 4]).map(|d| d.0), Some(tick));
