@@ -9,7 +9,11 @@
 //! re-executed with `--publish`) paced by `clock_nanosleep` at `--period-us`.
 //!
 //!     ipc_probe [--count N] [--period-us P] [--warmup W] [--label TEXT] [--iox-config FILE]
+//!               [--rt-priority N] [--lock-memory] [--cpu N] [--publisher-cpu N]
 //!
+//! The real-time options ([`robot_ipc::realtime`]) apply to both processes (the publisher
+//! inherits the receiver's CPU unless `--publisher-cpu` gives it its own), so the floor is
+//! measured under the settings of the run it is compared with.
 //! Prints `latency.tsv` rows (`hop, count, p50_ns, p99_ns, p999_ns, max_ns`) to stdout and a
 //! readable line plus the lost count to stderr. The first `--warmup` messages (default 10:
 //! the first receive maps the publisher's data segment) are not recorded.
@@ -51,6 +55,11 @@ struct Args {
     label: Option<String>,
     #[command(flatten)]
     ipc: robot_ipc::IpcArgs,
+    #[command(flatten)]
+    rt: robot_ipc::RealtimeArgs,
+    /// pin the publishing process to this CPU (default: the receiver's CPUs)
+    #[arg(long, value_name = "CPU")]
+    publisher_cpu: Option<usize>,
 }
 
 fn payload() -> Actuator {
@@ -108,7 +117,14 @@ fn measure(a: &Args, settings: &IpcSettings) -> Result<(), String> {
     let mut cmd = Command::new(exe);
     cmd.args(["--publish", "--iox-prefix", &settings.prefix])
         .args(["--count", &a.count.to_string()])
-        .args(["--period-us", &a.period_us.to_string()]);
+        .args(["--period-us", &a.period_us.to_string()])
+        .args(
+            robot_ipc::RealtimeArgs {
+                cpu: a.publisher_cpu.or(a.rt.cpu),
+                ..a.rt.clone()
+            }
+            .to_args(),
+        );
     if let Some(c) = &settings.config_file {
         cmd.arg("--iox-config").arg(c);
     }
@@ -187,6 +203,15 @@ fn main() -> ExitCode {
     robot_ipc::init_logging();
     if let Err(e) = robot_ipc::signals::install() {
         eprintln!("ipc_probe: cannot install signal handlers: {e}");
+        return ExitCode::FAILURE;
+    }
+    let role = if a.publish {
+        "ipc_probe (publisher)"
+    } else {
+        "ipc_probe"
+    };
+    if let Err(e) = a.rt.settings().apply_and_report(role) {
+        eprintln!("{role}: error: {e}");
         return ExitCode::FAILURE;
     }
     let prefix = a
