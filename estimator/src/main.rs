@@ -81,6 +81,8 @@ struct RunArgs {
     checkpoint_every: u64,
     #[command(flatten)]
     timing: TimingArgs,
+    #[command(flatten)]
+    rt: robot_ipc::RealtimeArgs,
 }
 
 fn run(a: RunArgs) -> ExitCode {
@@ -93,10 +95,16 @@ fn run(a: RunArgs) -> ExitCode {
         checkpoint,
         checkpoint_every,
         timing,
+        rt,
     } = a;
     robot_ipc::init_logging();
     if let Err(e) = robot_ipc::signals::install() {
         eprintln!("estimator: error: cannot install signal handlers: {e}");
+        return ExitCode::FAILURE;
+    }
+    // before the model and the ports: a refusal ends the process before it joins the run
+    if let Err(e) = rt.settings().apply_and_report("estimator") {
+        eprintln!("estimator: error: {e}");
         return ExitCode::FAILURE;
     }
     let opts = RunOptions {

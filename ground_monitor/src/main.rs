@@ -55,6 +55,8 @@ struct Cli {
     startup_timeout_s: f64,
     #[command(flatten)]
     ipc: robot_ipc::IpcArgs,
+    #[command(flatten)]
+    rt: robot_ipc::RealtimeArgs,
     /// no IPC: read a recorded run_record.postcard and print its summary
     #[arg(long, value_name = "RECORD")]
     read_record: Option<PathBuf>,
@@ -676,6 +678,10 @@ fn main() -> ExitCode {
     robot_ipc::init_logging();
     if let Err(e) = robot_ipc::signals::install() {
         eprintln!("ground_monitor: error: cannot install signal handlers: {e}");
+        return ExitCode::FAILURE;
+    }
+    if let Err(e) = cli.rt.settings().apply_and_report("ground_monitor") {
+        eprintln!("ground_monitor: error: {e}");
         return ExitCode::FAILURE;
     }
     match run(cli) {

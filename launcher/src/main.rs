@@ -110,6 +110,38 @@ struct Cli {
     /// do not draw the run's figures (figure_*.png, figure_*.svg) into the run directory
     #[arg(long)]
     no_figures: bool,
+    /// run the three processes under SCHED_FIFO at this priority (1-99); a process the
+    /// system does not permit it refuses to start, naming RLIMIT_RTPRIO, and the run fails
+    #[arg(long, value_name = "PRIORITY", value_parser = clap::value_parser!(u8).range(1..=99))]
+    rt_priority: Option<u8>,
+    /// lock the memory of the three processes (mlockall); refused by a process when
+    /// RLIMIT_MEMLOCK is too small
+    #[arg(long)]
+    lock_memory: bool,
+    /// pin sensor_sim to this CPU
+    #[arg(long, value_name = "CPU")]
+    sensor_sim_cpu: Option<usize>,
+    /// pin the estimator to this CPU
+    #[arg(long, value_name = "CPU")]
+    estimator_cpu: Option<usize>,
+    /// pin ground_monitor to this CPU
+    #[arg(long, value_name = "CPU")]
+    ground_monitor_cpu: Option<usize>,
+}
+
+impl Cli {
+    /// The real-time options of one process (`robot_ipc::realtime`).
+    fn realtime(&self, cpu: Option<usize>) -> Vec<OsString> {
+        robot_ipc::RealtimeArgs {
+            rt_priority: self.rt_priority,
+            lock_memory: self.lock_memory,
+            cpu,
+        }
+        .to_args()
+        .into_iter()
+        .map(OsString::from)
+        .collect()
+    }
 }
 
 /// A killed writer's ring entries stay claimed (iceoryx2 0.10), so each estimator instance
@@ -230,6 +262,7 @@ fn plan(cli: &Cli, checked: &Checked, out: &Path) -> Plan {
     if cli.plain {
         monitor.push(os("--plain"));
     }
+    monitor.extend(cli.realtime(cli.ground_monitor_cpu));
     let mut estimator = vec![
         os("run"),
         os("--model"),
@@ -242,6 +275,7 @@ fn plan(cli: &Cli, checked: &Checked, out: &Path) -> Plan {
     if let Some(n) = cli.checkpoint_every {
         estimator.extend([os("--checkpoint-every"), n.to_string().into()]);
     }
+    estimator.extend(cli.realtime(cli.estimator_cpu));
     let mut sensor_sim = match &checked.source {
         Source::Scenario { path } => vec![os("run"), os("--scenario"), path.into()],
         Source::Replay { path, .. } => vec![os("replay"), os("--input"), path.into()],
@@ -255,6 +289,7 @@ fn plan(cli: &Cli, checked: &Checked, out: &Path) -> Plan {
         os("--samples-output"),
         out.join("samples.csv").into(),
     ]);
+    sensor_sim.extend(cli.realtime(cli.sensor_sim_cpu));
     Plan {
         monitor,
         estimator,
@@ -712,6 +747,52 @@ mod tests {
             s(&plan.sensor_sim)
         );
         assert_eq!(s(&plan.monitor), "--output-dir /r --plain");
+        assert!(!s(&plan.sensor_sim).contains("--rt-priority"));
+    }
+
+    /// The real-time options reach every process, each its own CPU.
+    #[test]
+    fn the_realtime_options_reach_every_process() {
+        let sc = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../deploy/scenarios/case2_postcapture_medium.toml");
+        let checked = source::scenario(&sc, None).unwrap();
+        let cli = Cli::try_parse_from([
+            "deploy/run",
+            "--scenario",
+            "x",
+            "--rt-priority",
+            "70",
+            "--lock-memory",
+            "--estimator-cpu",
+            "1",
+            "--sensor-sim-cpu",
+            "0",
+        ])
+        .unwrap();
+        let plan = plan(&cli, &checked, Path::new("/r"));
+        let s = |v: &[OsString]| {
+            v.iter()
+                .map(|a| a.to_string_lossy().into_owned())
+                .collect::<Vec<_>>()
+                .join(" ")
+        };
+        assert!(
+            s(&plan.estimator).ends_with("--rt-priority 70 --lock-memory --cpu 1"),
+            "{}",
+            s(&plan.estimator)
+        );
+        assert!(
+            s(&plan.sensor_sim).ends_with("--rt-priority 70 --lock-memory --cpu 0"),
+            "{}",
+            s(&plan.sensor_sim)
+        );
+        assert_eq!(
+            s(&plan.monitor),
+            "--output-dir /r --rt-priority 70 --lock-memory"
+        );
+        assert!(
+            Cli::try_parse_from(["deploy/run", "--scenario", "x", "--rt-priority", "0"]).is_err()
+        );
     }
 
     #[test]

@@ -97,6 +97,8 @@ struct LiveArgs {
     startup_timeout_s: f64,
     #[command(flatten)]
     ipc: robot_ipc::IpcArgs,
+    #[command(flatten)]
+    rt: robot_ipc::RealtimeArgs,
     /// TEST ONLY, fault injection: poison one value of one sensor message in every N-th tick
     /// (NaN, inf, -inf, out of range; see sensor_sim::faults)
     #[arg(long, value_name = "TICKS", alias = "inject-nan-every")]
@@ -174,10 +176,15 @@ fn live(
     }
 }
 
-fn install_signals() -> bool {
+/// Signal handlers and the real-time settings, before anything is opened.
+fn start_live(rt: &robot_ipc::RealtimeArgs) -> bool {
     robot_ipc::init_logging();
     if let Err(e) = robot_ipc::signals::install() {
         eprintln!("sensor_sim: error: cannot install signal handlers: {e}");
+        return false;
+    }
+    if let Err(e) = rt.settings().apply_and_report("sensor_sim") {
+        eprintln!("sensor_sim: error: {e}");
         return false;
     }
     true
@@ -191,7 +198,7 @@ fn main() -> ExitCode {
             model_output,
             live: args,
         } => {
-            if !install_signals() {
+            if !start_live(&args.rt) {
                 return ExitCode::FAILURE;
             }
             let s = match Scenario::load(&scenario) {
@@ -213,7 +220,7 @@ fn main() -> ExitCode {
             from_tick,
             live: args,
         } => {
-            if !install_signals() {
+            if !start_live(&args.rt) {
                 return ExitCode::FAILURE;
             }
             let rate = match args.rate_hz {

@@ -101,6 +101,42 @@ fn the_units_command_lines_are_accepted_by_the_binaries() {
     }
 }
 
+/// The flight units run under SCHED_FIFO with locked memory (the sensors above the
+/// estimator), and their limits permit what their command lines ask.
+#[test]
+fn the_flight_units_ask_for_real_time_within_their_limits() {
+    let mut priorities = Vec::new();
+    for name in [
+        "space-robot-sensor-sim.service",
+        "space-robot-estimator.service",
+    ] {
+        let u = unit(name);
+        let exec = &values(&u, "Service", "ExecStart")[0];
+        let words: Vec<&str> = exec.split_whitespace().collect();
+        let at = words
+            .iter()
+            .position(|w| *w == "--rt-priority")
+            .unwrap_or_else(|| panic!("{name}: no --rt-priority in {exec}"));
+        let priority: u64 = words[at + 1].parse().unwrap();
+        assert!(words.contains(&"--lock-memory"), "{name}: {exec}");
+        let rtprio: u64 = values(&u, "Service", "LimitRTPRIO")[0].parse().unwrap();
+        assert!(
+            priority <= rtprio,
+            "{name}: priority {priority} over LimitRTPRIO {rtprio}"
+        );
+        assert_eq!(
+            values(&u, "Service", "LimitMEMLOCK"),
+            ["infinity"],
+            "{name}"
+        );
+        priorities.push(priority);
+    }
+    assert!(
+        priorities[0] > priorities[1],
+        "sensors above the estimator: {priorities:?}"
+    );
+}
+
 /// The estimator restarts from its checkpoint in the run directory, and at most as often as
 /// the output rings have generations (the first start and GENERATIONS - 1 restarts).
 #[test]
