@@ -51,6 +51,11 @@ struct TimingArgs {
     /// tolerance on the lateness limits (us)
     #[arg(long, default_value_t = 1000)]
     late_tolerance_us: u64,
+    /// realtime: poll without sleeping from this long (us) before the next tick is due (the
+    /// last tick's send time + --period-us) until it arrives, or as long after (a busy CPU
+    /// in exchange for no wake-up from idle); 0: always sleep
+    #[arg(long, default_value_t = 0)]
+    spin_us: u64,
 }
 
 /// `estimator run` options.
@@ -120,6 +125,7 @@ fn run(a: RunArgs) -> ExitCode {
             }),
         },
     };
+    let spin_us = timing.spin_us;
     let timing = estimator::runtime::timing::TimingConfig {
         budget: std::time::Duration::from_micros(timing.budget_us),
         period: std::time::Duration::from_micros(timing.period_us.max(1)),
@@ -127,7 +133,9 @@ fn run(a: RunArgs) -> ExitCode {
     };
     let period_us = timing.period.as_micros();
     let mut runtime = match Runtime::new(opts) {
-        Ok(r) => r.with_timing(timing),
+        Ok(r) => r
+            .with_timing(timing)
+            .with_spin(std::time::Duration::from_micros(spin_us)),
         Err(e) => {
             eprintln!("estimator: error: {e}");
             return ExitCode::FAILURE;

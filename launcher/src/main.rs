@@ -127,6 +127,10 @@ struct Cli {
     /// pin ground_monitor to this CPU
     #[arg(long, value_name = "CPU")]
     ground_monitor_cpu: Option<usize>,
+    /// realtime: the estimator polls without sleeping from this long (us) before each tick
+    /// is due (estimator run --spin-us; default 0: it sleeps until the tick arrives)
+    #[arg(long, value_name = "US")]
+    estimator_spin_us: Option<u64>,
 }
 
 impl Cli {
@@ -276,6 +280,9 @@ fn plan(cli: &Cli, checked: &Checked, out: &Path) -> Plan {
         estimator.extend([os("--checkpoint-every"), n.to_string().into()]);
     }
     estimator.extend(cli.realtime(cli.estimator_cpu));
+    if let Some(us) = cli.estimator_spin_us {
+        estimator.extend([os("--spin-us"), us.to_string().into()]);
+    }
     let mut sensor_sim = match &checked.source {
         Source::Scenario { path } => vec![os("run"), os("--scenario"), path.into()],
         Source::Replay { path, .. } => vec![os("replay"), os("--input"), path.into()],
@@ -767,6 +774,8 @@ mod tests {
             "1",
             "--sensor-sim-cpu",
             "0",
+            "--estimator-spin-us",
+            "300",
         ])
         .unwrap();
         let plan = plan(&cli, &checked, Path::new("/r"));
@@ -777,7 +786,7 @@ mod tests {
                 .join(" ")
         };
         assert!(
-            s(&plan.estimator).ends_with("--rt-priority 70 --lock-memory --cpu 1"),
+            s(&plan.estimator).ends_with("--rt-priority 70 --lock-memory --cpu 1 --spin-us 300"),
             "{}",
             s(&plan.estimator)
         );

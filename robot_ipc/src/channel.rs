@@ -178,7 +178,7 @@ fn open_pubsub<T: Debug + ZeroCopySend + 'static>(
     })
 }
 
-fn open_event(
+pub(crate) fn open_event(
     node: &Node<ipc::Service>,
     service: &str,
 ) -> Result<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>, SetupError> {
@@ -261,6 +261,19 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Sender<T> {
 
     /// Publishes `payload` for `tick` at time `t` and wakes the listeners. Allocation-free.
     pub fn send(&self, tick: u64, t: f64, payload: &T) -> Result<(), SendError> {
+        self.send_quiet(tick, t, payload)?;
+        self.notifier
+            .notify_with_custom_event_id(EventId::new(EVENT_SENT))
+            .map_err(|e| SendError::Send {
+                service: self.service,
+                reason: format!("{e:?}"),
+            })?;
+        Ok(())
+    }
+
+    /// Publishes like [`send`](Self::send) but wakes no listener: for messages whose
+    /// consumer is woken once per tick ([`crate::tick::TickNotifier`]). Allocation-free.
+    pub fn send_quiet(&self, tick: u64, t: f64, payload: &T) -> Result<(), SendError> {
         let err = |reason: String| SendError::Send {
             service: self.service,
             reason,
@@ -278,9 +291,6 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Sender<T> {
         };
         let sample = sample.write_payload(*payload);
         sample.send().map_err(|e| err(format!("{e:?}")))?;
-        self.notifier
-            .notify_with_custom_event_id(EventId::new(EVENT_SENT))
-            .map_err(|e| err(format!("{e:?}")))?;
         Ok(())
     }
 

@@ -13,6 +13,7 @@ pub mod realtime;
 pub mod resident;
 pub mod ring;
 pub mod signals;
+pub mod tick;
 pub mod waitset;
 
 pub use channel::{monotonic_ns, Qos, ReceiveError, Receiver, SendError, Sender, SetupError};
@@ -21,6 +22,7 @@ pub use config::{create_node, init_logging, ConfigError, IpcArgs, IpcSettings};
 pub use realtime::{RealtimeArgs, RealtimeError, RealtimeSettings};
 pub use resident::{string_resident, touch_spare, vec_resident, ResidentWriter};
 pub use ring::{RingReader, RingWriter, Stamped};
+pub use tick::{TickError, TickListener, TickNotifier};
 pub use waitset::{AttachmentId, FixedWaitSet, WaitEvent, WaitOutcome, WaitSetError};
 
 pub use iceoryx2::config::Config as IoxConfig;

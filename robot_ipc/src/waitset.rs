@@ -5,7 +5,7 @@
 //! the triggered file descriptors into a fresh `Vec` on every wake-up (and
 //! `handle_all_attachments` another), i.e. two heap allocations per tick, which the
 //! estimator's no-allocation loop cannot afford. This one has the same semantics (event-driven
-//! via the listeners' file descriptors, `poll(2)`, no busy polling, a missed-deadline report
+//! via the listeners' file descriptors, `ppoll(2)`, no busy polling, a missed-deadline report
 //! per attachment) with its storage fixed at construction.
 
 use iceoryx2::prelude::FileDescriptorBased;
@@ -92,6 +92,14 @@ impl<const N: usize> FixedWaitSet<N> {
         Ok(AttachmentId(self.len - 1))
     }
 
+    /// Restarts the deadline of `id` from now: data arrived for it by another path than its
+    /// own listener (a sensor read on the tick-complete event, `crate::tick`).
+    pub fn mark_active(&mut self, id: AttachmentId) {
+        if id.0 < self.len {
+            self.last_activity[id.0] = Instant::now();
+        }
+    }
+
     /// Restarts every deadline from now (e.g. once the data flow has begun).
     pub fn reset_deadlines(&mut self) {
         let now = Instant::now();
@@ -118,13 +126,24 @@ impl<const N: usize> FixedWaitSet<N> {
                 wait = Some(wait.map_or(left, |w| w.min(left)));
             }
         }
-        let ms: libc::c_int = match wait {
-            None => -1,
-            // round up so a deadline is never reported early
-            Some(w) => w.as_micros().div_ceil(1000).min(i32::MAX as u128) as libc::c_int,
+        // ppoll: to the nanosecond (poll(2) rounds up to whole ms), so a deadline is never
+        // reported early and a short timeout (a spin before the next tick) is kept
+        let ts = wait.map(|w| libc::timespec {
+            tv_sec: w.as_secs().min(i32::MAX as u64) as libc::time_t,
+            tv_nsec: w.subsec_nanos() as libc::c_long,
+        });
+        let ts_ptr = ts
+            .as_ref()
+            .map_or(std::ptr::null(), |t| t as *const libc::timespec);
+        // SAFETY: fds[..len] are initialised pollfd entries we own; ts lives across the call.
+        let n = unsafe {
+            libc::ppoll(
+                self.fds.as_mut_ptr(),
+                self.len as libc::nfds_t,
+                ts_ptr,
+                std::ptr::null(),
+            )
         };
-        // SAFETY: fds[..len] are initialised pollfd entries we own.
-        let n = unsafe { libc::poll(self.fds.as_mut_ptr(), self.len as libc::nfds_t, ms) };
         if n < 0 {
             let e = std::io::Error::last_os_error();
             if e.kind() == std::io::ErrorKind::Interrupted {

@@ -14,7 +14,8 @@ use crate::schedule::{OverrunPolicy, Schedule, ScheduleCounters, Slot};
 use crate::truth::Truth;
 use robot_ipc::{
     create_node, ConfigError, FixedWaitSet, IpcSettings, MonotonicClock, Node, Qos, ReceiveError,
-    Receiver, ResidentWriter, RingReader, SendError, Sender, SetupError, WaitOutcome, WaitSetError,
+    Receiver, ResidentWriter, RingReader, SendError, Sender, SetupError, TickError, TickNotifier,
+    WaitOutcome, WaitSetError,
 };
 use shared_types::messages::{
     self, Accelerometer, Actuator, BaseNav, Estimates, Name, ProcessKind, ProcessState, Resolver,
@@ -68,6 +69,8 @@ pub enum PublishError {
     #[error(transparent)]
     Send(#[from] SendError),
     #[error(transparent)]
+    Tick(#[from] TickError),
+    #[error(transparent)]
     Receive(#[from] ReceiveError),
     #[error(transparent)]
     Wait(#[from] WaitSetError),
@@ -106,7 +109,9 @@ struct Acker {
 /// Output buffer of `--samples-out`, bytes (a sample row is ~500 B).
 const SAMPLES_OUT_BUFFER: usize = 64 << 10;
 
-/// The simulator's publishing side: one sender per sensor, truth and status.
+/// The simulator's publishing side: one sender per sensor, truth and status. A tick's sensor
+/// messages are published without waking anyone, then the tick-complete event wakes the
+/// estimator once ([`robot_ipc::tick`]).
 pub struct SamplePublisher {
     opts: PublishOptions,
     resolver: Sender<Resolver>,
@@ -114,6 +119,7 @@ pub struct SamplePublisher {
     accelerometer: Sender<Accelerometer>,
     base_nav: Sender<BaseNav>,
     actuator: Sender<Actuator>,
+    tick_done: TickNotifier,
     truth: Sender<messages::Truth>,
     status_tx: Sender<Status>,
     est_status: RingReader<Status>,
@@ -161,6 +167,7 @@ impl SamplePublisher {
             accelerometer: Sender::new(&node, svc(Sensor::Accelerometer), Qos::SENSOR, src)?,
             base_nav: Sender::new(&node, svc(Sensor::BaseNav), Qos::SENSOR, src)?,
             actuator: Sender::new(&node, svc(Sensor::Actuator), Qos::SENSOR, src)?,
+            tick_done: TickNotifier::new(&node)?,
             truth: Sender::new(&node, names::TRUTH_SERVICE, Qos::ESTIMATES, src)?,
             status_tx: Sender::new(&node, names::SIM_STATUS_SERVICE, Qos::STATUS, src)?,
             est_status: RingReader::open(
@@ -368,12 +375,9 @@ impl SamplePublisher {
             m.izz[..n].copy_from_slice(&tr.izz[..n]);
             self.truth.send(tick, t, &m)?;
         }
-        self.resolver.send(tick, t, &f.resolver)?;
-        self.tachometer.send(tick, t, &f.tachometer)?;
-        self.accelerometer.send(tick, t, &f.accelerometer)?;
-        self.base_nav.send(tick, t, &f.base_nav)?;
-        self.actuator.send(tick, t, &f.actuator)?;
+        self.send_sensors(tick, t, &f)?;
         self.inject_repeats(tick, t, &f)?;
+        self.tick_done.complete()?;
         self.resend.keep(tick, sample);
         if let (Some(log), Some(path)) = (&mut self.log, &self.opts.samples_out) {
             log.write(sample).map_err(|source| PublishError::Write {
@@ -417,12 +421,8 @@ impl SamplePublisher {
                 continue;
             };
             let f = messages::split_sample(&sample);
-            let t = sample.t;
-            self.resolver.send(tick, t, &f.resolver)?;
-            self.tachometer.send(tick, t, &f.tachometer)?;
-            self.accelerometer.send(tick, t, &f.accelerometer)?;
-            self.base_nav.send(tick, t, &f.base_nav)?;
-            self.actuator.send(tick, t, &f.actuator)?;
+            self.send_sensors(tick, sample.t, &f)?;
+            self.tick_done.complete()?;
             sent += 1;
             // never more than the window ahead of the resumed estimator (its buffers hold
             // SENSOR_BUFFER ticks)
@@ -462,6 +462,21 @@ impl SamplePublisher {
         }
     }
 
+    /// The five sensor messages of one tick, waking no one (the tick-complete event follows).
+    fn send_sensors(
+        &self,
+        tick: u64,
+        t: f64,
+        f: &messages::SensorFrame,
+    ) -> Result<(), PublishError> {
+        self.resolver.send_quiet(tick, t, &f.resolver)?;
+        self.tachometer.send_quiet(tick, t, &f.tachometer)?;
+        self.accelerometer.send_quiet(tick, t, &f.accelerometer)?;
+        self.base_nav.send_quiet(tick, t, &f.base_nav)?;
+        self.actuator.send_quiet(tick, t, &f.actuator)?;
+        Ok(())
+    }
+
     /// Fault injection: a duplicate of this tick's resolver message and the previous tick's
     /// tachometer message again (out of order), see [`crate::faults`].
     fn inject_repeats(
@@ -471,9 +486,9 @@ impl SamplePublisher {
         f: &messages::SensorFrame,
     ) -> Result<(), PublishError> {
         if self.opts.faults.repeat_after(tick) {
-            self.resolver.send(tick, t, &f.resolver)?;
+            self.resolver.send_quiet(tick, t, &f.resolver)?;
             if let Some((pt, ptime, prev)) = &self.prev_tachometer {
-                self.tachometer.send(*pt, *ptime, prev)?;
+                self.tachometer.send_quiet(*pt, *ptime, prev)?;
             }
         }
         if self.opts.faults.repeat_every.is_some() {

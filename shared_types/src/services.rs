@@ -42,6 +42,12 @@ pub const MAX_NODES: usize = 12;
 /// Event id a publisher notifies after sending a message.
 pub const EVENT_SENT: usize = 1;
 
+/// Event service (no payload) the sensors notify once per tick, after every sensor message of
+/// the tick is published: the estimator wakes once per complete tick, not once per message.
+pub const TICK_SERVICE: &str = "space_robot/sensor/tick";
+/// Event id of [`TICK_SERVICE`]: a tick's sensor messages are all published.
+pub const EVENT_TICK_COMPLETE: usize = 2;
+
 /// Every process republishes its status at least this often (ms): its heartbeat, which also
 /// hands the status and info history to subscribers that came up late.
 pub const HEARTBEAT_MS: u64 = 200;

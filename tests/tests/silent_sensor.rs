@@ -2,17 +2,29 @@
 //! attachment) instead of the loop stalling silently; when it comes back the flag clears, and
 //! the ticks it missed are counted as incomplete. The test's publisher drops the actuator from
 //! tick 100 until the status names it (however long the machine takes to get there) and counts
-//! the ticks it dropped: the counts asserted are the ones it sent.
+//! the ticks it dropped: the counts asserted are the ones it sent. Twice: woken per message
+//! (each sensor's own event), and woken once per tick by the tick-complete event (as
+//! `sensor_sim` publishes), where the deadline restarts on every message read.
 
 use estimator::runtime::{RunOptions, Runtime};
-use robot_ipc::{create_node, IpcSettings, Qos, RingReader, Sender};
+use robot_ipc::{create_node, IpcSettings, Qos, RingReader, Sender, TickNotifier};
 use shared_types::messages::{split_sample, ProcessKind, ProcessState, Sensor, Status};
 use shared_types::services as names;
 use std::time::{Duration, Instant};
 
 #[test]
 fn a_silent_sensor_is_flagged_in_the_status_and_cleared_when_it_returns() {
-    let dir = system_tests::scratch("silent");
+    silent_actuator("silent", false);
+}
+
+#[test]
+fn a_silent_sensor_is_flagged_too_when_the_estimator_wakes_per_tick() {
+    silent_actuator("silenttick", true);
+}
+
+/// `tick_wake`: messages sent quietly, one tick-complete notification per tick.
+fn silent_actuator(tag: &str, tick_wake: bool) {
+    let dir = system_tests::scratch(tag);
     let sim = dir.join("sim");
     system_tests::simulate(
         &system_tests::scenario_with_duration("case2_postcapture_medium", 20.0, &dir),
@@ -24,7 +36,7 @@ fn a_silent_sensor_is_flagged_in_the_status_and_cleared_when_it_returns() {
         .map(Result::unwrap)
         .collect();
     let ipc = IpcSettings {
-        prefix: system_tests::prefix("silent"),
+        prefix: system_tests::prefix(tag),
         config_file: None,
     };
     let mut runtime = Runtime::new(RunOptions {
@@ -45,6 +57,7 @@ fn a_silent_sensor_is_flagged_in_the_status_and_cleared_when_it_returns() {
         let a = Sender::new(&node, svc(Sensor::Accelerometer), Qos::SENSOR, src).unwrap();
         let b = Sender::new(&node, svc(Sensor::BaseNav), Qos::SENSOR, src).unwrap();
         let act = Sender::new(&node, svc(Sensor::Actuator), Qos::SENSOR, src).unwrap();
+        let tick_tx = TickNotifier::new(&node).unwrap();
         let status_tx = Sender::new(&node, names::SIM_STATUS_SERVICE, Qos::STATUS, src).unwrap();
         let mut est_status = RingReader::<Status>::open(
             &node,
@@ -81,14 +94,26 @@ fn a_silent_sensor_is_flagged_in_the_status_and_cleared_when_it_returns() {
             let f = split_sample(s);
             let tick = tick as u64;
             let silent_phase = tick >= 100 && seen.is_empty();
-            r.send(tick, s.t, &f.resolver).unwrap();
-            t.send(tick, s.t, &f.tachometer).unwrap();
-            a.send(tick, s.t, &f.accelerometer).unwrap();
-            b.send(tick, s.t, &f.base_nav).unwrap();
+            macro_rules! send {
+                ($tx:expr, $m:expr) => {
+                    if tick_wake {
+                        $tx.send_quiet(tick, s.t, $m).unwrap()
+                    } else {
+                        $tx.send(tick, s.t, $m).unwrap()
+                    }
+                };
+            }
+            send!(r, &f.resolver);
+            send!(t, &f.tachometer);
+            send!(a, &f.accelerometer);
+            send!(b, &f.base_nav);
             if silent_phase {
                 dropped += 1;
             } else {
-                act.send(tick, s.t, &f.actuator).unwrap();
+                send!(act, &f.actuator);
+            }
+            if tick_wake {
+                tick_tx.complete().unwrap();
             }
             last = tick;
             std::thread::sleep(Duration::from_millis(5));

@@ -1,6 +1,10 @@
 //! `estimator run`: the flight loop. Subscribes to the five sensor services through an
 //! allocation-free wait set (event-driven, a deadline per sensor), assembles one measurement
 //! per tick, runs the same core as `estimator offline`, and publishes estimates and status.
+//! It wakes once per complete tick, on the sensors' tick-complete event ([`robot_ipc::tick`]),
+//! and reads every sensor then; a publisher that wakes it per message (each sensor's own
+//! listener) is served too. Optionally it spins for the last `spin` before the next tick is
+//! due ([`Runtime::with_spin`]) instead of sleeping through it.
 //!
 //! After [`Runtime::new`] the loop allocates nothing (`tests/` counts it over 10 000 ticks).
 //! Estimates, status and info go out through [`RingWriter`]s (shared-memory rings written in
@@ -15,8 +19,8 @@ use estimator_core::checkpoint::CheckpointError;
 use estimator_core::phases::{Estimator, EstimatorError, Phase};
 use robot_ipc::{
     create_node, AttachmentId, ConfigError, FixedWaitSet, IpcSettings, MonotonicClock, Node, Qos,
-    ReceiveError, Receiver, RingWriter, SendError, SetupError, WaitEvent, WaitOutcome,
-    WaitSetError,
+    ReceiveError, Receiver, RingWriter, SendError, SetupError, TickError, TickListener, WaitEvent,
+    WaitOutcome, WaitSetError,
 };
 use shared_types::messages::{
     estimate_flags, Accelerometer, Actuator, BaseNav, Estimates, EstimatorInfo, MsgHeader, Name,
@@ -79,6 +83,8 @@ pub enum RunError {
     Send(#[from] SendError),
     #[error(transparent)]
     Receive(#[from] ReceiveError),
+    #[error(transparent)]
+    Tick(#[from] TickError),
     #[error(transparent)]
     Checkpoint(#[from] CheckpointError),
 }
@@ -165,6 +171,12 @@ pub struct Runtime {
     estimator: Estimator,
     assembler: Assembler,
     sensors: Sensors,
+    /// the sensors' tick-complete event
+    tick_rx: TickListener,
+    /// realtime: spin (poll without sleeping) this long before the next tick is due
+    spin: Duration,
+    /// CLOCK_MONOTONIC send time of the last processed tick's last message
+    last_sent_ns: Option<u64>,
     sim_status: Receiver<Status>,
     estimates_tx: RingWriter<Estimates>,
     status_tx: RingWriter<Status>,
@@ -223,6 +235,7 @@ impl Runtime {
             base_nav: Receiver::new(&node, names::sensor_service(Sensor::BaseNav), Qos::SENSOR)?,
             actuator: Receiver::new(&node, names::sensor_service(Sensor::Actuator), Qos::SENSOR)?,
         };
+        let tick_rx = TickListener::new(&node)?;
         let sim_status = Receiver::new(&node, names::SIM_STATUS_SERVICE, Qos::STATUS)?;
         let src = ProcessKind::Estimator;
         let robot = &model.robot;
@@ -263,6 +276,9 @@ impl Runtime {
             assembler,
             estimator,
             sensors,
+            tick_rx,
+            spin: Duration::ZERO,
+            last_sent_ns: None,
             sim_status,
             estimates_tx,
             status_tx,
@@ -296,6 +312,28 @@ impl Runtime {
         self
     }
 
+    /// Realtime: from `spin` before the next tick is due (the last tick's send time + the
+    /// sensor period) until it arrived or `spin` after its due time, poll without sleeping,
+    /// so the tick is read without a wake-up from idle. Zero (the default): always sleep.
+    pub fn with_spin(mut self, spin: Duration) -> Runtime {
+        self.spin = spin;
+        self
+    }
+
+    /// How long the next wait may sleep: `heartbeat`, or less (down to zero: poll) around
+    /// the next tick's due time when spinning.
+    fn wait_timeout(&self, heartbeat: Duration) -> Duration {
+        match (self.last_sent_ns, self.timing.realtime()) {
+            (Some(last), true) if !self.spin.is_zero() => spin_timeout(
+                last + self.timing.period_ns(),
+                self.spin.as_nanos() as u64,
+                self.timing.now_ns(),
+                heartbeat,
+            ),
+            _ => heartbeat,
+        }
+    }
+
     /// The first refusals of the run, with their reasons.
     pub fn first_refusals(&self) -> &FirstRefusals {
         &self.refusals
@@ -324,6 +362,7 @@ impl Runtime {
             ws.attach(&self.sensors.actuator, deadline)?,
         ];
         let sim_id = ws.attach(&self.sim_status, None)?;
+        let tick_id = ws.attach(&self.tick_rx, None)?;
         self.info_tx.write(0, 0.0, &self.info)?;
         self.status.state = ProcessState::Running as u8;
         self.publish_status()?;
@@ -337,7 +376,7 @@ impl Runtime {
         let mut events = [None::<WaitEvent>; 8];
         loop {
             let mut n = 0;
-            let outcome = ws.wait(Some(heartbeat), |e| {
+            let outcome = ws.wait(Some(self.wait_timeout(heartbeat)), |e| {
                 if n < events.len() {
                     events[n] = Some(e);
                     n += 1;
@@ -348,7 +387,19 @@ impl Runtime {
                 break;
             }
             let mut status_dirty = false;
-            for e in events[..n].iter().flatten() {
+            // sensors read in this wake-up: a deadline reported with their data (the loop
+            // itself was not scheduled for that long) is not a silent sensor
+            let mut heard = 0;
+            // notifications first, then the deadlines
+            let notified = events[..n]
+                .iter()
+                .flatten()
+                .filter(|e| matches!(e, WaitEvent::Notified(_)));
+            let missed = events[..n]
+                .iter()
+                .flatten()
+                .filter(|e| matches!(e, WaitEvent::MissedDeadline(_)));
+            for e in notified.chain(missed) {
                 match *e {
                     WaitEvent::Notified(id) if id == sim_id => {
                         self.sim_status.drain_events()?;
@@ -361,31 +412,37 @@ impl Runtime {
                             }
                         }
                     }
+                    WaitEvent::Notified(id) if id == tick_id => {
+                        // a complete tick: read every sensor
+                        self.tick_rx.drain()?;
+                        if !started {
+                            started = true;
+                            self.start_stream(&mut ws, &mut sim_last)?;
+                        }
+                        for (k, sensor) in Sensor::ALL.into_iter().enumerate() {
+                            if self.drain_sensor(sensor, &mut on_tick)? > 0 {
+                                ws.mark_active(ids[k]);
+                                heard |= sensor.bit();
+                                status_dirty |= self.sensor_heard(sensor);
+                            }
+                        }
+                    }
                     WaitEvent::Notified(id) => {
                         if let Some(k) = ids.iter().position(|x| *x == id) {
                             if !started {
-                                // the stream begins: connect to every publisher now (iceoryx2
-                                // allocates per new connection), not in the middle of the run
                                 started = true;
-                                self.connect_all()?;
-                                if let Some(last) = self.timing_mode_from_sim()? {
-                                    sim_last = Some(last);
-                                }
-                                ws.reset_deadlines();
+                                self.start_stream(&mut ws, &mut sim_last)?;
                             }
                             let sensor = Sensor::ALL[k];
-                            if self.status.silent_sensors & sensor.bit() != 0 {
-                                self.status.silent_sensors &= !sensor.bit();
-                                eprintln!("estimator: {} is back", sensor.name());
-                                status_dirty = true;
-                            }
+                            heard |= sensor.bit();
+                            status_dirty |= self.sensor_heard(sensor);
                             self.drain_sensor(sensor, &mut on_tick)?;
                         }
                     }
                     WaitEvent::MissedDeadline(id) => {
                         if let Some(k) = ids.iter().position(|x| *x == id) {
                             let sensor = Sensor::ALL[k];
-                            if started && sim_last.is_none() {
+                            if started && sim_last.is_none() && heard & sensor.bit() == 0 {
                                 self.deadline_misses += 1;
                                 if self.status.silent_sensors & sensor.bit() == 0 {
                                     self.status.silent_sensors |= sensor.bit();
@@ -434,6 +491,32 @@ impl Runtime {
         })
     }
 
+    /// The stream begins: connect to every publisher now (iceoryx2 allocates per new
+    /// connection), not in the middle of the run; read the simulator's mode; restart the
+    /// sensors' deadlines.
+    fn start_stream<const N: usize>(
+        &mut self,
+        ws: &mut FixedWaitSet<N>,
+        sim_last: &mut Option<Option<u64>>,
+    ) -> Result<(), RunError> {
+        self.connect_all()?;
+        if let Some(last) = self.timing_mode_from_sim()? {
+            *sim_last = Some(last);
+        }
+        ws.reset_deadlines();
+        Ok(())
+    }
+
+    /// A message of `sensor` arrived: a sensor reported silent is back (true: status changed).
+    fn sensor_heard(&mut self, sensor: Sensor) -> bool {
+        if self.status.silent_sensors & sensor.bit() == 0 {
+            return false;
+        }
+        self.status.silent_sensors &= !sensor.bit();
+        eprintln!("estimator: {} is back", sensor.name());
+        true
+    }
+
     /// Lockstep or realtime, from the simulator's latest status (a real sensor bus publishes
     /// none: realtime). Read before the first tick so it is accounted in the right mode.
     /// Returns the simulator's last tick if its final status was among them.
@@ -461,18 +544,24 @@ impl Runtime {
         Ok(())
     }
 
+    /// Reads every pending message of `sensor`; returns how many arrived.
     fn drain_sensor(
         &mut self,
         sensor: Sensor,
         on_tick: &mut impl FnMut(u64),
-    ) -> Result<(), RunError> {
+    ) -> Result<u64, RunError> {
+        let mut n = 0u64;
         macro_rules! drain {
             ($rx:expr, $variant:ident) => {{
                 $rx.drain_events()?;
                 loop {
+                    n += 1;
                     match $rx.receive() {
                         Ok(Some((h, m))) => self.take(h, SensorMsg::$variant(m), on_tick)?,
-                        Ok(None) => break,
+                        Ok(None) => {
+                            n -= 1;
+                            break;
+                        }
                         // another build's message: refused and counted, the loop goes on
                         Err(ReceiveError::Layout { .. }) => self.assembler.count_layout_mismatch(),
                         Err(e) => return Err(e.into()),
@@ -487,7 +576,7 @@ impl Runtime {
             Sensor::BaseNav => drain!(self.sensors.base_nav, BaseNav),
             Sensor::Actuator => drain!(self.sensors.actuator, Actuator),
         }
-        Ok(())
+        Ok(n)
     }
 
     fn take(
@@ -544,6 +633,7 @@ impl Runtime {
         e.received_ns = recv_ns;
         self.estimates_tx.write(tick, sample.t, &self.estimates)?;
         self.timing.completed(tick, h.sent_ns, recv_ns);
+        self.last_sent_ns = Some(h.sent_ns);
         self.status.has_tick = 1;
         self.status.last_tick = tick;
         self.status.ticks += 1;
@@ -576,6 +666,19 @@ impl Runtime {
         s.covariance_resets = self.covariance_resets;
         self.status_tx.write(s.last_tick, self.last_t, s)?;
         Ok(())
+    }
+}
+
+/// The wait before a tick due at `due_ns` when spinning `spin_ns` around it, at `now_ns`:
+/// sleep until `spin_ns` before it (at most `heartbeat`), then zero (poll) until `spin_ns`
+/// after it; past that window the tick is late and the loop sleeps again.
+pub fn spin_timeout(due_ns: u64, spin_ns: u64, now_ns: u64, heartbeat: Duration) -> Duration {
+    if now_ns.saturating_add(spin_ns) < due_ns {
+        heartbeat.min(Duration::from_nanos(due_ns - spin_ns - now_ns))
+    } else if now_ns < due_ns.saturating_add(spin_ns) {
+        Duration::ZERO
+    } else {
+        heartbeat
     }
 }
 
@@ -614,6 +717,30 @@ mod tests {
         let mut long = FirstRefusals::default();
         long.note(&"x".repeat(1000));
         assert_eq!(long.iter().next().map(str::len), Some(REFUSAL_TEXT));
+    }
+
+    #[test]
+    fn the_spin_window_is_around_the_due_time() {
+        let hb = Duration::from_millis(200);
+        let (due, spin) = (10_000_000, 300_000);
+        // long before: sleep until the window opens
+        assert_eq!(
+            spin_timeout(due, spin, 0, hb),
+            Duration::from_nanos(9_700_000)
+        );
+        // a heartbeat shorter than that wins
+        assert_eq!(
+            spin_timeout(due, spin, 0, Duration::from_millis(1)),
+            Duration::from_millis(1)
+        );
+        // inside the window, before and after the due time: poll
+        for now in [9_700_000, 9_999_999, 10_000_000, 10_299_999] {
+            assert_eq!(spin_timeout(due, spin, now, hb), Duration::ZERO, "{now}");
+        }
+        // past it: the tick is late, sleep again
+        assert_eq!(spin_timeout(due, spin, 10_300_000, hb), hb);
+        // a due time within the first spin of the clock does not underflow
+        assert_eq!(spin_timeout(100, spin, 0, hb), Duration::ZERO);
     }
 
     #[test]

@@ -109,6 +109,11 @@ impl<C: Clock> TickTiming<C> {
     }
 
     /// The clock, for the loop's other stamps (compute time).
+    /// The sensor period, ns.
+    pub fn period_ns(&self) -> u64 {
+        self.period_ns
+    }
+
     pub fn now_ns(&self) -> u64 {
         self.clock.now_ns()
     }
