@@ -420,7 +420,8 @@ impl Runtime {
                             self.start_stream(&mut ws, &mut sim_last)?;
                         }
                         for (k, sensor) in Sensor::ALL.into_iter().enumerate() {
-                            if self.drain_sensor(sensor, &mut on_tick)? > 0 {
+                            // its own listener was not notified: no wake-up to consume
+                            if self.drain_sensor(sensor, false, &mut on_tick)? > 0 {
                                 ws.mark_active(ids[k]);
                                 heard |= sensor.bit();
                                 status_dirty |= self.sensor_heard(sensor);
@@ -436,7 +437,7 @@ impl Runtime {
                             let sensor = Sensor::ALL[k];
                             heard |= sensor.bit();
                             status_dirty |= self.sensor_heard(sensor);
-                            self.drain_sensor(sensor, &mut on_tick)?;
+                            self.drain_sensor(sensor, true, &mut on_tick)?;
                         }
                     }
                     WaitEvent::MissedDeadline(id) => {
@@ -465,7 +466,7 @@ impl Runtime {
             if let Some(last) = sim_last {
                 // the simulator sent everything before its final status: drain and finish
                 for sensor in Sensor::ALL {
-                    self.drain_sensor(sensor, &mut on_tick)?;
+                    self.drain_sensor(sensor, true, &mut on_tick)?;
                 }
                 if let Some(last) = last {
                     self.assembler.finish(last);
@@ -544,16 +545,20 @@ impl Runtime {
         Ok(())
     }
 
-    /// Reads every pending message of `sensor`; returns how many arrived.
+    /// Reads every pending message of `sensor` (first its listener's wake-ups with
+    /// `events`: the wait set reported it); returns how many arrived.
     fn drain_sensor(
         &mut self,
         sensor: Sensor,
+        events: bool,
         on_tick: &mut impl FnMut(u64),
     ) -> Result<u64, RunError> {
         let mut n = 0u64;
         macro_rules! drain {
             ($rx:expr, $variant:ident) => {{
-                $rx.drain_events()?;
+                if events {
+                    $rx.drain_events()?;
+                }
                 loop {
                     n += 1;
                     match $rx.receive() {
