@@ -108,6 +108,13 @@ pub enum RealtimeError {
         /// this process's mapped memory, KiB (VmSize)
         vm_kib: Option<u64>,
     },
+    /// `mlockall` succeeded under a finite RLIMIT_MEMLOCK without CAP_IPC_LOCK: with
+    /// MCL_FUTURE, any later allocation past the limit would fail (an abort), so the lock is
+    /// undone and refused.
+    LockMemoryLimited {
+        memlock_kib: u64,
+        locked_kib: Option<u64>,
+    },
     /// The CPU is not one this process may run on.
     CpuNotAllowed { cpu: usize, allowed: String },
     /// `sched_setaffinity` refused.
@@ -159,6 +166,18 @@ impl fmt::Display for RealtimeError {
                 .show(" KiB")),
                 vm_kib.map_or("an unknown amount".to_string(), |k| format!("{k} KiB")),
             ),
+            RealtimeError::LockMemoryLimited {
+                memlock_kib,
+                locked_kib,
+            } => write!(
+                f,
+                "--lock-memory: RLIMIT_MEMLOCK is {memlock_kib} KiB and this process has no \
+                 CAP_IPC_LOCK: with all future memory locked ({} locked now), an allocation \
+                 past the limit would fail mid-run; raise it to unlimited (ulimit -l \
+                 unlimited, systemd LimitMEMLOCK=infinity) or grant CAP_IPC_LOCK, or run \
+                 without --lock-memory",
+                locked_kib.map_or("an unknown amount".to_string(), |k| format!("{k} KiB")),
+            ),
             RealtimeError::CpuNotAllowed { cpu, allowed } => write!(
                 f,
                 "--cpu {cpu}: CPU {cpu} is not online or not allowed for this process \
@@ -179,7 +198,7 @@ impl std::error::Error for RealtimeError {
             RealtimeError::Priority { source, .. }
             | RealtimeError::LockMemory { source, .. }
             | RealtimeError::Cpu { source, .. } => Some(source),
-            RealtimeError::CpuNotAllowed { .. } => None,
+            RealtimeError::CpuNotAllowed { .. } | RealtimeError::LockMemoryLimited { .. } => None,
         }
     }
 }
@@ -219,6 +238,20 @@ pub fn cpu_list(cpus: &[usize]) -> String {
     } else {
         out.join(",")
     }
+}
+
+/// CAP_IPC_LOCK: locked memory beyond RLIMIT_MEMLOCK.
+const CAP_IPC_LOCK: u32 = 14;
+
+/// Whether this process has capability `cap` in its effective set (`CapEff`).
+fn has_capability(cap: u32) -> bool {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|t| {
+            let hex = t.lines().find_map(|l| l.strip_prefix("CapEff:"))?.trim();
+            u64::from_str_radix(hex, 16).ok()
+        })
+        .is_some_and(|caps| caps >> cap & 1 == 1)
 }
 
 /// A `kB` field of `/proc/self/status` (`VmLck`, `VmSize`).
@@ -271,6 +304,16 @@ impl RealtimeSettings {
                     source: io::Error::last_os_error(),
                     memlock: Limit::read(libc::RLIMIT_MEMLOCK),
                     vm_kib: proc_status_kib("VmSize"),
+                });
+            }
+            let soft = Limit::read(libc::RLIMIT_MEMLOCK).and_then(|l| l.soft);
+            if let (Some(limit), false) = (soft, has_capability(CAP_IPC_LOCK)) {
+                let locked_kib = proc_status_kib("VmLck");
+                // SAFETY: undoes the mlockall above.
+                unsafe { libc::munlockall() };
+                return Err(RealtimeError::LockMemoryLimited {
+                    memlock_kib: limit / 1024,
+                    locked_kib,
                 });
             }
         }

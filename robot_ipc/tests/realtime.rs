@@ -49,6 +49,11 @@ fn run(mut cmd: Command) -> (Output, String) {
 /// bounding set, so its exec cannot regain them) and with RLIMIT_RTPRIO 0 and
 /// RLIMIT_MEMLOCK [`MEMLOCK_BYTES`]. None: this process cannot take the capabilities away.
 fn restricted(args: &[&str]) -> Option<Command> {
+    restricted_with(args, MEMLOCK_BYTES)
+}
+
+/// [`restricted`] with RLIMIT_MEMLOCK `memlock` bytes.
+fn restricted_with(args: &[&str], memlock: u64) -> Option<Command> {
     let privileged = has_cap(CAP_SYS_NICE) || has_cap(CAP_IPC_LOCK);
     if privileged && !has_cap(CAP_SETPCAP) {
         return None;
@@ -75,7 +80,7 @@ fn restricted(args: &[&str]) -> Option<Command> {
                 Ok(())
             };
             set(libc::RLIMIT_RTPRIO, 0)?;
-            set(libc::RLIMIT_MEMLOCK, MEMLOCK_BYTES)
+            set(libc::RLIMIT_MEMLOCK, memlock)
         });
     }
     Some(cmd)
@@ -122,6 +127,35 @@ fn locking_more_than_rlimit_memlock_is_refused_by_name() {
         stderr.contains("(ENOMEM); RLIMIT_MEMLOCK is 64 KiB (hard 64 KiB), this process maps "),
         "{stderr}"
     );
+}
+
+/// A limit above what the process maps now still cannot hold what it may map later: refused.
+/// (The limit is at most this process's hard limit: a child cannot raise it.)
+#[test]
+fn locking_under_a_finite_limit_is_refused_by_name() {
+    let mut r = libc::rlimit {
+        rlim_cur: 0,
+        rlim_max: 0,
+    };
+    assert_eq!(unsafe { libc::getrlimit(libc::RLIMIT_MEMLOCK, &mut r) }, 0);
+    let limit = r.rlim_max.min(4 << 30);
+    let Some(cmd) = restricted_with(&["--lock-memory"], limit) else {
+        return skip("root without CAP_SETPCAP: cannot drop CAP_IPC_LOCK in a child");
+    };
+    let (out, stderr) = run(cmd);
+    assert!(!out.status.success(), "{stderr}");
+    let later = format!(
+        "ipc_probe: error: --lock-memory: RLIMIT_MEMLOCK is {} KiB and this process has no \
+         CAP_IPC_LOCK: with all future memory locked",
+        limit / 1024
+    );
+    let now = "ipc_probe: error: --lock-memory: mlockall(MCL_CURRENT|MCL_FUTURE) refused";
+    if limit == 4 << 30 {
+        assert!(stderr.contains(&later), "{stderr}");
+    } else {
+        // a hard limit below what the process maps now: refused by mlockall itself
+        assert!(stderr.contains(&later) || stderr.contains(now), "{stderr}");
+    }
 }
 
 #[test]
