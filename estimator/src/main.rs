@@ -58,6 +58,11 @@ struct TimingArgs {
     /// tolerance on the lateness limits (us)
     #[arg(long, default_value_t = 1000)]
     late_tolerance_us: u64,
+    /// realtime: poll without sleeping from this long (us) before the next tick is due (the
+    /// last tick's send time + --period-us) until it arrives, or as long after (a busy CPU
+    /// in exchange for no wake-up from idle); 0: always sleep
+    #[arg(long, default_value_t = 0)]
+    spin_us: u64,
 }
 
 /// `estimator run` options.
@@ -88,6 +93,8 @@ struct RunArgs {
     checkpoint_every: u64,
     #[command(flatten)]
     timing: TimingArgs,
+    #[command(flatten)]
+    rt: robot_ipc::RealtimeArgs,
 }
 
 fn run(a: RunArgs) -> ExitCode {
@@ -100,10 +107,16 @@ fn run(a: RunArgs) -> ExitCode {
         checkpoint,
         checkpoint_every,
         timing,
+        rt,
     } = a;
     robot_ipc::init_logging();
     if let Err(e) = robot_ipc::signals::install() {
         eprintln!("estimator: error: cannot install signal handlers: {e}");
+        return ExitCode::FAILURE;
+    }
+    // before the model and the ports: a refusal ends the process before it joins the run
+    if let Err(e) = rt.settings().apply_and_report("estimator") {
+        eprintln!("estimator: error: {e}");
         return ExitCode::FAILURE;
     }
     let opts = RunOptions {
@@ -119,6 +132,7 @@ fn run(a: RunArgs) -> ExitCode {
             }),
         },
     };
+    let spin_us = timing.spin_us;
     let timing = estimator::runtime::timing::TimingConfig {
         budget: std::time::Duration::from_micros(timing.budget_us),
         period: std::time::Duration::from_micros(timing.period_us.max(1)),
@@ -126,7 +140,9 @@ fn run(a: RunArgs) -> ExitCode {
     };
     let period_us = timing.period.as_micros();
     let mut runtime = match Runtime::new(opts) {
-        Ok(r) => r.with_timing(timing),
+        Ok(r) => r
+            .with_timing(timing)
+            .with_spin(std::time::Duration::from_micros(spin_us)),
         Err(e) => {
             eprintln!("estimator: error: {e}");
             return ExitCode::FAILURE;
