@@ -7,7 +7,7 @@
 
 use estimator_core::Estimator;
 use sensor_sim::{Scenario, Simulator};
-use shared_types::{BodyParam, PrefilterConfig};
+use shared_types::PrefilterConfig;
 
 /// `paper_runs` options: the scenarios, and estimator settings that override the scenarios'.
 #[derive(clap::Parser)]
@@ -94,10 +94,7 @@ fn run(path: &Path, o: &Overrides) -> Result<Row, Box<dyn std::error::Error>> {
         }
         t.push(o.sample.t);
         for (j, id) in ids.iter().enumerate() {
-            let truth = match id.param {
-                BodyParam::Mass => o.truth.mass[id.body],
-                BodyParam::Izz => o.truth.izz[id.body],
-            };
+            let truth = o.truth.value(*id);
             errs[j].push(((est.estimates()[j] - truth) / truth).abs());
         }
     }

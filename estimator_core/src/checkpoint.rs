@@ -13,7 +13,7 @@ use shared_types::{ModelFile, MAX_PARAMS};
 use std::path::Path;
 
 /// Bump when the checkpoint layout changes.
-pub const CHECKPOINT_VERSION: u32 = 4;
+pub const CHECKPOINT_VERSION: u32 = 5;
 /// A buffer this large holds the checkpoint of the largest robot (U: 18 x 18, prefilter
 /// states: 2 x 11 x 19 values, or the noise weighting's 4 x 18 x 18 + 3 x 18 + 2 at most;
 /// 8 bytes each in postcard: 13 KB with U).

@@ -44,8 +44,10 @@
 //!
 //! # Modules
 //! - [`kinematics`]: CoM positions, Jacobians `Jv_k`, `Jw_k`, CoM accelerations `a_k`.
-//! - [`regressor`]: per body a mass column and an inertia column (eq. 26); the known/unknown
-//!   split (eq. 31).
+//! - [`regressor`]: per body a mass column, an inertia column (eq. 26) and two first-moment
+//!   columns (the CoM as an unknown); the known/unknown split (eq. 31).
+//! - [`barycentric`]: the barycentric parameters (m, m c, izz about a point) and the reported
+//!   mass, CoM and izz about the CoM, their sigmas and physical consistency.
 //! - [`rls`]: RLS with forgetting in Bierman's U-D form, with a covariance windup guard.
 //! - [`phases`]: pre-capture -> capture -> post-capture ([`Estimator`]).
 //! - [`prefilter`]: identical low-pass on both sides of eq. 31 against accelerometer noise.
@@ -55,6 +57,7 @@
 //! - [`checkpoint`]: postcard snapshots of the whole estimator state, bound to the model.
 //! - [`offline`]: a sample log in, an estimates CSV out.
 
+pub mod barycentric;
 pub mod checkpoint;
 pub mod kinematics;
 pub mod noise;

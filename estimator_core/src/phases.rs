@@ -1,15 +1,23 @@
 //! The estimation process of the paper's Fig. 2: pre-capture refinement of all IPs, then at
 //! capture (gripper closes) the unknown set switches, restart values and the new CoM apply and
 //! the covariance of the unknowns is reset; post-capture estimation of the changed IPs.
+//!
+//! theta is barycentric (`barycentric`): per body m, izz about the reference point r (the CoM
+//! in use, `geometry().com`) and the first moment h = m (c - r), so a CoM can be an unknown
+//! like any other IP (`<body>.com_x`, `.com_y`). What is published is mass, CoM and izz about
+//! the CoM, with sigmas mapped through the Jacobian of that map. At capture every body's
+//! reference point moves to its CoM estimate (h = 0): the post-capture guess of an unknown CoM
+//! is that estimate, or `[estimator.post_capture] com` where given.
 
+use crate::barycentric;
 use crate::noise::{BiasCompensation, EquationNoise};
 use crate::prefilter::Prefilter;
 use crate::regressor::{KnownUnknownSplit, Regressor, RegressorMatrix};
 use crate::rls::Rls;
 use crate::state::EstimatorState;
 use shared_types::{
-    column_name, Geometry, ModelFile, ParamId, PostCaptureConfig, Quantity, RangeViolation,
-    RobotModel, Sample, SensorRange, MAX_DOF, MAX_PARAMS,
+    column_name, BodyParam, Geometry, ModelFile, ParamId, PostCaptureConfig, Quantity,
+    RangeViolation, RobotModel, Sample, SensorRange, MAX_DOF, MAX_PARAMS,
 };
 use std::fmt;
 
@@ -40,6 +48,12 @@ pub enum EstimatorError {
          (the noise weighting also compensates the bias the prefilter only reduces)"
     )]
     NoiseWithPrefilter,
+    #[error(
+        "with [estimator.noise], the CoM of \"{0}\" is estimated before the capture, so after \
+         it {0}.izz, {0}.com_x and {0}.com_y must be estimated too (the held-parameter \
+         uncertainty is carried for the paper's parameters, not for a CoM re-centred at capture)"
+    )]
+    NoiseHeldCom(String),
 }
 
 /// A sample was rejected; the estimator state is untouched.
@@ -70,8 +84,8 @@ pub struct StepReport {
     pub captured_now: bool,
     /// Numerical breakdown of P: the update was dropped and P reset to p0 I (see `rls`).
     pub covariance_reset: bool,
-    /// Number of current unknowns outside their physical bounds (mass or izz <= 0): such
-    /// estimates must not be used as valid.
+    /// Number of current unknowns of bodies that are not physical (mass <= 0 or izz about the
+    /// CoM <= 0, `barycentric::is_consistent`): such estimates must not be used as valid.
     pub non_physical: usize,
 }
 
@@ -105,6 +119,9 @@ pub struct Estimator {
     reported: Vec<ParamId>,
     /// index among the current unknowns of each reported parameter (None while held known)
     reported_slot: Vec<Option<usize>>,
+    /// index among the current unknowns of each of the reported parameter's body's
+    /// (m, izz_r, h_x, h_y) (the sigma maps through all of them)
+    body_slots: Vec<[Option<usize>; 4]>,
     estimates: Vec<f64>,
     sigmas: Vec<f64>,
 }
@@ -121,6 +138,18 @@ impl Estimator {
         }
         if cfg.noise.is_some() && cfg.prefilter.is_some() {
             return Err(EstimatorError::NoiseWithPrefilter);
+        }
+        if let (Some(_), Some(pc)) = (&cfg.noise, &cfg.post_capture) {
+            for id in cfg.estimate.iter().filter(|id| id.param.is_com()) {
+                let all = [BodyParam::Izz, BodyParam::ComX, BodyParam::ComY];
+                if !all
+                    .iter()
+                    .all(|&p| pc.estimate.contains(&ParamId::new(id.body, p)))
+                {
+                    let name = model.robot.bodies[id.body].name.clone();
+                    return Err(EstimatorError::NoiseHeldCom(name));
+                }
+            }
         }
         let mut theta = [0.0; MAX_PARAMS];
         model.robot.theta(&mut theta);
@@ -158,6 +187,7 @@ impl Estimator {
             estimates: vec![0.0; reported.len()],
             sigmas: vec![0.0; reported.len()],
             reported_slot: vec![None; reported.len()],
+            body_slots: vec![[None; 4]; reported.len()],
             reported,
         };
         est.locate_reported();
@@ -170,7 +200,8 @@ impl Estimator {
         &self.robot
     }
 
-    /// The geometry in use (the CoM of a body changes at capture).
+    /// The geometry in use; `com` holds the reference points of theta's barycentric parameters
+    /// (the a-priori CoMs, re-centred on the estimates at capture; see [`Estimator::theta`]).
     pub fn geometry(&self) -> &Geometry {
         &self.geometry
     }
@@ -205,17 +236,21 @@ impl Estimator {
         })
     }
 
-    /// Every parameter's value in use, in regressor column order.
+    /// Every parameter's value in use, in regressor column order, barycentric about the
+    /// reference points of [`Estimator::geometry`] (`barycentric`): the reported values are
+    /// [`Estimator::estimates`].
     pub fn theta(&self) -> &[f64] {
         &self.theta[..self.robot.n_params()]
     }
 
-    /// Number of current unknowns that are not physical (every IP here must be > 0).
+    /// Number of current unknowns whose body is not physical: mass <= 0 or izz about the CoM
+    /// <= 0 (`m izz_r - |h|^2 <= 0`), or not a number. Flagged, not projected: the filter's
+    /// state stays as the data drive it, and the estimates are marked not valid.
     pub fn non_physical(&self) -> usize {
         self.split
             .unknown()
             .iter()
-            .filter(|&&c| self.theta[c].is_nan() || self.theta[c] <= 0.0)
+            .filter(|&&c| !barycentric::is_consistent(&self.theta, ParamId::from_index(c).body))
             .count()
     }
 
@@ -375,6 +410,11 @@ impl Estimator {
         let Some(pc) = &self.post_capture else {
             return;
         };
+        // every body to the paper's parameters about its current CoM estimate (a no-op for
+        // bodies whose CoM was known), then the new a-priori CoMs and restart values
+        for k in 0..self.robot.n_bodies() {
+            barycentric::recentre(&mut self.theta, &mut self.geometry.com[k], k);
+        }
         for &(body, com) in &pc.com {
             self.geometry.com[body] = com;
         }
@@ -406,18 +446,47 @@ impl Estimator {
 
     /// Where each reported parameter sits among the current unknowns (after the split changed).
     fn locate_reported(&mut self) {
-        for (slot, id) in self.reported_slot.iter_mut().zip(&self.reported) {
-            *slot = self.split.unknown().iter().position(|&u| u == id.index());
+        let unknown = self.split.unknown();
+        let slot_of = |col: usize| unknown.iter().position(|&u| u == col);
+        for (i, id) in self.reported.iter().enumerate() {
+            self.reported_slot[i] = slot_of(id.index());
+            self.body_slots[i] = barycentric::columns(id.body).map(slot_of);
         }
     }
 
+    /// Covariance of the current unknowns `a` and `b` (slots).
+    fn covariance(&self, a: usize, b: usize) -> f64 {
+        match &self.noise {
+            None => self.rls.scaled_covariance(a, b),
+            Some((_, bc)) => bc.covariance()[(a, b)],
+        }
+    }
+
+    /// The reported values (mass, CoM, izz about the CoM) and their sigmas: the covariance of
+    /// the body's barycentric unknowns mapped by the gradient of the reported value.
     fn publish(&mut self) {
-        for (i, id) in self.reported.iter().enumerate() {
-            self.estimates[i] = self.theta[id.index()];
-            self.sigmas[i] = self.reported_slot[i].map_or(0.0, |j| match &self.noise {
-                None => self.rls.sigma(j),
-                Some((_, bc)) => bc.sigma(j),
-            });
+        for i in 0..self.reported.len() {
+            let id = self.reported[i];
+            let r = self.geometry.com[id.body];
+            self.estimates[i] = barycentric::reported_value(&self.theta, r, id);
+            self.sigmas[i] = match self.reported_slot[i] {
+                None => 0.0,
+                Some(_) => {
+                    let g = barycentric::reported_gradient(&self.theta, id);
+                    let slots = self.body_slots[i];
+                    let mut v = 0.0;
+                    for a in 0..4 {
+                        for b in 0..4 {
+                            if let (Some(sa), Some(sb)) = (slots[a], slots[b]) {
+                                if g[a] != 0.0 && g[b] != 0.0 {
+                                    v += g[a] * g[b] * self.covariance(sa, sb);
+                                }
+                            }
+                        }
+                    }
+                    v.max(0.0).sqrt()
+                }
+            };
         }
     }
 }

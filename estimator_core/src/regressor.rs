@@ -1,9 +1,14 @@
 //! The modular regressor (paper eq. 26) and the known/unknown split (paper eqs. 30-31).
 //!
-//! `tau = sum_k  Y_m,k m_k + Y_I,k Izz_k`: every body contributes its own columns, built from
-//! its own Jacobian only:
-//! - mass column    `Y_m,k = Jv_k' a_k`     (a_k: CoM acceleration)
+//! `tau = sum_k  Y_m,k m_k + Y_I,k Izz_k + Y_h,k h_k`: every body contributes its own columns,
+//! built from its own Jacobian only, about its reference point r_k (the CoM in use, see
+//! `shared_types::params`: barycentric parameters m, h = m (c - r), izz about r):
+//! - mass column    `Y_m,k = Jv_k' a_k`     (Jv_k, a_k: Jacobian and acceleration of r_k)
 //! - inertia column `Y_I,k = Jw_k' alpha_k` (planar: w x (I w) = 0)
+//! - first-moment columns, one per body axis e (R e_x, R e_y in the inertial frame): the force
+//!   `alpha z x e - w^2 e` at r_k and the moment `e x a_k` about it,
+//!   `Y_h,k = Jv_k' (alpha z x e - w^2 e) + Jw_k' (e x a_k)` (Newton-Euler about a point that
+//!   is not the CoM). With the CoM known, h = 0 and these columns drop out: the paper's eq. 26.
 //!
 //! Column `ParamId::index()` of the full regressor belongs to that parameter, so a body added
 //! to the chain (or a captured payload) only adds columns.
@@ -48,16 +53,31 @@ impl Regressor {
         self.n_dof = g.n_dof();
         self.n_params = g.n_bodies() * PARAMS_PER_BODY;
         for k in 0..g.n_bodies() {
+            let (sn, cs) = self.kinematics.angle[k].sin_cos();
             for p in BodyParam::ALL {
                 let col = ParamId::new(k, p).index();
                 for dof in 0..self.n_dof {
                     self.y[(dof, col)] = match p {
                         BodyParam::Mass => self.mass_column_entry(k, dof),
                         BodyParam::Izz => self.inertia_column_entry(k, dof),
+                        BodyParam::ComX => self.first_moment_column_entry(k, dof, [cs, sn]),
+                        BodyParam::ComY => self.first_moment_column_entry(k, dof, [-sn, cs]),
                     };
                 }
             }
         }
+    }
+
+    /// Entry `dof` of the first-moment column along the body axis `e` (inertial frame):
+    /// `Jv_k' (alpha z x e - w^2 e) + Jw_k' (e x a_k)`.
+    #[inline]
+    fn first_moment_column_entry(&self, k: usize, dof: usize, e: [f64; 2]) -> f64 {
+        let kin = &self.kinematics;
+        let (w, al, a) = (kin.omega[k], kin.alpha[k], kin.com_acc[k]);
+        let force = [-al * e[1] - w * w * e[0], al * e[0] - w * w * e[1]];
+        let moment = e[0] * a[1] - e[1] * a[0];
+        let jv = kin.com_jacobian_column(k, dof);
+        jv[0] * force[0] + jv[1] * force[1] + kin.angular_jacobian(k, dof) * moment
     }
 
     /// Entry `dof` of the mass column `Y_m,k = Jv_k' a_k`.

@@ -174,6 +174,19 @@ impl Rls {
         p
     }
 
+    /// Entry P_ij = sum_{k >= max(i, j)} U_ik D_k U_jk of the covariance factor.
+    pub fn covariance_entry(&self, i: usize, j: usize) -> f64 {
+        let (i, j) = (i.min(j), i.max(j));
+        (j..self.n)
+            .map(|k| self.u_at(i, k) * self.d[k] * self.u_at(j, k))
+            .sum()
+    }
+
+    /// Covariance of estimates i and j: `P_ij sigma_e^2` (see [`Rls::sigma`]).
+    pub fn scaled_covariance(&self, i: usize, j: usize) -> f64 {
+        self.covariance_entry(i, j) * self.residual_variance
+    }
+
     /// Variance P_ii = sum_{k >= i} U_ik^2 D_k.
     #[inline]
     pub fn variance(&self, i: usize) -> f64 {

@@ -4,7 +4,7 @@
 #[path = "../benches/support/baselines.rs"]
 mod baselines;
 
-use baselines::{robot, samples, truth, NaiveDynamic, Unknowns, WholeSystem};
+use baselines::{paper_columns, robot, samples, truth, NaiveDynamic, Unknowns, WholeSystem};
 use estimator_core::Estimator;
 use nalgebra::DMatrix;
 
@@ -26,7 +26,18 @@ fn whole_system_regressor_equals_modular_regressor() {
         for s in samples(&model, 50).iter().step_by(7) {
             reg.build(&g, s);
             let y = whole.regressor(s);
-            let ours = DMatrix::from_fn(g.n_dof(), 2 * g.n_bodies(), |r, c| reg.y[(r, c)]);
+            // the paper's columns (mass, izz); the first-moment ones are checked against the
+            // Lagrange equations in regressor_vs_lagrange
+            let paper = |c: usize| {
+                let (cm, ci) = paper_columns(c / 2);
+                if c % 2 == 0 {
+                    cm
+                } else {
+                    ci
+                }
+            };
+            let y = DMatrix::from_fn(g.n_dof(), 2 * g.n_bodies(), |r, c| y[(r, paper(c))]);
+            let ours = DMatrix::from_fn(g.n_dof(), 2 * g.n_bodies(), |r, c| reg.y[(r, paper(c))]);
             let scale = ours.amax();
             assert!(
                 (&y - &ours).amax() <= 1e-12 * scale,

@@ -65,10 +65,7 @@ fn run_scenario(
             .iter()
             .zip(est.estimates())
             .map(|(id, e)| {
-                let true_value = match id.param {
-                    shared_types::BodyParam::Mass => truth.mass[id.body],
-                    shared_types::BodyParam::Izz => truth.izz[id.body],
-                };
+                let true_value = truth.value(*id);
                 ((e - true_value) / true_value).abs()
             })
             .collect();

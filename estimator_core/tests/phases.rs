@@ -5,6 +5,7 @@
 mod common;
 
 use estimator_core::{Estimator, Phase, StepError};
+use shared_types::{BodyParam, ParamId};
 
 fn rel_err(est: &Estimator, truth: &[f64]) -> Vec<f64> {
     est.reported_params()
@@ -42,7 +43,7 @@ fn converges_before_and_after_capture() {
     let held = est
         .reported_params()
         .iter()
-        .position(|id| id.index() == 2)
+        .position(|id| *id == ParamId::new(1, BodyParam::Mass))
         .unwrap();
     assert_eq!(est.sigmas()[held], 0.0);
 }
@@ -97,7 +98,7 @@ fn noise_weighting_stays_within_its_sigma_on_exact_data_through_a_capture() {
     let held = est
         .reported_params()
         .iter()
-        .position(|id| id.index() == 2)
+        .position(|id| *id == ParamId::new(1, BodyParam::Mass))
         .unwrap();
     assert_eq!(est.sigmas()[held], 0.0);
 }
@@ -257,4 +258,51 @@ fn ten_minute_zero_excitation_hold_neither_winds_up_nor_moves_estimates() {
     let err = rel_err(&est, &common::truth(false));
     // measured 4.5e-14
     assert!(err.iter().all(|e| *e < 5e-13), "after the hold: {err:?}");
+}
+
+/// The CoM of the captured body as an unknown (barycentric parameters): from a wrong guess
+/// the mass, the izz about the CoM and the CoM itself converge to the truth, reported in those
+/// terms, with sigmas mapped from the first moments.
+#[test]
+fn an_unknown_com_after_capture_converges_from_a_wrong_guess() {
+    let text = common::MODEL
+        .replace(
+            "estimate = [\"base.mass\", \"base.izz\", \"link3.mass\", \"link3.izz\"]",
+            "estimate = [\"base.mass\", \"base.izz\", \"link3.mass\", \"link3.izz\", \
+             \"link3.com_x\", \"link3.com_y\"]",
+        )
+        .replace(
+            "com = { \"link3\" = [0.9, 0.3] }",
+            "com = { \"link3\" = [0.5, 0.0] }",
+        );
+    let model = shared_types::ModelFile::parse(&text, std::path::Path::new("com.toml")).unwrap();
+    let samples = common::samples(6000, Some(3000));
+    let mut est = Estimator::new(&model).unwrap();
+    for s in &samples[..3001] {
+        est.step(s).unwrap();
+    }
+    let reported = est.reported_params().to_vec();
+    let slot = |p| {
+        reported
+            .iter()
+            .position(|id| *id == ParamId::new(3, p))
+            .unwrap()
+    };
+    let (cx, cy) = (slot(BodyParam::ComX), slot(BodyParam::ComY));
+    // the guess is the reference point; the estimate moves off it from the first sample on
+    assert_eq!(est.geometry().com[3], [0.5, 0.0]);
+    assert!(est.sigmas()[cx] > 0.0 && est.sigmas()[cy] > 0.0);
+    for s in &samples[3001..] {
+        est.step(s).unwrap();
+    }
+    let mut truth = common::truth(true);
+    truth[ParamId::new(3, BodyParam::ComX).index()] = 0.9;
+    truth[ParamId::new(3, BodyParam::ComY).index()] = 0.3;
+    let err = rel_err(&est, &truth);
+    // measured below 1e-9 (exact data)
+    assert!(err.iter().all(|e| *e < 1e-8), "post-capture errors {err:?}");
+    assert_eq!(est.non_physical(), 0);
+    for j in [cx, cy, slot(BodyParam::Izz)] {
+        assert!(est.sigmas()[j] > 0.0 && est.sigmas()[j] < 1e-6, "sigma {j}");
+    }
 }

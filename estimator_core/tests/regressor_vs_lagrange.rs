@@ -2,9 +2,14 @@
 //! independent formulation: the Lagrange equations evaluated by finite differences of the
 //! kinetic energy built from CoM positions only,
 //! tau = M qdd + Mdot qd - 1/2 d/dq (qd' M qd),  M = sum m J'J + I Jw'Jw,  J = d com / d q.
+//! The first-moment columns are checked the same way: built about reference points that are not
+//! the CoMs, with the barycentric parameters of the true CoMs, the regressor must give the
+//! Lagrange forces of the true robot.
 
 use estimator_core::regressor::Regressor;
-use shared_types::{Geometry, Sample, BASE_DOF, MAX_BODIES, MAX_PARAMS, PARAMS_PER_BODY};
+use shared_types::{
+    BodyParam, Geometry, ParamId, Sample, BASE_DOF, MAX_BODIES, MAX_PARAMS, PARAMS_PER_BODY,
+};
 
 /// Deterministic pseudo-random numbers in [-1, 1).
 struct Lcg(u64);
@@ -128,36 +133,79 @@ fn lagrange_forces(g: &Geometry, theta: &[f64], q: &[f64], dq: &[f64], ddq: &[f6
         .collect()
 }
 
+/// The regressor about the reference points of `reference` (first moments h = m (c - r),
+/// izz about r) against the Lagrange forces of the robot `g` with masses and izz (about the
+/// CoM) of `theta`.
+fn check_against_lagrange(
+    rng: &mut Lcg,
+    g: &Geometry,
+    reference: &Geometry,
+    theta: &[f64],
+    what: &str,
+) {
+    let n_links = g.n_links;
+    let n = BASE_DOF + n_links;
+    let mut s = Sample::zeroed(n_links);
+    for i in 0..n {
+        s.q[i] = 2.0 * rng.next();
+        s.dq[i] = 0.5 * rng.next();
+        s.ddq[i] = 0.3 * rng.next();
+    }
+    let mut reg = Regressor::new();
+    reg.build(reference, &s);
+    let mut barycentric = [0.0; MAX_PARAMS];
+    for k in 0..=n_links {
+        let m = theta[ParamId::new(k, BodyParam::Mass).index()];
+        let izz = theta[ParamId::new(k, BodyParam::Izz).index()];
+        let d = [
+            g.com[k][0] - reference.com[k][0],
+            g.com[k][1] - reference.com[k][1],
+        ];
+        barycentric[ParamId::new(k, BodyParam::Mass).index()] = m;
+        barycentric[ParamId::new(k, BodyParam::ComX).index()] = m * d[0];
+        barycentric[ParamId::new(k, BodyParam::ComY).index()] = m * d[1];
+        barycentric[ParamId::new(k, BodyParam::Izz).index()] =
+            izz + m * (d[0] * d[0] + d[1] * d[1]);
+    }
+    let mut tau = [0.0; shared_types::MAX_DOF];
+    reg.generalized_forces(&barycentric, &mut tau);
+    let expected = lagrange_forces(g, theta, &s.q[..n], &s.dq[..n], &s.ddq[..n]);
+    let scale = expected.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+    for i in 0..n {
+        let err = (tau[i] - expected[i]).abs() / scale;
+        assert!(
+            err < 1e-7,
+            "{what}, {n_links} links, dof {i}: regressor {} vs Lagrange {} (rel {err:e})",
+            tau[i],
+            expected[i]
+        );
+    }
+}
+
+#[test]
+fn first_moment_columns_equal_lagrange_equations_of_the_true_com() {
+    let mut rng = Lcg(11);
+    for n_links in [1, 2, 4, 8] {
+        for _ in 0..3 {
+            let (g, theta) = random_robot(&mut rng, n_links);
+            // reference points up to 2 m away from the true CoMs, the frame origins among them
+            let mut reference = g;
+            for k in 0..=n_links {
+                reference.com[k] = [g.com[k][0] + 2.0 * rng.next(), g.com[k][1] + rng.next()];
+            }
+            reference.com[n_links] = [0.0, 0.0];
+            check_against_lagrange(&mut rng, &g, &reference, &theta, "about other points");
+        }
+    }
+}
+
 #[test]
 fn regressor_times_theta_equals_lagrange_equations() {
     let mut rng = Lcg(7);
     for n_links in [1, 3, 4, 7, 8] {
         for _ in 0..3 {
             let (g, theta) = random_robot(&mut rng, n_links);
-            let n = BASE_DOF + n_links;
-            let mut s = Sample::zeroed(n_links);
-            for i in 0..n {
-                s.q[i] = 2.0 * rng.next();
-                s.dq[i] = 0.5 * rng.next();
-                s.ddq[i] = 0.3 * rng.next();
-            }
-            let mut reg = Regressor::new();
-            reg.build(&g, &s);
-            let mut tau = [0.0; shared_types::MAX_DOF];
-            let mut full_theta = [0.0; MAX_PARAMS];
-            full_theta[..theta.len()].copy_from_slice(&theta);
-            reg.generalized_forces(&full_theta, &mut tau);
-            let expected = lagrange_forces(&g, &theta, &s.q[..n], &s.dq[..n], &s.ddq[..n]);
-            let scale = expected.iter().fold(0.0f64, |a, v| a.max(v.abs()));
-            for i in 0..n {
-                let err = (tau[i] - expected[i]).abs() / scale;
-                assert!(
-                    err < 1e-7,
-                    "{n_links} links, dof {i}: regressor {} vs Lagrange {} (rel {err:e})",
-                    tau[i],
-                    expected[i]
-                );
-            }
+            check_against_lagrange(&mut rng, &g, &g, &theta, "about the CoMs");
         }
     }
 }

@@ -363,9 +363,14 @@ impl SamplePublisher {
                 _pad: [0; 3],
                 mass: [0.0; MAX_BODIES],
                 izz: [0.0; MAX_BODIES],
+                com_x: [0.0; MAX_BODIES],
+                com_y: [0.0; MAX_BODIES],
             };
             m.mass[..n].copy_from_slice(&tr.mass[..n]);
             m.izz[..n].copy_from_slice(&tr.izz[..n]);
+            for k in 0..n {
+                (m.com_x[k], m.com_y[k]) = (tr.com[k][0], tr.com[k][1]);
+            }
             self.truth.send(tick, t, &m)?;
         }
         self.resolver.send(tick, t, &f.resolver)?;

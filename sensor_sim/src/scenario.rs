@@ -628,6 +628,11 @@ fn prior_model(raw: &RawScenario, robot: &RobotModel) -> Result<ModelFile, Strin
         let max = match id.param {
             shared_types::BodyParam::Mass => MAX_ABS_MASS,
             shared_types::BodyParam::Izz => MAX_ABS_IZZ,
+            shared_types::BodyParam::ComX | shared_types::BodyParam::ComY => {
+                return Err(format!(
+                    "{at}: a CoM guess goes into estimator.prior_com, not into prior"
+                ))
+            }
         };
         positive(&at, v, max)?;
         prior.bodies[id.body].set_param(id.param, v);

@@ -1,7 +1,7 @@
 //! The true inertia parameters of every body at a sample time, and `truth.csv`.
 
 use crate::dynamics::Robot;
-use shared_types::{RobotModel, Sample, MAX_BODIES};
+use shared_types::{BodyParam, ParamId, RobotModel, Sample, MAX_BODIES};
 use std::io::Write;
 
 /// True IPs per body (after capture the outmost link is the lumped arm + payload) and the
@@ -33,6 +33,16 @@ impl Truth {
     }
     pub const fn n_bodies(&self) -> usize {
         self.n_links + 1
+    }
+
+    /// The true value of a reported parameter (mass, izz about the CoM, CoM coordinate).
+    pub fn value(&self, id: ParamId) -> f64 {
+        match id.param {
+            BodyParam::Mass => self.mass[id.body],
+            BodyParam::Izz => self.izz[id.body],
+            BodyParam::ComX => self.com[id.body][0],
+            BodyParam::ComY => self.com[id.body][1],
+        }
     }
 }
 

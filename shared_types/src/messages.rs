@@ -17,14 +17,14 @@ use crate::sample_log::Sample;
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Version of every layout in this module. Bump on any change to a payload or the header.
-pub const LAYOUT_VERSION: u32 = 3;
+pub const LAYOUT_VERSION: u32 = 4;
 
 /// Longest UTF-8 name (parameter, model, process message) carried in a payload.
 pub const NAME_LEN: usize = 48;
 
 /// The user header of every message: sequence number and times.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("space_robot.MsgHeader.v3")]
+#[type_name("space_robot.MsgHeader.v4")]
 #[repr(C)]
 pub struct MsgHeader {
     /// [`LAYOUT_VERSION`] of the sender.
@@ -116,7 +116,7 @@ impl Sensor {
 
 /// Resolvers: joint angles q1..qn (rad, unwrapped).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("space_robot.Resolver.v3")]
+#[type_name("space_robot.Resolver.v4")]
 #[repr(C)]
 pub struct Resolver {
     pub n_links: u32,
@@ -125,7 +125,7 @@ pub struct Resolver {
 
 /// Tachometers: joint rates dq1..dqn (rad/s).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("space_robot.Tachometer.v3")]
+#[type_name("space_robot.Tachometer.v4")]
 #[repr(C)]
 pub struct Tachometer {
     pub n_links: u32,
@@ -134,7 +134,7 @@ pub struct Tachometer {
 
 /// Accelerometers: joint accelerations ddq1..ddqn (rad/s^2) and base ddx, ddy, ddtheta.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("space_robot.Accelerometer.v3")]
+#[type_name("space_robot.Accelerometer.v4")]
 #[repr(C)]
 pub struct Accelerometer {
     pub n_links: u32,
@@ -144,7 +144,7 @@ pub struct Accelerometer {
 
 /// Base navigation: pose x, y, theta (m, m, rad) and rates dx, dy, dtheta.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("space_robot.BaseNav.v3")]
+#[type_name("space_robot.BaseNav.v4")]
 #[repr(C)]
 pub struct BaseNav {
     pub pose: [f64; BASE_DOF],
@@ -154,7 +154,7 @@ pub struct BaseNav {
 /// Actuator telemetry: applied joint torques, base generalized forces fx, fy, torque_base,
 /// gripper state (1 = closed / captured).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("space_robot.Actuator.v3")]
+#[type_name("space_robot.Actuator.v4")]
 #[repr(C)]
 pub struct Actuator {
     pub n_links: u32,
@@ -281,7 +281,7 @@ impl Actuator {
 
 /// A fixed-capacity UTF-8 name.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
-#[type_name("space_robot.Name.v3")]
+#[type_name("space_robot.Name.v4")]
 #[repr(C)]
 pub struct Name {
     pub len: u32,
@@ -343,8 +343,9 @@ pub mod estimate_flags {
     pub const STEP_REJECTED: u32 = 1 << 1;
     /// At least one sensor is currently silent (see the estimator status).
     pub const SENSOR_SILENT: u32 = 1 << 2;
-    /// At least one current unknown is outside its physical bounds (mass or izz <= 0): the
-    /// values are the filter's state, not a valid estimate.
+    /// At least one body with current unknowns is not physical (mass <= 0, or izz about the
+    /// CoM <= 0, i.e. `m izz_r - |m (c - r)|^2 <= 0`): the values are the filter's state, not a
+    /// valid estimate.
     pub const NON_PHYSICAL: u32 = 1 << 3;
     /// The covariance lost positive definiteness at this tick and was reset to p0 I (the
     /// update was dropped): sigmas are the prior's, not a valid confidence.
@@ -372,7 +373,7 @@ pub mod estimate_flags {
 
 /// One estimator output per tick: every reported parameter, its standard deviation from P.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("space_robot.Estimates.v3")]
+#[type_name("space_robot.Estimates.v4")]
 #[repr(C)]
 pub struct Estimates {
     /// Number of valid entries in `value` / `sigma` (the reported parameters, in order).
@@ -422,7 +423,7 @@ impl Estimates {
 /// What the estimator estimates: published once with history, so a late monitor still knows
 /// the column names of the estimates CSV.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("space_robot.EstimatorInfo.v3")]
+#[type_name("space_robot.EstimatorInfo.v4")]
 #[repr(C)]
 pub struct EstimatorInfo {
     pub n_links: u32,
@@ -475,14 +476,18 @@ impl EstimatorInfo {
 
 /// The simulator's true inertia parameters at a tick (evaluation runs only).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("space_robot.Truth.v3")]
+#[type_name("space_robot.Truth.v4")]
 #[repr(C)]
 pub struct Truth {
     pub n_bodies: u32,
     pub captured: u8,
     pub _pad: [u8; 3],
     pub mass: [f64; MAX_BODIES],
+    /// about the body's CoM
     pub izz: [f64; MAX_BODIES],
+    /// CoM in the body frame (m)
+    pub com_x: [f64; MAX_BODIES],
+    pub com_y: [f64; MAX_BODIES],
 }
 
 impl Truth {
@@ -493,6 +498,8 @@ impl Truth {
         Some(match p.param {
             BodyParam::Mass => self.mass[p.body],
             BodyParam::Izz => self.izz[p.body],
+            BodyParam::ComX => self.com_x[p.body],
+            BodyParam::ComY => self.com_y[p.body],
         })
     }
 }
@@ -530,7 +537,7 @@ impl ProcessState {
 
 /// Heartbeat and counters of one process (each process has its own status service).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("space_robot.Status.v3")]
+#[type_name("space_robot.Status.v4")]
 #[repr(C)]
 pub struct Status {
     /// [`ProcessKind`] as u32.

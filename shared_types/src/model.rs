@@ -34,10 +34,13 @@ pub struct Body {
 }
 
 impl Body {
+    /// The reported value of an IP: mass, izz about the CoM, CoM coordinates.
     pub fn param(&self, p: BodyParam) -> f64 {
         match p {
             BodyParam::Mass => self.mass,
             BodyParam::Izz => self.izz,
+            BodyParam::ComX => self.com[0],
+            BodyParam::ComY => self.com[1],
         }
     }
 
@@ -45,6 +48,8 @@ impl Body {
         match p {
             BodyParam::Mass => self.mass = value,
             BodyParam::Izz => self.izz = value,
+            BodyParam::ComX => self.com[0] = value,
+            BodyParam::ComY => self.com[1] = value,
         }
     }
 }
@@ -104,11 +109,13 @@ impl RobotModel {
         g
     }
 
-    /// The full parameter vector theta in regressor column order (paper eq. 26).
+    /// The full parameter vector theta in regressor column order (paper eq. 26), barycentric
+    /// about each body's own CoM (the reference point of [`RobotModel::geometry`]): mass, izz
+    /// about the CoM, and first moments `m (c - r)` = 0.
     pub fn theta(&self, out: &mut [f64]) {
         for (k, b) in self.bodies.iter().enumerate() {
             for p in BodyParam::ALL {
-                out[ParamId::new(k, p).index()] = b.param(p);
+                out[ParamId::new(k, p).index()] = if p.is_com() { 0.0 } else { b.param(p) };
             }
         }
     }
@@ -528,6 +535,13 @@ impl ModelFile {
                     let max = match id.param {
                         BodyParam::Mass => MAX_ABS_MASS,
                         BodyParam::Izz => MAX_ABS_IZZ,
+                        BodyParam::ComX | BodyParam::ComY => {
+                            return Err(format!(
+                                "{at}: a CoM guess goes into [estimator.post_capture] com \
+                                 (com = {{ \"{}\" = [x, y] }}), not into initial",
+                                robot.bodies[id.body].name
+                            ))
+                        }
                     };
                     check_positive(&at, "value", v, max)?;
                     initial.push((id, v));
@@ -620,6 +634,19 @@ fn parse_param_list(
             return Err(format!("{at}[{i}]: \"{n}\" listed twice"));
         }
         out.push(id);
+    }
+    for id in &out {
+        let izz = ParamId::new(id.body, BodyParam::Izz);
+        if id.param.is_com() && !out.contains(&izz) {
+            return Err(format!(
+                "{at}: \"{}\" is estimated but \"{}\" is not: the izz about the CoM is not \
+                 linear in the CoM (the equations are linear in m, m c and the izz about a fixed \
+                 point); estimate {} too",
+                robot.param_name(*id),
+                robot.param_name(izz),
+                robot.param_name(izz),
+            ));
+        }
     }
     Ok(out)
 }
@@ -822,5 +849,37 @@ com = { "link2" = [2.5, 0.8] }
         }
         many += "[estimator]\nestimate = [\"b0.mass\"]\np0 = 1.0\nforgetting = 1.0\n";
         assert!(error_of(&many).contains("9 links given; at most 8"));
+    }
+
+    #[test]
+    fn com_parameters_parse_and_need_the_izz_of_their_body() {
+        let m = parse(&PAPER.replace(
+            "estimate = [\"base.mass\", \"link2.izz\"]",
+            "estimate = [\"base.mass\", \"link2.com_y\", \"link2.izz\", \"link2.com_x\"]",
+        ))
+        .unwrap();
+        assert_eq!(
+            m.estimator.estimate[1..],
+            [
+                ParamId::new(2, BodyParam::ComY),
+                ParamId::new(2, BodyParam::Izz),
+                ParamId::new(2, BodyParam::ComX)
+            ]
+        );
+        assert_eq!(parse(&m.to_toml()).unwrap(), m);
+        let e = error_of(&PAPER.replace(
+            "estimate = [\"base.mass\", \"link2.mass\"]",
+            "estimate = [\"base.mass\", \"link2.mass\", \"link2.com_x\"]",
+        ));
+        assert!(
+            e.contains("estimator.post_capture.estimate")
+                && e.contains("\"link2.com_x\" is estimated but \"link2.izz\" is not"),
+            "{e}"
+        );
+        let e = error_of(&PAPER.replace(
+            "initial = { \"link2.mass\" = 22.45 }",
+            "initial = { \"link2.com_x\" = 2.5 }",
+        ));
+        assert!(e.contains("[estimator.post_capture] com"), "{e}");
     }
 }

@@ -2,8 +2,13 @@
 //! each body contributes to the regressor, and in which column order (paper eq. 26).
 //!
 //! The regressor's column layout is `column(body, param) = body * PARAMS_PER_BODY + param`.
-//! Growing the block (e.g. barycentric `m*cx`, `m*cy` for centre-of-mass identification)
-//! means adding a variant here and its column in the regressor; nothing else is sized by hand.
+//!
+//! A body's block is barycentric (linear in every IP, CoM included): about a body-fixed
+//! reference point r (the a-priori CoM in use), the parameters are the mass m, the first
+//! moment h = m (c - r) and the moment of inertia about r, izz_r = izz_c + |h|^2 / m. The
+//! reported parameters (model files, CSV headers, messages) are mass, CoM c = r + h / m and izz
+//! about the CoM: [`BodyParam`] names both; the regressor's theta holds the barycentric form.
+//! With the CoM known, h = 0 and izz_r = izz_c: the paper's parameters (eq. 26).
 
 use crate::limits::MAX_BODIES;
 use std::fmt;
@@ -14,21 +19,37 @@ use std::fmt;
 pub enum BodyParam {
     /// Mass m_k (kg): multiplies the mass column `Jv_k' a_k`.
     Mass = 0,
-    /// Moment of inertia about the body's own CoM, Izz (kg m^2): multiplies the inertia
-    /// column `Jw_k' alpha_k`.
+    /// Moment of inertia (kg m^2): reported about the body's own CoM; in theta about the
+    /// reference point r. Multiplies the inertia column `Jw_k' alpha_k`.
     Izz = 1,
+    /// CoM x in the body frame (m); in theta the first moment `m (c_x - r_x)` (kg m).
+    ComX = 2,
+    /// CoM y in the body frame (m); in theta the first moment `m (c_y - r_y)` (kg m).
+    ComY = 3,
 }
 
 impl BodyParam {
     /// Every parameter of the block, in column order.
-    pub const ALL: [BodyParam; 2] = [BodyParam::Mass, BodyParam::Izz];
+    pub const ALL: [BodyParam; 4] = [
+        BodyParam::Mass,
+        BodyParam::Izz,
+        BodyParam::ComX,
+        BodyParam::ComY,
+    ];
 
-    /// The name used in model files and CSV headers (`base.mass`, `link4.izz`).
+    /// The name used in model files and CSV headers (`base.mass`, `link4.izz`, `link4.com_x`).
     pub const fn name(self) -> &'static str {
         match self {
             BodyParam::Mass => "mass",
             BodyParam::Izz => "izz",
+            BodyParam::ComX => "com_x",
+            BodyParam::ComY => "com_y",
         }
+    }
+
+    /// A CoM coordinate (enters the equations through the first moment).
+    pub const fn is_com(self) -> bool {
+        matches!(self, BodyParam::ComX | BodyParam::ComY)
     }
 
     pub fn from_name(name: &str) -> Option<BodyParam> {
@@ -92,7 +113,8 @@ mod tests {
         for i in 0..MAX_PARAMS {
             assert_eq!(ParamId::from_index(i).index(), i);
         }
-        assert_eq!(ParamId::new(3, BodyParam::Izz).index(), 7);
+        assert_eq!(ParamId::new(3, BodyParam::Izz).index(), 13);
+        assert_eq!(ParamId::new(1, BodyParam::ComY).index(), 7);
     }
 
     #[test]
@@ -101,5 +123,6 @@ mod tests {
             assert_eq!(BodyParam::from_name(p.name()), Some(p));
         }
         assert_eq!(BodyParam::from_name("ixx"), None);
+        assert_eq!(BodyParam::from_name("com_x"), Some(BodyParam::ComX));
     }
 }

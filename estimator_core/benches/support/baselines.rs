@@ -19,7 +19,7 @@
 use estimator_core::kinematics::KinematicsData;
 use estimator_core::regressor::Regressor;
 use nalgebra::{DMatrix, DVector};
-use shared_types::{ModelFile, Sample, BASE_DOF, MAX_PARAMS};
+use shared_types::{BodyParam, ModelFile, ParamId, Sample, BASE_DOF, MAX_PARAMS};
 use std::fmt::Write as _;
 use std::path::Path;
 
@@ -115,11 +115,14 @@ pub fn robot(n_links: usize, unknowns: Unknowns) -> ModelFile {
 /// The true parameters (regressor column order).
 pub fn truth(n_links: usize) -> [f64; MAX_PARAMS] {
     let mut t = [0.0; MAX_PARAMS];
-    t[0] = BASE_MASS;
-    t[1] = BASE_IZZ;
-    for k in 1..=n_links {
-        t[2 * k] = ARM_MASS;
-        t[2 * k + 1] = ARM_IZZ;
+    for k in 0..=n_links {
+        let (m, izz) = if k == 0 {
+            (BASE_MASS, BASE_IZZ)
+        } else {
+            (ARM_MASS, ARM_IZZ)
+        };
+        t[ParamId::new(k, BodyParam::Mass).index()] = m;
+        t[ParamId::new(k, BodyParam::Izz).index()] = izz;
     }
     t
 }
@@ -150,6 +153,14 @@ pub fn sample(model: &ModelFile, reg: &mut Regressor, i: usize) -> Sample {
 pub fn samples(model: &ModelFile, count: usize) -> Vec<Sample> {
     let mut reg = Regressor::new();
     (0..count).map(|i| sample(model, &mut reg, i)).collect()
+}
+
+/// The columns of body k's mass and izz in theta.
+pub fn paper_columns(k: usize) -> (usize, usize) {
+    (
+        ParamId::new(k, BodyParam::Mass).index(),
+        ParamId::new(k, BodyParam::Izz).index(),
+    )
 }
 
 /// Column indices (into theta) of the unknowns, in estimation order, and the full theta.
@@ -199,14 +210,16 @@ impl NaiveDynamic {
         let mut kin = KinematicsData::new();
         kin.update(&g, s);
         let n_dof = g.n_dof();
-        let n_params = 2 * g.n_bodies();
-        // full regressor Y (eq. 26), column 2k: Jv_k' a_k, column 2k+1: Jw_k' alpha_k
+        let n_params = self.model.robot.n_params();
+        // full regressor Y (eq. 26), the paper's columns only (the CoM is known, the first
+        // moments about it are 0): mass Jv_k' a_k, inertia Jw_k' alpha_k
         let mut y = DMatrix::<f64>::zeros(n_dof, n_params);
         for k in 0..g.n_bodies() {
+            let (cm, ci) = paper_columns(k);
             for dof in 0..n_dof {
                 let jv = kin.com_jacobian_column(k, dof);
-                y[(dof, 2 * k)] = jv[0] * kin.com_acc[k][0] + jv[1] * kin.com_acc[k][1];
-                y[(dof, 2 * k + 1)] = kin.angular_jacobian(k, dof) * kin.alpha[k];
+                y[(dof, cm)] = jv[0] * kin.com_acc[k][0] + jv[1] * kin.com_acc[k][1];
+                y[(dof, ci)] = kin.angular_jacobian(k, dof) * kin.alpha[k];
             }
         }
         // split (eq. 31): Y_u theta_u = tau - Y_k theta_k
@@ -313,7 +326,7 @@ impl WholeSystem {
                 }
             })
             .collect();
-        let mut y = DMatrix::<f64>::zeros(n_dof, 2 * nb);
+        let mut y = DMatrix::<f64>::zeros(n_dof, self.model.robot.n_params());
         for k in 0..nb {
             let jv = point_jacobian(com[k], k);
             let vc = &jv * &qd;
@@ -330,8 +343,9 @@ impl WholeSystem {
             }
             let y_m = jv.transpose() * (&jv * &qdd + &djv * &qd);
             let y_i = jw.transpose() * (&jw * &qdd);
-            y.set_column(2 * k, &y_m);
-            y.set_column(2 * k + 1, &y_i);
+            let (cm, ci) = paper_columns(k);
+            y.set_column(cm, &y_m);
+            y.set_column(ci, &y_i);
         }
         y
     }

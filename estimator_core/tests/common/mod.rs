@@ -7,7 +7,7 @@
 pub mod monte_carlo;
 
 use estimator_core::regressor::Regressor;
-use shared_types::{ModelFile, Sample, BASE_DOF, MAX_PARAMS};
+use shared_types::{BodyParam, ModelFile, ParamId, Sample, BASE_DOF, MAX_PARAMS};
 use std::path::Path;
 
 pub const MODEL: &str = r#"
@@ -71,13 +71,11 @@ pub const NOISE: &str = "[estimator.noise]\nq = 1.745e-4\ndq = 5.236e-5\nddq = 1
 /// True parameters before and after capture (link3 becomes arm + payload).
 pub fn truth(captured: bool) -> [f64; MAX_PARAMS] {
     let mut t = [0.0; MAX_PARAMS];
-    let pre = [1000.0, 950.0, 16.5, 2.3, 11.0, 1.2, 9.0, 1.1];
-    t[..8].copy_from_slice(&pre);
-    if captured {
-        t[0] = 980.0;
-        t[1] = 930.0;
-        t[6] = 120.0;
-        t[7] = 30.0;
+    let pre = [[1000.0, 950.0], [16.5, 2.3], [11.0, 1.2], [9.0, 1.1]];
+    let post = [[980.0, 930.0], [16.5, 2.3], [11.0, 1.2], [120.0, 30.0]];
+    for (k, [m, izz]) in (if captured { post } else { pre }).into_iter().enumerate() {
+        t[ParamId::new(k, BodyParam::Mass).index()] = m;
+        t[ParamId::new(k, BodyParam::Izz).index()] = izz;
     }
     t
 }

@@ -9,7 +9,7 @@
 use estimator_core::Estimator;
 use sensor_sim::sensors::{NoiseModel, Sensors};
 use sensor_sim::{Scenario, Simulator, Truth};
-use shared_types::{BodyParam, ModelFile, NoiseConfig, MAX_DOF};
+use shared_types::{ModelFile, NoiseConfig, MAX_DOF};
 
 /// White noise of these 1-sigma levels on every position, rate and acceleration.
 pub fn uniform_noise(seed: u64, n: &NoiseConfig) -> NoiseModel {
@@ -120,10 +120,7 @@ pub fn consistency(
                 if sigma == 0.0 {
                     continue; // held known in this phase
                 }
-                let true_value = match id.param {
-                    BodyParam::Mass => tr.mass[id.body],
-                    BodyParam::Izz => tr.izz[id.body],
-                };
+                let true_value = tr.value(*id);
                 let e = est.estimates()[j] - true_value;
                 let s = &mut stats[at][j];
                 s.draws += 1;

@@ -1,0 +1,115 @@
+//! The arm + debris CoM as an unknown (issue 11 goal), on data from the independent
+//! Newton-Euler simulator: the paper's capture scenarios with the outmost arm's mass, izz and
+//! CoM all unknown after the capture, the guess being the arm's pre-capture CoM (1, 0) m, far
+//! from the lumped CoM (2.5, 0.8) m. Noise-free: every reported parameter within 0.1 % of the
+//! truth by the end; within 1 % from 5 s after the capture on where the motion informs the
+//! parameters that fast (cases II/III); in the paper's Fig. 2 runs (0.5 N m on joint 1 only)
+//! it takes 6 s (medium) and 10 s (heavy), the CoM known being no faster there.
+
+use estimator_core::Estimator;
+use sensor_sim::{Scenario, SimOutput, Simulator};
+use shared_types::{BodyParam, ModelFile, ParamId};
+use std::path::PathBuf;
+
+fn scenario(name: &str) -> Scenario {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../deploy/scenarios")
+        .join(format!("{name}.toml"));
+    Scenario::load(&path).unwrap()
+}
+
+/// The scenario's prior model with link4's CoM unknown from the capture on (or from the start
+/// when the scenario begins captured), guessed at the pre-capture arm's CoM.
+fn com_unknown(sc: &Scenario) -> ModelFile {
+    let mut model = sc.prior_model();
+    let link4 = model.robot.body_index("link4").unwrap();
+    let com = [
+        ParamId::new(link4, BodyParam::ComX),
+        ParamId::new(link4, BodyParam::ComY),
+    ];
+    let guess = [1.0, 0.0];
+    match &mut model.estimator.post_capture {
+        Some(pc) => {
+            pc.estimate.extend(com);
+            pc.com = vec![(link4, guess)];
+        }
+        None => {
+            model.estimator.estimate.extend(com);
+            model.robot.bodies[link4].com = guess;
+        }
+    }
+    model
+}
+
+/// Worst relative error of every reported parameter over `t >= from`, and at the last sample.
+fn errors(sc: &Scenario, model: &ModelFile, from: f64) -> Vec<(String, f64, f64)> {
+    let mut est = Estimator::new(model).unwrap();
+    let ids = est.reported_params().to_vec();
+    let mut worst = vec![0.0f64; ids.len()];
+    let mut last = vec![0.0f64; ids.len()];
+    for o in Simulator::new(sc).unwrap() {
+        let SimOutput { sample, truth } = o.unwrap();
+        est.step(&sample).unwrap();
+        for (j, id) in ids.iter().enumerate() {
+            let want = truth.value(*id);
+            last[j] = ((est.estimates()[j] - want) / want).abs();
+            if sample.t >= from - 1e-9 {
+                worst[j] = worst[j].max(last[j]);
+            }
+        }
+    }
+    ids.iter()
+        .enumerate()
+        .map(|(j, id)| (model.robot.param_name(*id).to_string(), worst[j], last[j]))
+        .collect()
+}
+
+/// Asserts every reported parameter within `settle_tol` from `settle_from` on and within
+/// `end_tol` at the last sample (relative errors).
+fn check(name: &str, settle_from: f64, settle_tol: f64, end_tol: f64) {
+    let sc = scenario(name);
+    let model = com_unknown(&sc);
+    for (param, worst, last) in errors(&sc, &model, settle_from) {
+        println!(
+            "{name} {param}: worst from {settle_from} s {:.2e} %, at the end {:.2e} %",
+            worst * 100.0,
+            last * 100.0
+        );
+        assert!(
+            worst < settle_tol,
+            "{name} {param}: {:.3} % after {settle_from} s",
+            worst * 100.0
+        );
+        assert!(
+            last < end_tol,
+            "{name} {param}: {:.2e} % at the end",
+            last * 100.0
+        );
+    }
+}
+
+/// Cases II/III (captured from t = 0, all joints at 2 deg/s): measured worst from 5 s on
+/// 0.020 % (medium link4.izz) and 0.00027 % (heavy); at 10 s <= 3.6e-8 (relative).
+#[test]
+fn post_capture_cases_with_the_debris_com_unknown() {
+    check("case2_postcapture_medium", 5.0, 1e-3, 1e-6);
+    check("case3_postcapture_heavy", 5.0, 1e-3, 1e-6);
+}
+
+/// Paper Fig. 2 process, capture at 30 s, 0.5 N m on joint 1 only and the base's fuel burn over
+/// 30-32 s. The motion, not the CoM, sets the pace here: with the CoM known the worst error 5 s
+/// after the capture is already 0.15 % (medium) and 14.6 % (heavy link4.izz). With it unknown,
+/// measured: medium link4.izz 1.19 % at 35 s, 0.29 % from 36 s, <= 0.0032 % from 40 s; at the end
+/// 1.5e-14 (relative).
+#[test]
+fn full_capture_medium_with_the_debris_com_unknown() {
+    check("full_capture_medium", 36.0, 1e-2, 1e-11);
+    check("full_capture_medium", 40.0, 2e-4, 1e-11);
+}
+
+/// Heavy debris: measured 47 % (link4.izz) at 35 s, 1.9 % from 38 s, <= 0.35 % from 40 s;
+/// at the end <= 6.0e-6 (link4.izz, relative).
+#[test]
+fn full_capture_heavy_with_the_debris_com_unknown() {
+    check("full_capture_heavy", 40.0, 1e-2, 2e-5);
+}
