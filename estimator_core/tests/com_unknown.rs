@@ -113,3 +113,46 @@ fn full_capture_medium_with_the_debris_com_unknown() {
 fn full_capture_heavy_with_the_debris_com_unknown() {
     check("full_capture_heavy", 40.0, 1e-2, 2e-5);
 }
+
+/// Claim 6 (Figs. 16-17) on a 5 x 5 grid of assumed CoMs of the outmost arm (x 1.5-3.5 m,
+/// y 0.4-1.2 m), cases II and III, final errors at 10 s. The paper's way (the assumed CoM held
+/// known) the base mass is far off: measured -92 % (medium) and -84 % (heavy) at (1.5, 0.4).
+/// With the CoM estimated from the assumed one every parameter at every point is within
+/// 1.5e-8 (relative, measured; docs/RESULTS.md has the 9 x 9 sweep).
+#[test]
+fn com_sweep_with_the_com_estimated_every_point_converges() {
+    for name in ["case2_postcapture_medium", "case3_postcapture_heavy"] {
+        let sc = scenario(name);
+        let outputs: Vec<SimOutput> = Simulator::new(&sc).unwrap().map(|o| o.unwrap()).collect();
+        let truth = outputs.last().unwrap().truth;
+        for i in 0..5 {
+            for j in 0..5 {
+                let com = [1.5 + 0.5 * f64::from(i), 0.4 + 0.2 * f64::from(j)];
+                for estimated in [false, true] {
+                    let mut model = sc.prior_model();
+                    let link4 = model.robot.body_index("link4").unwrap();
+                    model.robot.bodies[link4].com = com;
+                    if estimated {
+                        model.estimator.estimate.extend([
+                            ParamId::new(link4, BodyParam::ComX),
+                            ParamId::new(link4, BodyParam::ComY),
+                        ]);
+                    }
+                    let mut est = Estimator::new(&model).unwrap();
+                    for o in &outputs {
+                        est.step(&o.sample).unwrap();
+                    }
+                    for (id, v) in est.reported_params().iter().zip(est.estimates()) {
+                        let e = (v - truth.value(*id)) / truth.value(*id);
+                        let at = format!("{name} {id:?} at {com:?}");
+                        if estimated {
+                            assert!(e.abs() < 1e-7, "{at}, CoM estimated: {e:e}");
+                        } else if (i, j) == (0, 0) && *id == ParamId::new(0, BodyParam::Mass) {
+                            assert!(e < -0.5, "{at}, CoM held at the assumed value: {e}");
+                        }
+                    }
+                }
+            }
+        }
+    }
+}

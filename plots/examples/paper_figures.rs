@@ -6,9 +6,12 @@
 //!
 //!     cargo run --release -p plots --example paper_figures [-- --out DIR] [--com-sweep TABLE.csv]
 //!
-//! The CoM sweep table has one row per assumed CoM and parameter: columns `com_x`, `com_y`
-//! (m, the assumed CoM of the outmost arm), `parameter` and `error_pct` (final relative error
-//! of that parameter's estimate, %); other columns are ignored.
+//! The CoM sweep table (`cargo run --release -p estimator_core --example sensitivity` writes it)
+//! has one row per scenario, method, assumed CoM and parameter: columns `scenario`, `method`
+//! (`paper`: the CoM held known at the assumed value; `com_estimated`: the assumed CoM is the
+//! guess), `com_x`, `com_y` (m, the assumed CoM of the outmost arm), `parameter` and
+//! `error_pct` (final relative error of that parameter's estimate, %). Figs. 16-17 draw case II
+//! (medium debris), one panel per method.
 
 use estimator_core::Estimator;
 use plots::figure::{Figure, Panel, RGBColor, PALETTE};
@@ -344,7 +347,7 @@ fn main() -> Result<(), Error> {
                 x: "com_x".into(),
                 y: "com_y".into(),
                 value: "error_pct".into(),
-                facet: Some("parameter".into()),
+                facet: Some("method".into()),
                 filters: Vec::new(),
                 last_of: None,
                 marker: Some((2.5, 0.8)),
@@ -364,7 +367,10 @@ fn main() -> Result<(), Error> {
                 ),
             ] {
                 let mut s = spec.clone();
-                s.filters = vec![("parameter".into(), param.into())];
+                s.filters = vec![
+                    ("parameter".into(), param.into()),
+                    ("scenario".into(), "case2_postcapture_medium".into()),
+                ];
                 s.title = Some(title.into());
                 let mut fig = map_figure(&table, &s)?;
                 fig.panel_size = (900, 560);
