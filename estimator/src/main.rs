@@ -156,7 +156,7 @@ fn run(a: RunArgs) -> ExitCode {
             eprintln!(
                 "estimator: {} ticks processed, {} incomplete, {} duplicates, {} gaps, {} invalid, \
                  {} rejected, {} deadline misses, {} out of order, {} stale, {} layout mismatch, \
-                 {} non-physical, {} covariance resets, {} checkpoints; {} budget misses, {} late ticks ({} late \
+                 {} non-physical, {} not excited, {} covariance resets, {} checkpoints; {} budget misses, {} late ticks ({} late \
                  arrivals, {} late completions), longest tick {:.1} us{}",
                 c.complete,
                 c.incomplete,
@@ -169,6 +169,7 @@ fn run(a: RunArgs) -> ExitCode {
                 c.stale,
                 c.layout_mismatch,
                 s.non_physical,
+                s.not_excited,
                 s.covariance_resets,
                 s.checkpoints_written,
                 s.timing.budget_misses,

@@ -179,7 +179,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                             .collect();
                     }
                     for ((n, e), r) in errs.iter().zip(range.iter_mut()) {
-                        let method_key = if mi == 0 { "paper" } else { "com_estimated" };
+                        let method_key = if mi == 0 {
+                            "the paper's way: CoM held at the assumed value"
+                        } else {
+                            "CoM estimated from the assumed value"
+                        };
                         writeln!(csv, "{},{method_key},{x},{y},{n},{}", d.name, e * 100.0)?;
                         r.1 = r.1.min(*e);
                         r.2 = r.2.max(*e);

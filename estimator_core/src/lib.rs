@@ -59,6 +59,7 @@
 
 pub mod barycentric;
 pub mod checkpoint;
+pub mod identifiability;
 pub mod kinematics;
 pub mod noise;
 pub mod offline;

@@ -10,6 +10,7 @@
 //! is that estimate, or `[estimator.post_capture] com` where given.
 
 use crate::barycentric;
+use crate::identifiability;
 use crate::noise::{BiasCompensation, EquationNoise};
 use crate::prefilter::Prefilter;
 use crate::regressor::{KnownUnknownSplit, Regressor, RegressorMatrix};
@@ -54,6 +55,15 @@ pub enum EstimatorError {
          uncertainty is carried for the paper's parameters, not for a CoM re-centred at capture)"
     )]
     NoiseHeldCom(String),
+    #[error(
+        "{section}: no motion can identify this combination of the unknowns (a point mass at a \
+         joint belongs to either body alike; Wensing et al. 2017): {combination}; hold one of \
+         these parameters known (e.g. one of the two bodies' CoM)"
+    )]
+    Unidentifiable {
+        section: &'static str,
+        combination: String,
+    },
 }
 
 /// A sample was rejected; the estimator state is untouched.
@@ -84,6 +94,9 @@ pub struct StepReport {
     pub captured_now: bool,
     /// Numerical breakdown of P: the update was dropped and P reset to p0 I (see `rls`).
     pub covariance_reset: bool,
+    /// Number of current unknowns not (yet) excited by the data (`identifiability`): their
+    /// estimate is still largely the prior's, whatever the sigma says.
+    pub not_excited: usize,
     /// Number of current unknowns of bodies that are not physical (mass <= 0 or izz about the
     /// CoM <= 0, `barycentric::is_consistent`): such estimates must not be used as valid.
     pub non_physical: usize,
@@ -151,6 +164,7 @@ impl Estimator {
                 }
             }
         }
+        Self::check_identifiable(model)?;
         let mut theta = [0.0; MAX_PARAMS];
         model.robot.theta(&mut theta);
         let split = KnownUnknownSplit::new(&cfg.estimate);
@@ -195,6 +209,30 @@ impl Estimator {
         Ok(est)
     }
 
+    /// Refuses an unknown set that no motion identifies (`identifiability`), in each phase
+    /// with the a-priori CoMs of that phase.
+    fn check_identifiable(model: &ModelFile) -> Result<(), EstimatorError> {
+        let cfg = &model.estimator;
+        let mut g = model.robot.geometry();
+        let mut phases = vec![("estimator.estimate", g, &cfg.estimate)];
+        if let Some(pc) = &cfg.post_capture {
+            for &(body, com) in &pc.com {
+                g.com[body] = com;
+            }
+            phases.push(("estimator.post_capture.estimate", g, &pc.estimate));
+        }
+        for (section, g, estimate) in phases {
+            let unknown: Vec<usize> = estimate.iter().map(|id| id.index()).collect();
+            if let Some(u) = identifiability::unidentifiable(&g, &unknown).first() {
+                return Err(EstimatorError::Unidentifiable {
+                    section,
+                    combination: u.describe(&model.robot),
+                });
+            }
+        }
+        Ok(())
+    }
+
     /// The a-priori robot model.
     pub fn robot(&self) -> &RobotModel {
         &self.robot
@@ -234,6 +272,17 @@ impl Estimator {
             None => self.rls.variance(j) / self.p0,
             Some((_, bc)) => bc.covariance()[(j, j)] / self.p0,
         })
+    }
+
+    /// Bit i set: reported parameter i is estimated in this phase but not yet excited (its
+    /// prior share is at least `identifiability::EXCITATION_SHARE`).
+    pub fn not_excited_mask(&self) -> u64 {
+        (0..self.reported.len().min(64))
+            .filter(|&i| {
+                self.prior_share(i)
+                    .is_some_and(|s| s.is_nan() || s >= identifiability::EXCITATION_SHARE)
+            })
+            .fold(0, |m, i| m | 1 << i)
     }
 
     /// Every parameter's value in use, in regressor column order, barycentric about the
@@ -371,6 +420,7 @@ impl Estimator {
             residual_norm: update.innovation_norm,
             captured_now,
             covariance_reset: update.covariance_reset,
+            not_excited: self.not_excited_mask().count_ones() as usize,
             non_physical: self.non_physical(),
         })
     }

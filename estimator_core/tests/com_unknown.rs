@@ -42,7 +42,13 @@ fn com_unknown(sc: &Scenario) -> ModelFile {
 }
 
 /// Worst relative error of every reported parameter over `t >= from`, and at the last sample.
-fn errors(sc: &Scenario, model: &ModelFile, from: f64) -> Vec<(String, f64, f64)> {
+/// With `excited_at_end`, asserts that no parameter is flagged not excited at the end.
+fn errors(
+    sc: &Scenario,
+    model: &ModelFile,
+    from: f64,
+    excited_at_end: bool,
+) -> Vec<(String, f64, f64)> {
     let mut est = Estimator::new(model).unwrap();
     let ids = est.reported_params().to_vec();
     let mut worst = vec![0.0f64; ids.len()];
@@ -58,6 +64,9 @@ fn errors(sc: &Scenario, model: &ModelFile, from: f64) -> Vec<(String, f64, f64)
             }
         }
     }
+    if excited_at_end {
+        assert_eq!(est.not_excited_mask(), 0, "{}", model.robot.name);
+    }
     ids.iter()
         .enumerate()
         .map(|(j, id)| (model.robot.param_name(*id).to_string(), worst[j], last[j]))
@@ -69,7 +78,11 @@ fn errors(sc: &Scenario, model: &ModelFile, from: f64) -> Vec<(String, f64, f64)
 fn check(name: &str, settle_from: f64, settle_tol: f64, end_tol: f64) {
     let sc = scenario(name);
     let model = com_unknown(&sc);
-    for (param, worst, last) in errors(&sc, &model, settle_from) {
+    // the Fig. 2 runs end on weak excitation (0.5 N m on joint 1): with lambda = 0.99 the data
+    // held on base and link4 are few and those stay flagged not excited (measured), though
+    // exact data keep the estimates right
+    let excited_at_end = !name.starts_with("full_capture");
+    for (param, worst, last) in errors(&sc, &model, settle_from, excited_at_end) {
         println!(
             "{name} {param}: worst from {settle_from} s {:.2e} %, at the end {:.2e} %",
             worst * 100.0,

@@ -306,3 +306,64 @@ fn an_unknown_com_after_capture_converges_from_a_wrong_guess() {
         assert!(est.sigmas()[j] > 0.0 && est.sigmas()[j] < 1e-6, "sigma {j}");
     }
 }
+
+/// A set of unknowns no motion identifies (link2's and link3's CoM unknown together: a point
+/// mass at joint 3 belongs to either) is refused naming the combination; one CoM alone is not.
+#[test]
+fn an_unidentifiable_set_of_unknowns_is_refused_naming_the_combination() {
+    let pre = "estimate = [\"base.mass\", \"base.izz\", \"link1.mass\", \"link1.izz\", \
+               \"link2.mass\", \"link2.izz\", \"link3.mass\", \"link3.izz\"]";
+    let text = common::MODEL.replace(
+        pre,
+        "estimate = [\"link2.mass\", \"link2.izz\", \"link2.com_x\", \"link2.com_y\", \
+         \"link3.mass\", \"link3.izz\", \"link3.com_x\", \"link3.com_y\"]",
+    );
+    let model = shared_types::ModelFile::parse(&text, std::path::Path::new("u.toml")).unwrap();
+    let e = Estimator::new(&model).unwrap_err().to_string();
+    assert!(
+        e.contains("estimator.estimate")
+            && e.contains("link2.mass")
+            && e.contains("link3.mass")
+            && e.contains("no motion can identify"),
+        "{e}"
+    );
+    let one = common::MODEL.replace(
+        pre,
+        "estimate = [\"link2.mass\", \"link2.izz\", \"link3.mass\", \"link3.izz\", \
+         \"link3.com_x\", \"link3.com_y\"]",
+    );
+    let model = shared_types::ModelFile::parse(&one, std::path::Path::new("o.toml")).unwrap();
+    assert!(Estimator::new(&model).is_ok());
+}
+
+/// Excitation online: a robot at rest with no force gives exact, consistent equations (0 = 0)
+/// and so a residual-based sigma of 0, yet teaches nothing: every unknown stays flagged not
+/// excited. The well-excited stream leaves none flagged.
+#[test]
+fn unexcited_parameters_are_flagged_and_excited_ones_are_not() {
+    let model = common::model();
+    let mut est = Estimator::new(&model).unwrap();
+    let n = est.reported_params().len();
+    let all = (1u64 << n) - 1;
+    assert_eq!(est.not_excited_mask(), all);
+    let mut rest = shared_types::Sample::zeroed(3);
+    for i in 0..1000 {
+        rest.t = i as f64 * 0.01;
+        let report = est.step(&rest).unwrap();
+        assert_eq!(report.not_excited, n);
+    }
+    assert_eq!(est.not_excited_mask(), all);
+    assert!(est.sigmas().iter().all(|s| *s == 0.0));
+
+    let samples = common::samples(3000, None);
+    let mut est = Estimator::new(&model).unwrap();
+    let mut first_excited = None;
+    for (i, s) in samples.iter().enumerate() {
+        if est.step(s).unwrap().not_excited == 0 && first_excited.is_none() {
+            first_excited = Some(i);
+        }
+    }
+    assert_eq!(est.not_excited_mask(), 0);
+    // measured: every parameter excited from sample 2 on (the prior share drops below 1e-2)
+    assert!(first_excited.is_some_and(|i| i < 300), "{first_excited:?}");
+}

@@ -237,6 +237,7 @@ impl Monitor {
         row.t = t;
         row.phase = e.phase;
         row.flags = e.flags;
+        row.not_excited = e.not_excited;
         row.values.clear();
         row.values.extend_from_slice(e.values());
         row.sigmas.clear();
@@ -332,6 +333,9 @@ impl Monitor {
                     Some(e) => write!(s, " {name}={:.6}({e:+.3}%)", last.values[j]),
                     None => write!(s, " {name}={:.6}", last.values[j]),
                 };
+                if last.not_excited >> j & 1 == 1 {
+                    s.push_str("[not-excited]");
+                }
             }
             s.push('\n');
             return s;
@@ -404,7 +408,17 @@ impl Monitor {
                 Some(e) => write!(s, "{e:>+10.4} "),
                 None => write!(s, "{:>10} ", "-"),
             };
-            let _ = writeln!(s, "{:>14.4e}", last.sigmas[j]);
+            let excited = last.not_excited >> j & 1 == 0;
+            let _ = writeln!(
+                s,
+                "{:>14.4e}{}",
+                last.sigmas[j],
+                if excited {
+                    ""
+                } else {
+                    "  NOT EXCITED (prior, not converged)"
+                }
+            );
         }
         s.push_str(
             "sigma: the estimator's own 1-sigma; with [estimator.noise] from the sensor noise, \

@@ -36,6 +36,8 @@ pub struct Row {
     pub t: f64,
     pub phase: u8,
     pub flags: u32,
+    /// Bit i set: parameter i estimated but not yet excited (`Estimates::not_excited`).
+    pub not_excited: u64,
     pub values: Vec<f64>,
     pub sigmas: Vec<f64>,
     /// True value of each parameter at this tick (evaluation runs only).
@@ -58,6 +60,7 @@ impl Row {
             t: 0.0,
             phase: 0,
             flags: 0,
+            not_excited: 0,
             values: Vec::new(),
             sigmas: Vec::new(),
             truth: None,
@@ -636,6 +639,7 @@ mod tests {
             t,
             phase: 0,
             flags: 0,
+            not_excited: 0,
             values: vec![v],
             sigmas: vec![0.0],
             truth: truth.map(|x| vec![x]),

@@ -50,6 +50,7 @@ fn a_recorded_run_is_read_back_with_its_summary_and_rows() {
             t: k as f64 * 0.01,
             phase: 0,
             flags: 0,
+            not_excited: 0,
             values: vec![99.0 + k as f64 * 0.5],
             sigmas: vec![1.0],
             truth: Some(vec![100.0]),

@@ -35,6 +35,7 @@ fn row(n: usize) -> impl Strategy<Value = Row> {
                 t,
                 phase,
                 flags,
+                not_excited: tick.rotate_left(7),
                 values,
                 sigmas,
                 truth,

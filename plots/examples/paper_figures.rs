@@ -8,8 +8,7 @@
 //!
 //! The CoM sweep table (`cargo run --release -p estimator_core --example sensitivity` writes it)
 //! has one row per scenario, method, assumed CoM and parameter: columns `scenario`, `method`
-//! (`paper`: the CoM held known at the assumed value; `com_estimated`: the assumed CoM is the
-//! guess), `com_x`, `com_y` (m, the assumed CoM of the outmost arm), `parameter` and
+//! (the CoM held known at the assumed value, or estimated with the assumed CoM as the guess), `com_x`, `com_y` (m, the assumed CoM of the outmost arm), `parameter` and
 //! `error_pct` (final relative error of that parameter's estimate, %). Figs. 16-17 draw case II
 //! (medium debris), one panel per method.
 

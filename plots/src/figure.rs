@@ -441,13 +441,22 @@ fn extent(values: impl Iterator<Item = f64>, log: bool) -> (f64, f64) {
         })
 }
 
-/// Tick label of a linear axis whose ticks are about `step` apart.
+/// Tick label of a linear axis whose ticks are about `step` apart; steps below 1e-4 in
+/// exponent form (`-4e-7`: plain decimals would not fit beside the axis).
 fn linear_label(v: f64, step: f64) -> String {
     let decimals = if step > 0.0 && step.is_finite() {
         (-(step.log10().floor())).clamp(0.0, 12.0) as usize
     } else {
         3
     };
+    if decimals > 4 {
+        if v.abs() < 0.5 * step {
+            return "0".to_string();
+        }
+        // the step's leading digit is what differs between ticks
+        let digits = (v.abs().log10().floor() - step.log10().floor()).clamp(0.0, 6.0) as usize;
+        return format!("{v:.digits$e}");
+    }
     let s = format!("{v:.decimals$}");
     if s.starts_with('-') && s[1..].chars().all(|c| c == '0' || c == '.') {
         s[1..].to_string()
@@ -962,6 +971,9 @@ mod tests {
         assert_eq!(linear_label(2452.0, 20.0), "2452");
         assert_eq!(linear_label(0.25, 0.05), "0.25");
         assert_eq!(linear_label(-0.0001, 0.5), "0.0");
+        assert_eq!(linear_label(-4e-7, 2e-7), "-4e-7");
+        assert_eq!(linear_label(1.2e-6, 2e-7), "1.2e-6");
+        assert_eq!(linear_label(1e-22, 2e-7), "0");
         assert_eq!(log_label(1e-6), "1e-6");
         assert_eq!(log_label(10.0), "10");
         assert_eq!(log_label(3e-6), "");

@@ -149,6 +149,7 @@ fn record_row(tick: u64, phase: u8, flags: u32, v: f64) -> Row {
         t: tick as f64 * 0.01,
         phase,
         flags,
+        not_excited: 0,
         values: vec![v, 2.0 * v],
         sigmas: vec![1.0, 0.5],
         truth: Some(vec![10.0, 20.0]),

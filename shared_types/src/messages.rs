@@ -352,6 +352,10 @@ pub mod estimate_flags {
     pub const COVARIANCE_RESET: u32 = 1 << 4;
     /// The estimator resumed from a checkpoint at this tick (first estimate after a restart).
     pub const RESUMED: u32 = 1 << 5;
+    /// At least one parameter estimated now is not excited: the data the estimator holds carry
+    /// less than 100 times the prior's information on it (which ones:
+    /// [`super::Estimates::not_excited`]); that estimate is not converged, whatever its sigma.
+    pub const NOT_EXCITED: u32 = 1 << 6;
     /// Any of these bits means the row must not be used as a valid estimate.
     pub const NOT_VALID: u32 = STEP_REJECTED | NON_PHYSICAL | COVARIANCE_RESET;
 
@@ -364,6 +368,7 @@ pub mod estimate_flags {
             (NON_PHYSICAL, "non-physical"),
             (COVARIANCE_RESET, "covariance-reset"),
             (RESUMED, "resumed"),
+            (NOT_EXCITED, "not-excited"),
         ]
         .into_iter()
         .filter(move |(b, _)| flags & b != 0)
@@ -384,6 +389,8 @@ pub struct Estimates {
     /// [`estimate_flags`] bits.
     pub flags: u32,
     pub _pad2: u32,
+    /// Bit i set: reported parameter i is estimated now but not yet excited.
+    pub not_excited: u64,
     pub value: [f64; MAX_PARAMS],
     pub sigma: [f64; MAX_PARAMS],
     /// Norm of the prediction residual of this tick (tau - Y theta).
@@ -404,6 +411,7 @@ impl Estimates {
             _pad: [0; 3],
             flags: 0,
             _pad2: 0,
+            not_excited: 0,
             value: [0.0; MAX_PARAMS],
             sigma: [0.0; MAX_PARAMS],
             residual_norm: 0.0,
@@ -576,6 +584,8 @@ pub struct Status {
     pub non_physical: u64,
     /// Estimator: covariance resets (P lost positive definiteness) so far.
     pub covariance_resets: u64,
+    /// Estimator: estimates published with some parameter not yet excited (`NOT_EXCITED`).
+    pub not_excited: u64,
     /// Estimator: 1 if this instance resumed from a checkpoint; then `resume_tick` is the
     /// checkpoint's tick (the first tick it needs is `resume_tick + 1`).
     pub resumed: u32,
@@ -616,6 +626,7 @@ impl Status {
             layout_mismatch: 0,
             non_physical: 0,
             covariance_resets: 0,
+            not_excited: 0,
             resumed: 0,
             instance: std::process::id(),
             resume_tick: 0,

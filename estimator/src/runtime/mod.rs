@@ -97,6 +97,8 @@ pub struct RunSummary {
     /// Estimates published flagged non-physical, and covariance resets.
     pub non_physical: u64,
     pub covariance_resets: u64,
+    /// Estimates published with some parameter not yet excited.
+    pub not_excited: u64,
     /// The checkpoint this instance resumed from, and checkpoints written.
     pub resumed_tick: Option<u64>,
     pub checkpoints_written: u64,
@@ -178,6 +180,7 @@ pub struct Runtime {
     deadline_misses: u64,
     non_physical: u64,
     covariance_resets: u64,
+    not_excited: u64,
     max_age_ns: u64,
     checkpointer: Option<Checkpointer>,
     resumed: Option<Resume>,
@@ -276,6 +279,7 @@ impl Runtime {
             timing: TickTiming::new(MonotonicClock, TimingConfig::default()),
             non_physical: 0,
             covariance_resets: 0,
+            not_excited: 0,
             max_age_ns: opts.reliability.max_message_age.as_nanos() as u64,
             checkpointer,
             pending_flags: if resumed.is_some() {
@@ -429,6 +433,7 @@ impl Runtime {
             terminated,
             non_physical: self.non_physical,
             covariance_resets: self.covariance_resets,
+            not_excited: self.not_excited,
             resumed_tick: self.resumed.map(|r| r.tick),
             checkpoints_written: self.checkpointer.as_ref().map_or(0, Checkpointer::written),
         })
@@ -520,6 +525,8 @@ impl Runtime {
                 e.sigma[..n].copy_from_slice(self.estimator.sigmas());
                 e.residual_norm = report.residual_norm;
                 e.flags = crate::runtime::health_flags(&report);
+                e.not_excited = self.estimator.not_excited_mask();
+                self.not_excited += u64::from(report.not_excited > 0);
                 self.non_physical += u64::from(report.non_physical > 0);
                 self.covariance_resets += u64::from(report.covariance_reset);
             }
@@ -574,6 +581,7 @@ impl Runtime {
         s.layout_mismatch = c.layout_mismatch;
         s.non_physical = self.non_physical;
         s.covariance_resets = self.covariance_resets;
+        s.not_excited = self.not_excited;
         self.status_tx.write(s.last_tick, self.last_t, s)?;
         Ok(())
     }
@@ -590,6 +598,9 @@ pub fn health_flags(report: &estimator_core::phases::StepReport) -> u32 {
     }
     if report.covariance_reset {
         f |= estimate_flags::COVARIANCE_RESET;
+    }
+    if report.not_excited > 0 {
+        f |= estimate_flags::NOT_EXCITED;
     }
     f
 }
@@ -622,9 +633,15 @@ mod tests {
             residual_norm: 0.0,
             captured_now: false,
             covariance_reset: false,
+            not_excited: 0,
             non_physical: 0,
         };
         assert_eq!(health_flags(&ok) & estimate_flags::NOT_VALID, 0);
+        let f = health_flags(&StepReport {
+            not_excited: 3,
+            ..ok
+        });
+        assert_eq!(f, estimate_flags::NOT_EXCITED);
         let f = health_flags(&StepReport {
             non_physical: 2,
             ..ok

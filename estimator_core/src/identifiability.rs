@@ -1,0 +1,253 @@
+//! Which parameter combinations the data can determine.
+//!
+//! **Structural** (no motion identifies them): the Recursive Parameter Nullspace Algorithm of
+//! Wensing, Niemeyer & Slotine ("Observability in Inertial Parameter Identification", 2017),
+//! specialised to the planar free-floating chain. Every body moves in the full plane (the base
+//! is free), so the only motion-invariant change across revolute joint k is a point mass at the
+//! joint itself: it moves identically as part of body k - 1 (at `joint_{k-1}` in its frame) or
+//! of body k (at its frame origin). In the barycentric parameters about the reference points r
+//! (`barycentric`), a point mass e at body-frame point p is `(m, izz_r, h) = e (1, |p - r|^2,
+//! p - r)`, so the null direction of joint k is
+//! `N_k = point(body k, origin) - point(body k-1, joint_{k-1})`, one per joint: the regressor
+//! has rank `4 (n + 1) - n` over all motions (checked in the tests, not assumed). A set of
+//! unknowns is structurally unidentifiable when some combination `N a` vanishes on every known
+//! parameter: `N_U a` is then a direction of the unknowns that no data can fix. With the CoMs
+//! known this needs special geometry; with the CoMs of two adjacent bodies unknown it always
+//! happens.
+//!
+//! **Excitation** (not yet, or no longer, informed by the data): online, from the covariance
+//! the estimator holds. `P_jj / p0` (`Estimator::prior_share`) is the parameter's variance
+//! against the prior's: 1 before any data, small once the data held (forgetting-weighted, the
+//! last ~1 / (1 - lambda) samples) carry much more information on it than the prior. A
+//! parameter whose ratio is at least [`EXCITATION_SHARE`] is *not excited*: the data held carry
+//! less than 100 times the prior's information on it. Its residual-based sigma can still be ~0
+//! (exact data at rest: 0 = 0), so it is reported with `estimate_flags::NOT_EXCITED` and never
+//! as converged. Directions no motion identifies are refused up front (above); directions the
+//! motion leaves unexcited keep their prior variance (with forgetting it grows, up to the
+//! windup cap), so every parameter they involve stays flagged.
+
+use nalgebra::DMatrix;
+use shared_types::{BodyParam, Geometry, ParamId, RobotModel};
+
+/// `P_jj / p0` at or above which a parameter is not excited: the information held on it is
+/// less than 100 times the prior's.
+pub const EXCITATION_SHARE: f64 = 1e-2;
+
+/// The structural null directions of the full parameter vector (theta, regressor column order,
+/// barycentric about the reference points `g.com`), one per joint.
+pub fn null_directions(g: &Geometry) -> Vec<Vec<f64>> {
+    let n_params = g.n_bodies() * shared_types::PARAMS_PER_BODY;
+    (1..=g.n_links)
+        .map(|k| {
+            let mut v = vec![0.0; n_params];
+            add_point_mass(&mut v, k, [0.0, 0.0], g.com[k], 1.0);
+            add_point_mass(&mut v, k - 1, g.joint[k - 1], g.com[k - 1], -1.0);
+            v
+        })
+        .collect()
+}
+
+/// Adds `e` times the barycentric parameters of a unit point mass at body-frame point `p` of
+/// `body` (reference point `r`).
+fn add_point_mass(v: &mut [f64], body: usize, p: [f64; 2], r: [f64; 2], e: f64) {
+    let d = [p[0] - r[0], p[1] - r[1]];
+    v[ParamId::new(body, BodyParam::Mass).index()] += e;
+    v[ParamId::new(body, BodyParam::Izz).index()] += e * (d[0] * d[0] + d[1] * d[1]);
+    v[ParamId::new(body, BodyParam::ComX).index()] += e * d[0];
+    v[ParamId::new(body, BodyParam::ComY).index()] += e * d[1];
+}
+
+/// A direction of the unknowns that no motion identifies: (column, coefficient) pairs,
+/// normalised to a largest coefficient of 1.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Unidentifiable {
+    pub direction: Vec<(usize, f64)>,
+}
+
+impl Unidentifiable {
+    /// The combination in words: `+1 link1.mass -1 base.mass -0.85 base.(m c_x) ...`, the
+    /// barycentric quantities named as in `shared_types::params` (first moment `m (c - r)` and
+    /// izz about the reference point r, the CoM guess).
+    pub fn describe(&self, robot: &RobotModel) -> String {
+        let terms: Vec<String> = self
+            .direction
+            .iter()
+            .map(|&(c, a)| {
+                let id = ParamId::from_index(c);
+                let body = &robot.bodies[id.body].name;
+                let q = match id.param {
+                    BodyParam::Mass => format!("{body}.mass"),
+                    BodyParam::Izz => format!("{body}.izz (about its CoM guess)"),
+                    BodyParam::ComX => format!("{body}.mass*com_x"),
+                    BodyParam::ComY => format!("{body}.mass*com_y"),
+                };
+                format!("{a:+.4} {q}")
+            })
+            .collect();
+        terms.join(" ")
+    }
+}
+
+/// The structurally unidentifiable directions of the unknown columns `unknown` (theta
+/// columns) for the geometry `g`: an orthonormal basis of `{N_U a : N_K a = 0}`, empty when
+/// every unknown is identifiable from a rich enough motion.
+pub fn unidentifiable(g: &Geometry, unknown: &[usize]) -> Vec<Unidentifiable> {
+    let nulls = null_directions(g);
+    let n = nulls.len();
+    if n == 0 {
+        return Vec::new();
+    }
+    let n_params = nulls[0].len();
+    let known: Vec<usize> = (0..n_params).filter(|c| !unknown.contains(c)).collect();
+    // combinations a with N_K a = 0: the null space of N_K (columns scaled to unit length)
+    let scale: Vec<f64> = nulls
+        .iter()
+        .map(|v| v.iter().map(|x| x * x).sum::<f64>().sqrt())
+        .collect();
+    let nk = DMatrix::from_fn(known.len().max(1), n, |i, j| {
+        known.get(i).map_or(0.0, |&c| nulls[j][c] / scale[j])
+    });
+    let gram = nk.transpose() * &nk;
+    let eig = gram.symmetric_eigen();
+    let mut out = Vec::new();
+    for (i, &lambda) in eig.eigenvalues.iter().enumerate() {
+        if lambda.abs() > 1e-20 {
+            continue;
+        }
+        let a = eig.eigenvectors.column(i);
+        let mut dir: Vec<(usize, f64)> = unknown
+            .iter()
+            .map(|&c| {
+                (
+                    c,
+                    (0..n).map(|j| nulls[j][c] / scale[j] * a[j]).sum::<f64>(),
+                )
+            })
+            .collect();
+        let biggest = dir.iter().fold(0.0f64, |m, (_, x)| m.max(x.abs()));
+        if biggest <= 0.0 {
+            continue;
+        }
+        dir.retain(|(_, x)| x.abs() > 1e-9 * biggest);
+        for (_, x) in &mut dir {
+            *x /= biggest;
+        }
+        out.push(Unidentifiable { direction: dir });
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::regressor::Regressor;
+    use shared_types::{Sample, BASE_DOF, MAX_BODIES};
+
+    fn robot(n_links: usize, seed: u64) -> Geometry {
+        let mut rng = seed;
+        let mut next = || {
+            rng = rng
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((rng >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+        };
+        let mut g = Geometry {
+            n_links,
+            com: [[0.0; 2]; MAX_BODIES],
+            joint: [[0.0; 2]; MAX_BODIES],
+        };
+        for k in 0..=n_links {
+            g.com[k] = [next(), 0.5 * next()];
+            g.joint[k] = [1.5 + 0.5 * next(), 0.3 * next()];
+        }
+        g
+    }
+
+    /// Regressor rows over many random states, stacked.
+    fn stacked(g: &Geometry) -> DMatrix<f64> {
+        let n_dof = BASE_DOF + g.n_links;
+        let n_params = g.n_bodies() * shared_types::PARAMS_PER_BODY;
+        let rows = 40;
+        let mut y = DMatrix::zeros(rows * n_dof, n_params);
+        let mut reg = Regressor::new();
+        let mut x = 0.37f64;
+        for r in 0..rows {
+            let mut s = Sample::zeroed(g.n_links);
+            for i in 0..n_dof {
+                x = (x * 997.0 + 0.123).fract();
+                s.q[i] = 6.0 * x - 3.0;
+                x = (x * 991.0 + 0.457).fract();
+                s.dq[i] = 2.0 * x - 1.0;
+                x = (x * 983.0 + 0.789).fract();
+                s.ddq[i] = 2.0 * x - 1.0;
+            }
+            reg.build(g, &s);
+            for d in 0..n_dof {
+                for c in 0..n_params {
+                    y[(r * n_dof + d, c)] = reg.y[(d, c)];
+                }
+            }
+        }
+        y
+    }
+
+    #[test]
+    fn null_directions_are_the_whole_null_space_of_the_regressor() {
+        for n_links in [1, 2, 4, 8] {
+            let g = robot(n_links, n_links as u64);
+            let y = stacked(&g);
+            let scale = y.amax();
+            for (k, v) in null_directions(&g).iter().enumerate() {
+                let yv = &y * DMatrix::from_column_slice(v.len(), 1, v);
+                assert!(
+                    yv.amax() < 1e-10 * scale,
+                    "joint {}: |Y N| = {:e}",
+                    k + 1,
+                    yv.amax()
+                );
+            }
+            // the regressor over rich motion has rank 4 (n + 1) - n: nothing else is lost
+            let sv = y.singular_values();
+            let rank = sv.iter().filter(|&&s| s > 1e-9 * sv[0]).count();
+            assert_eq!(rank, 3 * n_links + 4, "{n_links} links");
+        }
+    }
+
+    #[test]
+    fn all_com_unknown_is_unidentifiable_and_the_paper_sets_are_not() {
+        let g = robot(4, 9);
+        let all: Vec<usize> = (0..g.n_bodies() * 4).collect();
+        assert_eq!(unidentifiable(&g, &all).len(), 4);
+        // masses and izz of every body, CoMs known: identifiable
+        let paper: Vec<usize> = (0..g.n_bodies())
+            .flat_map(|k| [BodyParam::Mass, BodyParam::Izz].map(|p| ParamId::new(k, p).index()))
+            .collect();
+        assert!(unidentifiable(&g, &paper).is_empty());
+        // the outmost body's CoM with its mass and izz, and the base: identifiable
+        let post: Vec<usize> = [
+            ParamId::new(0, BodyParam::Mass),
+            ParamId::new(0, BodyParam::Izz),
+            ParamId::new(4, BodyParam::Mass),
+            ParamId::new(4, BodyParam::Izz),
+            ParamId::new(4, BodyParam::ComX),
+            ParamId::new(4, BodyParam::ComY),
+        ]
+        .map(|id| id.index())
+        .to_vec();
+        assert!(unidentifiable(&g, &post).is_empty());
+        // two adjacent bodies with everything unknown: the point mass at their joint
+        let pair: Vec<usize> = (3..5)
+            .flat_map(|k| BodyParam::ALL.map(|p| ParamId::new(k, p).index()))
+            .collect();
+        let u = unidentifiable(&g, &pair);
+        assert_eq!(u.len(), 1);
+        let mass = |k| {
+            u[0].direction
+                .iter()
+                .find(|(c, _)| *c == ParamId::new(k, BodyParam::Mass).index())
+                .map(|&(_, a)| a)
+                .unwrap()
+        };
+        assert!((mass(3) + mass(4)).abs() < 1e-12, "{:?}", u[0]);
+    }
+}
