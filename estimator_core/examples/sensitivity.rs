@@ -161,7 +161,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
 
     // claim 6: the assumed CoM of the outmost arm swept
     let xs: Vec<f64> = (0..=8).map(|i| 1.5 + 0.25 * f64::from(i)).collect();
-    let ys: Vec<f64> = (0..=8).map(|i| 0.4 + 0.1 * f64::from(i)).collect();
+    let ys: Vec<f64> = (0..=8).map(|i| f64::from(4 + i) / 10.0).collect();
     let mut csv = String::from("scenario,method,com_x,com_y,parameter,error_pct\n");
     println!("\n### Claim 6: the assumed CoM of the outmost arm swept\n");
     println!("| scenario | method | parameter | final error over the sweep (min .. max) | at (1.5, 0.4) | at (3.5, 1.2) |");
