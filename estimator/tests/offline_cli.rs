@@ -297,3 +297,58 @@ fn rest_pose() -> [f64; shared_types::MAX_DOF] {
     q[..6].copy_from_slice(&[0.1, -0.2, 0.3, 0.5, -0.4, 0.6]);
     q
 }
+
+/// The CoM as an unknown through the CLI: `link3.com_x`, `link3.com_y` in the post-capture
+/// estimate (guess far off) become estimates.csv and sigmas.csv columns holding the CoM in m,
+/// converged to the truth (0.9, 0.3) m; a model asking for a CoM without its izz is refused.
+#[test]
+fn com_columns_hold_the_estimated_com() {
+    let dir = tempfile::tempdir().unwrap();
+    write_inputs(dir.path(), &common::samples(4000, Some(2000)));
+    let model = common::MODEL
+        .replace(
+            "estimate = [\"base.mass\", \"base.izz\", \"link3.mass\", \"link3.izz\"]",
+            "estimate = [\"base.mass\", \"base.izz\", \"link3.mass\", \"link3.izz\", \
+             \"link3.com_x\", \"link3.com_y\"]",
+        )
+        .replace(
+            "com = { \"link3\" = [0.9, 0.3] }",
+            "com = { \"link3\" = [0.4, -0.2] }",
+        );
+    std::fs::write(dir.path().join("model.toml"), &model).unwrap();
+    let out = offline_with(
+        dir.path(),
+        "samples.csv",
+        "e.csv",
+        &["--sigmas", dir.path().join("s.csv").to_str().unwrap()],
+    );
+    assert!(out.status.success(), "{}", stderr(&out));
+    let table = EstimatesTable::load(&dir.path().join("e.csv")).unwrap();
+    let sigmas = EstimatesTable::load(&dir.path().join("s.csv")).unwrap();
+    let col = |n: &str| table.names.iter().position(|c| c == n).unwrap();
+    let (cx, cy) = (col("link3.com_x"), col("link3.com_y"));
+    assert_eq!(&table.names[8..], ["link3.com_x", "link3.com_y"]);
+    // pre-capture the CoM is held known (sigma 0) at the model's [0.5, 0.0]
+    assert_eq!((table.rows[1000][cx], table.rows[1000][cy]), (0.5, 0.0));
+    assert_eq!(sigmas.rows[1000][cx], 0.0);
+    let last = table.rows.last().unwrap();
+    // measured below 1e-10 m (exact data)
+    assert!(
+        (last[cx] - 0.9).abs() < 1e-8 && (last[cy] - 0.3).abs() < 1e-8,
+        "{last:?}"
+    );
+    assert!(sigmas.rows.last().unwrap()[cx] > 0.0);
+
+    std::fs::write(
+        dir.path().join("model.toml"),
+        model.replace(", \"link3.izz\", \"link3.com_x\"", ", \"link3.com_x\""),
+    )
+    .unwrap();
+    let out = offline(dir.path(), "samples.csv", "f.csv");
+    assert!(!out.status.success());
+    let e = stderr(&out);
+    assert!(
+        e.contains("model.toml") && e.contains("\"link3.com_x\" is estimated but \"link3.izz\""),
+        "{e}"
+    );
+}
