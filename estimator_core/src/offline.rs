@@ -280,7 +280,10 @@ pub fn estimate_log<R: std::io::BufRead>(
             .iter()
             .zip(estimator.estimates())
             .zip(&names)
-            .filter(|((id, v), _)| unknown.contains(&id.index()) && (v.is_nan() || **v <= 0.0))
+            .filter(|((id, v), _)| {
+                // a CoM coordinate may be any sign; mass and izz must be positive
+                unknown.contains(&id.index()) && !id.param.is_com() && (v.is_nan() || **v <= 0.0)
+            })
             .map(|((_, v), n)| (n.clone(), *v))
             .collect();
         warnings.push(OfflineWarning::NonPhysical {

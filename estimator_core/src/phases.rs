@@ -275,12 +275,12 @@ impl Estimator {
     }
 
     /// Bit i set: reported parameter i is estimated in this phase but not yet excited (its
-    /// prior share is at least `identifiability::EXCITATION_SHARE`).
+    /// prior share is at least `identifiability::NOT_EXCITED_SHARE`).
     pub fn not_excited_mask(&self) -> u64 {
         (0..self.reported.len().min(64))
             .filter(|&i| {
                 self.prior_share(i)
-                    .is_some_and(|s| s.is_nan() || s >= identifiability::EXCITATION_SHARE)
+                    .is_some_and(|s| s.is_nan() || s >= identifiability::NOT_EXCITED_SHARE)
             })
             .fold(0, |m, i| m | 1 << i)
     }
