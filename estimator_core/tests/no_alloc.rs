@@ -57,6 +57,22 @@ fn noise_weighted_step_allocates_nothing_over_thousands_of_samples() {
     allocates_nothing(&common::model_with_noise());
 }
 
+#[test]
+fn step_with_an_unknown_com_allocates_nothing_over_thousands_of_samples() {
+    // the first-moment columns, the re-centring at capture, the mapped sigmas and the
+    // excitation mask, with and without the noise weighting
+    for noise in ["", common::NOISE] {
+        let text = common::MODEL.replace(
+            "estimate = [\"base.mass\", \"base.izz\", \"link3.mass\", \"link3.izz\"]",
+            "estimate = [\"base.mass\", \"base.izz\", \"link3.mass\", \"link3.izz\", \
+             \"link3.com_x\", \"link3.com_y\"]",
+        );
+        let model =
+            ModelFile::parse(&format!("{text}{noise}"), std::path::Path::new("com.toml")).unwrap();
+        allocates_nothing(&model);
+    }
+}
+
 fn allocates_nothing(model: &ModelFile) {
     let samples = common::samples(6000, Some(3000));
     let mut est = Estimator::new(model).unwrap();
@@ -73,6 +89,7 @@ fn allocates_nothing(model: &ModelFile) {
     let mut checkpoint_bytes = 0;
     for (tick, s) in samples.iter().enumerate() {
         captures += usize::from(est.step(s).unwrap().captured_now);
+        let _ = est.not_excited_mask();
         rejected += usize::from(est.step(&poisoned).is_err());
         if tick % 100 == 0 {
             checkpoint_bytes = est
