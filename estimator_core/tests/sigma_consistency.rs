@@ -72,3 +72,37 @@ fn noise_weighted_sigma_is_consistent_over_noise_draws() {
         assert!(p.rms() > 0.3, "{}: RMS error {}", p.name, p.rms());
     }
 }
+
+/// The same with the arm + debris CoM also unknown (guessed at the arm's pre-capture CoM
+/// (1, 0) m): the mapped sigmas of mass, izz about the CoM and CoM are honest by the end
+/// (measured ANEES 0.91-1.40 at 10 s) and conservative, never optimistic, while the
+/// uncertainty is still large (0.12-0.80 at 5 s, link4.mass sigma ~190 %: the first-order map
+/// of a wide distribution).
+#[test]
+fn mapped_sigmas_with_the_com_unknown_are_consistent_over_noise_draws() {
+    let sc = scenario("case2_postcapture_medium");
+    let truth = truth_run(&sc);
+    let mut model = sc.prior_model();
+    let link4 = model.robot.body_index("link4").unwrap();
+    model.robot.bodies[link4].com = [1.0, 0.0];
+    model.estimator.estimate.extend([
+        shared_types::ParamId::new(link4, shared_types::BodyParam::ComX),
+        shared_types::ParamId::new(link4, shared_types::BodyParam::ComY),
+    ]);
+    model.estimator.noise = Some(NOISE);
+    let weighted = consistency(&model, &truth, &NOISE, 1..=24, &[5.0, 10.0]);
+    for (k, t) in weighted.times.iter().enumerate() {
+        for p in &weighted.stats[k] {
+            let anees = p.anees();
+            eprintln!(
+                "CoM unknown, t = {t}: {}: ANEES {anees:.2}, RMS error {:.3}%, mean sigma {:.3}%",
+                p.name,
+                p.rms() * 100.0,
+                p.mean_sigma() * 100.0
+            );
+            assert_eq!(p.draws, 24);
+            let band = if *t < 10.0 { 0.0..=2.0 } else { 0.5..=2.0 };
+            assert!(band.contains(&anees), "t = {t}: {}: ANEES {anees}", p.name);
+        }
+    }
+}
