@@ -127,6 +127,16 @@ fn full_capture_heavy_with_the_debris_com_unknown() {
     check("full_capture_heavy", 40.0, 1e-2, 2e-5);
 }
 
+/// The shipped scenario of that run (`deploy/scenarios/full_capture_heavy_com_unknown.toml`)
+/// is the same model as the one built here.
+#[test]
+fn the_shipped_com_unknown_scenario_is_that_run() {
+    let shipped = scenario("full_capture_heavy_com_unknown").prior_model();
+    let mut built = com_unknown(&scenario("full_capture_heavy"));
+    built.robot.name.clone_from(&shipped.robot.name);
+    assert_eq!(shipped, built);
+}
+
 /// Claim 6 (Figs. 16-17) on a 5 x 5 grid of assumed CoMs of the outmost arm (x 1.5-3.5 m,
 /// y 0.4-1.2 m), cases II and III, final errors at 10 s. The paper's way (the assumed CoM held
 /// known) the base mass is far off: measured -92 % (medium) and -84 % (heavy) at (1.5, 0.4).
