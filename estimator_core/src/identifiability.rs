@@ -19,9 +19,9 @@
 //! the estimator holds. `P_jj / p0` (`Estimator::prior_share`) is the parameter's variance
 //! against the prior's: 1 before any data, small once the data held (forgetting-weighted, the
 //! last ~1 / (1 - lambda) samples) carry much more information on it than the prior. A
-//! parameter whose ratio is at least [`NOT_EXCITED_SHARE`] is *not excited*: the data held
-//! carry less than 100 times the prior's information on it (stricter than the warning of
-//! `estimator offline`, `offline::EXCITATION_SHARE` = 0.5: never informed at all in a phase).
+//! parameter whose ratio is at least [`NOT_EXCITED_SHARE`] (0.5) is *not excited*: the data
+//! held carry less information on it than the prior (the same limit as the warning of
+//! `estimator offline`, which names the parameters never informed in a phase).
 //! Its residual-based sigma can still be ~0
 //! (exact data at rest: 0 = 0), so it is reported with `estimate_flags::NOT_EXCITED` and never
 //! as converged. Directions no motion identifies are refused up front (above); directions the
@@ -31,9 +31,9 @@
 use nalgebra::DMatrix;
 use shared_types::{BodyParam, Geometry, ParamId, RobotModel};
 
-/// `P_jj / p0` at or above which a parameter is not excited: the information held on it is
-/// less than 100 times the prior's.
-pub const NOT_EXCITED_SHARE: f64 = 1e-2;
+/// `P_jj / p0` at or above which a parameter is not excited: the data held carry less
+/// information on it than the prior.
+pub const NOT_EXCITED_SHARE: f64 = 0.5;
 
 /// The structural null directions of the full parameter vector (theta, regressor column order,
 /// barycentric about the reference points `g.com`), one per joint.

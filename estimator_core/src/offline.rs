@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 
 /// A parameter whose variance never fell below this share of the prior's p0 in a phase was not
 /// excited: the data carried less information on it than the prior.
-pub const EXCITATION_SHARE: f64 = 0.5;
+pub const EXCITATION_SHARE: f64 = crate::identifiability::NOT_EXCITED_SHARE;
 
 /// Non-physical estimates are worth a warning when they are in the last row, or in more than
 /// this share of the rows (a transient of the first step or two, from the wide prior, is not).

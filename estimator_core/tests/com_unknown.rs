@@ -79,8 +79,8 @@ fn check(name: &str, settle_from: f64, settle_tol: f64, end_tol: f64) {
     let sc = scenario(name);
     let model = com_unknown(&sc);
     // the Fig. 2 runs end on weak excitation (0.5 N m on joint 1): with lambda = 0.99 the data
-    // held on base and link4 are few and those stay flagged not excited (measured), though
-    // exact data keep the estimates right
+    // held on the base (and, heavy, on link4) carry less information than the prior, and those
+    // stay flagged not excited (measured), though exact data keep the estimates right
     let excited_at_end = !name.starts_with("full_capture");
     for (param, worst, last) in errors(&sc, &model, settle_from, excited_at_end) {
         println!(

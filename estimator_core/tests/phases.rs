@@ -364,6 +364,6 @@ fn unexcited_parameters_are_flagged_and_excited_ones_are_not() {
         }
     }
     assert_eq!(est.not_excited_mask(), 0);
-    // measured: every parameter excited from sample 2 on (the prior share drops below 1e-2)
+    // every parameter excited within the first samples (the prior share drops below 0.5)
     assert!(first_excited.is_some_and(|i| i < 300), "{first_excited:?}");
 }

@@ -353,7 +353,7 @@ pub mod estimate_flags {
     /// The estimator resumed from a checkpoint at this tick (first estimate after a restart).
     pub const RESUMED: u32 = 1 << 5;
     /// At least one parameter estimated now is not excited: the data the estimator holds carry
-    /// less than 100 times the prior's information on it (which ones:
+    /// less information on it than the prior (which ones:
     /// [`super::Estimates::not_excited`]); that estimate is not converged, whatever its sigma.
     pub const NOT_EXCITED: u32 = 1 << 6;
     /// Any of these bits means the row must not be used as a valid estimate.
