@@ -222,6 +222,9 @@ impl Monitor {
         if e.flags & estimate_flags::NON_PHYSICAL != 0 {
             self.summary.totals.non_physical_rows += 1;
         }
+        if e.flags & estimate_flags::NOT_EXCITED != 0 {
+            self.summary.totals.not_excited_rows += 1;
+        }
         if e.flags & estimate_flags::COVARIANCE_RESET != 0 {
             self.summary.totals.covariance_reset_rows += 1;
         }

@@ -101,6 +101,8 @@ pub struct Totals {
     /// Rows flagged non-physical / covariance reset (`estimate_flags`): not valid estimates.
     pub non_physical_rows: u64,
     pub covariance_reset_rows: u64,
+    /// Rows with some estimated parameter not excited (`NOT_EXCITED`: not converged).
+    pub not_excited_rows: u64,
     /// Times a restarted estimator resumed from its checkpoint (each is a [`Frame::Resumed`]).
     pub resumes: u64,
     /// The estimator's final counters of out-of-order, stale and layout-mismatch messages.
@@ -566,8 +568,9 @@ impl RunSummary {
         let [ooo, stale, layout] = tot.estimator_rejections;
         s.push_str(&format!(
             "refused messages: {ooo} out of order, {stale} stale, {layout} layout mismatch; \
-             flagged (not valid): {} non-physical, {} covariance reset; {} repeated estimates ignored\n",
-            tot.non_physical_rows, tot.covariance_reset_rows, tot.repeated
+             flagged (not valid): {} non-physical, {} covariance reset; {} with a parameter not \
+             excited (not converged); {} repeated estimates ignored\n",
+            tot.non_physical_rows, tot.covariance_reset_rows, tot.not_excited_rows, tot.repeated
         ));
         if tot.truth_dropped > 0 || tot.csv_unwritten > 0 {
             s.push_str(&format!(
