@@ -25,6 +25,8 @@ pub struct KinematicsData {
     pub n_links: usize,
     /// body angle phi_k = theta + q1 + ... + qk (phi_0 = theta)
     pub angle: [f64; MAX_BODIES],
+    /// cos and sin of `angle`
+    pub cos_sin: [[f64; 2]; MAX_BODIES],
     /// body angular rate w_k = Jw_k qdot
     pub omega: [f64; MAX_BODIES],
     /// body angular acceleration alpha_k = Jw_k qddot
@@ -42,6 +44,7 @@ impl KinematicsData {
         KinematicsData {
             n_links: 0,
             angle: [0.0; MAX_BODIES],
+            cos_sin: [[1.0, 0.0]; MAX_BODIES],
             omega: [0.0; MAX_BODIES],
             alpha: [0.0; MAX_BODIES],
             origin: [[0.0; 2]; MAX_BODIES],
@@ -65,6 +68,7 @@ impl KinematicsData {
             }
             let (sn, cs) = phi.sin_cos();
             self.angle[k] = phi;
+            self.cos_sin[k] = [cs, sn];
             self.omega[k] = w;
             self.alpha[k] = al;
             self.origin[k] = origin;

@@ -519,11 +519,21 @@ impl Estimator {
             let id = self.reported[i];
             let r = self.geometry.com[id.body];
             self.estimates[i] = barycentric::reported_value(&self.theta, r, id);
+            let g = barycentric::reported_gradient(&self.theta, id);
+            let slots = self.body_slots[i];
+            let own = id.param.offset();
+            let alone = (0..4).all(|a| a == own || g[a] == 0.0 || slots[a].is_none());
             self.sigmas[i] = match self.reported_slot[i] {
                 None => 0.0,
+                // only the parameter's own column counts (its body's CoM known): P_jj
+                Some(j) if alone => {
+                    g[own].abs()
+                        * match &self.noise {
+                            None => self.rls.sigma(j),
+                            Some((_, bc)) => bc.sigma(j),
+                        }
+                }
                 Some(_) => {
-                    let g = barycentric::reported_gradient(&self.theta, id);
-                    let slots = self.body_slots[i];
                     let mut v = 0.0;
                     for a in 0..4 {
                         for b in 0..4 {

@@ -53,7 +53,7 @@ impl Regressor {
         self.n_dof = g.n_dof();
         self.n_params = g.n_bodies() * PARAMS_PER_BODY;
         for k in 0..g.n_bodies() {
-            let (sn, cs) = self.kinematics.angle[k].sin_cos();
+            let [cs, sn] = self.kinematics.cos_sin[k];
             for p in BodyParam::ALL {
                 let col = ParamId::new(k, p).index();
                 for dof in 0..self.n_dof {
