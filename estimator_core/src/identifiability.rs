@@ -67,7 +67,8 @@ pub struct Unidentifiable {
 }
 
 impl Unidentifiable {
-    /// The combination in words: `+1 link1.mass -1 base.mass -0.85 base.(m c_x) ...`, the
+    /// The combination in words: `+1 link1.mass -1 base.mass -0.85 base.mass*(com_x - guess)
+    /// ...`, the
     /// barycentric quantities named as in `shared_types::params` (first moment `m (c - r)` and
     /// izz about the reference point r, the CoM guess).
     pub fn describe(&self, robot: &RobotModel) -> String {
@@ -80,8 +81,8 @@ impl Unidentifiable {
                 let q = match id.param {
                     BodyParam::Mass => format!("{body}.mass"),
                     BodyParam::Izz => format!("{body}.izz (about its CoM guess)"),
-                    BodyParam::ComX => format!("{body}.mass*com_x"),
-                    BodyParam::ComY => format!("{body}.mass*com_y"),
+                    BodyParam::ComX => format!("{body}.mass*(com_x - guess)"),
+                    BodyParam::ComY => format!("{body}.mass*(com_y - guess)"),
                 };
                 format!("{a:+.4} {q}")
             })
