@@ -16,7 +16,7 @@ use crate::stats::DrawError;
 use estimator_core::StepError;
 use sensor_sim::sensors::{NoiseModel, Sensors};
 use sensor_sim::{Scenario, SimError, Simulator, Truth};
-use shared_types::{BodyParam, ParamId};
+use shared_types::ParamId;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::Mutex;
 use std::time::Instant;
@@ -32,10 +32,7 @@ pub fn truth_run(sc: &Scenario) -> Result<Vec<Truth>, SimError> {
 
 /// The true value of a parameter at a sample.
 pub fn true_value(truth: &Truth, id: ParamId) -> f64 {
-    match id.param {
-        BodyParam::Mass => truth.mass[id.body],
-        BodyParam::Izz => truth.izz[id.body],
-    }
+    truth.value(id)
 }
 
 /// One method ready to run: its estimator (cloned fresh per draw) and reported parameters.

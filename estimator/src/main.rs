@@ -182,9 +182,9 @@ fn run(a: RunArgs) -> ExitCode {
             eprintln!(
                 "estimator: {} ticks processed, {} incomplete, {} duplicates, {} gaps, {} invalid, \
                  {} rejected, {} deadline misses, {} out of order, {} stale, {} layout mismatch, \
-                 {} non-physical, {} covariance resets, {} beyond the horizon, {} gripper glitches, \
-                 {} checkpoints ({} failed, {} skipped: writer busy); {} budget misses, {} late \
-                 ticks ({} late arrivals, {} late completions), longest tick {:.1} us{}",
+                 {} non-physical, {} not excited, {} covariance resets, {} beyond the horizon, \
+                 {} gripper glitches, {} checkpoints ({} failed, {} skipped: writer busy); {} budget \
+                 misses, {} late ticks ({} late arrivals, {} late completions), longest tick {:.1} us{}",
                 c.complete,
                 c.incomplete,
                 c.duplicates,
@@ -196,6 +196,7 @@ fn run(a: RunArgs) -> ExitCode {
                 c.stale,
                 c.layout_mismatch,
                 s.non_physical,
+                s.not_excited,
                 s.covariance_resets,
                 c.beyond_horizon,
                 s.gripper_glitches,

@@ -1,15 +1,24 @@
 //! The estimation process of the paper's Fig. 2: pre-capture refinement of all IPs, then at
 //! capture (gripper closes) the unknown set switches, restart values and the new CoM apply and
 //! the covariance of the unknowns is reset; post-capture estimation of the changed IPs.
+//!
+//! theta is barycentric (`barycentric`): per body m, izz about the reference point r (the CoM
+//! in use, `geometry().com`) and the first moment h = m (c - r), so a CoM can be an unknown
+//! like any other IP (`<body>.com_x`, `.com_y`). What is published is mass, CoM and izz about
+//! the CoM, with sigmas mapped through the Jacobian of that map. At capture every body's
+//! reference point moves to its CoM estimate (h = 0): the post-capture guess of an unknown CoM
+//! is that estimate, or `[estimator.post_capture] com` where given.
 
+use crate::barycentric;
+use crate::identifiability;
 use crate::noise::{BiasCompensation, EquationNoise};
 use crate::prefilter::Prefilter;
 use crate::regressor::{KnownUnknownSplit, Regressor, RegressorMatrix};
 use crate::rls::Rls;
 use crate::state::EstimatorState;
 use shared_types::{
-    ColumnName, Geometry, ModelFile, ParamId, PostCaptureConfig, Quantity, RangeViolation,
-    RobotModel, Sample, SensorRange, MAX_DOF, MAX_PARAMS,
+    BodyParam, ColumnName, Geometry, ModelFile, ParamId, PostCaptureConfig, Quantity,
+    RangeViolation, RobotModel, Sample, SensorRange, MAX_DOF, MAX_PARAMS,
 };
 use std::fmt;
 
@@ -40,6 +49,21 @@ pub enum EstimatorError {
          (the noise weighting also compensates the bias the prefilter only reduces)"
     )]
     NoiseWithPrefilter,
+    #[error(
+        "with [estimator.noise], the CoM of \"{0}\" is estimated before the capture, so after \
+         it {0}.izz, {0}.com_x and {0}.com_y must be estimated too (the held-parameter \
+         uncertainty is carried for the paper's parameters, not for a CoM re-centred at capture)"
+    )]
+    NoiseHeldCom(String),
+    #[error(
+        "{section}: no motion can identify this combination of the unknowns (a point mass at a \
+         joint belongs to either body alike; Wensing et al. 2017): {combination}; hold one of \
+         these parameters known (e.g. one of the two bodies' CoM)"
+    )]
+    Unidentifiable {
+        section: &'static str,
+        combination: String,
+    },
 }
 
 /// A sample was rejected; the estimator state is untouched.
@@ -70,8 +94,11 @@ pub struct StepReport {
     pub captured_now: bool,
     /// Numerical breakdown of P: the update was dropped and P reset to p0 I (see `rls`).
     pub covariance_reset: bool,
-    /// Number of current unknowns outside their physical bounds (mass or izz <= 0): such
-    /// estimates must not be used as valid.
+    /// Number of current unknowns not (yet) excited by the data (`identifiability`): their
+    /// estimate is still largely the prior's, whatever the sigma says.
+    pub not_excited: usize,
+    /// Number of current unknowns of bodies that are not physical (mass <= 0 or izz about the
+    /// CoM <= 0, `barycentric::is_consistent`): such estimates must not be used as valid.
     pub non_physical: usize,
     /// The gripper bit is set but has not held for `gripper_debounce_samples` yet: the sample
     /// was not taken in (estimates unchanged).
@@ -114,6 +141,9 @@ pub struct Estimator {
     reported: Vec<ParamId>,
     /// index among the current unknowns of each reported parameter (None while held known)
     reported_slot: Vec<Option<usize>>,
+    /// index among the current unknowns of each of the reported parameter's body's
+    /// (m, izz_r, h_x, h_y) (the sigma maps through all of them)
+    body_slots: Vec<[Option<usize>; 4]>,
     estimates: Vec<f64>,
     sigmas: Vec<f64>,
 }
@@ -131,6 +161,19 @@ impl Estimator {
         if cfg.noise.is_some() && cfg.prefilter.is_some() {
             return Err(EstimatorError::NoiseWithPrefilter);
         }
+        if let (Some(_), Some(pc)) = (&cfg.noise, &cfg.post_capture) {
+            for id in cfg.estimate.iter().filter(|id| id.param.is_com()) {
+                let all = [BodyParam::Izz, BodyParam::ComX, BodyParam::ComY];
+                if !all
+                    .iter()
+                    .all(|&p| pc.estimate.contains(&ParamId::new(id.body, p)))
+                {
+                    let name = model.robot.bodies[id.body].name.clone();
+                    return Err(EstimatorError::NoiseHeldCom(name));
+                }
+            }
+        }
+        Self::check_identifiable(model)?;
         let mut theta = [0.0; MAX_PARAMS];
         model.robot.theta(&mut theta);
         let split = KnownUnknownSplit::new(&cfg.estimate);
@@ -170,6 +213,7 @@ impl Estimator {
             estimates: vec![0.0; reported.len()],
             sigmas: vec![0.0; reported.len()],
             reported_slot: vec![None; reported.len()],
+            body_slots: vec![[None; 4]; reported.len()],
             reported,
         };
         est.locate_reported();
@@ -177,12 +221,37 @@ impl Estimator {
         Ok(est)
     }
 
+    /// Refuses an unknown set that no motion identifies (`identifiability`), in each phase
+    /// with the a-priori CoMs of that phase.
+    fn check_identifiable(model: &ModelFile) -> Result<(), EstimatorError> {
+        let cfg = &model.estimator;
+        let mut g = model.robot.geometry();
+        let mut phases = vec![("estimator.estimate", g, &cfg.estimate)];
+        if let Some(pc) = &cfg.post_capture {
+            for &(body, com) in &pc.com {
+                g.com[body] = com;
+            }
+            phases.push(("estimator.post_capture.estimate", g, &pc.estimate));
+        }
+        for (section, g, estimate) in phases {
+            let unknown: Vec<usize> = estimate.iter().map(|id| id.index()).collect();
+            if let Some(u) = identifiability::unidentifiable(&g, &unknown).first() {
+                return Err(EstimatorError::Unidentifiable {
+                    section,
+                    combination: u.describe(&model.robot),
+                });
+            }
+        }
+        Ok(())
+    }
+
     /// The a-priori robot model.
     pub fn robot(&self) -> &RobotModel {
         &self.robot
     }
 
-    /// The geometry in use (the CoM of a body changes at capture).
+    /// The geometry in use; `com` holds the reference points of theta's barycentric parameters
+    /// (the a-priori CoMs, re-centred on the estimates at capture; see [`Estimator::theta`]).
     pub fn geometry(&self) -> &Geometry {
         &self.geometry
     }
@@ -227,17 +296,32 @@ impl Estimator {
         })
     }
 
-    /// Every parameter's value in use, in regressor column order.
+    /// Bit i set: reported parameter i is estimated in this phase but not yet excited (its
+    /// prior share is at least `identifiability::NOT_EXCITED_SHARE`).
+    pub fn not_excited_mask(&self) -> u64 {
+        (0..self.reported.len().min(64))
+            .filter(|&i| {
+                self.prior_share(i)
+                    .is_some_and(|s| s.is_nan() || s >= identifiability::NOT_EXCITED_SHARE)
+            })
+            .fold(0, |m, i| m | 1 << i)
+    }
+
+    /// Every parameter's value in use, in regressor column order, barycentric about the
+    /// reference points of [`Estimator::geometry`] (`barycentric`): the reported values are
+    /// [`Estimator::estimates`].
     pub fn theta(&self) -> &[f64] {
         &self.theta[..self.robot.n_params()]
     }
 
-    /// Number of current unknowns that are not physical (every IP here must be > 0).
+    /// Number of current unknowns whose body is not physical: mass <= 0 or izz about the CoM
+    /// <= 0 (`m izz_r - |h|^2 <= 0`), or not a number. Flagged, not projected: the filter's
+    /// state stays as the data drive it, and the estimates are marked not valid.
     pub fn non_physical(&self) -> usize {
         self.split
             .unknown()
             .iter()
-            .filter(|&&c| self.theta[c].is_nan() || self.theta[c] <= 0.0)
+            .filter(|&&c| !barycentric::is_consistent(&self.theta, ParamId::from_index(c).body))
             .count()
     }
 
@@ -309,6 +393,7 @@ impl Estimator {
                         captured_now: false,
                         covariance_reset: false,
                         non_physical: self.non_physical(),
+                        not_excited: self.not_excited_mask().count_ones() as usize,
                         gripper_pending: true,
                     });
                 }
@@ -380,6 +465,7 @@ impl Estimator {
             residual_norm: update.innovation_norm,
             captured_now,
             covariance_reset: update.covariance_reset,
+            not_excited: self.not_excited_mask().count_ones() as usize,
             non_physical: self.non_physical(),
             gripper_pending: false,
         })
@@ -420,6 +506,11 @@ impl Estimator {
         let Some(pc) = &self.post_capture else {
             return;
         };
+        // every body to the paper's parameters about its current CoM estimate (a no-op for
+        // bodies whose CoM was known), then the new a-priori CoMs and restart values
+        for k in 0..self.robot.n_bodies() {
+            barycentric::recentre(&mut self.theta, &mut self.geometry.com[k], k);
+        }
         for &(body, com) in &pc.com {
             self.geometry.com[body] = com;
         }
@@ -451,18 +542,57 @@ impl Estimator {
 
     /// Where each reported parameter sits among the current unknowns (after the split changed).
     fn locate_reported(&mut self) {
-        for (slot, id) in self.reported_slot.iter_mut().zip(&self.reported) {
-            *slot = self.split.unknown().iter().position(|&u| u == id.index());
+        let unknown = self.split.unknown();
+        let slot_of = |col: usize| unknown.iter().position(|&u| u == col);
+        for (i, id) in self.reported.iter().enumerate() {
+            self.reported_slot[i] = slot_of(id.index());
+            self.body_slots[i] = barycentric::columns(id.body).map(slot_of);
         }
     }
 
+    /// Covariance of the current unknowns `a` and `b` (slots).
+    fn covariance(&self, a: usize, b: usize) -> f64 {
+        match &self.noise {
+            None => self.rls.scaled_covariance(a, b),
+            Some((_, bc)) => bc.covariance()[(a, b)],
+        }
+    }
+
+    /// The reported values (mass, CoM, izz about the CoM) and their sigmas: the covariance of
+    /// the body's barycentric unknowns mapped by the gradient of the reported value.
     fn publish(&mut self) {
-        for (i, id) in self.reported.iter().enumerate() {
-            self.estimates[i] = self.theta[id.index()];
-            self.sigmas[i] = self.reported_slot[i].map_or(0.0, |j| match &self.noise {
-                None => self.rls.sigma(j),
-                Some((_, bc)) => bc.sigma(j),
-            });
+        for i in 0..self.reported.len() {
+            let id = self.reported[i];
+            let r = self.geometry.com[id.body];
+            self.estimates[i] = barycentric::reported_value(&self.theta, r, id);
+            let g = barycentric::reported_gradient(&self.theta, id);
+            let slots = self.body_slots[i];
+            let own = id.param.offset();
+            let alone = (0..4).all(|a| a == own || g[a] == 0.0 || slots[a].is_none());
+            self.sigmas[i] = match self.reported_slot[i] {
+                None => 0.0,
+                // only the parameter's own column counts (its body's CoM known): P_jj
+                Some(j) if alone => {
+                    g[own].abs()
+                        * match &self.noise {
+                            None => self.rls.sigma(j),
+                            Some((_, bc)) => bc.sigma(j),
+                        }
+                }
+                Some(_) => {
+                    let mut v = 0.0;
+                    for a in 0..4 {
+                        for b in 0..4 {
+                            if let (Some(sa), Some(sb)) = (slots[a], slots[b]) {
+                                if g[a] != 0.0 && g[b] != 0.0 {
+                                    v += g[a] * g[b] * self.covariance(sa, sb);
+                                }
+                            }
+                        }
+                    }
+                    v.max(0.0).sqrt()
+                }
+            };
         }
     }
 }

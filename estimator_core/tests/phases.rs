@@ -5,6 +5,7 @@
 mod common;
 
 use estimator_core::{Estimator, Phase, StepError};
+use shared_types::{BodyParam, ParamId};
 
 fn rel_err(est: &Estimator, truth: &[f64]) -> Vec<f64> {
     est.reported_params()
@@ -46,7 +47,7 @@ fn converges_before_and_after_capture() {
     let held = est
         .reported_params()
         .iter()
-        .position(|id| id.index() == 2)
+        .position(|id| *id == ParamId::new(1, BodyParam::Mass))
         .unwrap();
     assert_eq!(est.sigmas()[held], 0.0);
 }
@@ -101,7 +102,7 @@ fn noise_weighting_stays_within_its_sigma_on_exact_data_through_a_capture() {
     let held = est
         .reported_params()
         .iter()
-        .position(|id| id.index() == 2)
+        .position(|id| *id == ParamId::new(1, BodyParam::Mass))
         .unwrap();
     assert_eq!(est.sigmas()[held], 0.0);
 }
@@ -263,4 +264,112 @@ fn ten_minute_zero_excitation_hold_neither_winds_up_nor_moves_estimates() {
     let err = rel_err(&est, &common::truth(false));
     // measured 4.5e-14
     assert!(err.iter().all(|e| *e < 5e-13), "after the hold: {err:?}");
+}
+
+/// The CoM of the captured body as an unknown (barycentric parameters): from a wrong guess
+/// the mass, the izz about the CoM and the CoM itself converge to the truth, reported in those
+/// terms, with sigmas mapped from the first moments.
+#[test]
+fn an_unknown_com_after_capture_converges_from_a_wrong_guess() {
+    let text = common::MODEL
+        .replace(
+            "estimate = [\"base.mass\", \"base.izz\", \"link3.mass\", \"link3.izz\"]",
+            "estimate = [\"base.mass\", \"base.izz\", \"link3.mass\", \"link3.izz\", \
+             \"link3.com_x\", \"link3.com_y\"]",
+        )
+        .replace(
+            "com = { \"link3\" = [0.9, 0.3] }",
+            "com = { \"link3\" = [0.5, 0.0] }",
+        );
+    let model = shared_types::ModelFile::parse(&text, std::path::Path::new("com.toml")).unwrap();
+    let samples = common::samples(6000, Some(3000));
+    let mut est = Estimator::new(&model).unwrap();
+    for s in &samples[..3001] {
+        est.step(s).unwrap();
+    }
+    let reported = est.reported_params().to_vec();
+    let slot = |p| {
+        reported
+            .iter()
+            .position(|id| *id == ParamId::new(3, p))
+            .unwrap()
+    };
+    let (cx, cy) = (slot(BodyParam::ComX), slot(BodyParam::ComY));
+    // the guess is the reference point; the estimate moves off it from the first sample on
+    assert_eq!(est.geometry().com[3], [0.5, 0.0]);
+    assert!(est.sigmas()[cx] > 0.0 && est.sigmas()[cy] > 0.0);
+    for s in &samples[3001..] {
+        est.step(s).unwrap();
+    }
+    let mut truth = common::truth(true);
+    truth[ParamId::new(3, BodyParam::ComX).index()] = 0.9;
+    truth[ParamId::new(3, BodyParam::ComY).index()] = 0.3;
+    let err = rel_err(&est, &truth);
+    // measured below 1e-9 (exact data)
+    assert!(err.iter().all(|e| *e < 1e-8), "post-capture errors {err:?}");
+    assert_eq!(est.non_physical(), 0);
+    for j in [cx, cy, slot(BodyParam::Izz)] {
+        assert!(est.sigmas()[j] > 0.0 && est.sigmas()[j] < 1e-6, "sigma {j}");
+    }
+}
+
+/// A set of unknowns no motion identifies (link2's and link3's CoM unknown together: a point
+/// mass at joint 3 belongs to either) is refused naming the combination; one CoM alone is not.
+#[test]
+fn an_unidentifiable_set_of_unknowns_is_refused_naming_the_combination() {
+    let pre = "estimate = [\"base.mass\", \"base.izz\", \"link1.mass\", \"link1.izz\", \
+               \"link2.mass\", \"link2.izz\", \"link3.mass\", \"link3.izz\"]";
+    let text = common::MODEL.replace(
+        pre,
+        "estimate = [\"link2.mass\", \"link2.izz\", \"link2.com_x\", \"link2.com_y\", \
+         \"link3.mass\", \"link3.izz\", \"link3.com_x\", \"link3.com_y\"]",
+    );
+    let model = shared_types::ModelFile::parse(&text, std::path::Path::new("u.toml")).unwrap();
+    let e = Estimator::new(&model).unwrap_err().to_string();
+    assert!(
+        e.contains("estimator.estimate")
+            && e.contains("link2.mass")
+            && e.contains("link3.mass")
+            && e.contains("no motion can identify"),
+        "{e}"
+    );
+    let one = common::MODEL.replace(
+        pre,
+        "estimate = [\"link2.mass\", \"link2.izz\", \"link3.mass\", \"link3.izz\", \
+         \"link3.com_x\", \"link3.com_y\"]",
+    );
+    let model = shared_types::ModelFile::parse(&one, std::path::Path::new("o.toml")).unwrap();
+    assert!(Estimator::new(&model).is_ok());
+}
+
+/// Excitation online: a robot at rest with no force gives exact, consistent equations (0 = 0)
+/// and so a residual-based sigma of 0, yet teaches nothing: every unknown stays flagged not
+/// excited. The well-excited stream leaves none flagged.
+#[test]
+fn unexcited_parameters_are_flagged_and_excited_ones_are_not() {
+    let model = common::model();
+    let mut est = Estimator::new(&model).unwrap();
+    let n = est.reported_params().len();
+    let all = (1u64 << n) - 1;
+    assert_eq!(est.not_excited_mask(), all);
+    let mut rest = shared_types::Sample::zeroed(3);
+    for i in 0..1000 {
+        rest.t = i as f64 * 0.01;
+        let report = est.step(&rest).unwrap();
+        assert_eq!(report.not_excited, n);
+    }
+    assert_eq!(est.not_excited_mask(), all);
+    assert!(est.sigmas().iter().all(|s| *s == 0.0));
+
+    let samples = common::samples(3000, None);
+    let mut est = Estimator::new(&model).unwrap();
+    let mut first_excited = None;
+    for (i, s) in samples.iter().enumerate() {
+        if est.step(s).unwrap().not_excited == 0 && first_excited.is_none() {
+            first_excited = Some(i);
+        }
+    }
+    assert_eq!(est.not_excited_mask(), 0);
+    // every parameter excited within the first samples (the prior share drops below 0.5)
+    assert!(first_excited.is_some_and(|i| i < 300), "{first_excited:?}");
 }

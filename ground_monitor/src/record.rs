@@ -36,6 +36,8 @@ pub struct Row {
     pub t: f64,
     pub phase: u8,
     pub flags: u32,
+    /// Bit i set: parameter i estimated but not yet excited (`Estimates::not_excited`).
+    pub not_excited: u64,
     pub values: Vec<f64>,
     pub sigmas: Vec<f64>,
     /// True value of each parameter at this tick (evaluation runs only).
@@ -58,6 +60,7 @@ impl Row {
             t: 0.0,
             phase: 0,
             flags: 0,
+            not_excited: 0,
             values: Vec::new(),
             sigmas: Vec::new(),
             truth: None,
@@ -98,6 +101,8 @@ pub struct Totals {
     /// Rows flagged non-physical / covariance reset (`estimate_flags`): not valid estimates.
     pub non_physical_rows: u64,
     pub covariance_reset_rows: u64,
+    /// Rows with some estimated parameter not excited (`NOT_EXCITED`: not converged).
+    pub not_excited_rows: u64,
     /// Times a restarted estimator resumed from its checkpoint (each is a [`Frame::Resumed`]).
     pub resumes: u64,
     /// The estimator's final counters of out-of-order, stale and layout-mismatch messages.
@@ -563,8 +568,9 @@ impl RunSummary {
         let [ooo, stale, layout] = tot.estimator_rejections;
         s.push_str(&format!(
             "refused messages: {ooo} out of order, {stale} stale, {layout} layout mismatch; \
-             flagged (not valid): {} non-physical, {} covariance reset; {} repeated estimates ignored\n",
-            tot.non_physical_rows, tot.covariance_reset_rows, tot.repeated
+             flagged (not valid): {} non-physical, {} covariance reset; {} with a parameter not \
+             excited (not converged); {} repeated estimates ignored\n",
+            tot.non_physical_rows, tot.covariance_reset_rows, tot.not_excited_rows, tot.repeated
         ));
         if tot.truth_dropped > 0 || tot.csv_unwritten > 0 {
             s.push_str(&format!(
@@ -636,6 +642,7 @@ mod tests {
             t,
             phase: 0,
             flags: 0,
+            not_excited: 0,
             values: vec![v],
             sigmas: vec![0.0],
             truth: truth.map(|x| vec![x]),

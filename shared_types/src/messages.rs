@@ -17,14 +17,14 @@ use crate::sample_log::Sample;
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Version of every layout in this module. Bump on any change to a payload or the header.
-pub const LAYOUT_VERSION: u32 = 4;
+pub const LAYOUT_VERSION: u32 = 5;
 
 /// Longest UTF-8 name (parameter, model, process message) carried in a payload.
 pub const NAME_LEN: usize = 48;
 
 /// The user header of every message: sequence number and times.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("space_robot.MsgHeader.v4")]
+#[type_name("space_robot.MsgHeader.v5")]
 #[repr(C)]
 pub struct MsgHeader {
     /// [`LAYOUT_VERSION`] of the sender.
@@ -116,7 +116,7 @@ impl Sensor {
 
 /// Resolvers: joint angles q1..qn (rad, unwrapped).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("space_robot.Resolver.v4")]
+#[type_name("space_robot.Resolver.v5")]
 #[repr(C)]
 pub struct Resolver {
     pub n_links: u32,
@@ -125,7 +125,7 @@ pub struct Resolver {
 
 /// Tachometers: joint rates dq1..dqn (rad/s).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("space_robot.Tachometer.v4")]
+#[type_name("space_robot.Tachometer.v5")]
 #[repr(C)]
 pub struct Tachometer {
     pub n_links: u32,
@@ -134,7 +134,7 @@ pub struct Tachometer {
 
 /// Accelerometers: joint accelerations ddq1..ddqn (rad/s^2) and base ddx, ddy, ddtheta.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("space_robot.Accelerometer.v4")]
+#[type_name("space_robot.Accelerometer.v5")]
 #[repr(C)]
 pub struct Accelerometer {
     pub n_links: u32,
@@ -144,7 +144,7 @@ pub struct Accelerometer {
 
 /// Base navigation: pose x, y, theta (m, m, rad) and rates dx, dy, dtheta.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("space_robot.BaseNav.v4")]
+#[type_name("space_robot.BaseNav.v5")]
 #[repr(C)]
 pub struct BaseNav {
     pub pose: [f64; BASE_DOF],
@@ -154,7 +154,7 @@ pub struct BaseNav {
 /// Actuator telemetry: applied joint torques, base generalized forces fx, fy, torque_base,
 /// gripper state (1 = closed / captured).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("space_robot.Actuator.v4")]
+#[type_name("space_robot.Actuator.v5")]
 #[repr(C)]
 pub struct Actuator {
     pub n_links: u32,
@@ -281,7 +281,7 @@ impl Actuator {
 
 /// A fixed-capacity UTF-8 name.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
-#[type_name("space_robot.Name.v4")]
+#[type_name("space_robot.Name.v5")]
 #[repr(C)]
 pub struct Name {
     pub len: u32,
@@ -343,8 +343,9 @@ pub mod estimate_flags {
     pub const STEP_REJECTED: u32 = 1 << 1;
     /// At least one sensor is currently silent (see the estimator status).
     pub const SENSOR_SILENT: u32 = 1 << 2;
-    /// At least one current unknown is outside its physical bounds (mass or izz <= 0): the
-    /// values are the filter's state, not a valid estimate.
+    /// At least one body with current unknowns is not physical (mass <= 0, or izz about the
+    /// CoM <= 0, i.e. `m izz_r - |m (c - r)|^2 <= 0`): the values are the filter's state, not a
+    /// valid estimate.
     pub const NON_PHYSICAL: u32 = 1 << 3;
     /// The covariance lost positive definiteness at this tick and was reset to p0 I (the
     /// update was dropped): sigmas are the prior's, not a valid confidence.
@@ -354,6 +355,10 @@ pub mod estimate_flags {
     /// The gripper bit is set but has not held for `gripper_debounce_samples` yet: this tick's
     /// sample was not taken in (estimates unchanged).
     pub const GRIPPER_PENDING: u32 = 1 << 6;
+    /// At least one parameter estimated now is not excited: the data the estimator holds carry
+    /// less information on it than the prior (which ones:
+    /// [`super::Estimates::not_excited`]); that estimate is not converged, whatever its sigma.
+    pub const NOT_EXCITED: u32 = 1 << 7;
     /// Any of these bits means the row must not be used as a valid estimate.
     pub const NOT_VALID: u32 = STEP_REJECTED | NON_PHYSICAL | COVARIANCE_RESET;
 
@@ -367,6 +372,7 @@ pub mod estimate_flags {
             (COVARIANCE_RESET, "covariance-reset"),
             (RESUMED, "resumed"),
             (GRIPPER_PENDING, "gripper-pending"),
+            (NOT_EXCITED, "not-excited"),
         ]
         .into_iter()
         .filter(move |(b, _)| flags & b != 0)
@@ -376,7 +382,7 @@ pub mod estimate_flags {
 
 /// One estimator output per tick: every reported parameter, its standard deviation from P.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("space_robot.Estimates.v4")]
+#[type_name("space_robot.Estimates.v5")]
 #[repr(C)]
 pub struct Estimates {
     /// Number of valid entries in `value` / `sigma` (the reported parameters, in order).
@@ -387,6 +393,8 @@ pub struct Estimates {
     /// [`estimate_flags`] bits.
     pub flags: u32,
     pub _pad2: u32,
+    /// Bit i set: reported parameter i is estimated now but not yet excited.
+    pub not_excited: u64,
     pub value: [f64; MAX_PARAMS],
     pub sigma: [f64; MAX_PARAMS],
     /// Norm of the prediction residual of this tick (tau - Y theta).
@@ -407,6 +415,7 @@ impl Estimates {
             _pad: [0; 3],
             flags: 0,
             _pad2: 0,
+            not_excited: 0,
             value: [0.0; MAX_PARAMS],
             sigma: [0.0; MAX_PARAMS],
             residual_norm: 0.0,
@@ -426,7 +435,7 @@ impl Estimates {
 /// What the estimator estimates: published once with history, so a late monitor still knows
 /// the column names of the estimates CSV.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("space_robot.EstimatorInfo.v4")]
+#[type_name("space_robot.EstimatorInfo.v5")]
 #[repr(C)]
 pub struct EstimatorInfo {
     pub n_links: u32,
@@ -479,14 +488,18 @@ impl EstimatorInfo {
 
 /// The simulator's true inertia parameters at a tick (evaluation runs only).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("space_robot.Truth.v4")]
+#[type_name("space_robot.Truth.v5")]
 #[repr(C)]
 pub struct Truth {
     pub n_bodies: u32,
     pub captured: u8,
     pub _pad: [u8; 3],
     pub mass: [f64; MAX_BODIES],
+    /// about the body's CoM
     pub izz: [f64; MAX_BODIES],
+    /// CoM in the body frame (m)
+    pub com_x: [f64; MAX_BODIES],
+    pub com_y: [f64; MAX_BODIES],
 }
 
 impl Truth {
@@ -497,6 +510,8 @@ impl Truth {
         Some(match p.param {
             BodyParam::Mass => self.mass[p.body],
             BodyParam::Izz => self.izz[p.body],
+            BodyParam::ComX => self.com_x[p.body],
+            BodyParam::ComY => self.com_y[p.body],
         })
     }
 }
@@ -534,7 +549,7 @@ impl ProcessState {
 
 /// Heartbeat and counters of one process (each process has its own status service).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("space_robot.Status.v4")]
+#[type_name("space_robot.Status.v5")]
 #[repr(C)]
 pub struct Status {
     /// [`ProcessKind`] as u32.
@@ -573,6 +588,8 @@ pub struct Status {
     pub non_physical: u64,
     /// Estimator: covariance resets (P lost positive definiteness) so far.
     pub covariance_resets: u64,
+    /// Estimator: estimates published with some parameter not yet excited (`NOT_EXCITED`).
+    pub not_excited: u64,
     /// Estimator: 1 if this instance resumed from a checkpoint; then `resume_tick` is the
     /// checkpoint's tick (the first tick it needs is `resume_tick + 1`).
     pub resumed: u32,
@@ -623,6 +640,7 @@ impl Status {
             layout_mismatch: 0,
             non_physical: 0,
             covariance_resets: 0,
+            not_excited: 0,
             resumed: 0,
             instance: std::process::id(),
             resume_tick: 0,
