@@ -126,8 +126,9 @@ pub struct Estimator {
     regressor: Regressor,
     prefilter: Option<Prefilter>,
     /// `[estimator.noise]`: the equations' noise (whitening) and the errors-in-variables
-    /// compensation (`noise`); None: the paper's unit-weight RLS
-    noise: Option<(EquationNoise, BiasCompensation)>,
+    /// compensation (`noise`); None: the paper's unit-weight RLS. Boxed (136 KiB): the
+    /// `Estimator` stays small enough to move on a thread's stack
+    noise: Option<Box<(EquationNoise, BiasCompensation)>>,
     /// the a-priori parameters (the noise weighting falls back on them when the current
     /// estimates make the row covariance singular)
     theta_prior: [f64; MAX_PARAMS],
@@ -199,10 +200,10 @@ impl Estimator {
             prefilter: cfg.prefilter.as_ref().map(Prefilter::new),
             noise: cfg.noise.as_ref().map(|n| {
                 let theta_u = &theta_u[..n_unknown];
-                (
+                Box::new((
                     EquationNoise::new(n),
                     BiasCompensation::new(theta_u, cfg.p0),
-                )
+                ))
             }),
             theta_prior: theta,
             sensor_range: cfg.sensor_range,
@@ -290,7 +291,7 @@ impl Estimator {
     /// is held known. With `[estimator.noise]` the variance of the reported (compensated)
     /// estimate, else that of the RLS's P.
     pub fn prior_share(&self, reported: usize) -> Option<f64> {
-        self.reported_slot[reported].map(|j| match &self.noise {
+        self.reported_slot[reported].map(|j| match self.noise.as_deref() {
             None => self.rls.variance(j) / self.p0,
             Some((_, bc)) => bc.covariance()[(j, j)] / self.p0,
         })
@@ -353,7 +354,7 @@ impl Estimator {
         if let Some(f) = &mut self.prefilter {
             f.restore(c.prefilter_primed, &c.prefilter, n_dof, n_params);
         }
-        if let Some((_, bc)) = &mut self.noise {
+        if let Some((_, bc)) = self.noise.as_deref_mut() {
             bc.restore(c.rls_theta.len(), &c.noise);
         }
         self.phase = if c.post_capture {
@@ -373,7 +374,7 @@ impl Estimator {
 
     /// With `[estimator.noise]`: the bias-compensation state (`noise` module).
     pub fn bias_compensation(&self) -> Option<&BiasCompensation> {
-        self.noise.as_ref().map(|(_, bc)| bc)
+        self.noise.as_deref().map(|(_, bc)| bc)
     }
 
     /// Takes in one sample (paper eq. 31 + RLS). A rejected sample leaves the state untouched.
@@ -422,7 +423,7 @@ impl Estimator {
             &mut self.rhs,
         );
         let rows = self.regressor.n_dof();
-        if let Some((equations, bc)) = &mut self.noise {
+        if let Some((equations, bc)) = self.noise.as_deref_mut() {
             let (g, split, h) = (&self.geometry, &self.split, bc.covariance());
             let theta = if equations.linearize(g, s, &self.theta, split, h) {
                 &self.theta
@@ -434,7 +435,7 @@ impl Estimator {
             equations.whiten(&self.split, &mut self.y_u, &mut self.rhs, theta);
         }
         let update = self.rls.update(&self.y_u, &self.rhs, rows);
-        match &mut self.noise {
+        match self.noise.as_deref_mut() {
             None => {
                 for (j, &c) in self.split.unknown().iter().enumerate() {
                     self.theta[c] = self.rls.theta()[j];
@@ -526,7 +527,7 @@ impl Estimator {
             theta_u[j] = self.theta[c];
         }
         self.rls.reset(&theta_u[..n], self.p0);
-        if let Some((_, bc)) = &mut self.noise {
+        if let Some((_, bc)) = self.noise.as_deref_mut() {
             // a held parameter given a restart value is held at that value, not at its estimate
             let restarted: heapless::Vec<usize, MAX_PARAMS> =
                 pc.initial.iter().map(|(id, _)| id.index()).collect();
@@ -552,7 +553,7 @@ impl Estimator {
 
     /// Covariance of the current unknowns `a` and `b` (slots).
     fn covariance(&self, a: usize, b: usize) -> f64 {
-        match &self.noise {
+        match self.noise.as_deref() {
             None => self.rls.scaled_covariance(a, b),
             Some((_, bc)) => bc.covariance()[(a, b)],
         }
@@ -574,7 +575,7 @@ impl Estimator {
                 // only the parameter's own column counts (its body's CoM known): P_jj
                 Some(j) if alone => {
                     g[own].abs()
-                        * match &self.noise {
+                        * match self.noise.as_deref() {
                             None => self.rls.sigma(j),
                             Some((_, bc)) => bc.sigma(j),
                         }
