@@ -284,7 +284,9 @@ fn an_unknown_com_after_capture_converges_from_a_wrong_guess() {
     let model = shared_types::ModelFile::parse(&text, std::path::Path::new("com.toml")).unwrap();
     let samples = common::samples(6000, Some(3000));
     let mut est = Estimator::new(&model).unwrap();
-    for s in &samples[..3001] {
+    // the capture takes effect once the gripper bit has held `gripper_debounce_samples` (3)
+    let captured = 3000 + 3;
+    for s in &samples[..captured] {
         est.step(s).unwrap();
     }
     let reported = est.reported_params().to_vec();
@@ -298,7 +300,7 @@ fn an_unknown_com_after_capture_converges_from_a_wrong_guess() {
     // the guess is the reference point; the estimate moves off it from the first sample on
     assert_eq!(est.geometry().com[3], [0.5, 0.0]);
     assert!(est.sigmas()[cx] > 0.0 && est.sigmas()[cy] > 0.0);
-    for s in &samples[3001..] {
+    for s in &samples[captured..] {
         est.step(s).unwrap();
     }
     let mut truth = common::truth(true);
