@@ -32,6 +32,28 @@ enum Command {
         #[arg(long, value_name = "SIGMAS_CSV")]
         sigmas: Option<PathBuf>,
     },
+    /// Write the Cramer-Rao bound of a sample log (INTERFACE.md): per parameter estimated in
+    /// the phase in force, the 1-sigma lower bound on any unbiased estimate from the samples
+    /// so far, the initial state unknown, at the model's parameter values and noise
+    Crb {
+        /// model file (TOML, INTERFACE.md) with [estimator.noise]: the parameter values at
+        /// which the bound is taken (the truth, for a simulated log) and the sensor noise
+        #[arg(long, value_name = "FILE")]
+        model: PathBuf,
+        /// sample log (CSV, INTERFACE.md)
+        #[arg(long, value_name = "FILE")]
+        input: PathBuf,
+        /// bound CSV to write: the header of estimates.csv, 0 for a parameter held known
+        #[arg(long, value_name = "FILE")]
+        output: PathBuf,
+        /// seconds between rows (and a row at the last sample)
+        #[arg(long, value_name = "SECONDS", default_value_t = 1.0)]
+        every: f64,
+        /// also write the bound from the per-sample (equation-error) information only, in
+        /// the same form: the best any acceleration-regressor method such as RLS can do
+        #[arg(long, value_name = "FILE")]
+        equation_error: Option<PathBuf>,
+    },
     /// Run as the flight process: subscribe to the sensor services, publish estimates.
     Run(RunArgs),
 }
@@ -190,6 +212,35 @@ fn run(a: RunArgs) -> ExitCode {
 fn main() -> ExitCode {
     match Cli::parse().command {
         Command::Run(args) => run(args),
+        Command::Crb {
+            model,
+            input,
+            output,
+            every,
+            equation_error,
+        } => match (estimator_core::crb_run::CrbRun {
+            model: &model,
+            input: &input,
+            output: &output,
+            equation_error: equation_error.as_deref(),
+            every,
+        })
+        .run()
+        {
+            Ok(table) => {
+                eprintln!(
+                    "estimator: bound of {} parameters at {} instants -> {}",
+                    table.names.len(),
+                    table.rows.len(),
+                    output.display()
+                );
+                ExitCode::SUCCESS
+            }
+            Err(e) => {
+                eprintln!("estimator: error: {e}");
+                ExitCode::FAILURE
+            }
+        },
         Command::Offline {
             model,
             input,

@@ -54,15 +54,25 @@
 //! - [`state`]: the estimator's dynamic state, restored from a checkpoint.
 //! - [`checkpoint`]: postcard snapshots of the whole estimator state, bound to the model.
 //! - [`offline`]: a sample log in, an estimates CSV out.
+//! - [`dynamics`]: forward dynamics `M qddot + h = Q` from the parameters, one RK4 step.
+//! - [`output_error`]: the measured trajectory as the response to the logged forces, its
+//!   sensitivities, a Gauss-Newton pass and the batch maximum-likelihood fit.
+//! - [`sqrt_info`]: square-root information (Givens QR) least squares.
+//! - [`crb`]: the Cramer-Rao bound as a function of time; [`crb_run`]: `estimator crb`.
 
 pub mod checkpoint;
+pub mod crb;
+pub mod crb_run;
+pub mod dynamics;
 pub mod kinematics;
 pub mod noise;
 pub mod offline;
+pub mod output_error;
 pub mod phases;
 pub mod prefilter;
 pub mod regressor;
 pub mod rls;
+pub mod sqrt_info;
 pub mod state;
 
 pub use phases::{Estimator, EstimatorError, Phase, StepError, StepReport};

@@ -5,6 +5,7 @@
 #![allow(dead_code)]
 
 pub mod monte_carlo;
+pub mod two_link;
 
 use estimator_core::regressor::Regressor;
 use shared_types::{ModelFile, Sample, BASE_DOF, MAX_PARAMS};

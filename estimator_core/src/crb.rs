@@ -1,0 +1,216 @@
+//! The Cramer-Rao bound of the output-error model (NOISE.md section 1; INTERFACE.md
+//! `estimator crb`): Fisher information `F = sum_k S_k' R^-1 S_k` of the samples up to `t` for the
+//! unknowns `(x_s, theta_u)` (start state of the phase unknown, estimated jointly), accumulated
+//! in square-root form (`sqrt_info`); the 1-sigma bound of each parameter is its marginal
+//! `sqrt((F^-1)_jj)`. The sensitivities are those of the model's parameter values, linearised
+//! at each sample's measured state (on noise-free data: the true trajectory).
+//!
+//! Also the per-sample (equation-error) information: each sample on its own, its state a
+//! nuisance of that sample only (what any acceleration-regressor method can extract at best).
+//!
+//! Phases as the estimator's (`phases`): from the capture on, the post-capture unknowns at the
+//! model's post-capture values, from the first captured sample with a new unknown start state.
+
+use crate::dynamics::DynamicsError;
+use crate::output_error::{measured_state, OutputModel, Pass};
+use crate::sqrt_info::{SqrtInfo, MAX_Z};
+use shared_types::{ModelFile, Sample, MAX_PARAMS};
+
+/// Failure of [`bound`].
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum CrbError {
+    #[error("the model has no [estimator.noise]: the bound needs the sensor noise")]
+    NoNoise,
+    #[error("no samples")]
+    Empty,
+    #[error("--every = {0}: must be a positive number of seconds")]
+    Every(f64),
+    #[error("sample {index} (t = {t} s): {source}")]
+    Dynamics {
+        index: usize,
+        t: f64,
+        source: DynamicsError,
+    },
+    #[error(
+        "sample {index} (t = {t} s): the gripper closed but the model has no \
+         [estimator.post_capture] section"
+    )]
+    CaptureWithoutPostCapture { index: usize, t: f64 },
+}
+
+/// One row of the bound: at `t`, per reported parameter (estimates.csv order), the 1-sigma
+/// bound in parameter units (0 for a parameter held known in the phase; infinite while the
+/// samples so far cannot determine it).
+#[derive(Debug, Clone, PartialEq)]
+pub struct CrbRow {
+    pub t: f64,
+    /// output error, start state unknown
+    pub output_error: Vec<f64>,
+    /// per-sample (equation-error) information only
+    pub equation_error: Vec<f64>,
+}
+
+/// The bound as a function of time.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CrbTable {
+    /// reported parameters (`body.param`), the estimates.csv header after `t`
+    pub names: Vec<String>,
+    pub rows: Vec<CrbRow>,
+}
+
+/// One phase's accumulation.
+struct PhaseInfo {
+    model: OutputModel,
+    theta: [f64; MAX_PARAMS],
+    pass: Pass,
+    /// per-sample information of the parameters (p unknowns)
+    equation: SqrtInfo,
+    local: SqrtInfo,
+}
+
+impl PhaseInfo {
+    fn new(model: OutputModel, theta: [f64; MAX_PARAMS], first: &Sample) -> PhaseInfo {
+        let mut pass = Pass::new();
+        pass.begin(&model, &measured_state(first));
+        let p = model.p();
+        PhaseInfo {
+            model,
+            theta,
+            pass,
+            equation: SqrtInfo::new(p),
+            local: SqrtInfo::new(0),
+        }
+    }
+
+    /// Sample `k` of the phase's `samples`.
+    fn take(&mut self, samples: &[Sample], k: usize) -> Result<(), DynamicsError> {
+        self.pass.x = measured_state(&samples[k]);
+        self.pass
+            .take(&mut self.model, &self.theta, samples, k, true)?;
+        // the per-sample information: rows of this sample alone over (x_k, theta_u), the
+        // state marginalised; the A, B of the pass's output Jacobian are those at x_k
+        let m = &self.model;
+        let (n, nx, nz) = (m.n_dof(), m.nx(), m.nz());
+        self.local.reset(nz);
+        let mut row = [0.0; MAX_Z];
+        for i in 0..nx {
+            row[..nz].fill(0.0);
+            row[i] = 1.0; // x in units of its noise: its own measurement has unit weight
+            self.local.add_row(&row, 0.0);
+        }
+        let sd = m.noise().ddq;
+        for i in 0..n {
+            for j in 0..nx {
+                row[j] = m.a[(i, j)] * m.x_scale(j) / sd;
+            }
+            for j in 0..m.p() {
+                row[nx + j] = m.b[(i, j)] / sd;
+            }
+            self.local.add_row(&row, 0.0);
+        }
+        let mut trailing = [0.0; MAX_Z];
+        for i in nx..nz {
+            let d = self.local.trailing_row(nx, i, &mut trailing);
+            self.equation.add_row(&trailing, d);
+        }
+        Ok(())
+    }
+
+    /// Bounds of the reported parameters (parameter units).
+    fn write(&self, reported: &[usize], oe: &mut [f64], ee: &mut [f64]) {
+        let m = &self.model;
+        let (nx, p) = (m.nx(), m.p());
+        let (mut so, mut se) = ([0.0; MAX_PARAMS], [0.0; MAX_PARAMS]);
+        self.pass.info.trailing_sigmas(nx, &mut so[..p]);
+        self.equation.trailing_sigmas(0, &mut se[..p]);
+        for (i, &c) in reported.iter().enumerate() {
+            match m.unknown().iter().position(|&u| u == c) {
+                Some(j) => {
+                    oe[i] = self.theta[c] * so[j];
+                    ee[i] = self.theta[c] * se[j];
+                }
+                None => {
+                    oe[i] = 0.0;
+                    ee[i] = 0.0;
+                }
+            }
+        }
+    }
+}
+
+/// The bound along `samples` for the parameter values and noise of `model`: rows every
+/// `every` s after the first sample and at the last sample.
+pub fn bound(model: &ModelFile, samples: &[Sample], every: f64) -> Result<CrbTable, CrbError> {
+    let noise = model.estimator.noise.ok_or(CrbError::NoNoise)?;
+    if !(every.is_finite() && every > 0.0) {
+        return Err(CrbError::Every(every));
+    }
+    let first = samples.first().ok_or(CrbError::Empty)?;
+    let cfg = &model.estimator;
+    let reported: Vec<usize> = cfg.reported_params().iter().map(|id| id.index()).collect();
+    let names = cfg
+        .reported_params()
+        .iter()
+        .map(|id| model.robot.param_name(*id).to_string())
+        .collect();
+    let mut theta = [0.0; MAX_PARAMS];
+    model.robot.theta(&mut theta);
+    let mut geometry = model.robot.geometry();
+    let unknown: Vec<usize> = cfg.estimate.iter().map(|id| id.index()).collect();
+    let om = OutputModel::new(&geometry, &unknown, &noise, cfg.force_hold_s);
+    let mut phase = PhaseInfo::new(om, theta, first);
+    let mut captured = false;
+    let mut phase_start = 0;
+    let mut rows = Vec::new();
+    let mut next_row = first.t + every;
+    let n_rep = reported.len();
+    for (k, s) in samples.iter().enumerate() {
+        if s.gripper && !captured {
+            let pc = cfg
+                .post_capture
+                .as_ref()
+                .ok_or(CrbError::CaptureWithoutPostCapture { index: k, t: s.t })?;
+            for &(body, com) in &pc.com {
+                geometry.com[body] = com;
+            }
+            for &(id, v) in &pc.initial {
+                theta[id.index()] = v;
+            }
+            let unknown: Vec<usize> = pc.estimate.iter().map(|id| id.index()).collect();
+            let om = OutputModel::new(&geometry, &unknown, &noise, cfg.force_hold_s);
+            phase = PhaseInfo::new(om, theta, s);
+            captured = true;
+            phase_start = k;
+        }
+        // the phase's samples: the pre-capture motion ends at the capture
+        let end = if captured {
+            samples.len()
+        } else {
+            samples
+                .iter()
+                .position(|s| s.gripper)
+                .unwrap_or(samples.len())
+        };
+        phase
+            .take(&samples[phase_start..end], k - phase_start)
+            .map_err(|source| CrbError::Dynamics {
+                index: k,
+                t: s.t,
+                source,
+            })?;
+        let last = k + 1 == samples.len();
+        if s.t >= next_row - 1e-9 || last {
+            let mut row = CrbRow {
+                t: s.t,
+                output_error: vec![0.0; n_rep],
+                equation_error: vec![0.0; n_rep],
+            };
+            phase.write(&reported, &mut row.output_error, &mut row.equation_error);
+            rows.push(row);
+            while next_row <= s.t + 1e-9 {
+                next_row += every;
+            }
+        }
+    }
+    Ok(CrbTable { names, rows })
+}

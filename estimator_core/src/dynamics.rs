@@ -1,0 +1,273 @@
+//! Forward dynamics of the planar free-floating chain from the estimated parameters, for the
+//! output-error model (`output_error`): `M(q, theta) qddot + h(q, qdot, theta) = Q`, built from the
+//! regressor's own structure (paper eq. 26, linear in theta):
+//! - mass matrix `M = sum_k m_k Jv_k' Jv_k + Izz_k Jw_k' Jw_k` (the kinetic energy's Hessian),
+//! - Coriolis/centrifugal forces `h = Y(q, qdot, 0) theta`,
+//!
+//! and one RK4 step between two samples with the logged forces interpolated ([`ForceSegment`]).
+//! Tested against `sensor_sim`'s recursive Newton-Euler (an independent formulation) and
+//! by energy: the work of the forces equals the change of kinetic energy.
+
+use crate::kinematics::KinematicsData;
+use crate::regressor::Regressor;
+use nalgebra::{SMatrix, SVector};
+use shared_types::{BodyParam, Geometry, ParamId, Sample, MAX_DOF};
+
+/// Largest state `x = [q; qdot]`.
+pub const MAX_STATE: usize = 2 * MAX_DOF;
+/// A state `x = [q(0..n); qdot(0..n)]` of an `n`-dof chain, packed at the front.
+pub type StateVec = [f64; MAX_STATE];
+
+/// The forward dynamics failed at a state.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum DynamicsError {
+    #[error("mass matrix not positive definite (parameters non-physical: a mass or izz <= 0)")]
+    NotPositiveDefinite,
+    #[error("non-finite acceleration (the simulated motion diverged)")]
+    NonFinite,
+}
+
+/// Samples whose forces the interpolation between two samples runs through.
+pub const FORCE_NODES: usize = 4;
+
+/// The generalized forces between two samples `k` and `k + 1`: Lagrange interpolation through
+/// the forces of the [`FORCE_NODES`] samples around the segment (`k - 1 .. k + 2`, shifted at the
+/// ends of the log: a cubic, the forces vary smoothly; a quadratic left a drift of 5e-7 rad/s
+/// over 3 s), evaluated `delay` s earlier (a zero-order hold of length `h` in the log lags the
+/// smooth signal by `h / 2`: INTERFACE.md `force_hold_s`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ForceSegment {
+    nodes: [(f64, [f64; MAX_DOF]); FORCE_NODES],
+    count: usize,
+    pub t0: f64,
+    pub t1: f64,
+    pub delay: f64,
+}
+
+impl ForceSegment {
+    /// The segment from `samples[k]` to `samples[k + 1]` (`k + 1 < samples.len()`).
+    pub fn new(samples: &[Sample], k: usize, delay: f64) -> ForceSegment {
+        let count = samples.len().min(FORCE_NODES);
+        let first = k.saturating_sub(1).min(samples.len() - count);
+        let mut nodes = [(0.0, [0.0; MAX_DOF]); FORCE_NODES];
+        for (j, node) in nodes.iter_mut().enumerate().take(count) {
+            let s = &samples[first + j];
+            *node = (s.t, s.tau);
+        }
+        ForceSegment {
+            nodes,
+            count,
+            t0: samples[k].t,
+            t1: samples[k + 1].t,
+            delay,
+        }
+    }
+
+    /// The forces at `t` (entries `0..n`).
+    pub fn at(&self, t: f64, n: usize, out: &mut [f64; MAX_DOF]) {
+        let t = t - self.delay;
+        out[..n].fill(0.0);
+        for j in 0..self.count {
+            let tj = self.nodes[j].0;
+            let mut l = 1.0;
+            for i in 0..self.count {
+                if i != j {
+                    let ti = self.nodes[i].0;
+                    l *= (t - ti) / (tj - ti);
+                }
+            }
+            for (o, v) in out[..n].iter_mut().zip(&self.nodes[j].1) {
+                *o += l * v;
+            }
+        }
+    }
+}
+
+/// Forward-dynamics workspace: the geometry in use and every buffer, sized once.
+#[derive(Debug, Clone)]
+pub struct ForwardDynamics {
+    geometry: Geometry,
+    regressor: Regressor,
+    sample: Sample,
+    jv: [[[f64; 2]; MAX_DOF]; shared_types::MAX_BODIES],
+    tau: [f64; MAX_DOF],
+}
+
+impl ForwardDynamics {
+    pub fn new(geometry: &Geometry) -> ForwardDynamics {
+        ForwardDynamics {
+            geometry: *geometry,
+            regressor: Regressor::new(),
+            sample: Sample::zeroed(geometry.n_links),
+            jv: [[[0.0; 2]; MAX_DOF]; shared_types::MAX_BODIES],
+            tau: [0.0; MAX_DOF],
+        }
+    }
+
+    /// The geometry changes at a capture (the outmost body's CoM).
+    pub fn set_geometry(&mut self, geometry: &Geometry) {
+        self.geometry = *geometry;
+        self.sample.n_links = geometry.n_links;
+    }
+
+    pub fn geometry(&self) -> &Geometry {
+        &self.geometry
+    }
+
+    pub fn n_dof(&self) -> usize {
+        self.geometry.n_dof()
+    }
+
+    /// `qddot = M^-1 (Q - h)` at `(q, qdot)` for the full parameter vector `theta` (column order
+    /// of the regressor).
+    pub fn accelerations(
+        &mut self,
+        q: &[f64],
+        dq: &[f64],
+        tau: &[f64],
+        theta: &[f64],
+        qdd: &mut [f64],
+    ) -> Result<(), DynamicsError> {
+        let n = self.n_dof();
+        let g = self.geometry;
+        self.sample.q[..n].copy_from_slice(&q[..n]);
+        self.sample.dq[..n].copy_from_slice(&dq[..n]);
+        self.sample.ddq = [0.0; MAX_DOF];
+        // h = Y(q, qdot, 0) theta (eq. 26 at zero acceleration)
+        self.regressor.build(&g, &self.sample);
+        self.regressor.generalized_forces(theta, &mut self.tau);
+        let kin: &KinematicsData = &self.regressor.kinematics;
+        let mut m = SMatrix::<f64, MAX_DOF, MAX_DOF>::identity();
+        for i in 0..n {
+            m[(i, i)] = 0.0;
+        }
+        for k in 0..g.n_bodies() {
+            for (dof, col) in self.jv[k].iter_mut().enumerate().take(n) {
+                *col = kin.com_jacobian_column(k, dof);
+            }
+            let mass = theta[ParamId::new(k, BodyParam::Mass).index()];
+            let izz = theta[ParamId::new(k, BodyParam::Izz).index()];
+            // Jw_k = 1 on theta and q1..qk: dofs 2..=k+2
+            for i in 0..n {
+                let ji = self.jv[k][i];
+                let wi = kin.angular_jacobian(k, i);
+                for j in 0..=i {
+                    let jj = self.jv[k][j];
+                    let v = mass * (ji[0] * jj[0] + ji[1] * jj[1])
+                        + izz * wi * kin.angular_jacobian(k, j);
+                    m[(i, j)] += v;
+                }
+            }
+        }
+        for i in 0..n {
+            for j in 0..i {
+                m[(j, i)] = m[(i, j)];
+            }
+        }
+        let mut rhs = SVector::<f64, MAX_DOF>::zeros();
+        for i in 0..n {
+            rhs[i] = tau[i] - self.tau[i];
+        }
+        let chol = m.cholesky().ok_or(DynamicsError::NotPositiveDefinite)?;
+        chol.solve_mut(&mut rhs);
+        for i in 0..n {
+            if !rhs[i].is_finite() {
+                return Err(DynamicsError::NonFinite);
+            }
+            qdd[i] = rhs[i];
+        }
+        Ok(())
+    }
+
+    /// `dx/dt = [qdot; qddot]` at `t` with the forces of `seg`.
+    fn derivative(
+        &mut self,
+        x: &StateVec,
+        t: f64,
+        seg: &ForceSegment,
+        theta: &[f64],
+        out: &mut StateVec,
+    ) -> Result<(), DynamicsError> {
+        let n = self.n_dof();
+        let mut tau = [0.0; MAX_DOF];
+        seg.at(t, n, &mut tau);
+        let mut qdd = [0.0; MAX_DOF];
+        self.accelerations(&x[..n], &x[n..2 * n], &tau, theta, &mut qdd)?;
+        out[..n].copy_from_slice(&x[n..2 * n]);
+        out[n..2 * n].copy_from_slice(&qdd[..n]);
+        Ok(())
+    }
+
+    /// One classical RK4 step from sample `seg.t0` to `seg.t1` (the motion is slow against
+    /// the sample rate: a 10 ms step is exact to ~1e-12 here; the forces' interpolation is the
+    /// model error that matters).
+    pub fn rk4_step(
+        &mut self,
+        x: &StateVec,
+        seg: &ForceSegment,
+        theta: &[f64],
+        out: &mut StateVec,
+    ) -> Result<(), DynamicsError> {
+        self.rk4(x, seg.t0, seg.t1 - seg.t0, seg, theta, out)
+    }
+
+    fn rk4(
+        &mut self,
+        x: &StateVec,
+        t: f64,
+        h: f64,
+        seg: &ForceSegment,
+        theta: &[f64],
+        out: &mut StateVec,
+    ) -> Result<(), DynamicsError> {
+        let m = 2 * self.n_dof();
+        let (mut k1, mut k2, mut k3, mut k4) = (
+            [0.0; MAX_STATE],
+            [0.0; MAX_STATE],
+            [0.0; MAX_STATE],
+            [0.0; MAX_STATE],
+        );
+        let mut xs = *x;
+        self.derivative(x, t, seg, theta, &mut k1)?;
+        for i in 0..m {
+            xs[i] = x[i] + 0.5 * h * k1[i];
+        }
+        self.derivative(&xs, t + 0.5 * h, seg, theta, &mut k2)?;
+        for i in 0..m {
+            xs[i] = x[i] + 0.5 * h * k2[i];
+        }
+        self.derivative(&xs, t + 0.5 * h, seg, theta, &mut k3)?;
+        for i in 0..m {
+            xs[i] = x[i] + h * k3[i];
+        }
+        self.derivative(&xs, t + h, seg, theta, &mut k4)?;
+        *out = *x;
+        for i in 0..m {
+            out[i] = x[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+        }
+        Ok(())
+    }
+
+    /// Kinetic energy `qdot' M qdot / 2` (for the energy test).
+    pub fn kinetic_energy(&mut self, q: &[f64], dq: &[f64], theta: &[f64]) -> f64 {
+        let n = self.n_dof();
+        self.sample.q[..n].copy_from_slice(&q[..n]);
+        self.sample.dq[..n].copy_from_slice(&dq[..n]);
+        let mut kin = KinematicsData::new();
+        kin.update(&self.geometry, &self.sample);
+        let mut e = 0.0;
+        for k in 0..self.geometry.n_bodies() {
+            let (mut v, mut w) = ([0.0; 2], 0.0);
+            for dof in 0..n {
+                let j = kin.com_jacobian_column(k, dof);
+                v[0] += j[0] * dq[dof];
+                v[1] += j[1] * dq[dof];
+                w += kin.angular_jacobian(k, dof) * dq[dof];
+            }
+            let mass = theta[ParamId::new(k, BodyParam::Mass).index()];
+            let izz = theta[ParamId::new(k, BodyParam::Izz).index()];
+            e += 0.5 * (mass * (v[0] * v[0] + v[1] * v[1]) + izz * w * w);
+        }
+        e
+    }
+}

@@ -1,0 +1,274 @@
+//! Square-root information accumulation for least squares (the numerically sound form of
+//! `F = sum S' R^-1 S`, NOISE.md section 1): an upper-triangular `R` and right-hand side `d` with
+//! `||A z - b||^2 = ||R z - d||^2 + chi2`, updated one whitened row at a time by Givens
+//! rotations (orthogonal: the information is never formed, its condition number is never
+//! squared). The covariance `(A'A)^-1 = R^-1 R^-T`; for the trailing block of unknowns it is
+//! that of the block's own triangle (a nuisance block in front is marginalised exactly).
+
+use crate::dynamics::MAX_STATE;
+use nalgebra::SMatrix;
+use shared_types::MAX_PARAMS;
+
+/// Largest number of unknowns: an initial state plus every parameter.
+pub const MAX_Z: usize = MAX_STATE + MAX_PARAMS;
+
+/// `R` (n x n upper triangle) and `d`, fixed maximum size.
+#[derive(Debug, Clone)]
+pub struct SqrtInfo {
+    n: usize,
+    r: SMatrix<f64, MAX_Z, MAX_Z>,
+    d: [f64; MAX_Z],
+    chi2: f64,
+    rows: usize,
+}
+
+impl SqrtInfo {
+    pub fn new(n: usize) -> SqrtInfo {
+        SqrtInfo {
+            n,
+            r: SMatrix::zeros(),
+            d: [0.0; MAX_Z],
+            chi2: 0.0,
+            rows: 0,
+        }
+    }
+
+    /// Empties it for `n` unknowns (no information).
+    pub fn reset(&mut self, n: usize) {
+        self.n = n;
+        self.r.fill(0.0);
+        self.d = [0.0; MAX_Z];
+        self.chi2 = 0.0;
+        self.rows = 0;
+    }
+
+    pub fn n(&self) -> usize {
+        self.n
+    }
+
+    /// Whitened rows taken in so far.
+    pub fn rows(&self) -> usize {
+        self.rows
+    }
+
+    /// The part of `||A z - b||^2` no `z` can remove (the residual at the least-squares solution).
+    pub fn chi2(&self) -> f64 {
+        self.chi2
+    }
+
+    pub fn r(&self, i: usize, j: usize) -> f64 {
+        self.r[(i, j)]
+    }
+
+    pub fn d(&self, i: usize) -> f64 {
+        self.d[i]
+    }
+
+    /// Adds the row `a z = b` (already whitened: unit noise), `a` of length `n`.
+    pub fn add_row(&mut self, a: &[f64], b: f64) {
+        let n = self.n;
+        let mut row = [0.0; MAX_Z];
+        row[..n].copy_from_slice(&a[..n]);
+        let mut rhs = b;
+        for i in 0..n {
+            let x = row[i];
+            if x == 0.0 {
+                continue;
+            }
+            let rii = self.r[(i, i)];
+            let rho = rii.hypot(x);
+            let (c, s) = (rii / rho, x / rho);
+            self.r[(i, i)] = rho;
+            row[i] = 0.0;
+            for j in i + 1..n {
+                let (rij, xj) = (self.r[(i, j)], row[j]);
+                self.r[(i, j)] = c * rij + s * xj;
+                row[j] = c * xj - s * rij;
+            }
+            let di = self.d[i];
+            self.d[i] = c * di + s * rhs;
+            rhs = c * rhs - s * di;
+        }
+        self.chi2 += rhs * rhs;
+        self.rows += 1;
+    }
+
+    /// Adds every row of another accumulator over the same unknowns (its `R z = d`) and its chi2.
+    pub fn absorb(&mut self, other: &SqrtInfo) {
+        let mut row = [0.0; MAX_Z];
+        for i in 0..other.n {
+            row[..other.n].copy_from_slice(&[0.0; MAX_Z][..other.n]);
+            for j in i..other.n {
+                row[j] = other.r[(i, j)];
+            }
+            self.add_row(&row, other.d[i]);
+            self.rows -= 1;
+        }
+        self.chi2 += other.chi2;
+        self.rows += other.rows;
+    }
+
+    /// The least-squares solution `R z = d`; false when `R` is singular (some unknown carries
+    /// no information yet).
+    pub fn solve(&self, z: &mut [f64]) -> bool {
+        let n = self.n;
+        for i in (0..n).rev() {
+            let rii = self.r[(i, i)];
+            if rii == 0.0 || !rii.is_finite() {
+                return false;
+            }
+            let mut s = self.d[i];
+            for j in i + 1..n {
+                s -= self.r[(i, j)] * z[j];
+            }
+            z[i] = s / rii;
+        }
+        z[..n].iter().all(|v| v.is_finite())
+    }
+
+    /// 1-sigma (square roots of the covariance diagonal) of the unknowns `from..n`, marginal
+    /// over the unknowns in front of them; infinite where the information is singular.
+    pub fn trailing_sigmas(&self, from: usize, out: &mut [f64]) {
+        let n = self.n;
+        let p = n - from;
+        // inverse of the trailing triangle T (p x p) by columns: T X = I, X upper triangular
+        let mut x = SMatrix::<f64, MAX_Z, MAX_Z>::zeros();
+        let mut singular = false;
+        'cols: for c in 0..p {
+            for i in (0..=c).rev() {
+                let rii = self.r[(from + i, from + i)];
+                if rii == 0.0 || !rii.is_finite() {
+                    singular = true;
+                    break 'cols;
+                }
+                let mut s = if i == c { 1.0 } else { 0.0 };
+                for j in i + 1..=c {
+                    s -= self.r[(from + i, from + j)] * x[(j, c)];
+                }
+                x[(i, c)] = s / rii;
+            }
+        }
+        for i in 0..p {
+            out[i] = if singular {
+                f64::INFINITY
+            } else {
+                (i..p).map(|c| x[(i, c)] * x[(i, c)]).sum::<f64>().sqrt()
+            };
+        }
+    }
+
+    /// Row `i` of the trailing block of `R` (columns `from..n`) and its `d`, for moving the
+    /// marginal information of those unknowns into another accumulator.
+    pub fn trailing_row(&self, from: usize, i: usize, out: &mut [f64]) -> f64 {
+        for j in from..self.n {
+            out[j - from] = self.r[(i, j)];
+        }
+        self.d[i]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A fixed, ill-conditioned design: columns scaled over 8 orders of magnitude.
+    fn design() -> Vec<([f64; 4], f64)> {
+        let scale = [1.0, 1e-4, 1e3, 1e-5];
+        (0..40)
+            .map(|k| {
+                let t = k as f64 * 0.37;
+                let a = [
+                    t.sin(),
+                    (2.0 * t).cos() + 0.3,
+                    t.cos() * t.sin(),
+                    1.0 / (1.0 + t),
+                ];
+                let mut row = [0.0; 4];
+                for j in 0..4 {
+                    row[j] = a[j] * scale[j];
+                }
+                (row, (0.7 * t).sin())
+            })
+            .collect()
+    }
+
+    #[test]
+    fn solution_and_covariance_equal_normal_equations() {
+        let rows = design();
+        let mut s = SqrtInfo::new(4);
+        for (a, b) in &rows {
+            s.add_row(a, *b);
+        }
+        let mut ata = nalgebra::Matrix4::<f64>::zeros();
+        let mut atb = nalgebra::Vector4::<f64>::zeros();
+        for (a, b) in &rows {
+            let v = nalgebra::Vector4::from_column_slice(a);
+            ata += v * v.transpose();
+            atb += v * *b;
+        }
+        let cov = ata.try_inverse().unwrap();
+        let z_ne = cov * atb;
+        let mut z = [0.0; 4];
+        assert!(s.solve(&mut z));
+        for j in 0..4 {
+            assert!(
+                (z[j] - z_ne[j]).abs() < 1e-6 * z_ne[j].abs(),
+                "{j}: {} {}",
+                z[j],
+                z_ne[j]
+            );
+        }
+        let rss: f64 = rows
+            .iter()
+            .map(|(a, b)| {
+                let r = b - (0..4).map(|j| a[j] * z[j]).sum::<f64>();
+                r * r
+            })
+            .sum();
+        assert!((s.chi2() - rss).abs() < 1e-9 * rss);
+        // marginal sigmas of the last two (the first two are nuisance)
+        let mut sig = [0.0; 2];
+        s.trailing_sigmas(2, &mut sig);
+        for i in 0..2 {
+            let want = cov[(2 + i, 2 + i)].sqrt();
+            assert!(
+                (sig[i] - want).abs() < 1e-6 * want,
+                "{i}: {} {want}",
+                sig[i]
+            );
+        }
+    }
+
+    #[test]
+    fn absorbing_equals_adding_the_rows() {
+        let rows = design();
+        let (mut all, mut a, mut b) = (SqrtInfo::new(4), SqrtInfo::new(4), SqrtInfo::new(4));
+        for (k, (row, rhs)) in rows.iter().enumerate() {
+            all.add_row(row, *rhs);
+            if k < 15 {
+                a.add_row(row, *rhs)
+            } else {
+                b.add_row(row, *rhs)
+            }
+        }
+        a.absorb(&b);
+        let (mut za, mut zall) = ([0.0; 4], [0.0; 4]);
+        assert!(a.solve(&mut za) && all.solve(&mut zall));
+        for j in 0..4 {
+            assert!((za[j] - zall[j]).abs() < 1e-8 * zall[j].abs());
+        }
+        assert!((a.chi2() - all.chi2()).abs() < 1e-9 * all.chi2());
+        assert_eq!(a.rows(), all.rows());
+    }
+
+    #[test]
+    fn no_information_is_singular() {
+        let mut s = SqrtInfo::new(3);
+        s.add_row(&[1.0, 0.0, 0.0], 1.0);
+        let mut z = [0.0; 3];
+        assert!(!s.solve(&mut z));
+        let mut sig = [0.0; 2];
+        s.trailing_sigmas(1, &mut sig);
+        assert!(sig.iter().all(|v| v.is_infinite()));
+    }
+}

@@ -1,0 +1,219 @@
+//! The output-error model against physics: the forward dynamics from the regressor's structure
+//! against `sensor_sim`'s recursive Newton-Euler (an independent formulation) and against
+//! energy conservation; the sensitivity recursion against differences of whole simulated
+//! trajectories; the batch fit on noise-free data from wrong guesses.
+
+mod common;
+
+use common::two_link::scenario;
+use estimator_core::dynamics::{ForceSegment, ForwardDynamics, MAX_STATE};
+use estimator_core::output_error::{self, measured_state, OutputModel, Pass};
+use sensor_sim::dynamics::{forward_dynamics, Robot};
+use sensor_sim::{Scenario, Simulator};
+use shared_types::{ModelFile, NoiseConfig, Sample, MAX_DOF, MAX_PARAMS};
+
+fn noise() -> NoiseConfig {
+    NoiseConfig {
+        q: 1.0e-4,
+        dq: 5.0e-5,
+        ddq: 1.0e-3,
+        attitude: None,
+    }
+}
+
+fn truth_model(sc: &Scenario) -> ModelFile {
+    let mut m = sc.prior_model();
+    m.robot = sc.robot.clone();
+    m
+}
+
+fn quiet_samples(sc: &Scenario) -> Vec<Sample> {
+    let mut quiet = sc.clone();
+    quiet.noise = sensor_sim::sensors::NoiseModel::none(0);
+    Simulator::new(&quiet)
+        .unwrap()
+        .map(|o| o.unwrap().truth.sample)
+        .collect()
+}
+
+#[test]
+fn forward_dynamics_equal_recursive_newton_euler() {
+    let sc = scenario();
+    let robot = Robot::from_model(&sc.robot);
+    let mut fd = ForwardDynamics::new(&sc.robot.geometry());
+    let mut theta = [0.0; MAX_PARAMS];
+    sc.robot.theta(&mut theta);
+    let n = sc.robot.n_dof();
+    for case in 0..20 {
+        let c = case as f64;
+        let (mut q, mut dq, mut tau) = ([0.0; MAX_DOF], [0.0; MAX_DOF], [0.0; MAX_DOF]);
+        for i in 0..n {
+            let f = (i + 1) as f64;
+            q[i] = (0.7 * c + 1.3 * f).sin() * 1.5;
+            dq[i] = (0.3 * c - 0.9 * f).cos() * 0.4;
+            tau[i] = (1.1 * c + 0.5 * f).sin() * 3.0;
+        }
+        let want = forward_dynamics(&robot, &q, &dq, &tau, 0.0).unwrap();
+        let mut got = [0.0; MAX_DOF];
+        fd.accelerations(&q, &dq, &tau, &theta, &mut got).unwrap();
+        for i in 0..n {
+            assert!(
+                (got[i] - want[i]).abs() < 1e-11 * (1.0 + want[i].abs()),
+                "case {case} qdd[{i}]: {} vs RNEA {}",
+                got[i],
+                want[i]
+            );
+        }
+    }
+}
+
+#[test]
+fn work_of_constant_forces_equals_kinetic_energy_gained() {
+    let sc = scenario();
+    let mut fd = ForwardDynamics::new(&sc.robot.geometry());
+    let mut theta = [0.0; MAX_PARAMS];
+    sc.robot.theta(&mut theta);
+    let n = sc.robot.n_dof();
+    let mut s0 = Sample::zeroed(sc.robot.n_links());
+    s0.tau[..n].copy_from_slice(&[0.0, 0.0, 0.5, 1.5, -0.8]);
+    let mut x = [0.0; MAX_STATE];
+    x[3] = 0.3;
+    x[4] = -0.6;
+    x[n + 3] = 0.05;
+    let e0 = fd.kinetic_energy(&x[..n], &x[n..2 * n], &theta);
+    let (mut work, h) = (0.0, 0.002);
+    for k in 0..1000 {
+        let mut s1 = s0;
+        s0.t = k as f64 * h;
+        s1.t = s0.t + h;
+        let seg = ForceSegment::new(&[s0, s1], 0, 0.0);
+        let mut next = [0.0; MAX_STATE];
+        fd.rk4_step(&x, &seg, &theta, &mut next).unwrap();
+        // constant forces: work = Q' (q_end - q_start)
+        work += (0..n).map(|i| s0.tau[i] * (next[i] - x[i])).sum::<f64>();
+        x = next;
+    }
+    let e1 = fd.kinetic_energy(&x[..n], &x[n..2 * n], &theta);
+    assert!(work > 0.01, "the forces did work: {work}");
+    assert!(
+        (e1 - e0 - work).abs() < 1e-9 * work,
+        "energy gained {} vs work {work}",
+        e1 - e0
+    );
+}
+
+/// The predicted trajectory of a whole horizon from a start state and parameters.
+fn simulate(
+    m: &mut OutputModel,
+    samples: &[Sample],
+    x0: &[f64; MAX_STATE],
+    theta: &[f64],
+) -> Vec<[f64; MAX_STATE]> {
+    let mut xs = vec![*x0];
+    for k in 0..samples.len() - 1 {
+        let seg = m.force_segment(samples, k);
+        let mut next = [0.0; MAX_STATE];
+        m.step(&xs[k], &seg, theta, &mut next, false).unwrap();
+        xs.push(next);
+    }
+    xs
+}
+
+#[test]
+fn noise_free_log_is_reproduced_by_the_model_from_its_first_state() {
+    let sc = scenario();
+    let samples = quiet_samples(&sc);
+    let unknown = [2, 3];
+    let mut m = OutputModel::new(&sc.robot.geometry(), &unknown, &noise(), None);
+    let mut theta = [0.0; MAX_PARAMS];
+    sc.robot.theta(&mut theta);
+    let xs = simulate(&mut m, &samples, &measured_state(&samples[0]), &theta);
+    let n = sc.robot.n_dof();
+    let (mut worst_q, mut worst_dq) = (0.0f64, 0.0f64);
+    for (k, s) in samples.iter().enumerate() {
+        for i in 0..n {
+            worst_q = worst_q.max((xs[k][i] - s.q[i]).abs());
+            worst_dq = worst_dq.max((xs[k][n + i] - s.dq[i]).abs());
+        }
+    }
+    // far below the noise of any resolver (1e-4 rad) or tachometer (5e-5 rad/s)
+    assert!(
+        worst_q < 2e-8 && worst_dq < 2e-8,
+        "q off by {worst_q:e}, dq by {worst_dq:e}"
+    );
+}
+
+#[test]
+fn sensitivities_equal_differences_of_whole_trajectories() {
+    let sc = scenario();
+    let samples: Vec<Sample> = quiet_samples(&sc).into_iter().take(101).collect();
+    let unknown = [1, 2, 5];
+    let mut m = OutputModel::new(&sc.robot.geometry(), &unknown, &noise(), None);
+    let mut theta = [0.0; MAX_PARAMS];
+    sc.robot.theta(&mut theta);
+    let x0 = measured_state(&samples[0]);
+    let mut pass = Pass::new();
+    pass.begin(&m, &x0);
+    let last = samples.len() - 1;
+    for k in 0..=last {
+        pass.take(&mut m, &theta, &samples, k, k < last).unwrap();
+    }
+    let (nx, nz) = (m.nx(), m.nz());
+    for c in 0..nz {
+        // central difference of the end state in the unknown z_c (x in units of its noise,
+        // theta in log form)
+        let (mut xp, mut xm, mut tp, mut tm) = (x0, x0, theta, theta);
+        let h = 1e-4;
+        if c < nx {
+            xp[c] += h * m.x_scale(c);
+            xm[c] -= h * m.x_scale(c);
+        } else {
+            let col = unknown[c - nx];
+            tp[col] *= h.exp();
+            tm[col] *= (-h).exp();
+        }
+        let ep = *simulate(&mut m, &samples, &xp, &tp).last().unwrap();
+        let em = *simulate(&mut m, &samples, &xm, &tm).last().unwrap();
+        let scale = (0..nx)
+            .map(|r| pass.sens.get(r, c).abs())
+            .fold(0.0, f64::max);
+        for r in 0..nx {
+            let fd = (ep[r] - em[r]) / (2.0 * h);
+            assert!(
+                (pass.sens.get(r, c) - fd).abs() < 1e-5 * scale + 1e-12,
+                "dx_end[{r}]/dz[{c}]: {} vs {fd}",
+                pass.sens.get(r, c)
+            );
+        }
+    }
+}
+
+#[test]
+fn batch_fit_recovers_the_parameters_from_wrong_guesses_on_noise_free_data() {
+    let sc = scenario();
+    let samples = quiet_samples(&sc);
+    let model = truth_model(&sc);
+    let unknown: Vec<usize> = model
+        .estimator
+        .estimate
+        .iter()
+        .map(|id| id.index())
+        .collect();
+    let mut m = OutputModel::new(&sc.robot.geometry(), &unknown, &noise(), None);
+    let mut truth = [0.0; MAX_PARAMS];
+    sc.robot.theta(&mut truth);
+    let mut guess = truth;
+    for (j, &c) in unknown.iter().enumerate() {
+        guess[c] *= [1.3, 0.7, 1.35, 0.75, 1.25][j];
+    }
+    let fit = output_error::fit(&mut m, &samples, &guess, 10, 3).unwrap();
+    for &c in &unknown {
+        let rel = (fit.theta[c] - truth[c]).abs() / truth[c];
+        assert!(
+            rel < 1e-6,
+            "column {c}: {} vs {} ({rel:e})",
+            fit.theta[c],
+            truth[c]
+        );
+    }
+}
