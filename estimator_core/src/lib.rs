@@ -58,6 +58,7 @@
 //! - [`output_error`]: the measured trajectory as the response to the logged forces, its
 //!   sensitivities, a Gauss-Newton pass and the batch maximum-likelihood fit.
 //! - [`sqrt_info`]: square-root information (Givens QR) least squares.
+//! - [`trajectory`]: `method = "trajectory"`, the moving-horizon output-error estimator.
 //! - [`crb`]: the Cramer-Rao bound as a function of time; [`crb_run`]: `estimator crb`.
 
 pub mod checkpoint;
@@ -74,6 +75,7 @@ pub mod regressor;
 pub mod rls;
 pub mod sqrt_info;
 pub mod state;
+pub mod trajectory;
 
 pub use phases::{Estimator, EstimatorError, Phase, StepError, StepReport};
 pub use shared_types::Sample;

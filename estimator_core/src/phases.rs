@@ -7,9 +7,10 @@ use crate::prefilter::Prefilter;
 use crate::regressor::{KnownUnknownSplit, Regressor, RegressorMatrix};
 use crate::rls::Rls;
 use crate::state::EstimatorState;
+use crate::trajectory::TrajectoryEstimator;
 use shared_types::{
-    column_name, Geometry, ModelFile, ParamId, PostCaptureConfig, Quantity, RangeViolation,
-    RobotModel, Sample, SensorRange, MAX_DOF, MAX_PARAMS,
+    column_name, EstimationMethod, Geometry, ModelFile, ParamId, PostCaptureConfig, Quantity,
+    RangeViolation, RobotModel, Sample, SensorRange, MAX_DOF, MAX_PARAMS,
 };
 use std::fmt;
 
@@ -40,6 +41,13 @@ pub enum EstimatorError {
          (the noise weighting also compensates the bias the prefilter only reduces)"
     )]
     NoiseWithPrefilter,
+    #[error(
+        "estimator.method = \"trajectory\" needs [estimator.noise]: the fit weighs every \
+         measured coordinate by its noise"
+    )]
+    TrajectoryWithoutNoise,
+    #[error("estimator.method = \"trajectory\" and estimator.prefilter: the trajectory fit needs the raw samples")]
+    TrajectoryWithPrefilter,
 }
 
 /// A sample was rejected; the estimator state is untouched.
@@ -95,6 +103,8 @@ pub struct Estimator {
     /// the a-priori parameters (the noise weighting falls back on them when the current
     /// estimates make the row covariance singular)
     theta_prior: [f64; MAX_PARAMS],
+    /// `method = "trajectory"`: the moving-horizon output-error fit replaces RLS (`trajectory`)
+    trajectory: Option<TrajectoryEstimator>,
     /// `[estimator.sensor_range]`: samples beyond it are refused
     sensor_range: SensorRange,
     tau: [f64; MAX_DOF],
@@ -122,9 +132,24 @@ impl Estimator {
         if cfg.noise.is_some() && cfg.prefilter.is_some() {
             return Err(EstimatorError::NoiseWithPrefilter);
         }
+        let trajectory = cfg.method == EstimationMethod::Trajectory;
+        if trajectory && cfg.prefilter.is_some() {
+            return Err(EstimatorError::TrajectoryWithPrefilter);
+        }
         let mut theta = [0.0; MAX_PARAMS];
         model.robot.theta(&mut theta);
         let split = KnownUnknownSplit::new(&cfg.estimate);
+        let trajectory = match (trajectory, &cfg.noise) {
+            (false, _) => None,
+            (true, None) => return Err(EstimatorError::TrajectoryWithoutNoise),
+            (true, Some(noise)) => Some(TrajectoryEstimator::new(
+                &model.robot.geometry(),
+                split.unknown(),
+                noise,
+                cfg.force_hold_s,
+                &theta,
+            )),
+        };
         let mut theta_u = [0.0; MAX_PARAMS];
         for (j, &c) in split.unknown().iter().enumerate() {
             theta_u[j] = theta[c];
@@ -142,14 +167,20 @@ impl Estimator {
             split,
             regressor: Regressor::new(),
             prefilter: cfg.prefilter.as_ref().map(Prefilter::new),
-            noise: cfg.noise.as_ref().map(|n| {
-                let theta_u = &theta_u[..n_unknown];
-                (
-                    EquationNoise::new(n),
-                    BiasCompensation::new(theta_u, cfg.p0),
-                )
-            }),
+            // the trajectory fit weighs by the noise itself: no RLS noise weighting with it
+            noise: cfg
+                .noise
+                .as_ref()
+                .filter(|_| trajectory.is_none())
+                .map(|n| {
+                    let theta_u = &theta_u[..n_unknown];
+                    (
+                        EquationNoise::new(n),
+                        BiasCompensation::new(theta_u, cfg.p0),
+                    )
+                }),
             theta_prior: theta,
+            trajectory,
             sensor_range: cfg.sensor_range,
             tau: [0.0; MAX_DOF],
             y_u: RegressorMatrix::zeros(),
@@ -199,9 +230,10 @@ impl Estimator {
     /// is held known. With `[estimator.noise]` the variance of the reported (compensated)
     /// estimate, else that of the RLS's P.
     pub fn prior_share(&self, reported: usize) -> Option<f64> {
-        self.reported_slot[reported].map(|j| match &self.noise {
-            None => self.rls.variance(j) / self.p0,
-            Some((_, bc)) => bc.covariance()[(j, j)] / self.p0,
+        self.reported_slot[reported].map(|j| match (&self.trajectory, &self.noise) {
+            (Some(t), _) => t.sigma(j).powi(2) / self.p0,
+            (None, None) => self.rls.variance(j) / self.p0,
+            (None, Some((_, bc))) => bc.covariance()[(j, j)] / self.p0,
         })
     }
 
@@ -255,7 +287,22 @@ impl Estimator {
         } else {
             Phase::PreCapture
         };
+        if let Some(t) = &mut self.trajectory {
+            // the fit starts over from the saved estimates (its window is not saved)
+            t.capture(&self.geometry, self.split.unknown(), &self.theta);
+        }
         self.publish();
+    }
+
+    /// With `method = "trajectory"`: the moving-horizon fit.
+    pub fn trajectory(&self) -> Option<&TrajectoryEstimator> {
+        self.trajectory.as_ref()
+    }
+
+    /// With `method = "trajectory"`: chi^2 / N of its last pass against `[estimator.noise]`
+    /// (1 when the model matches the data).
+    pub fn health(&self) -> Option<f64> {
+        self.trajectory.as_ref().and_then(|t| t.health())
     }
 
     /// The RLS state of the current unknowns.
@@ -278,6 +325,36 @@ impl Estimator {
             }
             self.capture();
             captured_now = true;
+        }
+        if let Some(t) = &mut self.trajectory {
+            t.step(s);
+            for &c in self.split.unknown() {
+                self.theta[c] = t.theta()[c];
+            }
+            // the a-priori prediction error of eq. 31 at the estimates, for the report
+            self.regressor.build(&self.geometry, s);
+            self.split.apply(
+                &self.regressor,
+                &self.theta,
+                &s.tau,
+                &mut self.y_u,
+                &mut self.rhs,
+            );
+            let mut norm2 = 0.0;
+            for dof in 0..self.regressor.n_dof() {
+                let e: f64 = self.rhs[dof]
+                    - (0..self.split.unknown().len())
+                        .map(|j| self.y_u[(dof, j)] * self.theta[self.split.unknown()[j]])
+                        .sum::<f64>();
+                norm2 += e * e;
+            }
+            self.publish();
+            return Ok(StepReport {
+                residual_norm: norm2.sqrt(),
+                captured_now,
+                covariance_reset: false,
+                non_physical: self.non_physical(),
+            });
         }
         self.regressor.build(&self.geometry, s);
         self.tau = s.tau;
@@ -400,6 +477,9 @@ impl Estimator {
         if let Some(f) = &mut self.prefilter {
             f.reset();
         }
+        if let Some(t) = &mut self.trajectory {
+            t.capture(&self.geometry, self.split.unknown(), &self.theta);
+        }
         self.phase = Phase::PostCapture;
         self.locate_reported();
     }
@@ -414,10 +494,12 @@ impl Estimator {
     fn publish(&mut self) {
         for (i, id) in self.reported.iter().enumerate() {
             self.estimates[i] = self.theta[id.index()];
-            self.sigmas[i] = self.reported_slot[i].map_or(0.0, |j| match &self.noise {
-                None => self.rls.sigma(j),
-                Some((_, bc)) => bc.sigma(j),
-            });
+            self.sigmas[i] =
+                self.reported_slot[i].map_or(0.0, |j| match (&self.trajectory, &self.noise) {
+                    (Some(t), _) => t.sigma(j),
+                    (None, None) => self.rls.sigma(j),
+                    (None, Some((_, bc))) => bc.sigma(j),
+                });
         }
     }
 }

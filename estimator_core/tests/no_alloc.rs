@@ -1,5 +1,5 @@
 //! The per-sample path (regressor + known/unknown split + RLS + capture switch, with the
-//! prefilter or the noise weighting) allocates nothing, and neither does encoding a
+//! prefilter or the noise weighting; or the trajectory fit) allocates nothing, and neither does encoding a
 //! checkpoint: counted with a global allocator over thousands of samples, on the test's own
 //! thread only (the test harness's threads allocate whenever they like).
 
@@ -55,6 +55,12 @@ fn estimator_step_allocates_nothing_over_thousands_of_samples() {
 #[test]
 fn noise_weighted_step_allocates_nothing_over_thousands_of_samples() {
     allocates_nothing(&common::model_with_noise());
+}
+
+#[test]
+fn trajectory_step_allocates_nothing_over_thousands_of_samples() {
+    // the moving-horizon fit: bootstrap passes, window slides, the capture restart
+    allocates_nothing(&common::model_with_trajectory());
 }
 
 fn allocates_nothing(model: &ModelFile) {

@@ -66,6 +66,15 @@ pub fn model_with_noise() -> ModelFile {
     ModelFile::parse(&text, Path::new("test-noise.toml")).unwrap()
 }
 
+/// The same model with `method = "trajectory"` (the moving-horizon output-error fit).
+pub fn model_with_trajectory() -> ModelFile {
+    let text = format!("{MODEL}{NOISE}").replace(
+        "forgetting = 0.99\n",
+        "forgetting = 0.99\nmethod = \"trajectory\"\n",
+    );
+    ModelFile::parse(&text, Path::new("test-trajectory.toml")).unwrap()
+}
+
 /// `[estimator.noise]` at the levels of `../shared/NOISE.md` (0.01 deg, 0.003 deg/s, 1e-4).
 pub const NOISE: &str = "[estimator.noise]\nq = 1.745e-4\ndq = 5.236e-5\nddq = 1.0e-4\n";
 

@@ -1,0 +1,429 @@
+//! `method = "trajectory"` (INTERFACE.md, Extensions): a moving-horizon output-error estimator
+//! (NOISE.md section 3). It fits the measured trajectory of a window of samples, the state at
+//! the window's start and the unknown parameters together, by Gauss-Newton (`output_error`),
+//! with the information of the samples before the window kept as a square-root arrival cost.
+//!
+//! - Bootstrap: the window grows from the first samples (a growing-horizon fit from the
+//!   guesses, theta in log form with a trust region) up to [`BOOT_SAMPLES`]; once the fit
+//!   matches the noise (health below [`HEALTH_OK`]) it slides at [`WINDOW_SAMPLES`].
+//! - Sliding: the samples leaving the window are marginalised into the arrival cost at the
+//!   pass's linearisation, carried to the new start state by the sensitivity (a change of
+//!   variables: the model has no process noise).
+//! - Bounded work: a pass takes [`SAMPLES_PER_TICK`] samples per tick; every buffer is sized in
+//!   `new`; a tick never allocates.
+//! - Sigmas: from the pass's whole information (arrival + window), marginal over the state.
+//! - Health: chi^2 / N of the pass's whitened residuals against `[estimator.noise]` (1 when the
+//!   model matches); above [`HEALTH_BAD`] for two passes after convergence, the fit restarts
+//!   from the current estimates with no arrival information.
+//! - Capture: the unknown set switches (restart values and CoM applied by `phases`) and the
+//!   fit restarts from the captured sample.
+
+use crate::dynamics::{DynamicsError, MAX_STATE};
+use crate::output_error::{measured_state, OutputModel, Pass};
+use crate::sqrt_info::{SqrtInfo, MAX_Z};
+use nalgebra::SMatrix;
+use shared_types::{Geometry, NoiseConfig, Sample, MAX_PARAMS};
+
+/// Samples of work per tick (each: the one-step and output Jacobians and 3 n QR rows).
+pub const SAMPLES_PER_TICK: usize = 6;
+/// Length of the sliding window once the fit matches the data (3 s at 100 Hz).
+pub const WINDOW_SAMPLES: usize = 300;
+/// Longest bootstrap window (10 s at 100 Hz); beyond it the window slides even unconverged.
+pub const BOOT_SAMPLES: usize = 1000;
+/// Fewest samples a pass runs over.
+pub const MIN_PASS_SAMPLES: usize = 50;
+/// Capacity of the sample window: the bootstrap window plus the samples arriving during one
+/// pass over it.
+pub const WINDOW_CAPACITY: usize = BOOT_SAMPLES + BOOT_SAMPLES / SAMPLES_PER_TICK + 8;
+/// Prior 1-sigma of ln theta at the start (a weak prior: the guesses may be off by 170x).
+pub const PRIOR_LOG_SIGMA: f64 = 10.0;
+/// Largest step of ln theta per Gauss-Newton iteration (trust region).
+pub const MAX_LOG_STEP: f64 = 0.5;
+/// chi^2 / N below this: the model matches the data (the fit has converged).
+pub const HEALTH_OK: f64 = 2.0;
+/// chi^2 / N above this after convergence (two passes running): the model stopped matching.
+pub const HEALTH_BAD: f64 = 4.0;
+
+/// The square-root arrival cost `||R (z - z_a) - d||^2` over `z = [x_start / sigma; ln theta_u]`.
+#[derive(Debug, Clone)]
+struct Arrival {
+    info: SqrtInfo,
+    /// its linearisation point `z_a`
+    z: [f64; MAX_Z],
+}
+
+/// The moving-horizon estimator; see the module documentation.
+#[derive(Debug, Clone)]
+pub struct TrajectoryEstimator {
+    model: OutputModel,
+    /// every parameter: known values and the current estimates
+    theta: [f64; MAX_PARAMS],
+    window: Vec<Sample>,
+    /// estimate of the state at `window[0]`
+    x_start: [f64; MAX_STATE],
+    arrival: Arrival,
+    pass: Pass,
+    active: bool,
+    pass_len: usize,
+    pass_drop: usize,
+    /// the pass's linearisation point
+    pass_theta: [f64; MAX_PARAMS],
+    pass_x: [f64; MAX_STATE],
+    /// the pass's information after its dropped samples, the predicted state and its
+    /// sensitivity there
+    snapshot: SqrtInfo,
+    snap_x: [f64; MAX_STATE],
+    snap_s: SMatrix<f64, MAX_STATE, MAX_Z>,
+    sigmas: [f64; MAX_PARAMS],
+    health: Option<f64>,
+    converged: bool,
+    bad_passes: usize,
+    passes: u64,
+    restarts: u64,
+    dz: [f64; MAX_Z],
+}
+
+/// What one tick did.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct TrajectoryTick {
+    /// a Gauss-Newton pass completed (the estimates moved)
+    pub pass_done: bool,
+    /// the fit restarted (health, a failed simulation, or a full window)
+    pub restarted: bool,
+}
+
+impl TrajectoryEstimator {
+    /// `theta`: every parameter's starting value (the guesses for the unknowns).
+    pub fn new(
+        geometry: &Geometry,
+        unknown: &[usize],
+        noise: &NoiseConfig,
+        force_hold_s: Option<f64>,
+        theta: &[f64; MAX_PARAMS],
+    ) -> TrajectoryEstimator {
+        let model = OutputModel::new(geometry, unknown, noise, force_hold_s);
+        TrajectoryEstimator {
+            theta: *theta,
+            window: Vec::with_capacity(WINDOW_CAPACITY),
+            x_start: [0.0; MAX_STATE],
+            arrival: Arrival {
+                info: SqrtInfo::new(model.nz()),
+                z: [0.0; MAX_Z],
+            },
+            pass: Pass::new(),
+            active: false,
+            pass_len: 0,
+            pass_drop: 0,
+            pass_theta: *theta,
+            pass_x: [0.0; MAX_STATE],
+            snapshot: SqrtInfo::new(model.nz()),
+            snap_x: [0.0; MAX_STATE],
+            snap_s: SMatrix::zeros(),
+            sigmas: [f64::INFINITY; MAX_PARAMS],
+            health: None,
+            converged: false,
+            bad_passes: 0,
+            passes: 0,
+            restarts: 0,
+            dz: [0.0; MAX_Z],
+            model,
+        }
+    }
+
+    /// Every parameter's value in use (column order).
+    pub fn theta(&self) -> &[f64; MAX_PARAMS] {
+        &self.theta
+    }
+
+    /// 1-sigma of the unknown `j` (in the order of `unknown`), parameter units.
+    pub fn sigma(&self, j: usize) -> f64 {
+        self.sigmas[j]
+    }
+
+    /// chi^2 / N of the last pass (None before the first).
+    pub fn health(&self) -> Option<f64> {
+        self.health
+    }
+
+    pub fn converged(&self) -> bool {
+        self.converged
+    }
+
+    /// Completed passes and restarts so far.
+    pub fn passes(&self) -> u64 {
+        self.passes
+    }
+
+    pub fn restarts(&self) -> u64 {
+        self.restarts
+    }
+
+    pub fn unknown(&self) -> &[usize] {
+        self.model.unknown()
+    }
+
+    /// The capture: new unknowns, geometry and values; the fit restarts at the next sample.
+    pub fn capture(&mut self, geometry: &Geometry, unknown: &[usize], theta: &[f64; MAX_PARAMS]) {
+        self.model.reconfigure(geometry, unknown);
+        self.theta = *theta;
+        self.window.clear();
+        self.active = false;
+        self.converged = false;
+        self.bad_passes = 0;
+        self.health = None;
+        self.sigmas = [f64::INFINITY; MAX_PARAMS];
+    }
+
+    /// Restarts from `theta` (a checkpoint's estimates) with an empty window.
+    pub fn restart_from(&mut self, theta: &[f64; MAX_PARAMS]) {
+        let (g, unknown) = (*self.model.dynamics.geometry(), self.unknown_copy());
+        self.capture(&g, &unknown[..self.model.p()], theta);
+    }
+
+    fn unknown_copy(&self) -> [usize; MAX_PARAMS] {
+        let mut u = [0; MAX_PARAMS];
+        u[..self.model.p()].copy_from_slice(self.model.unknown());
+        u
+    }
+
+    /// Weak prior at the current estimates, the state of `window[0]` measured.
+    fn reset_arrival(&mut self) {
+        let (nx, nz) = (self.model.nx(), self.model.nz());
+        self.arrival.info.reset(nz);
+        self.arrival.z = [0.0; MAX_Z];
+        for i in 0..nx {
+            self.arrival.z[i] = self.x_start[i] / self.model.x_scale(i);
+        }
+        let mut row = [0.0; MAX_Z];
+        for (j, &c) in self.model.unknown().iter().enumerate() {
+            self.arrival.z[nx + j] = self.theta[c].ln();
+            row[..nz].fill(0.0);
+            row[nx + j] = 1.0 / PRIOR_LOG_SIGMA;
+            self.arrival.info.add_row(&row, 0.0);
+        }
+    }
+
+    /// Takes one (validated) sample and does at most [`SAMPLES_PER_TICK`] samples of work.
+    pub fn step(&mut self, s: &Sample) -> TrajectoryTick {
+        let mut tick = TrajectoryTick::default();
+        if self.window.len() == self.window.capacity() {
+            // cannot happen with the pass length bounded by BOOT_SAMPLES; kept bounded anyway
+            self.window.remove(0);
+            self.active = false;
+            if let Some(first) = self.window.first() {
+                self.x_start = measured_state(first);
+            }
+            self.reset_arrival();
+            tick.restarted = true;
+            self.restarts += 1;
+        }
+        self.window.push(*s);
+        if self.window.len() == 1 {
+            self.x_start = measured_state(s);
+            self.reset_arrival();
+        }
+        if !self.active && self.window.len() >= MIN_PASS_SAMPLES {
+            self.begin_pass();
+        }
+        if self.active {
+            match self.work() {
+                Ok(true) => {
+                    tick.pass_done = true;
+                    tick.restarted |= self.finish_pass();
+                }
+                Ok(false) => {}
+                Err(_) => {
+                    // the simulation failed at the iterate: start over from the window's
+                    // first measured state with the current estimates
+                    self.active = false;
+                    self.x_start = measured_state(&self.window[0]);
+                    self.reset_arrival();
+                    self.converged = false;
+                    tick.restarted = true;
+                    self.restarts += 1;
+                }
+            }
+        }
+        tick
+    }
+
+    fn begin_pass(&mut self) {
+        let len = self.window.len().min(BOOT_SAMPLES);
+        let target = if self.converged {
+            WINDOW_SAMPLES
+        } else {
+            BOOT_SAMPLES
+        };
+        self.pass_len = self.window.len();
+        self.pass_drop = self.pass_len.saturating_sub(target.min(len));
+        self.pass_theta = self.theta;
+        self.pass_x = self.x_start;
+        let (nx, nz) = (self.model.nx(), self.model.nz());
+        self.pass.begin(&self.model, &self.pass_x);
+        // the arrival cost's rows, in the pass's deviations: R (z_lin + dz - z_a) - d
+        let mut zlin = [0.0; MAX_Z];
+        for i in 0..nx {
+            zlin[i] = self.pass_x[i] / self.model.x_scale(i);
+        }
+        for (j, &c) in self.model.unknown().iter().enumerate() {
+            zlin[nx + j] = self.pass_theta[c].ln();
+        }
+        let mut row = [0.0; MAX_Z];
+        for i in 0..nz {
+            let mut rhs = self.arrival.info.d(i);
+            for j in 0..nz {
+                row[j] = if j >= i {
+                    self.arrival.info.r(i, j)
+                } else {
+                    0.0
+                };
+                rhs -= row[j] * (zlin[j] - self.arrival.z[j]);
+            }
+            self.pass.info.add_row(&row, rhs);
+        }
+        self.active = true;
+    }
+
+    /// Up to [`SAMPLES_PER_TICK`] samples of the pass; true when the pass is complete.
+    fn work(&mut self) -> Result<bool, DynamicsError> {
+        for _ in 0..SAMPLES_PER_TICK {
+            let k = self.pass.taken;
+            let window = &self.window[..self.pass_len];
+            self.pass.take(
+                &mut self.model,
+                &self.pass_theta,
+                window,
+                k,
+                k + 1 < self.pass_len,
+            )?;
+            if self.pass_drop > 0 && self.pass.taken == self.pass_drop {
+                self.snapshot.clone_from(&self.pass.info);
+                self.snap_x = self.pass.x;
+                for r in 0..self.model.nx() {
+                    for c in 0..self.model.nz() {
+                        self.snap_s[(r, c)] = self.pass.sens.get(r, c);
+                    }
+                }
+            }
+            if self.pass.taken == self.pass_len {
+                return Ok(true);
+            }
+        }
+        Ok(false)
+    }
+
+    /// The Gauss-Newton step, the health, the slide; true when the fit restarted.
+    fn finish_pass(&mut self) -> bool {
+        self.active = false;
+        self.passes += 1;
+        let (nx, p) = (self.model.nx(), self.model.p());
+        let rows = (3 * self.model.n_dof() * self.pass_len) as f64;
+        let health = self.pass.cost / rows;
+        self.health = Some(health);
+        if !self.pass.info.solve(&mut self.dz) {
+            return false;
+        }
+        let biggest = self.dz[nx..nx + p]
+            .iter()
+            .fold(0.0f64, |a, v| a.max(v.abs()));
+        let shrink = if biggest > MAX_LOG_STEP {
+            MAX_LOG_STEP / biggest
+        } else {
+            1.0
+        };
+        for v in &mut self.dz[..nx + p] {
+            *v *= shrink;
+        }
+        for i in 0..nx {
+            self.x_start[i] = self.pass_x[i] + self.dz[i] * self.model.x_scale(i);
+        }
+        let mut log_sigma = [0.0; MAX_PARAMS];
+        self.pass.info.trailing_sigmas(nx, &mut log_sigma[..p]);
+        for (j, &c) in self.model.unknown().iter().enumerate() {
+            self.theta[c] = self.pass_theta[c] * self.dz[nx + j].exp();
+            self.sigmas[j] = self.theta[c] * log_sigma[j];
+        }
+        if health < HEALTH_OK && shrink == 1.0 {
+            self.converged = true;
+            self.bad_passes = 0;
+        } else if self.converged && health > HEALTH_BAD {
+            self.bad_passes += 1;
+            if self.bad_passes >= 2 {
+                // the model stopped matching the data: start the fit over from the current
+                // estimates, the window's information only
+                self.converged = false;
+                self.bad_passes = 0;
+                self.x_start = measured_state(&self.window[0]);
+                self.reset_arrival();
+                self.restarts += 1;
+                return true;
+            }
+        }
+        if self.pass_drop > 0 {
+            self.slide();
+        }
+        false
+    }
+
+    /// Marginalises the dropped samples into the arrival cost at the new window start.
+    fn slide(&mut self) {
+        let (nx, nz) = (self.model.nx(), self.model.nz());
+        // T: dz -> dz' = [S_drop,x dz / sigma; dz_theta]; R' = R_c T^-1
+        let mut phi = SMatrix::<f64, MAX_STATE, MAX_STATE>::identity();
+        for r in 0..nx {
+            for c in 0..nx {
+                phi[(r, c)] = self.snap_s[(r, c)] / self.model.x_scale(r);
+            }
+        }
+        let Some(lu) = phi.transpose().lu().try_inverse() else {
+            // the sensitivity is singular: keep the window's information only
+            self.drop_front();
+            self.x_start = measured_state(&self.window[0]);
+            self.reset_arrival();
+            return;
+        };
+        // phi^-T; W = R_c,x phi^-1  (rows of R_c times phi^-1)
+        let phi_inv = lu.transpose();
+        let mut fresh = SqrtInfo::new(nz);
+        let mut row = [0.0; MAX_Z];
+        for i in 0..nz {
+            for c in 0..nx {
+                row[c] = (0..nx)
+                    .map(|k| {
+                        let rik = if k >= i { self.snapshot.r(i, k) } else { 0.0 };
+                        rik * phi_inv[(k, c)]
+                    })
+                    .sum();
+            }
+            for c in nx..nz {
+                let ric = if c >= i { self.snapshot.r(i, c) } else { 0.0 };
+                // - W Gamma, Gamma = S_drop,theta / sigma
+                let wg: f64 = (0..nx)
+                    .map(|k| row[k] * self.snap_s[(k, c)] / self.model.x_scale(k))
+                    .sum();
+                row[c] = ric - wg;
+            }
+            fresh.add_row(&row, self.snapshot.d(i));
+        }
+        self.arrival.info = fresh;
+        for i in 0..nx {
+            self.arrival.z[i] = self.snap_x[i] / self.model.x_scale(i);
+        }
+        for (j, &c) in self.model.unknown().iter().enumerate() {
+            self.arrival.z[nx + j] = self.pass_theta[c].ln();
+        }
+        // the new start state at the updated estimates (linearised)
+        for r in 0..nx {
+            let dx: f64 = (0..nz).map(|c| self.snap_s[(r, c)] * self.dz[c]).sum();
+            self.x_start[r] = self.snap_x[r] + dx;
+        }
+        self.drop_front();
+    }
+
+    fn drop_front(&mut self) {
+        let d = self.pass_drop.min(self.window.len());
+        self.window.copy_within(d.., 0);
+        let len = self.window.len() - d;
+        self.window.truncate(len);
+    }
+}
