@@ -242,6 +242,7 @@ impl Monitor {
         row.sigmas.clear();
         row.sigmas.extend_from_slice(e.sigmas());
         row.residual_norm = e.residual_norm;
+        row.health = e.health;
         row.compute_ns = e.compute_ns;
         row.latency_ns = hops[2];
         row.sensor_to_estimator_ns = hops[0];
@@ -313,8 +314,8 @@ impl Monitor {
         if !self.tty {
             let _ = write!(
                 s,
-                "tick {} t={:.2}s {} rate={:.0}/s gaps={} incomplete={} dup={} invalid={} stale={} ooo={} silent={:#04x} flags={} nonphys={} covreset={} compute p50={:.1}us p99={:.1}us max={:.1}us e2e p50={:.1}us p99={:.1}us budget_misses={} late={} sim_overruns={} sim_skipped={}",
-                last.tick, last.t, phase, self.rate, self.summary.totals.monitor_gaps + est.gaps,
+                "tick {} t={:.2}s {} health={:.2} rate={:.0}/s gaps={} incomplete={} dup={} invalid={} stale={} ooo={} silent={:#04x} flags={} nonphys={} covreset={} compute p50={:.1}us p99={:.1}us max={:.1}us e2e p50={:.1}us p99={:.1}us budget_misses={} late={} sim_overruns={} sim_skipped={}",
+                last.tick, last.t, phase, last.health, self.rate, self.summary.totals.monitor_gaps + est.gaps,
                 est.incomplete, est.duplicates, est.invalid, est.stale, est.out_of_order,
                 est.silent_sensors, FlagText(last.flags), self.summary.totals.non_physical_rows,
                 self.summary.totals.covariance_reset_rows,
@@ -385,9 +386,17 @@ impl Monitor {
         );
         let _ = writeln!(
             s,
-            "deadlines: estimator budget misses {}  late ticks {}   sensor overruns {}  skipped {}\n",
+            "deadlines: estimator budget misses {}  late ticks {}   sensor overruns {}  skipped {}",
             est.budget_misses, est.late_ticks, sim_st.overruns, sim_st.skipped,
         );
+        if last.health.is_finite() {
+            let _ = writeln!(
+                s,
+                "trajectory fit health chi^2/N {:.2} (1: the model matches the noise; above 4 the fit restarts)",
+                last.health
+            );
+        }
+        s.push('\n');
         let _ = writeln!(
             s,
             "{:<14} {:>16} {:>16} {:>10} {:>14}",

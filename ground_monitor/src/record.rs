@@ -15,7 +15,7 @@ use serde::{Deserialize, Serialize};
 use std::io::{Read, Write};
 
 /// Version of the frame format of `run_record.postcard`.
-pub const RECORD_FORMAT: u32 = 2;
+pub const RECORD_FORMAT: u32 = 3;
 
 /// A frame longer than this is refused by [`read_record`] (a row of 8 links is ~1 KiB).
 pub const MAX_FRAME_BYTES: usize = 1 << 20;
@@ -41,6 +41,8 @@ pub struct Row {
     /// True value of each parameter at this tick (evaluation runs only).
     pub truth: Option<Vec<f64>>,
     pub residual_norm: f64,
+    /// The trajectory fit's chi^2 / N (`Estimates::health`; NaN for RLS).
+    pub health: f64,
     pub compute_ns: u64,
     /// Estimator publish to monitor receive, ns.
     pub latency_ns: u64,
@@ -62,6 +64,7 @@ impl Row {
             sigmas: Vec::new(),
             truth: None,
             residual_norm: 0.0,
+            health: f64::NAN,
             compute_ns: 0,
             latency_ns: 0,
             sensor_to_estimator_ns: 0,
@@ -320,7 +323,7 @@ pub fn read_record(mut input: impl Read) -> Result<RunRecord, RecordError> {
 }
 
 impl RunRecord {
-    /// Writes every row as CSV: `tick,t,phase,flags,residual_norm,compute_ns,latency_ns,
+    /// Writes every row as CSV: `tick,t,phase,flags,residual_norm,health,compute_ns,latency_ns,
     /// sensor_to_estimator_ns,end_to_end_ns`, then per parameter its value (`<name>`), sigma
     /// (`sigma.<name>`) and truth (`truth.<name>`, empty without truth). Numbers read back to
     /// the same f64.
@@ -336,7 +339,7 @@ impl RunRecord {
                 .unwrap_or_else(|| format!("p{j}"))
         };
         let mut header = String::from(
-            "tick,t,phase,flags,residual_norm,compute_ns,latency_ns,sensor_to_estimator_ns,end_to_end_ns",
+            "tick,t,phase,flags,residual_norm,health,compute_ns,latency_ns,sensor_to_estimator_ns,end_to_end_ns",
         );
         for prefix in ["", "sigma.", "truth."] {
             for j in 0..n {
@@ -347,12 +350,13 @@ impl RunRecord {
         for r in &self.rows {
             write!(
                 out,
-                "{},{},{},{},{},{},{},{},{}",
+                "{},{},{},{},{},{},{},{},{},{}",
                 r.tick,
                 r.t,
                 r.phase,
                 r.flags,
                 r.residual_norm,
+                r.health,
                 r.compute_ns,
                 r.latency_ns,
                 r.sensor_to_estimator_ns,
@@ -640,6 +644,7 @@ mod tests {
             sigmas: vec![0.0],
             truth: truth.map(|x| vec![x]),
             residual_norm: 0.0,
+            health: 0.5,
             compute_ns: 0,
             latency_ns: 0,
             sensor_to_estimator_ns: 0,
@@ -809,8 +814,9 @@ mod tests {
         let lines: Vec<&str> = csv.lines().collect();
         assert_eq!(lines.len(), 4);
         assert!(lines[0].ends_with("end_to_end_ns,base.mass,sigma.base.mass,truth.base.mass"));
-        assert_eq!(lines[1], "0,0,0,0,0,0,0,0,0,90,0,100");
-        assert_eq!(lines[3], "5,0.05,0,0,0,0,0,0,0,100.05,0.125,");
+        assert!(lines[0].starts_with("tick,t,phase,flags,residual_norm,health,"));
+        assert_eq!(lines[1], "0,0,0,0,0,0.5,0,0,0,0,90,0,100");
+        assert_eq!(lines[3], "5,0.05,0,0,0,0.5,0,0,0,0,100.05,0.125,");
     }
 
     #[test]
@@ -889,7 +895,7 @@ mod tests {
             "{err:?}"
         );
         let err = read_record(&framed(&[header(1)])[..]).unwrap_err();
-        assert_eq!(err.to_string(), "record format 1, this monitor reads 2");
+        assert_eq!(err.to_string(), "record format 1, this monitor reads 3");
         // a corrupt body: an enum tag past the last variant
         let mut corrupt = good;
         corrupt[4] = 0x7f;

@@ -54,6 +54,7 @@ fn a_recorded_run_is_read_back_with_its_summary_and_rows() {
             sigmas: vec![1.0],
             truth: Some(vec![100.0]),
             residual_norm: 0.0,
+            health: f64::NAN,
             compute_ns: 800,
             latency_ns: 0,
             sensor_to_estimator_ns: 0,
@@ -90,7 +91,7 @@ fn a_recorded_run_is_read_back_with_its_summary_and_rows() {
         .lines()
         .nth(2)
         .unwrap()
-        .starts_with("1,0.01,0,0,0,800,"));
+        .starts_with("1,0.01,0,0,0,NaN,800,"));
 
     // not a record: the error names the file
     let out = Command::new(env!("CARGO_BIN_EXE_ground_monitor"))

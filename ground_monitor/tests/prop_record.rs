@@ -39,6 +39,7 @@ fn row(n: usize) -> impl Strategy<Value = Row> {
                 sigmas,
                 truth,
                 residual_norm: res,
+                health: res * 0.5,
                 compute_ns: c,
                 latency_ns: l,
                 sensor_to_estimator_ns: s2e,
@@ -78,6 +79,7 @@ fn same(a: &Row, b: &Row) -> bool {
         && bits(&a.sigmas) == bits(&b.sigmas)
         && a.truth.as_deref().map(bits) == b.truth.as_deref().map(bits)
         && a.residual_norm.to_bits() == b.residual_norm.to_bits()
+        && a.health.to_bits() == b.health.to_bits()
         && (
             a.compute_ns,
             a.latency_ns,

@@ -153,6 +153,7 @@ fn record_row(tick: u64, phase: u8, flags: u32, v: f64) -> Row {
         sigmas: vec![1.0, 0.5],
         truth: Some(vec![10.0, 20.0]),
         residual_norm: 0.0,
+        health: f64::NAN,
         compute_ns: 1000,
         latency_ns: 1000,
         sensor_to_estimator_ns: 1000,

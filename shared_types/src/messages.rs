@@ -17,14 +17,14 @@ use crate::sample_log::Sample;
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Version of every layout in this module. Bump on any change to a payload or the header.
-pub const LAYOUT_VERSION: u32 = 3;
+pub const LAYOUT_VERSION: u32 = 4;
 
 /// Longest UTF-8 name (parameter, model, process message) carried in a payload.
 pub const NAME_LEN: usize = 48;
 
 /// The user header of every message: sequence number and times.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("space_robot.MsgHeader.v3")]
+#[type_name("space_robot.MsgHeader.v4")]
 #[repr(C)]
 pub struct MsgHeader {
     /// [`LAYOUT_VERSION`] of the sender.
@@ -116,7 +116,7 @@ impl Sensor {
 
 /// Resolvers: joint angles q1..qn (rad, unwrapped).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("space_robot.Resolver.v3")]
+#[type_name("space_robot.Resolver.v4")]
 #[repr(C)]
 pub struct Resolver {
     pub n_links: u32,
@@ -125,7 +125,7 @@ pub struct Resolver {
 
 /// Tachometers: joint rates dq1..dqn (rad/s).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("space_robot.Tachometer.v3")]
+#[type_name("space_robot.Tachometer.v4")]
 #[repr(C)]
 pub struct Tachometer {
     pub n_links: u32,
@@ -134,7 +134,7 @@ pub struct Tachometer {
 
 /// Accelerometers: joint accelerations ddq1..ddqn (rad/s^2) and base ddx, ddy, ddtheta.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("space_robot.Accelerometer.v3")]
+#[type_name("space_robot.Accelerometer.v4")]
 #[repr(C)]
 pub struct Accelerometer {
     pub n_links: u32,
@@ -144,7 +144,7 @@ pub struct Accelerometer {
 
 /// Base navigation: pose x, y, theta (m, m, rad) and rates dx, dy, dtheta.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("space_robot.BaseNav.v3")]
+#[type_name("space_robot.BaseNav.v4")]
 #[repr(C)]
 pub struct BaseNav {
     pub pose: [f64; BASE_DOF],
@@ -154,7 +154,7 @@ pub struct BaseNav {
 /// Actuator telemetry: applied joint torques, base generalized forces fx, fy, torque_base,
 /// gripper state (1 = closed / captured).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("space_robot.Actuator.v3")]
+#[type_name("space_robot.Actuator.v4")]
 #[repr(C)]
 pub struct Actuator {
     pub n_links: u32,
@@ -281,7 +281,7 @@ impl Actuator {
 
 /// A fixed-capacity UTF-8 name.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
-#[type_name("space_robot.Name.v3")]
+#[type_name("space_robot.Name.v4")]
 #[repr(C)]
 pub struct Name {
     pub len: u32,
@@ -372,7 +372,7 @@ pub mod estimate_flags {
 
 /// One estimator output per tick: every reported parameter, its standard deviation from P.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("space_robot.Estimates.v3")]
+#[type_name("space_robot.Estimates.v4")]
 #[repr(C)]
 pub struct Estimates {
     /// Number of valid entries in `value` / `sigma` (the reported parameters, in order).
@@ -387,6 +387,9 @@ pub struct Estimates {
     pub sigma: [f64; MAX_PARAMS],
     /// Norm of the prediction residual of this tick (tau - Y theta).
     pub residual_norm: f64,
+    /// `method = "trajectory"`: chi^2 / N of the fit's last pass against `[estimator.noise]`
+    /// (1 when the model matches the data; NaN before the first pass and for RLS).
+    pub health: f64,
     /// Wall time the core spent on this tick, ns.
     pub compute_ns: u64,
     /// `sent_ns` of the sensor message that completed this tick (the tick's last), ns.
@@ -406,6 +409,7 @@ impl Estimates {
             value: [0.0; MAX_PARAMS],
             sigma: [0.0; MAX_PARAMS],
             residual_norm: 0.0,
+            health: f64::NAN,
             compute_ns: 0,
             sensor_sent_ns: 0,
             received_ns: 0,
@@ -422,7 +426,7 @@ impl Estimates {
 /// What the estimator estimates: published once with history, so a late monitor still knows
 /// the column names of the estimates CSV.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("space_robot.EstimatorInfo.v3")]
+#[type_name("space_robot.EstimatorInfo.v4")]
 #[repr(C)]
 pub struct EstimatorInfo {
     pub n_links: u32,
@@ -475,7 +479,7 @@ impl EstimatorInfo {
 
 /// The simulator's true inertia parameters at a tick (evaluation runs only).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("space_robot.Truth.v3")]
+#[type_name("space_robot.Truth.v4")]
 #[repr(C)]
 pub struct Truth {
     pub n_bodies: u32,
@@ -530,7 +534,7 @@ impl ProcessState {
 
 /// Heartbeat and counters of one process (each process has its own status service).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("space_robot.Status.v3")]
+#[type_name("space_robot.Status.v4")]
 #[repr(C)]
 pub struct Status {
     /// [`ProcessKind`] as u32.

@@ -519,6 +519,7 @@ impl Runtime {
                 e.value[..n].copy_from_slice(self.estimator.estimates());
                 e.sigma[..n].copy_from_slice(self.estimator.sigmas());
                 e.residual_norm = report.residual_norm;
+                e.health = self.estimator.health().unwrap_or(f64::NAN);
                 e.flags = crate::runtime::health_flags(&report);
                 self.non_physical += u64::from(report.non_physical > 0);
                 self.covariance_resets += u64::from(report.covariance_reset);
@@ -527,6 +528,7 @@ impl Runtime {
                 self.rejected += 1;
                 e.flags = estimate_flags::STEP_REJECTED;
                 e.residual_norm = f64::NAN;
+                e.health = f64::NAN;
                 self.refusals
                     .note(&format_args!("tick {tick}: sample refused: {why}"));
             }
