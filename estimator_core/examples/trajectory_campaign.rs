@@ -11,7 +11,6 @@
 //! 1..=N, two threads.
 
 #[path = "../tests/common/monte_carlo.rs"]
-#[allow(dead_code)]
 mod monte_carlo;
 
 use estimator_core::{crb, Estimator};

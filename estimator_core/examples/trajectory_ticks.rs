@@ -6,7 +6,6 @@
 //! `cargo run --release -p estimator_core --example trajectory_ticks -- [ticks]`
 
 #[path = "../benches/support/baselines.rs"]
-#[allow(dead_code)]
 mod baselines;
 
 use baselines::{robot, samples, Unknowns};

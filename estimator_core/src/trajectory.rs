@@ -3,6 +3,11 @@
 //! the window's start and the unknown parameters together, by Gauss-Newton (`output_error`),
 //! with the information of the samples before the window kept as a square-root arrival cost.
 //!
+//! - Start: over the first [`MIN_PASS_SAMPLES`] samples the start values (the guesses, or
+//!   the current estimates after a restart) compete with the equation-error least-squares
+//!   solution of those samples (paper eq. 31, batch): the one whose simulated trajectory fits
+//!   the samples better starts the fit (guesses 170x off after a capture are far outside any
+//!   Gauss-Newton basin; the equation error has none).
 //! - Bootstrap: the window grows from the first samples (a growing-horizon fit from the
 //!   guesses, theta in log form with a trust region) up to [`BOOT_SAMPLES`]; once the fit
 //!   matches the noise (health below [`HEALTH_OK`]) it slides at [`WINDOW_SAMPLES`].
@@ -20,6 +25,7 @@
 
 use crate::dynamics::{DynamicsError, MAX_STATE};
 use crate::output_error::{measured_state, OutputModel, Pass};
+use crate::regressor::Regressor;
 use crate::sqrt_info::{SqrtInfo, MAX_Z};
 use nalgebra::SMatrix;
 use shared_types::{Geometry, NoiseConfig, Sample, MAX_PARAMS};
@@ -81,6 +87,10 @@ pub struct TrajectoryEstimator {
     passes: u64,
     restarts: u64,
     dz: [f64; MAX_Z],
+    /// the next pass is the first since a start, capture or restart (start values compete)
+    fresh: bool,
+    regressor: Regressor,
+    ls: SqrtInfo,
 }
 
 /// What one tick did.
@@ -126,6 +136,9 @@ impl TrajectoryEstimator {
             passes: 0,
             restarts: 0,
             dz: [0.0; MAX_Z],
+            fresh: true,
+            regressor: Regressor::new(),
+            ls: SqrtInfo::new(0),
             model,
         }
     }
@@ -168,6 +181,7 @@ impl TrajectoryEstimator {
         self.theta = *theta;
         self.window.clear();
         self.active = false;
+        self.fresh = true;
         self.converged = false;
         self.bad_passes = 0;
         self.health = None;
@@ -223,6 +237,10 @@ impl TrajectoryEstimator {
             self.reset_arrival();
         }
         if !self.active && self.window.len() >= MIN_PASS_SAMPLES {
+            if self.fresh {
+                self.choose_start();
+                self.fresh = false;
+            }
             self.begin_pass();
         }
         if self.active {
@@ -239,12 +257,94 @@ impl TrajectoryEstimator {
                     self.x_start = measured_state(&self.window[0]);
                     self.reset_arrival();
                     self.converged = false;
+                    self.fresh = true;
                     tick.restarted = true;
                     self.restarts += 1;
                 }
             }
         }
         tick
+    }
+
+    /// The start values or the equation-error solution of the window, whichever simulated
+    /// trajectory fits the window better; the arrival prior is put around it.
+    fn choose_start(&mut self) {
+        let p = self.model.p();
+        let geometry = *self.model.dynamics.geometry();
+        self.ls.reset(p);
+        let mut row = [0.0; MAX_Z];
+        for s in &self.window {
+            self.regressor.build(&geometry, s);
+            for dof in 0..geometry.n_dof() {
+                let mut rhs = s.tau[dof];
+                for c in 0..self.regressor.n_params() {
+                    if !self.model.unknown().contains(&c) {
+                        rhs -= self.regressor.y[(dof, c)] * self.theta[c];
+                    }
+                }
+                for (j, &c) in self.model.unknown().iter().enumerate() {
+                    row[j] = self.regressor.y[(dof, c)];
+                }
+                self.ls.add_row(&row, rhs);
+            }
+        }
+        let mut solution = [0.0; MAX_Z];
+        if !self.ls.solve(&mut solution) || solution[..p].iter().any(|v| v.is_nan() || *v <= 0.0) {
+            return;
+        }
+        let mut candidate = self.theta;
+        for (j, &c) in self.model.unknown().iter().enumerate() {
+            candidate[c] = solution[j];
+        }
+        let current = self.theta;
+        if self.trajectory_cost(&candidate) < self.trajectory_cost(&current) {
+            self.theta = candidate;
+            self.reset_arrival();
+        }
+    }
+
+    /// Whitened squared residuals of the window's samples against the trajectory simulated
+    /// with `theta` from the window's first state (infinite when the simulation fails).
+    fn trajectory_cost(&mut self, theta: &[f64; MAX_PARAMS]) -> f64 {
+        let (n, nx) = (self.model.n_dof(), self.model.nx());
+        let noise = *self.model.noise();
+        let mut x = self.x_start;
+        let mut cost = 0.0;
+        for k in 0..self.window.len() {
+            let s = self.window[k];
+            let mut qdd = [0.0; shared_types::MAX_DOF];
+            if self
+                .model
+                .accelerations(&x, &s.tau, theta, &mut qdd)
+                .is_err()
+            {
+                return f64::INFINITY;
+            }
+            for i in 0..nx {
+                let (meas, sd) = if i < n {
+                    (s.q[i], noise.q)
+                } else {
+                    (s.dq[i - n], noise.dq)
+                };
+                cost += ((meas - x[i]) / sd).powi(2);
+            }
+            for i in 0..n {
+                cost += ((s.ddq[i] - qdd[i]) / noise.ddq).powi(2);
+            }
+            if k + 1 < self.window.len() {
+                let seg = self.model.force_segment(&self.window, k);
+                let mut next = [0.0; MAX_STATE];
+                if self.model.step(&x, &seg, theta, &mut next, false).is_err() {
+                    return f64::INFINITY;
+                }
+                x = next;
+            }
+        }
+        if cost.is_finite() {
+            cost
+        } else {
+            f64::INFINITY
+        }
     }
 
     fn begin_pass(&mut self) {
@@ -355,6 +455,7 @@ impl TrajectoryEstimator {
                 self.bad_passes = 0;
                 self.x_start = measured_state(&self.window[0]);
                 self.reset_arrival();
+                self.fresh = true;
                 self.restarts += 1;
                 return true;
             }
