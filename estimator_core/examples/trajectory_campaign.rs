@@ -76,7 +76,16 @@ fn main() {
                 );
             }
         }
-        eprintln!("draw {seed} done");
+        let worst = out.last().map_or(0.0, |r: &Vec<(f64, f64)>| {
+            let ids = est.reported_params();
+            (0..n).fold(0.0f64, |w, i| w.max((r[i].0 / theta[ids[i].index()]).abs()))
+        });
+        eprintln!(
+            "draw {seed}: worst error at the end {:.3} %, {} restarts, health {:.2}",
+            100.0 * worst,
+            est.trajectory().map_or(0, |t| t.restarts()),
+            est.health().unwrap_or(f64::NAN)
+        );
         out
     };
     let results: Vec<Vec<Vec<(f64, f64)>>> = std::thread::scope(|scope| {

@@ -221,15 +221,9 @@ impl TrajectoryEstimator {
     pub fn step(&mut self, s: &Sample) -> TrajectoryTick {
         let mut tick = TrajectoryTick::default();
         if self.window.len() == self.window.capacity() {
-            // cannot happen with the pass length bounded by BOOT_SAMPLES; kept bounded anyway
-            self.window.remove(0);
-            self.active = false;
-            if let Some(first) = self.window.first() {
-                self.x_start = measured_state(first);
-            }
-            self.reset_arrival();
+            // passes that complete slide the window long before; kept bounded anyway
+            self.restart_recent();
             tick.restarted = true;
-            self.restarts += 1;
         }
         self.window.push(*s);
         if self.window.len() == 1 {
@@ -251,19 +245,32 @@ impl TrajectoryEstimator {
                 }
                 Ok(false) => {}
                 Err(_) => {
-                    // the simulation failed at the iterate: start over from the window's
-                    // first measured state with the current estimates
-                    self.active = false;
-                    self.x_start = measured_state(&self.window[0]);
-                    self.reset_arrival();
-                    self.converged = false;
-                    self.fresh = true;
+                    // the simulation failed at the iterate
+                    self.restart_recent();
                     tick.restarted = true;
-                    self.restarts += 1;
                 }
             }
         }
         tick
+    }
+
+    /// Starts over on the last [`MIN_PASS_SAMPLES`] samples only (the growing-horizon
+    /// bootstrap again, its start values competing with the equation error): after a failed
+    /// simulation or a singular pass, whose long window is what went wrong.
+    fn restart_recent(&mut self) {
+        let keep = self.window.len().min(MIN_PASS_SAMPLES - 1);
+        let from = self.window.len() - keep;
+        self.window.copy_within(from.., 0);
+        self.window.truncate(keep);
+        self.active = false;
+        self.converged = false;
+        self.bad_passes = 0;
+        self.fresh = true;
+        self.restarts += 1;
+        if let Some(first) = self.window.first() {
+            self.x_start = measured_state(first);
+        }
+        self.reset_arrival();
     }
 
     /// The start values or the equation-error solution of the window, whichever simulated
@@ -421,7 +428,8 @@ impl TrajectoryEstimator {
         let health = self.pass.cost / rows;
         self.health = Some(health);
         if !self.pass.info.solve(&mut self.dz) {
-            return false;
+            self.restart_recent();
+            return true;
         }
         let biggest = self.dz[nx..nx + p]
             .iter()
