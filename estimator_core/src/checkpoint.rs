@@ -202,8 +202,11 @@ impl Estimator {
                     .prefilter
                     .map_or(0, |_| 2 * model.robot.n_dof() * (n_params + 1))
             && match model.estimator.noise {
-                None => s.noise.is_empty(),
-                Some(_) => crate::noise::BiasCompensation::is_state(n, n_params, &s.noise),
+                // the trajectory fit has no RLS noise state (its window is not saved)
+                Some(_) if model.estimator.method == shared_types::EstimationMethod::Rls => {
+                    crate::noise::BiasCompensation::is_state(n, n_params, &s.noise)
+                }
+                _ => s.noise.is_empty(),
             }
             && s.theta
                 .iter()

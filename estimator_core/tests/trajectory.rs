@@ -132,3 +132,29 @@ fn noisy_estimates_are_near_the_bound_and_their_sigmas_honest() {
         assert!(ratio <= 2.0, "param {i}: RMS {rms} is {ratio}x the bound");
     }
 }
+
+#[test]
+fn a_restored_estimator_goes_on_from_the_checkpointed_estimates() {
+    let model = common::model_with_trajectory();
+    let samples = common::samples(2500, None);
+    let mut est = Estimator::new(&model).unwrap();
+    for s in &samples[..1500] {
+        est.step(s).unwrap();
+    }
+    let fingerprint = estimator_core::checkpoint::model_fingerprint(&model);
+    let mut buf = vec![0u8; estimator_core::checkpoint::CHECKPOINT_CAPACITY];
+    let bytes = est
+        .encode_checkpoint(fingerprint, 1499, samples[1499].t, &mut buf)
+        .unwrap()
+        .to_vec();
+    let (mut restored, _) = Estimator::from_checkpoint(&model, &bytes).unwrap();
+    assert_eq!(restored.theta(), est.theta());
+    assert!(restored.trajectory().is_some());
+    for s in &samples[1500..] {
+        restored.step(s).unwrap();
+    }
+    let pre = common::truth(false);
+    for c in 0..8 {
+        assert!(rel(restored.theta()[c], pre[c]) < 1e-6, "column {c}");
+    }
+}
