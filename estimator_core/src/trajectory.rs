@@ -20,6 +20,8 @@
 //! - Health: chi^2 / N of the pass's whitened residuals against `[estimator.noise]` (1 when the
 //!   model matches); above [`HEALTH_BAD`] for two passes after convergence, the fit restarts
 //!   from the current estimates with no arrival information.
+//! - Divergence: before convergence, a pass whose chi^2 / N exceeds [`HEALTH_DIVERGED`] and
+//!   grew restarts the bootstrap from the start values on the last samples.
 //! - Capture: the unknown set switches (restart values and CoM applied by `phases`) and the
 //!   fit restarts from the captured sample.
 
@@ -49,6 +51,9 @@ pub const MAX_LOG_STEP: f64 = 0.5;
 pub const HEALTH_OK: f64 = 2.0;
 /// chi^2 / N above this after convergence (two passes running): the model stopped matching.
 pub const HEALTH_BAD: f64 = 4.0;
+/// chi^2 / N above this and growing before convergence: the bootstrap diverges; it restarts
+/// from the start values (the guesses or the capture's restart values).
+pub const HEALTH_DIVERGED: f64 = 1000.0;
 
 /// The square-root arrival cost `||R (z - z_a) - d||^2` over `z = [x_start / sigma; ln theta_u]`.
 #[derive(Debug, Clone)]
@@ -89,6 +94,8 @@ pub struct TrajectoryEstimator {
     dz: [f64; MAX_Z],
     /// the next pass is the first since a start, capture or restart (start values compete)
     fresh: bool,
+    /// the start values of the phase (the guesses, or the capture's restart values)
+    theta_start: [f64; MAX_PARAMS],
     regressor: Regressor,
     ls: SqrtInfo,
 }
@@ -137,6 +144,7 @@ impl TrajectoryEstimator {
             restarts: 0,
             dz: [0.0; MAX_Z],
             fresh: true,
+            theta_start: *theta,
             regressor: Regressor::new(),
             ls: SqrtInfo::new(0),
             model,
@@ -179,6 +187,7 @@ impl TrajectoryEstimator {
     pub fn capture(&mut self, geometry: &Geometry, unknown: &[usize], theta: &[f64; MAX_PARAMS]) {
         self.model.reconfigure(geometry, unknown);
         self.theta = *theta;
+        self.theta_start = *theta;
         self.window.clear();
         self.active = false;
         self.fresh = true;
@@ -426,7 +435,14 @@ impl TrajectoryEstimator {
         let (nx, p) = (self.model.nx(), self.model.p());
         let rows = (3 * self.model.n_dof() * self.pass_len) as f64;
         let health = self.pass.cost / rows;
+        let before = self.health.unwrap_or(f64::INFINITY);
         self.health = Some(health);
+        if !self.converged && health > HEALTH_DIVERGED && health > before {
+            // the bootstrap runs away from the data: start over from the start values
+            self.theta = self.theta_start;
+            self.restart_recent();
+            return true;
+        }
         if !self.pass.info.solve(&mut self.dz) {
             self.restart_recent();
             return true;
