@@ -56,13 +56,8 @@ pub enum BoundError {
         first: f64,
         last: f64,
     },
-    #[error(
-        "the Cramer-Rao bound cannot be computed in this build (estimator_core has no crb module \
-         yet, issue 10 item 1): give it as a file with --bound crb.csv (`estimator crb --model \
-         DIR/truth_model.toml --input DIR/truth_samples.csv --output crb.csv`, both written by \
-         every campaign run), or run without --compute-bound"
-    )]
-    NotInThisBuild,
+    #[error("the Cramer-Rao bound of the scenario's true model: {0}")]
+    Compute(String),
 }
 
 impl Bound {
@@ -183,6 +178,32 @@ pub fn compute_bound(
     samples: &[Sample],
     times: &[f64],
 ) -> Result<Bound, BoundError> {
-    let _ = (truth_model, samples, times);
-    Err(BoundError::NotInThisBuild)
+    // rows on a grid every chosen time lies on (the bound's cost is in its accumulation,
+    // not in the rows)
+    let every = [1.0, 0.5, 0.1, 0.05, 0.01, 0.001]
+        .into_iter()
+        .find(|e| {
+            times
+                .iter()
+                .all(|t| ((t / e).round() * e - t).abs() <= TIME_TOLERANCE)
+        })
+        .unwrap_or(0.001);
+    let table = estimator_core::crb::bound(truth_model, samples, every)
+        .map_err(|e| BoundError::Compute(e.to_string()))?;
+    Ok(Bound {
+        source: "computed (estimator_core::crb, the scenario's true model)".to_string(),
+        names: table.names,
+        t: table.rows.iter().map(|r| r.t).collect(),
+        // 0: not estimated in the phase at that row (as in crb.csv)
+        rows: table
+            .rows
+            .iter()
+            .map(|r| {
+                r.output_error
+                    .iter()
+                    .map(|&v| (v > 0.0).then_some(v))
+                    .collect()
+            })
+            .collect(),
+    })
 }

@@ -126,8 +126,6 @@ pub enum MethodError {
     },
     #[error("method {method}: the model is invalid: {message}")]
     Invalid { method: Method, message: String },
-    #[error("method {method}: not available in this build: {why}")]
-    Unavailable { method: Method, why: &'static str },
 }
 
 /// A method's estimator, built once from its model (so every model error shows before any
@@ -136,26 +134,27 @@ pub enum MethodError {
 /// parameters (`EstimatorConfig::reported_params`), sigma 0 for a parameter held known.
 #[derive(Debug, Clone)]
 pub enum MethodEstimator {
-    /// the RLS family (`rls`, `rls+prefilter`, `rls+noise`)
-    Rls(Box<Estimator>),
+    /// `estimator_core`'s `Estimator`: the RLS family (`rls`, `rls+prefilter`, `rls+noise`) or
+    /// the trajectory fit, as the method's model file says
+    Core(Box<Estimator>),
 }
 
 impl MethodEstimator {
     pub fn step(&mut self, s: &Sample) -> Result<(), StepError> {
         match self {
-            MethodEstimator::Rls(e) => e.step(s).map(|_| ()),
+            MethodEstimator::Core(e) => e.step(s).map(|_| ()),
         }
     }
 
     pub fn estimates(&self) -> &[f64] {
         match self {
-            MethodEstimator::Rls(e) => e.estimates(),
+            MethodEstimator::Core(e) => e.estimates(),
         }
     }
 
     pub fn sigmas(&self) -> &[f64] {
         match self {
-            MethodEstimator::Rls(e) => e.sigmas(),
+            MethodEstimator::Core(e) => e.sigmas(),
         }
     }
 }
@@ -169,21 +168,18 @@ pub fn build_estimator(method: Method, model: &ModelFile) -> Result<MethodEstima
     match method {
         Method::Trajectory => trajectory_estimator(model),
         _ => Estimator::new(model)
-            .map(|e| MethodEstimator::Rls(Box::new(e)))
+            .map(|e| MethodEstimator::Core(Box::new(e)))
             .map_err(|source| MethodError::Model { method, source }),
     }
 }
 
-/// THE place where the trajectory estimator (`method = "trajectory"`, issue 10 item 2) is wired
-/// in when it lands in `estimator_core`: build it from `model` here (and, if it is its own
-/// type, add it as a variant of [`MethodEstimator`]). Until then the campaign refuses the method:
-/// this build's `Estimator::new` reads `[estimator] method` but runs RLS whatever it says, and a
-/// table must not show RLS under the trajectory estimator's name.
+/// `method = "trajectory"` (estimator_core::trajectory, dispatched by `Estimator::new` from the
+/// model's `[estimator] method`).
 pub fn trajectory_estimator(model: &ModelFile) -> Result<MethodEstimator, MethodError> {
-    let _ = model;
-    Err(MethodError::Unavailable {
-        method: Method::Trajectory,
-        why: "estimator_core has no trajectory estimator yet (issue 10 item 2); run the \
-              campaign with rls, rls+prefilter and rls+noise",
-    })
+    Estimator::new(model)
+        .map(|e| MethodEstimator::Core(Box::new(e)))
+        .map_err(|source| MethodError::Model {
+            method: Method::Trajectory,
+            source,
+        })
 }

@@ -1,5 +1,5 @@
 //! `campaign run`'s command line: bad input is refused with a message naming the option, file
-//! or value, and nothing is reported under a method or bound this build does not have.
+//! or value, and the trajectory method and the computed bound fill the table.
 
 mod common;
 
@@ -252,22 +252,44 @@ fn bad_files_are_refused_by_name() {
     );
 }
 
+/// The trajectory estimator runs as a method and the bound is computed in-process: every
+/// parameter of both methods gets a positive bound and a finite RMS / bound ratio at each time.
 #[test]
-fn what_this_build_lacks_is_said_not_faked() {
+fn the_trajectory_method_and_the_computed_bound_fill_the_table() {
     let d = tempfile::tempdir().unwrap();
     let sc = common::write_scenario(d.path());
     let out = d.path().join("out");
     let (sc, out_s) = (sc.to_str().unwrap(), out.to_str().unwrap());
-    fails_with(
-        &with(base(sc, out_s), &["--methods", "rls,trajectory"]),
-        &["method trajectory: not available in this build"],
+    let (ok, _, err) = campaign(&with(
+        base(sc, out_s),
+        &["--methods", "rls+noise,trajectory", "--compute-bound"],
+    ));
+    assert!(ok, "{err}");
+    let csv = std::fs::read_to_string(out.join("campaign.csv")).unwrap();
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    let (method, bound, ratio) = (col("method"), col("bound"), col("ratio"));
+    let mut per_method = std::collections::BTreeMap::new();
+    for line in lines {
+        let f: Vec<&str> = line.split(',').collect();
+        let b: f64 = f[bound]
+            .parse()
+            .unwrap_or_else(|_| panic!("bound in {line}"));
+        let r: f64 = f[ratio]
+            .parse()
+            .unwrap_or_else(|_| panic!("ratio in {line}"));
+        assert!(b > 0.0 && r.is_finite() && r > 0.0, "{line}");
+        *per_method.entry(f[method].to_string()).or_insert(0) += 1;
+    }
+    // 2 s, post-capture medium debris: 4 unknowns at t = 1 and 2 s, for each method
+    assert_eq!(
+        per_method.get("trajectory"),
+        per_method.get("rls+noise"),
+        "{csv}"
     );
-    fails_with(
-        &with(base(sc, out_s), &["--compute-bound"]),
-        &[
-            "the Cramer-Rao bound cannot be computed in this build",
-            "--bound crb.csv",
-        ],
+    assert!(
+        per_method.get("trajectory").is_some_and(|&n| n >= 4),
+        "{csv}"
     );
-    assert!(!out.join("campaign.csv").exists());
 }

@@ -58,19 +58,31 @@
 //! - [`offline`]: a sample log in, an estimates CSV out.
 //! - [`spatial`]: 3-D robots (floating base with quaternion attitude, revolute joints with any
 //!   axis): kinematics, the modular regressor with ten parameters per body.
+//! - [`dynamics`]: forward dynamics `M qddot + h = Q` from the parameters, one RK4 step.
+//! - [`output_error`]: the measured trajectory as the response to the logged forces, its
+//!   sensitivities, a Gauss-Newton pass and the batch maximum-likelihood fit.
+//! - [`sqrt_info`]: square-root information (Givens QR) least squares.
+//! - [`trajectory`]: `method = "trajectory"`, the moving-horizon output-error estimator.
+//! - [`crb`]: the Cramer-Rao bound as a function of time; [`crb_run`]: `estimator crb`.
 
 pub mod barycentric;
 pub mod checkpoint;
+pub mod crb;
+pub mod crb_run;
+pub mod dynamics;
 pub mod identifiability;
 pub mod kinematics;
 pub mod noise;
 pub mod offline;
+pub mod output_error;
 pub mod phases;
 pub mod prefilter;
 pub mod regressor;
 pub mod rls;
 pub mod spatial;
+pub mod sqrt_info;
 pub mod state;
+pub mod trajectory;
 
 pub use phases::{Estimator, EstimatorError, Phase, StepError, StepReport};
 pub use shared_types::Sample;

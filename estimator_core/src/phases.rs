@@ -16,9 +16,10 @@ use crate::prefilter::Prefilter;
 use crate::regressor::{KnownUnknownSplit, Regressor, RegressorMatrix};
 use crate::rls::Rls;
 use crate::state::EstimatorState;
+use crate::trajectory::TrajectoryEstimator;
 use shared_types::{
-    BodyParam, ColumnName, Geometry, ModelFile, ParamId, PostCaptureConfig, Quantity,
-    RangeViolation, RobotModel, Sample, SensorRange, MAX_DOF, MAX_PARAMS,
+    BodyParam, ColumnName, EstimationMethod, Geometry, ModelFile, ParamId, PostCaptureConfig,
+    Quantity, RangeViolation, RobotModel, Sample, SensorRange, MAX_DOF, MAX_PARAMS,
 };
 use std::fmt;
 
@@ -64,6 +65,18 @@ pub enum EstimatorError {
         section: &'static str,
         combination: String,
     },
+    #[error(
+        "estimator.method = \"trajectory\" needs [estimator.noise]: the fit weighs every \
+         measured coordinate by its noise"
+    )]
+    TrajectoryWithoutNoise,
+    #[error("estimator.method = \"trajectory\" and estimator.prefilter: the trajectory fit needs the raw samples")]
+    TrajectoryWithPrefilter,
+    #[error(
+        "estimator.method = \"trajectory\" with {0} unknown: the trajectory fit does not estimate a \
+         CoM yet; use method = \"rls\" for an unknown CoM"
+    )]
+    TrajectoryWithCom(String),
 }
 
 /// A sample was rejected; the estimator state is untouched.
@@ -132,6 +145,8 @@ pub struct Estimator {
     /// the a-priori parameters (the noise weighting falls back on them when the current
     /// estimates make the row covariance singular)
     theta_prior: [f64; MAX_PARAMS],
+    /// `method = "trajectory"`: the moving-horizon output-error fit replaces RLS (`trajectory`)
+    trajectory: Option<TrajectoryEstimator>,
     /// `[estimator.sensor_range]`: samples beyond it are refused
     sensor_range: SensorRange,
     tau: [f64; MAX_DOF],
@@ -175,9 +190,37 @@ impl Estimator {
             }
         }
         Self::check_identifiable(model)?;
+        let trajectory = cfg.method == EstimationMethod::Trajectory;
+        if trajectory && cfg.prefilter.is_some() {
+            return Err(EstimatorError::TrajectoryWithPrefilter);
+        }
+        if trajectory {
+            let all = cfg
+                .estimate
+                .iter()
+                .chain(cfg.post_capture.iter().flat_map(|pc| pc.estimate.iter()));
+            if let Some(id) = all.into_iter().find(|id| id.param.is_com()) {
+                let body = &model.robot.bodies[id.body].name;
+                return Err(EstimatorError::TrajectoryWithCom(format!(
+                    "{body}.{}",
+                    id.param.name()
+                )));
+            }
+        }
         let mut theta = [0.0; MAX_PARAMS];
         model.robot.theta(&mut theta);
         let split = KnownUnknownSplit::new(&cfg.estimate);
+        let trajectory = match (trajectory, &cfg.noise) {
+            (false, _) => None,
+            (true, None) => return Err(EstimatorError::TrajectoryWithoutNoise),
+            (true, Some(noise)) => Some(TrajectoryEstimator::new(
+                &model.robot.geometry(),
+                split.unknown(),
+                noise,
+                cfg.force_hold_s,
+                &theta,
+            )),
+        };
         let mut theta_u = [0.0; MAX_PARAMS];
         for (j, &c) in split.unknown().iter().enumerate() {
             theta_u[j] = theta[c];
@@ -198,14 +241,20 @@ impl Estimator {
             split,
             regressor: Regressor::new(),
             prefilter: cfg.prefilter.as_ref().map(Prefilter::new),
-            noise: cfg.noise.as_ref().map(|n| {
-                let theta_u = &theta_u[..n_unknown];
-                Box::new((
-                    EquationNoise::new(n),
-                    BiasCompensation::new(theta_u, cfg.p0),
-                ))
-            }),
+            // the trajectory fit weighs by the noise itself: no RLS noise weighting with it
+            noise: cfg
+                .noise
+                .as_ref()
+                .filter(|_| trajectory.is_none())
+                .map(|n| {
+                    let theta_u = &theta_u[..n_unknown];
+                    Box::new((
+                        EquationNoise::new(n),
+                        BiasCompensation::new(theta_u, cfg.p0),
+                    ))
+                }),
             theta_prior: theta,
+            trajectory,
             sensor_range: cfg.sensor_range,
             tau: [0.0; MAX_DOF],
             y_u: RegressorMatrix::zeros(),
@@ -291,9 +340,10 @@ impl Estimator {
     /// is held known. With `[estimator.noise]` the variance of the reported (compensated)
     /// estimate, else that of the RLS's P.
     pub fn prior_share(&self, reported: usize) -> Option<f64> {
-        self.reported_slot[reported].map(|j| match self.noise.as_deref() {
-            None => self.rls.variance(j) / self.p0,
-            Some((_, bc)) => bc.covariance()[(j, j)] / self.p0,
+        self.reported_slot[reported].map(|j| match (&self.trajectory, self.noise.as_deref()) {
+            (Some(t), _) => t.sigma(j).powi(2) / self.p0,
+            (None, None) => self.rls.variance(j) / self.p0,
+            (None, Some((_, bc))) => bc.covariance()[(j, j)] / self.p0,
         })
     }
 
@@ -364,7 +414,22 @@ impl Estimator {
         };
         self.gripper_run = c.gripper_run;
         self.gripper_glitches = c.gripper_glitches;
+        if let Some(t) = &mut self.trajectory {
+            // the fit starts over from the saved estimates (its window is not saved)
+            t.capture(&self.geometry, self.split.unknown(), &self.theta);
+        }
         self.publish();
+    }
+
+    /// With `method = "trajectory"`: the moving-horizon fit.
+    pub fn trajectory(&self) -> Option<&TrajectoryEstimator> {
+        self.trajectory.as_ref()
+    }
+
+    /// With `method = "trajectory"`: chi^2 / N of its last pass against `[estimator.noise]`
+    /// (1 when the model matches the data).
+    pub fn health(&self) -> Option<f64> {
+        self.trajectory.as_ref().and_then(|t| t.health())
     }
 
     /// The RLS state of the current unknowns.
@@ -408,6 +473,38 @@ impl Estimator {
                 self.gripper_run = 0;
                 self.gripper_glitches += 1;
             }
+        }
+        if let Some(t) = &mut self.trajectory {
+            t.step(s);
+            for &c in self.split.unknown() {
+                self.theta[c] = t.theta()[c];
+            }
+            // the a-priori prediction error of eq. 31 at the estimates, for the report
+            self.regressor.build(&self.geometry, s);
+            self.split.apply(
+                &self.regressor,
+                &self.theta,
+                &s.tau,
+                &mut self.y_u,
+                &mut self.rhs,
+            );
+            let mut norm2 = 0.0;
+            for dof in 0..self.regressor.n_dof() {
+                let e: f64 = self.rhs[dof]
+                    - (0..self.split.unknown().len())
+                        .map(|j| self.y_u[(dof, j)] * self.theta[self.split.unknown()[j]])
+                        .sum::<f64>();
+                norm2 += e * e;
+            }
+            self.publish();
+            return Ok(StepReport {
+                residual_norm: norm2.sqrt(),
+                captured_now,
+                covariance_reset: false,
+                non_physical: self.non_physical(),
+                not_excited: self.not_excited_mask().count_ones() as usize,
+                gripper_pending: false,
+            });
         }
         self.regressor.build(&self.geometry, s);
         self.tau = s.tau;
@@ -537,6 +634,9 @@ impl Estimator {
         if let Some(f) = &mut self.prefilter {
             f.reset();
         }
+        if let Some(t) = &mut self.trajectory {
+            t.capture(&self.geometry, self.split.unknown(), &self.theta);
+        }
         self.phase = Phase::PostCapture;
         self.locate_reported();
     }
@@ -553,9 +653,27 @@ impl Estimator {
 
     /// Covariance of the current unknowns `a` and `b` (slots).
     fn covariance(&self, a: usize, b: usize) -> f64 {
-        match self.noise.as_deref() {
-            None => self.rls.scaled_covariance(a, b),
-            Some((_, bc)) => bc.covariance()[(a, b)],
+        match (&self.trajectory, self.noise.as_deref()) {
+            // the trajectory fit keeps its sigmas only (it is refused with a CoM unknown, the
+            // one case that maps a covariance)
+            (Some(t), _) => {
+                if a == b {
+                    t.sigma(a).powi(2)
+                } else {
+                    0.0
+                }
+            }
+            (None, None) => self.rls.scaled_covariance(a, b),
+            (None, Some((_, bc))) => bc.covariance()[(a, b)],
+        }
+    }
+
+    /// 1-sigma of the unknown `j` from whichever estimator runs.
+    fn sigma_of(&self, j: usize) -> f64 {
+        match (&self.trajectory, self.noise.as_deref()) {
+            (Some(t), _) => t.sigma(j),
+            (None, None) => self.rls.sigma(j),
+            (None, Some((_, bc))) => bc.sigma(j),
         }
     }
 
@@ -573,13 +691,7 @@ impl Estimator {
             self.sigmas[i] = match self.reported_slot[i] {
                 None => 0.0,
                 // only the parameter's own column counts (its body's CoM known): P_jj
-                Some(j) if alone => {
-                    g[own].abs()
-                        * match self.noise.as_deref() {
-                            None => self.rls.sigma(j),
-                            Some((_, bc)) => bc.sigma(j),
-                        }
-                }
+                Some(j) if alone => g[own].abs() * self.sigma_of(j),
                 Some(_) => {
                     let mut v = 0.0;
                     for a in 0..4 {

@@ -1,5 +1,5 @@
 //! The per-sample path (regressor + known/unknown split + RLS + capture switch, with the
-//! prefilter or the noise weighting) allocates nothing, and neither does encoding a
+//! prefilter or the noise weighting; or the trajectory fit) allocates nothing, and neither does encoding a
 //! checkpoint: counted with a global allocator over thousands of samples, on the test's own
 //! thread only (the test harness's threads allocate whenever they like).
 
@@ -71,6 +71,12 @@ fn step_with_an_unknown_com_allocates_nothing_over_thousands_of_samples() {
             ModelFile::parse(&format!("{text}{noise}"), std::path::Path::new("com.toml")).unwrap();
         allocates_nothing(&model);
     }
+}
+
+#[test]
+fn trajectory_step_allocates_nothing_over_thousands_of_samples() {
+    // the moving-horizon fit: bootstrap passes, window slides, the capture restart
+    allocates_nothing(&common::model_with_trajectory());
 }
 
 fn allocates_nothing(model: &ModelFile) {

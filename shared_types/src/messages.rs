@@ -399,6 +399,9 @@ pub struct Estimates {
     pub sigma: [f64; MAX_PARAMS],
     /// Norm of the prediction residual of this tick (tau - Y theta).
     pub residual_norm: f64,
+    /// `method = "trajectory"`: chi^2 / N of the fit's last pass against `[estimator.noise]`
+    /// (1 when the model matches the data; NaN before the first pass and for RLS).
+    pub health: f64,
     /// Wall time the core spent on this tick, ns.
     pub compute_ns: u64,
     /// `sent_ns` of the sensor message that completed this tick (the tick's last), ns.
@@ -419,6 +422,7 @@ impl Estimates {
             value: [0.0; MAX_PARAMS],
             sigma: [0.0; MAX_PARAMS],
             residual_norm: 0.0,
+            health: f64::NAN,
             compute_ns: 0,
             sensor_sent_ns: 0,
             received_ns: 0,

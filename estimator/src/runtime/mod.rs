@@ -674,6 +674,7 @@ impl Runtime {
                 e.value[..n].copy_from_slice(self.estimator.estimates());
                 e.sigma[..n].copy_from_slice(self.estimator.sigmas());
                 e.residual_norm = report.residual_norm;
+                e.health = self.estimator.health().unwrap_or(f64::NAN);
                 e.flags = crate::runtime::health_flags(&report);
                 e.not_excited = self.estimator.not_excited_mask();
                 self.not_excited += u64::from(report.not_excited > 0);
@@ -684,6 +685,7 @@ impl Runtime {
                 self.rejected += 1;
                 e.flags = estimate_flags::STEP_REJECTED;
                 e.residual_norm = f64::NAN;
+                e.health = f64::NAN;
                 self.refusals
                     .note(&format_args!("tick {tick}: sample refused: {why}"));
             }

@@ -5,6 +5,7 @@
 #![allow(dead_code)]
 
 pub mod monte_carlo;
+pub mod two_link;
 
 use estimator_core::regressor::Regressor;
 use shared_types::{BodyParam, ModelFile, ParamId, Sample, BASE_DOF, MAX_PARAMS};
@@ -63,6 +64,15 @@ pub fn model_with_prefilter() -> ModelFile {
 pub fn model_with_noise() -> ModelFile {
     let text = format!("{MODEL}{NOISE}");
     ModelFile::parse(&text, Path::new("test-noise.toml")).unwrap()
+}
+
+/// The same model with `method = "trajectory"` (the moving-horizon output-error fit).
+pub fn model_with_trajectory() -> ModelFile {
+    let text = format!("{MODEL}{NOISE}").replace(
+        "forgetting = 0.99\n",
+        "forgetting = 0.99\nmethod = \"trajectory\"\n",
+    );
+    ModelFile::parse(&text, Path::new("test-trajectory.toml")).unwrap()
 }
 
 /// `[estimator.noise]` at the levels of `../shared/NOISE.md` (0.01 deg, 0.003 deg/s, 1e-4).
