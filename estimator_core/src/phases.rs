@@ -145,8 +145,9 @@ pub struct Estimator {
     /// the a-priori parameters (the noise weighting falls back on them when the current
     /// estimates make the row covariance singular)
     theta_prior: [f64; MAX_PARAMS],
-    /// `method = "trajectory"`: the moving-horizon output-error fit replaces RLS (`trajectory`)
-    trajectory: Option<TrajectoryEstimator>,
+    /// `method = "trajectory"`: the moving-horizon output-error fit replaces RLS (`trajectory`;
+    /// boxed: its window is large)
+    trajectory: Option<Box<TrajectoryEstimator>>,
     /// `[estimator.sensor_range]`: samples beyond it are refused
     sensor_range: SensorRange,
     tau: [f64; MAX_DOF],
@@ -213,13 +214,13 @@ impl Estimator {
         let trajectory = match (trajectory, &cfg.noise) {
             (false, _) => None,
             (true, None) => return Err(EstimatorError::TrajectoryWithoutNoise),
-            (true, Some(noise)) => Some(TrajectoryEstimator::new(
+            (true, Some(noise)) => Some(Box::new(TrajectoryEstimator::new(
                 &model.robot.geometry(),
                 split.unknown(),
                 noise,
                 cfg.force_hold_s,
                 &theta,
-            )),
+            ))),
         };
         let mut theta_u = [0.0; MAX_PARAMS];
         for (j, &c) in split.unknown().iter().enumerate() {
@@ -423,7 +424,7 @@ impl Estimator {
 
     /// With `method = "trajectory"`: the moving-horizon fit.
     pub fn trajectory(&self) -> Option<&TrajectoryEstimator> {
-        self.trajectory.as_ref()
+        self.trajectory.as_deref()
     }
 
     /// With `method = "trajectory"`: chi^2 / N of its last pass against `[estimator.noise]`

@@ -375,3 +375,13 @@ fn unexcited_parameters_are_flagged_and_excited_ones_are_not() {
     // every parameter excited within the first samples (the prior share drops below 0.5)
     assert!(first_excited.is_some_and(|i| i < 300), "{first_excited:?}");
 }
+
+/// The `Estimator` is moved by value (`new`, `from_checkpoint`, embedders' threads): its large
+/// workspaces (noise weighting, the trajectory window) live behind a `Box` allocated in `new`,
+/// so it fits comfortably on a small thread stack. (It once grew to 195 KiB and overflowed a
+/// 2 MiB test thread in a debug build when restored from a checkpoint.)
+#[test]
+fn the_estimator_is_small_enough_to_move_on_a_thread_stack() {
+    let size = std::mem::size_of::<Estimator>();
+    assert!(size < 96 * 1024, "Estimator is {size} bytes");
+}

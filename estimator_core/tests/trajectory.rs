@@ -7,7 +7,7 @@ mod common;
 
 use estimator_core::{crb, Estimator, Phase};
 use sensor_sim::sensors::Sensors;
-use shared_types::{ModelFile, MAX_PARAMS};
+use shared_types::{BodyParam, ModelFile, ParamId, MAX_PARAMS};
 
 fn rel(a: f64, b: f64) -> f64 {
     (a - b).abs() / b.abs()
@@ -33,7 +33,7 @@ fn noise_free_estimates_are_exact_before_and_after_the_capture() {
         }
     }
     let (pre, post) = (common::truth(false), common::truth(true));
-    for c in 0..8 {
+    for c in mass_and_izz_columns() {
         assert!(
             rel(before[c], pre[c]) < 1e-6,
             "pre-capture column {c}: {} vs {}",
@@ -154,7 +154,13 @@ fn a_restored_estimator_goes_on_from_the_checkpointed_estimates() {
         restored.step(s).unwrap();
     }
     let pre = common::truth(false);
-    for c in 0..8 {
+    for c in mass_and_izz_columns() {
         assert!(rel(restored.theta()[c], pre[c]) < 1e-6, "column {c}");
     }
+}
+
+/// The paper's parameters of the 4 bodies (mass, izz; the first-moment columns are 0 with every
+/// CoM known).
+fn mass_and_izz_columns() -> impl Iterator<Item = usize> {
+    (0..4).flat_map(|b| [BodyParam::Mass, BodyParam::Izz].map(|p| ParamId::new(b, p).index()))
 }
