@@ -7,44 +7,10 @@ mod common;
 
 use estimator_core::Estimator;
 use shared_types::ModelFile;
-use std::alloc::{GlobalAlloc, Layout, System};
+#[path = "common/counting_alloc.rs"]
+mod counting_alloc;
+use counting_alloc::{ALLOCATIONS, COUNTING};
 use std::cell::Cell;
-
-struct Counting;
-thread_local! {
-    // per thread: only the test's own allocations count, not those of the test harness's
-    // threads (its main thread allocates when it first waits for the result, which a loaded
-    // machine may schedule after the counting has begun)
-    static COUNTING: Cell<bool> = const { Cell::new(false) };
-    static ALLOCATIONS: Cell<u64> = const { Cell::new(0) };
-}
-
-fn count() {
-    if COUNTING.with(Cell::get) {
-        ALLOCATIONS.with(|a| a.set(a.get() + 1));
-    }
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        count();
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
-        count();
-        unsafe { System.alloc_zeroed(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        count();
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
-#[global_allocator]
-static GLOBAL: Counting = Counting;
 
 #[test]
 fn estimator_step_allocates_nothing_over_thousands_of_samples() {
@@ -112,4 +78,16 @@ fn allocates_nothing(model: &ModelFile) {
     assert!(checkpoint_bytes > 100);
     assert_eq!(rejected, samples.len());
     assert_eq!(est.phase(), estimator_core::Phase::PostCapture);
+}
+
+/// The counter is the binary's allocator and sees an allocation of the counting thread: the
+/// zero counts above are measured, not vacuous.
+#[test]
+fn the_counting_allocator_sees_an_allocation() {
+    ALLOCATIONS.with(|a| a.set(0));
+    COUNTING.with(|c| c.set(true));
+    let v = std::hint::black_box(vec![1u8; 64]);
+    COUNTING.with(|c| c.set(false));
+    drop(v);
+    assert!(ALLOCATIONS.with(Cell::get) >= 1);
 }
