@@ -233,6 +233,9 @@ fn main() -> ExitCode {
                             .capture_time
                             .map_or(String::new(), |t| format!(", capture at t = {t} s"))
                     );
+                    for w in &summary.warnings {
+                        eprintln!("estimator: warning: {w}");
+                    }
                     ExitCode::SUCCESS
                 }
                 Err(e) => {

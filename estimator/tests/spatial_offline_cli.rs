@@ -51,6 +51,23 @@ fn offline_estimates_a_spatial_log() {
         "pre-capture link2 mass {mass}"
     );
 
+    // [estimator.noise] is parsed but not used yet: said so
+    let model = std::fs::read_to_string(dir.path().join("model.toml")).unwrap();
+    let noisy = model.replace(
+        "forgetting = 1.0\n",
+        "forgetting = 1.0\n\n[estimator.noise]\nq = 1e-4\ndq = 1e-4\nddq = 1e-4\nattitude = 1e-4\n",
+    );
+    assert_ne!(noisy, model);
+    std::fs::write(dir.path().join("noisy.toml"), noisy).unwrap();
+    let out = offline(dir.path(), "noisy.toml");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        out.status.success()
+            && err.contains("warning")
+            && err.contains("[estimator.noise] is not used"),
+        "{err}"
+    );
+
     // an unidentifiable set, a planar log, a broken row
     let model = std::fs::read_to_string(dir.path().join("model.toml")).unwrap();
     let both = model.replacen(

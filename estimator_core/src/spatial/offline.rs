@@ -40,6 +40,8 @@ pub struct SpatialOfflineSummary {
     pub samples: usize,
     pub names: Vec<String>,
     pub capture_time: Option<f64>,
+    /// things the user should know about the result
+    pub warnings: Vec<String>,
 }
 
 /// Estimates from `input` with the model of `model`, writes `output`.
@@ -70,7 +72,15 @@ pub fn run_spatial(
         samples: 0,
         names,
         capture_time: None,
+        warnings: Vec::new(),
     };
+    if m.estimator.noise.is_some() {
+        summary.warnings.push(format!(
+            "model file {}: [estimator.noise] is not used for spatial models yet: the equations \
+             are not weighted by their noise and the regressor-noise bias is not compensated",
+            model.display()
+        ));
+    }
     while let Some(row) = reader.next() {
         let s = row?;
         let report = est.step(&s).map_err(|source| SpatialOfflineError::Sample {
@@ -83,6 +93,12 @@ pub fn run_spatial(
         }
         out.write(s.t, est.estimates()).map_err(write_err)?;
         summary.samples += 1;
+    }
+    if m.estimator.post_capture.is_some() && summary.capture_time.is_none() {
+        summary.warnings.push(format!(
+            "sample log {}: the gripper never closed: [estimator.post_capture] was not used",
+            input.display()
+        ));
     }
     if summary.samples == 0 {
         return Err(SpatialOfflineError::Empty {
