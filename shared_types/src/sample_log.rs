@@ -249,29 +249,14 @@ impl<R: BufRead> SampleLogReader<R> {
 
     fn parse_row(&mut self) -> Result<Sample, SampleLogError> {
         let line = self.buf.trim_end_matches(['\n', '\r']);
-        self.fields.clear();
-        self.fields.push(0);
-        for (i, c) in line.char_indices() {
-            if c == ',' {
-                self.fields.push(i + 1);
-            }
-        }
-        if self.fields.len() != self.n_columns {
-            return Err(SampleLogError::Row {
-                path: self.path.clone(),
-                line: self.line,
-                message: format!(
-                    "{} fields, but the header has {}",
-                    self.fields.len(),
-                    self.n_columns
-                ),
-            });
-        }
-        let field = |i: usize| -> &str {
-            let start = self.fields[i];
-            let end = self.fields.get(i + 1).map_or(line.len(), |e| e - 1);
-            line[start..end].trim()
-        };
+        split_fields(
+            line,
+            &mut self.fields,
+            self.n_columns,
+            &self.path,
+            self.line,
+        )?;
+        let field = |i: usize| field_of(line, &self.fields, i);
         let number = |k: usize| -> Result<f64, SampleLogError> {
             let text = field(self.columns[k]);
             let v: f64 = text
@@ -382,6 +367,39 @@ impl<W: Write> SampleLogWriter<W> {
         self.out.flush()?;
         Ok(self.out)
     }
+}
+
+/// Splits a CSV row into field start offsets (`fields`, reused: no allocation once it has the
+/// capacity) and checks the count against the header's; shared by the planar and spatial readers.
+pub(crate) fn split_fields(
+    line: &str,
+    fields: &mut Vec<usize>,
+    n_columns: usize,
+    path: &Path,
+    line_no: usize,
+) -> Result<(), SampleLogError> {
+    fields.clear();
+    fields.push(0);
+    for (i, c) in line.char_indices() {
+        if c == ',' {
+            fields.push(i + 1);
+        }
+    }
+    if fields.len() != n_columns {
+        return Err(SampleLogError::Row {
+            path: path.to_path_buf(),
+            line: line_no,
+            message: format!("{} fields, but the header has {n_columns}", fields.len()),
+        });
+    }
+    Ok(())
+}
+
+/// Field `i` of a row split by [`split_fields`], trimmed.
+pub(crate) fn field_of<'a>(line: &'a str, fields: &[usize], i: usize) -> &'a str {
+    let start = fields[i];
+    let end = fields.get(i + 1).map_or(line.len(), |e| e - 1);
+    line[start..end].trim()
 }
 
 #[cfg(test)]

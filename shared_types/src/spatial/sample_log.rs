@@ -7,7 +7,7 @@
 use super::{
     SPATIAL_BASE_COORDS, SPATIAL_BASE_DOF, SPATIAL_MAX_COORDS, SPATIAL_MAX_DOF, SPATIAL_MAX_LINKS,
 };
-use crate::sample_log::{SampleLogError, MAX_ABS_SAMPLE_VALUE};
+use crate::sample_log::{field_of, split_fields, SampleLogError, MAX_ABS_SAMPLE_VALUE};
 use std::io::{BufRead, Write};
 use std::path::{Path, PathBuf};
 
@@ -195,29 +195,14 @@ impl<R: BufRead> SpatialSampleLogReader<R> {
 
     fn parse_row(&mut self) -> Result<SpatialSample, SampleLogError> {
         let line = self.buf.trim_end_matches(['\n', '\r']);
-        self.fields.clear();
-        self.fields.push(0);
-        for (i, c) in line.char_indices() {
-            if c == ',' {
-                self.fields.push(i + 1);
-            }
-        }
-        if self.fields.len() != self.n_columns {
-            return Err(SampleLogError::Row {
-                path: self.path.clone(),
-                line: self.line,
-                message: format!(
-                    "{} fields, but the header has {}",
-                    self.fields.len(),
-                    self.n_columns
-                ),
-            });
-        }
-        let field = |i: usize| -> &str {
-            let start = self.fields[i];
-            let end = self.fields.get(i + 1).map_or(line.len(), |e| e - 1);
-            line[start..end].trim()
-        };
+        split_fields(
+            line,
+            &mut self.fields,
+            self.n_columns,
+            &self.path,
+            self.line,
+        )?;
+        let field = |i: usize| field_of(line, &self.fields, i);
         for k in 0..self.names.len() {
             let text = field(self.columns[k]);
             let v: f64 = text
