@@ -277,26 +277,9 @@ fn main() -> ExitCode {
         } if is_spatial(&scenario) => {
             let run = SpatialScenario::load(&scenario)
                 .map_err(|e| e.to_string())
-                .and_then(|s| simulate_spatial_to_dir(&s, &output_dir));
-            match run {
-                Ok(sum) => {
-                    println!(
-                        "{}: {} rows to t = {} s{} -> {}",
-                        scenario.display(),
-                        sum.rows,
-                        sum.t_end,
-                        sum.capture_time
-                            .map(|t| format!(", capture at t = {t} s"))
-                            .unwrap_or_default(),
-                        output_dir.display()
-                    );
-                    ExitCode::SUCCESS
-                }
-                Err(e) => {
-                    eprintln!("sensor_sim: {e}");
-                    ExitCode::FAILURE
-                }
-            }
+                .and_then(|s| simulate_spatial_to_dir(&s, &output_dir))
+                .map(|sum| (sum.rows, sum.t_end, sum.capture_time));
+            report_simulation(&scenario, &output_dir, run)
         }
         Command::Model { scenario, output } => {
             let written = Scenario::load(&scenario)
@@ -319,26 +302,34 @@ fn main() -> ExitCode {
         } => {
             let run = Scenario::load(&scenario)
                 .map_err(|e| e.to_string())
-                .and_then(|s| simulate_to_dir(&s, &output_dir).map_err(|e| e.to_string()));
-            match run {
-                Ok(sum) => {
-                    println!(
-                        "{}: {} rows to t = {} s{} -> {}",
-                        scenario.display(),
-                        sum.rows,
-                        sum.t_end,
-                        sum.capture_time
-                            .map(|t| format!(", capture at t = {t} s"))
-                            .unwrap_or_default(),
-                        output_dir.display()
-                    );
-                    ExitCode::SUCCESS
-                }
-                Err(e) => {
-                    eprintln!("sensor_sim: {e}");
-                    ExitCode::FAILURE
-                }
-            }
+                .and_then(|s| simulate_to_dir(&s, &output_dir).map_err(|e| e.to_string()))
+                .map(|sum| (sum.rows, sum.t_end, sum.capture_time));
+            report_simulation(&scenario, &output_dir, run)
+        }
+    }
+}
+
+/// `simulate`'s one line on success (rows, end time, capture instant), or its error.
+fn report_simulation(
+    scenario: &std::path::Path,
+    output_dir: &std::path::Path,
+    run: Result<(u64, f64, Option<f64>), String>,
+) -> ExitCode {
+    match run {
+        Ok((rows, t_end, capture_time)) => {
+            println!(
+                "{}: {rows} rows to t = {t_end} s{} -> {}",
+                scenario.display(),
+                capture_time
+                    .map(|t| format!(", capture at t = {t} s"))
+                    .unwrap_or_default(),
+                output_dir.display()
+            );
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("sensor_sim: {e}");
+            ExitCode::FAILURE
         }
     }
 }
