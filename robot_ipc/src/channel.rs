@@ -355,8 +355,7 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Receiver<T> {
 
     /// Consumes pending wake-ups (call after the wait set reported this receiver).
     pub fn drain_events(&self) -> Result<(), ReceiveError> {
-        self.listener
-            .try_wait(|_| {})
+        crate::wakeups::drain_wakeups(&self.listener)
             .map(|_| ())
             .map_err(|e| ReceiveError::Receive {
                 service: self.service,

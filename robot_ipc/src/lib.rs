@@ -16,6 +16,7 @@ pub mod ring;
 pub mod signals;
 pub mod tick;
 pub mod waitset;
+pub mod wakeups;
 
 pub use channel::{monotonic_ns, Qos, ReceiveError, Receiver, SendError, Sender, SetupError};
 pub use clock::{Clock, ManualClock, MonotonicClock, Wake};

@@ -342,8 +342,7 @@ impl<T: ZeroCopySend + Copy + Debug + 'static> RingReader<T> {
 
     /// Consumes pending wake-ups.
     pub fn drain_events(&self) -> Result<(), crate::ReceiveError> {
-        self.listener
-            .try_wait(|_| {})
+        crate::wakeups::drain_wakeups(&self.listener)
             .map(|_| ())
             .map_err(|e| crate::ReceiveError::Receive {
                 service: self.service,

@@ -67,8 +67,7 @@ impl TickListener {
 
     /// Consumes the pending notifications (call after the wait set reported this listener).
     pub fn drain(&self) -> Result<(), TickError> {
-        self.listener
-            .try_wait(|_| {})
+        crate::wakeups::drain_wakeups(&self.listener)
             .map(|_| ())
             .map_err(|e| TickError {
                 reason: format!("cannot receive: {e:?}"),
