@@ -2,13 +2,15 @@
 //! output-error model (`output_error`): `M(q, theta) qddot + h(q, qdot, theta) = Q`, built from the
 //! regressor's own structure (paper eq. 26, linear in theta):
 //! - mass matrix `M = sum_k m_k Jv_k' Jv_k + Izz_k Jw_k' Jw_k` (the kinetic energy's Hessian),
+//!   plus, with a first moment h_k about the reference point (the CoM unknown, `barycentric`),
+//!   `Jv_k' p_k Jw_k + Jw_k' p_k' Jv_k`, `p_k = z x R_k h_k`,
 //! - Coriolis/centrifugal forces `h = Y(q, qdot, 0) theta`,
 //!
 //! and one RK4 step between two samples with the logged forces interpolated ([`ForceSegment`]).
 //! Tested against `sensor_sim`'s recursive Newton-Euler (an independent formulation) and
 //! by energy: the work of the forces equals the change of kinetic energy.
 
-use crate::kinematics::KinematicsData;
+use crate::kinematics::{perp, rotate, KinematicsData};
 use crate::regressor::Regressor;
 use nalgebra::{SMatrix, SVector};
 use shared_types::{BodyParam, Geometry, ParamId, Sample, MAX_DOF};
@@ -83,6 +85,20 @@ impl ForceSegment {
     }
 }
 
+/// `z x (R_k h_k)`: the first moment about the reference point r_k in the inertial frame,
+/// turned by 90 degrees. With it the kinetic energy of body k about r_k is
+/// `m |v_r|^2 / 2 + w v_r . (z x R h) + izz_r w^2 / 2` (barycentric parameters, `barycentric`),
+/// so the mass matrix gains `Jv' p Jw + Jw' p' Jv`; zero with the CoM known (h = 0).
+#[inline]
+fn first_moment_term(kin: &KinematicsData, theta: &[f64], k: usize) -> [f64; 2] {
+    let h = [
+        theta[ParamId::new(k, BodyParam::ComX).index()],
+        theta[ParamId::new(k, BodyParam::ComY).index()],
+    ];
+    let [cs, sn] = kin.cos_sin[k];
+    perp(rotate(cs, sn, h))
+}
+
 /// Forward-dynamics workspace: the geometry in use and every buffer, sized once.
 #[derive(Debug, Clone)]
 pub struct ForwardDynamics {
@@ -147,14 +163,18 @@ impl ForwardDynamics {
             }
             let mass = theta[ParamId::new(k, BodyParam::Mass).index()];
             let izz = theta[ParamId::new(k, BodyParam::Izz).index()];
+            let p = first_moment_term(kin, theta, k);
             // Jw_k = 1 on theta and q1..qk: dofs 2..=k+2
             for i in 0..n {
                 let ji = self.jv[k][i];
                 let wi = kin.angular_jacobian(k, i);
                 for j in 0..=i {
                     let jj = self.jv[k][j];
+                    let wj = kin.angular_jacobian(k, j);
                     let v = mass * (ji[0] * jj[0] + ji[1] * jj[1])
-                        + izz * wi * kin.angular_jacobian(k, j);
+                        + izz * wi * wj
+                        + (ji[0] * p[0] + ji[1] * p[1]) * wj
+                        + (jj[0] * p[0] + jj[1] * p[1]) * wi;
                     m[(i, j)] += v;
                 }
             }
@@ -266,7 +286,9 @@ impl ForwardDynamics {
             }
             let mass = theta[ParamId::new(k, BodyParam::Mass).index()];
             let izz = theta[ParamId::new(k, BodyParam::Izz).index()];
-            e += 0.5 * (mass * (v[0] * v[0] + v[1] * v[1]) + izz * w * w);
+            let p = first_moment_term(&kin, theta, k);
+            e += 0.5 * (mass * (v[0] * v[0] + v[1] * v[1]) + izz * w * w)
+                + w * (v[0] * p[0] + v[1] * p[1]);
         }
         e
     }

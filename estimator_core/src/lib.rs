@@ -75,6 +75,7 @@ pub mod kinematics;
 pub mod noise;
 pub mod offline;
 pub mod output_error;
+pub mod parameterisation;
 pub mod phases;
 pub mod prefilter;
 pub mod regressor;

@@ -157,6 +157,49 @@ impl SqrtInfo {
         }
     }
 
+    /// The covariance of the unknowns `from..n` (marginal over those in front), into the
+    /// leading `(n - from)` block of `out`; false (out undefined) when the information is
+    /// singular.
+    pub fn trailing_covariance(
+        &self,
+        from: usize,
+        out: &mut SMatrix<f64, MAX_PARAMS, MAX_PARAMS>,
+    ) -> bool {
+        let p = self.n - from;
+        if p > MAX_PARAMS {
+            return false;
+        }
+        // T^-1 (upper triangular) in `out`, then out = T^-1 T^-T
+        out.fill(0.0);
+        for c in 0..p {
+            for i in (0..=c).rev() {
+                let rii = self.r[(from + i, from + i)];
+                if rii == 0.0 || !rii.is_finite() {
+                    return false;
+                }
+                let mut s = if i == c { 1.0 } else { 0.0 };
+                for j in i + 1..=c {
+                    s -= self.r[(from + i, from + j)] * out[(j, c)];
+                }
+                out[(i, c)] = s / rii;
+            }
+        }
+        for i in 0..p {
+            for j in 0..=i {
+                // rows i, j of X = T^-1: sum over columns c >= max(i, j)
+                let v: f64 = (i..p).map(|c| out[(i, c)] * out[(j, c)]).sum();
+                out[(j, i)] = v;
+            }
+        }
+        // the lower triangle still holds zeros of X (below the diagonal): mirror
+        for i in 0..p {
+            for j in 0..i {
+                out[(i, j)] = out[(j, i)];
+            }
+        }
+        out.iter().all(|v| v.is_finite())
+    }
+
     /// Row `i` of the trailing block of `R` (columns `from..n`) and its `d`, for moving the
     /// marginal information of those unknowns into another accumulator.
     pub fn trailing_row(&self, from: usize, i: usize, out: &mut [f64]) -> f64 {
@@ -236,6 +279,20 @@ mod tests {
                 "{i}: {} {want}",
                 sig[i]
             );
+        }
+        // the marginal covariance block of the last three, off-diagonal terms included
+        let mut block = SMatrix::<f64, MAX_PARAMS, MAX_PARAMS>::zeros();
+        assert!(s.trailing_covariance(1, &mut block));
+        for i in 0..3 {
+            for j in 0..3 {
+                let want = cov[(1 + i, 1 + j)];
+                let scale = (cov[(1 + i, 1 + i)] * cov[(1 + j, 1 + j)]).sqrt();
+                assert!(
+                    (block[(i, j)] - want).abs() < 1e-6 * scale,
+                    "({i}, {j}): {} {want}",
+                    block[(i, j)]
+                );
+            }
         }
     }
 
