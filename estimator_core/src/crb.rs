@@ -11,10 +11,12 @@
 //! Phases as the estimator's (`phases`): from the capture on, the post-capture unknowns at the
 //! model's post-capture values, from the first captured sample with a new unknown start state.
 
+use crate::barycentric;
 use crate::dynamics::DynamicsError;
 use crate::output_error::{measured_state, OutputModel, Pass};
+use crate::parameterisation::SlotMatrix;
 use crate::sqrt_info::{SqrtInfo, MAX_Z};
-use shared_types::{ModelFile, Sample, MAX_PARAMS};
+use shared_types::{ModelFile, ParamId, Sample, MAX_PARAMS};
 
 /// Failure of [`bound`].
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -116,24 +118,51 @@ impl PhaseInfo {
         Ok(())
     }
 
-    /// Bounds of the reported parameters (parameter units).
+    /// Bounds of the reported parameters (parameter units: mass, izz about the CoM, CoM): the
+    /// covariance of the parameter coordinates (`parameterisation`) mapped to theta by the
+    /// chart and on by the gradient of the reported value (`barycentric`), first-order.
     fn write(&self, reported: &[usize], oe: &mut [f64], ee: &mut [f64]) {
         let m = &self.model;
-        let (nx, p) = (m.nx(), m.p());
-        let (mut so, mut se) = ([0.0; MAX_PARAMS], [0.0; MAX_PARAMS]);
-        self.pass.info.trailing_sigmas(nx, &mut so[..p]);
-        self.equation.trailing_sigmas(0, &mut se[..p]);
+        let nx = m.nx();
+        let (mut cov_z, mut jacobian) = (SlotMatrix::zeros(), SlotMatrix::zeros());
+        let (mut cov_oe, mut cov_ee) = (SlotMatrix::zeros(), SlotMatrix::zeros());
+        let oe_ok = self.pass.info.trailing_covariance(nx, &mut cov_z);
+        m.chart()
+            .covariance(&self.theta, &cov_z, &mut jacobian, &mut cov_oe);
+        let ee_ok = self.equation.trailing_covariance(0, &mut cov_z);
+        m.chart()
+            .covariance(&self.theta, &cov_z, &mut jacobian, &mut cov_ee);
+        let slot = |c: usize| m.unknown().iter().position(|&u| u == c);
         for (i, &c) in reported.iter().enumerate() {
-            match m.unknown().iter().position(|&u| u == c) {
-                Some(j) => {
-                    oe[i] = self.theta[c] * so[j];
-                    ee[i] = self.theta[c] * se[j];
-                }
-                None => {
-                    oe[i] = 0.0;
-                    ee[i] = 0.0;
-                }
+            if slot(c).is_none() {
+                oe[i] = 0.0;
+                ee[i] = 0.0;
+                continue;
             }
+            let id = ParamId::from_index(c);
+            let g = barycentric::reported_gradient(&self.theta, id);
+            let slots = barycentric::columns(id.body).map(slot);
+            let mapped = |cov: &SlotMatrix| {
+                let mut v = 0.0;
+                for a in 0..4 {
+                    for b in 0..4 {
+                        if let (Some(sa), Some(sb)) = (slots[a], slots[b]) {
+                            v += g[a] * g[b] * cov[(sa, sb)];
+                        }
+                    }
+                }
+                v.max(0.0).sqrt()
+            };
+            oe[i] = if oe_ok {
+                mapped(&cov_oe)
+            } else {
+                f64::INFINITY
+            };
+            ee[i] = if ee_ok {
+                mapped(&cov_ee)
+            } else {
+                f64::INFINITY
+            };
         }
     }
 }

@@ -1,23 +1,24 @@
 //! The output-error model (NOISE.md section 1): every sample measures
 //! `y_k = (q_k, qdot_k, qddot_k) + noise`, where the state `x_k = [q_k; qdot_k]` is the response
 //! of the chain (`dynamics`) to the logged forces from a start state, and `qddot_k` the forward
-//! dynamics at `x_k`. Unknowns `z = [x_s / sigma_x; ln theta_u]`: the start state in units of its
-//! measurement noise and the unknown parameters in log form (relative).
+//! dynamics at `x_k`. Unknowns `z = [x_s / sigma_x; z_theta]`: the start state in units of its
+//! measurement noise and the unknown parameters in the coordinates of `parameterisation` (ln m,
+//! ln izz about the CoM, the CoM's offset in metres: every z a physically consistent body).
 //!
 //! Sensitivities `S_k = dx_k / dz` by the forward sensitivity recursion through the integrator,
 //! `S_(k+1) = Phi_k S_k + [0 | Gamma_k]`, with the one-step Jacobians `Phi_k = dx_(k+1)/dx_k`,
-//! `Gamma_k = dx_(k+1)/d ln theta` by central differences of the RK4 step (checked in the tests
+//! `Gamma_k = dx_(k+1)/d z_theta` by central differences of the RK4 step (checked in the tests
 //! against differences of whole simulated trajectories). [`Pass`] takes one sample after the
 //! other into a square-root information accumulator (`sqrt_info`): the Gauss-Newton step of a
 //! fit, the Fisher information of the bound (`crb`).
 
+use crate::barycentric;
 use crate::dynamics::{DynamicsError, ForceSegment, ForwardDynamics, StateVec, MAX_STATE};
+use crate::parameterisation::{Chart, Z_STEP};
 use crate::sqrt_info::{SqrtInfo, MAX_Z};
 use nalgebra::SMatrix;
 use shared_types::{Geometry, NoiseConfig, Sample, MAX_DOF, MAX_PARAMS};
 
-/// Relative difference step on a parameter.
-const THETA_STEP: f64 = 1e-6;
 /// Difference step on a state coordinate, in units of its measurement noise (at least 1e-9).
 const STATE_STEP: f64 = 1e-3;
 
@@ -27,6 +28,8 @@ const STATE_STEP: f64 = 1e-3;
 pub struct OutputModel {
     pub dynamics: ForwardDynamics,
     unknown: heapless::Vec<usize, MAX_PARAMS>,
+    /// the coordinates of the unknowns in z
+    chart: Chart,
     noise: NoiseConfig,
     /// force delay (half the zero-order hold of the log)
     delay: f64,
@@ -34,11 +37,11 @@ pub struct OutputModel {
     x_scale: StateVec,
     /// `dx_(k+1) / dx_k` (raw state units)
     pub phi: SMatrix<f64, MAX_STATE, MAX_STATE>,
-    /// `dx_(k+1) / d ln theta_u`
+    /// `dx_(k+1) / d z_theta`
     pub gamma: SMatrix<f64, MAX_STATE, MAX_PARAMS>,
     /// `d qddot_k / dx_k`
     pub a: SMatrix<f64, MAX_DOF, MAX_STATE>,
-    /// `d qddot_k / d ln theta_u`
+    /// `d qddot_k / d z_theta`
     pub b: SMatrix<f64, MAX_DOF, MAX_PARAMS>,
     theta_work: [f64; MAX_PARAMS],
 }
@@ -54,6 +57,7 @@ impl OutputModel {
         let mut m = OutputModel {
             dynamics: ForwardDynamics::new(geometry),
             unknown: heapless::Vec::new(),
+            chart: Chart::new(&[]),
             noise: *noise,
             delay: force_hold_s.map_or(0.0, |h| 0.5 * h),
             x_scale: [0.0; MAX_STATE],
@@ -79,6 +83,7 @@ impl OutputModel {
             // at most MAX_PARAMS distinct columns (validated model)
             let _ = self.unknown.push(c);
         }
+        self.chart = Chart::new(unknown);
         let n = self.n_dof();
         self.x_scale = [0.0; MAX_STATE];
         for i in 0..n {
@@ -109,6 +114,19 @@ impl OutputModel {
     /// Columns (into theta) of the unknown parameters, in the order of z.
     pub fn unknown(&self) -> &[usize] {
         &self.unknown
+    }
+
+    /// The coordinates of the unknown parameters in z (`parameterisation`).
+    pub fn chart(&self) -> &Chart {
+        &self.chart
+    }
+
+    /// `theta` moved by `sign * Z_STEP` along coordinate `j` (the chart's direction there).
+    fn perturbed(&self, theta: &[f64], j: usize, sign: f64, out: &mut [f64; MAX_PARAMS]) {
+        let (body, v) = self.chart.direction(theta, j);
+        for (&c, dv) in barycentric::columns(body).iter().zip(v) {
+            out[c] = theta[c] + sign * Z_STEP * dv;
+        }
     }
 
     pub fn noise(&self) -> &NoiseConfig {
@@ -166,16 +184,15 @@ impl OutputModel {
         }
         self.theta_work[..theta.len()].copy_from_slice(theta);
         for j in 0..self.p() {
-            let c = self.unknown[j];
             let mut tw = self.theta_work;
-            tw[c] = theta[c] * (1.0 + THETA_STEP);
+            self.perturbed(theta, j, 1.0, &mut tw);
             self.dynamics
                 .accelerations(&x[..n], &x[n..2 * n], tau, &tw, &mut qp)?;
-            tw[c] = theta[c] * (1.0 - THETA_STEP);
+            self.perturbed(theta, j, -1.0, &mut tw);
             self.dynamics
                 .accelerations(&x[..n], &x[n..2 * n], tau, &tw, &mut qm)?;
             for r in 0..n {
-                self.b[(r, j)] = (qp[r] - qm[r]) / (2.0 * THETA_STEP);
+                self.b[(r, j)] = (qp[r] - qm[r]) / (2.0 * Z_STEP);
             }
         }
         Ok(())
@@ -209,14 +226,13 @@ impl OutputModel {
         }
         self.theta_work[..theta.len()].copy_from_slice(theta);
         for j in 0..self.p() {
-            let c = self.unknown[j];
             let mut tw = self.theta_work;
-            tw[c] = theta[c] * (1.0 + THETA_STEP);
+            self.perturbed(theta, j, 1.0, &mut tw);
             self.dynamics.rk4_step(x, seg, &tw, &mut fp)?;
-            tw[c] = theta[c] * (1.0 - THETA_STEP);
+            self.perturbed(theta, j, -1.0, &mut tw);
             self.dynamics.rk4_step(x, seg, &tw, &mut fm)?;
             for r in 0..nx {
-                self.gamma[(r, j)] = (fp[r] - fm[r]) / (2.0 * THETA_STEP);
+                self.gamma[(r, j)] = (fp[r] - fm[r]) / (2.0 * Z_STEP);
             }
         }
         Ok(())
@@ -394,6 +410,8 @@ pub enum FitError {
     Singular { samples: usize },
     #[error("no samples")]
     Empty,
+    #[error("the start values are not physically consistent (a mass or izz about the CoM <= 0)")]
+    NotPhysical,
 }
 
 /// What a batch fit ended with.
@@ -424,6 +442,10 @@ pub fn fit(
     }
     let (nx, p) = (m.nx(), m.p());
     let mut th = *theta;
+    let mut zt = [0.0; MAX_PARAMS];
+    if !m.chart().to_z(&th, &mut zt) {
+        return Err(FitError::NotPhysical);
+    }
     let mut x0 = measured_state(&samples[0]);
     let mut pass = Pass::new();
     let mut dz = [0.0; MAX_Z];
@@ -440,15 +462,17 @@ pub fn fit(
             return Err(FitError::Singular { samples: horizon });
         }
         iterations += 1;
-        // a trust region in scaled units: a wrong guess far away moves at most e^0.5 per step
+        // a trust region in scaled units: a wrong guess far away moves at most e^0.5 (a CoM
+        // 0.5 m) per step
         let biggest = dz[nx..nx + p].iter().fold(0.0f64, |a, v| a.max(v.abs()));
         let shrink = if biggest > 0.5 { 0.5 / biggest } else { 1.0 };
         for i in 0..nx {
             x0[i] += shrink * dz[i] * m.x_scale(i);
         }
-        for (j, &c) in m.unknown().iter().enumerate() {
-            th[c] *= (shrink * dz[nx + j]).exp();
+        for j in 0..p {
+            zt[j] += shrink * dz[nx + j];
         }
+        m.chart().to_theta(&zt, &mut th);
         if horizon == samples.len() {
             at_full += 1;
             if at_full > final_iterations {

@@ -72,11 +72,6 @@ pub enum EstimatorError {
     TrajectoryWithoutNoise,
     #[error("estimator.method = \"trajectory\" and estimator.prefilter: the trajectory fit needs the raw samples")]
     TrajectoryWithPrefilter,
-    #[error(
-        "estimator.method = \"trajectory\" with {0} unknown: the trajectory fit does not estimate a \
-         CoM yet; use method = \"rls\" for an unknown CoM"
-    )]
-    TrajectoryWithCom(String),
 }
 
 /// A sample was rejected; the estimator state is untouched.
@@ -194,19 +189,6 @@ impl Estimator {
         let trajectory = cfg.method == EstimationMethod::Trajectory;
         if trajectory && cfg.prefilter.is_some() {
             return Err(EstimatorError::TrajectoryWithPrefilter);
-        }
-        if trajectory {
-            let all = cfg
-                .estimate
-                .iter()
-                .chain(cfg.post_capture.iter().flat_map(|pc| pc.estimate.iter()));
-            if let Some(id) = all.into_iter().find(|id| id.param.is_com()) {
-                let body = &model.robot.bodies[id.body].name;
-                return Err(EstimatorError::TrajectoryWithCom(format!(
-                    "{body}.{}",
-                    id.param.name()
-                )));
-            }
         }
         let mut theta = [0.0; MAX_PARAMS];
         model.robot.theta(&mut theta);
@@ -655,15 +637,7 @@ impl Estimator {
     /// Covariance of the current unknowns `a` and `b` (slots).
     fn covariance(&self, a: usize, b: usize) -> f64 {
         match (&self.trajectory, self.noise.as_deref()) {
-            // the trajectory fit keeps its sigmas only (it is refused with a CoM unknown, the
-            // one case that maps a covariance)
-            (Some(t), _) => {
-                if a == b {
-                    t.sigma(a).powi(2)
-                } else {
-                    0.0
-                }
-            }
+            (Some(t), _) => t.covariance(a, b),
             (None, None) => self.rls.scaled_covariance(a, b),
             (None, Some((_, bc))) => bc.covariance()[(a, b)],
         }

@@ -8,15 +8,22 @@
 //!   solution of those samples (paper eq. 31, batch): the one whose simulated trajectory fits
 //!   the samples better starts the fit (guesses 170x off after a capture are far outside any
 //!   Gauss-Newton basin; the equation error has none).
+//! - Parameters: the fit moves the unknowns in the coordinates of `parameterisation` (ln m,
+//!   ln izz about the CoM, the CoM's offset from the reference point in metres): every iterate
+//!   is a physically consistent body (m > 0, izz > 0, `m izz_r - |h|^2 > 0`), by construction,
+//!   so the CoM as an unknown needs no projection; with the CoM known, logs of m and izz.
 //! - Bootstrap: the window grows from the first samples (a growing-horizon fit from the
-//!   guesses, theta in log form with a trust region) up to [`BOOT_SAMPLES`]; once the fit
+//!   guesses, with a trust region) up to [`BOOT_SAMPLES`]; once the fit
 //!   matches the noise (health below [`HEALTH_OK`]) it slides at [`WINDOW_SAMPLES`].
 //! - Sliding: the samples leaving the window are marginalised into the arrival cost at the
 //!   pass's linearisation, carried to the new start state by the sensitivity (a change of
 //!   variables: the model has no process noise).
 //! - Bounded work: a pass takes [`SAMPLES_PER_TICK`] samples per tick; every buffer is sized in
 //!   `new`; a tick never allocates.
-//! - Sigmas: from the pass's whole information (arrival + window), marginal over the state.
+//! - Sigmas: from the pass's whole information (arrival + window), marginal over the state:
+//!   the covariance of the coordinates mapped to theta first-order (`Chart::covariance`),
+//!   [`TrajectoryEstimator::covariance`]; `phases` maps it on to mass, CoM and izz about the
+//!   CoM as it does RLS's.
 //! - Health: chi^2 / N of the pass's whitened residuals against `[estimator.noise]` (1 when the
 //!   model matches); above [`HEALTH_BAD`] for two passes after convergence, the fit restarts
 //!   from the current estimates with no arrival information.
@@ -27,6 +34,7 @@
 
 use crate::dynamics::{DynamicsError, MAX_STATE};
 use crate::output_error::{measured_state, OutputModel, Pass};
+use crate::parameterisation::SlotMatrix;
 use crate::regressor::Regressor;
 use crate::sqrt_info::{SqrtInfo, MAX_Z};
 use nalgebra::SMatrix;
@@ -43,9 +51,11 @@ pub const MIN_PASS_SAMPLES: usize = 50;
 /// Capacity of the sample window: the bootstrap window plus the samples arriving during one
 /// pass over it.
 pub const WINDOW_CAPACITY: usize = BOOT_SAMPLES + BOOT_SAMPLES / SAMPLES_PER_TICK + 8;
-/// Prior 1-sigma of ln theta at the start (a weak prior: the guesses may be off by 170x).
+/// Prior 1-sigma of each parameter coordinate at the start (a weak prior: the guesses may be
+/// off by 170x; ln m and ln izz: a factor e^10; a CoM offset: 10 m).
 pub const PRIOR_LOG_SIGMA: f64 = 10.0;
-/// Largest step of ln theta per Gauss-Newton iteration (trust region).
+/// Largest step of a parameter coordinate per Gauss-Newton iteration (trust region: a factor
+/// e^0.5 on m or izz, 0.5 m on a CoM).
 pub const MAX_LOG_STEP: f64 = 0.5;
 /// chi^2 / N below this: the model matches the data (the fit has converged).
 pub const HEALTH_OK: f64 = 2.0;
@@ -86,6 +96,9 @@ pub struct TrajectoryEstimator {
     snap_x: [f64; MAX_STATE],
     snap_s: SMatrix<f64, MAX_STATE, MAX_Z>,
     sigmas: [f64; MAX_PARAMS],
+    /// covariance of the unknowns (theta units, slot order) at the last pass; valid with
+    /// finite `sigmas`
+    cov: SlotMatrix,
     health: Option<f64>,
     converged: bool,
     bad_passes: usize,
@@ -137,6 +150,7 @@ impl TrajectoryEstimator {
             snap_x: [0.0; MAX_STATE],
             snap_s: SMatrix::zeros(),
             sigmas: [f64::INFINITY; MAX_PARAMS],
+            cov: SlotMatrix::zeros(),
             health: None,
             converged: false,
             bad_passes: 0,
@@ -159,6 +173,18 @@ impl TrajectoryEstimator {
     /// 1-sigma of the unknown `j` (in the order of `unknown`), parameter units.
     pub fn sigma(&self, j: usize) -> f64 {
         self.sigmas[j]
+    }
+
+    /// Covariance of the unknowns `a` and `b` (order of `unknown`), theta units (barycentric:
+    /// kg, kg m^2 about the reference point, kg m); infinite variances before the first pass.
+    pub fn covariance(&self, a: usize, b: usize) -> f64 {
+        if self.sigmas[a].is_finite() && self.sigmas[b].is_finite() {
+            self.cov[(a, b)]
+        } else if a == b {
+            f64::INFINITY
+        } else {
+            0.0
+        }
     }
 
     /// chi^2 / N of the last pass (None before the first).
@@ -218,8 +244,12 @@ impl TrajectoryEstimator {
             self.arrival.z[i] = self.x_start[i] / self.model.x_scale(i);
         }
         let mut row = [0.0; MAX_Z];
-        for (j, &c) in self.model.unknown().iter().enumerate() {
-            self.arrival.z[nx + j] = self.theta[c].ln();
+        let mut zt = [0.0; MAX_PARAMS];
+        // start values that are not consistent have no coordinates: the pass does not begin
+        // until the equation error gives consistent ones (`step`)
+        self.model.chart().to_z(&self.theta, &mut zt);
+        for j in 0..self.model.p() {
+            self.arrival.z[nx + j] = zt[j];
             row[..nz].fill(0.0);
             row[nx + j] = 1.0 / PRIOR_LOG_SIGMA;
             self.arrival.info.add_row(&row, 0.0);
@@ -244,7 +274,13 @@ impl TrajectoryEstimator {
                 self.choose_start();
                 self.fresh = false;
             }
-            self.begin_pass();
+            if self.start_consistent() {
+                self.begin_pass();
+            } else {
+                // the values in use are not a consistent body: the equation error again on
+                // the grown window at the next sample
+                self.fresh = true;
+            }
         }
         if self.active {
             match self.work() {
@@ -282,6 +318,12 @@ impl TrajectoryEstimator {
         self.reset_arrival();
     }
 
+    /// The values in use have coordinates in the chart (a consistent body).
+    fn start_consistent(&self) -> bool {
+        let mut zt = [0.0; MAX_PARAMS];
+        self.model.chart().to_z(&self.theta, &mut zt)
+    }
+
     /// The start values or the equation-error solution of the window, whichever simulated
     /// trajectory fits the window better; the arrival prior is put around it.
     fn choose_start(&mut self) {
@@ -305,15 +347,22 @@ impl TrajectoryEstimator {
             }
         }
         let mut solution = [0.0; MAX_Z];
-        if !self.ls.solve(&mut solution) || solution[..p].iter().any(|v| v.is_nan() || *v <= 0.0) {
+        if !self.ls.solve(&mut solution) {
             return;
         }
         let mut candidate = self.theta;
         for (j, &c) in self.model.unknown().iter().enumerate() {
             candidate[c] = solution[j];
         }
+        let mut zt = [0.0; MAX_PARAMS];
+        if !self.model.chart().to_z(&candidate, &mut zt) {
+            // not a consistent body (noise, weak excitation): no start for the fit
+            return;
+        }
         let current = self.theta;
-        if self.trajectory_cost(&candidate) < self.trajectory_cost(&current) {
+        if !self.start_consistent()
+            || self.trajectory_cost(&candidate) < self.trajectory_cost(&current)
+        {
             self.theta = candidate;
             self.reset_arrival();
         }
@@ -381,9 +430,9 @@ impl TrajectoryEstimator {
         for i in 0..nx {
             zlin[i] = self.pass_x[i] / self.model.x_scale(i);
         }
-        for (j, &c) in self.model.unknown().iter().enumerate() {
-            zlin[nx + j] = self.pass_theta[c].ln();
-        }
+        let mut zt = [0.0; MAX_PARAMS];
+        self.model.chart().to_z(&self.pass_theta, &mut zt);
+        zlin[nx..nz].copy_from_slice(&zt[..nz - nx]);
         let mut row = [0.0; MAX_Z];
         for i in 0..nz {
             let mut rhs = self.arrival.info.d(i);
@@ -461,12 +510,13 @@ impl TrajectoryEstimator {
         for i in 0..nx {
             self.x_start[i] = self.pass_x[i] + self.dz[i] * self.model.x_scale(i);
         }
-        let mut log_sigma = [0.0; MAX_PARAMS];
-        self.pass.info.trailing_sigmas(nx, &mut log_sigma[..p]);
-        for (j, &c) in self.model.unknown().iter().enumerate() {
-            self.theta[c] = self.pass_theta[c] * self.dz[nx + j].exp();
-            self.sigmas[j] = self.theta[c] * log_sigma[j];
+        let mut zt = [0.0; MAX_PARAMS];
+        self.model.chart().to_z(&self.pass_theta, &mut zt);
+        for j in 0..p {
+            zt[j] += self.dz[nx + j];
         }
+        self.model.chart().to_theta(&zt, &mut self.theta);
+        self.update_covariance();
         if health < HEALTH_OK && shrink == 1.0 {
             self.converged = true;
             self.bad_passes = 0;
@@ -488,6 +538,22 @@ impl TrajectoryEstimator {
             self.slide();
         }
         false
+    }
+
+    /// The covariance of the unknowns in theta units from the pass's information (marginal over
+    /// the start state), mapped first-order through the chart at the new estimates.
+    fn update_covariance(&mut self) {
+        let (nx, p) = (self.model.nx(), self.model.p());
+        let (mut cov_z, mut jacobian) = (SlotMatrix::zeros(), SlotMatrix::zeros());
+        if self.pass.info.trailing_covariance(nx, &mut cov_z) {
+            let chart = self.model.chart();
+            chart.covariance(&self.theta, &cov_z, &mut jacobian, &mut self.cov);
+            for j in 0..p {
+                self.sigmas[j] = self.cov[(j, j)].max(0.0).sqrt();
+            }
+        } else {
+            self.sigmas[..p].fill(f64::INFINITY);
+        }
     }
 
     /// Marginalises the dropped samples into the arrival cost at the new window start.
@@ -534,9 +600,9 @@ impl TrajectoryEstimator {
         for i in 0..nx {
             self.arrival.z[i] = self.snap_x[i] / self.model.x_scale(i);
         }
-        for (j, &c) in self.model.unknown().iter().enumerate() {
-            self.arrival.z[nx + j] = self.pass_theta[c].ln();
-        }
+        let mut zt = [0.0; MAX_PARAMS];
+        self.model.chart().to_z(&self.pass_theta, &mut zt);
+        self.arrival.z[nx..nz].copy_from_slice(&zt[..nz - nx]);
         // the new start state at the updated estimates (linearised)
         for r in 0..nx {
             let dx: f64 = (0..nz).map(|c| self.snap_s[(r, c)] * self.dz[c]).sum();

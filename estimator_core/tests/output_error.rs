@@ -161,16 +161,20 @@ fn sensitivities_equal_differences_of_whole_trajectories() {
     let (nx, nz) = (m.nx(), m.nz());
     for c in 0..nz {
         // central difference of the end state in the unknown z_c (x in units of its noise,
-        // theta in log form)
+        // theta in the chart's coordinates: column 2 is the base's CoM x, an offset in metres)
         let (mut xp, mut xm, mut tp, mut tm) = (x0, x0, theta, theta);
         let h = 1e-4;
         if c < nx {
             xp[c] += h * m.x_scale(c);
             xm[c] -= h * m.x_scale(c);
         } else {
-            let col = unknown[c - nx];
-            tp[col] *= h.exp();
-            tm[col] *= (-h).exp();
+            let mut z = [0.0; MAX_PARAMS];
+            assert!(m.chart().to_z(&theta, &mut z));
+            let (mut zp, mut zm) = (z, z);
+            zp[c - nx] += h;
+            zm[c - nx] -= h;
+            m.chart().to_theta(&zp, &mut tp);
+            m.chart().to_theta(&zm, &mut tm);
         }
         let ep = *simulate(&mut m, &samples, &xp, &tp).last().unwrap();
         let em = *simulate(&mut m, &samples, &xm, &tm).last().unwrap();
