@@ -45,6 +45,33 @@ fn trajectory_step_allocates_nothing_over_thousands_of_samples() {
     allocates_nothing(&common::model_with_trajectory());
 }
 
+#[test]
+fn trajectory_step_with_an_unknown_com_allocates_nothing_over_thousands_of_samples() {
+    // the chart of the first moments, the mapped covariance, the re-centring at capture
+    let text = format!("{}{}", common::MODEL, common::NOISE)
+        .replace(
+            "forgetting = 0.99\n",
+            "forgetting = 0.99\nmethod = \"trajectory\"\n",
+        )
+        .replace(
+            "estimate = [\"base.mass\", \"base.izz\", \"link3.mass\", \"link3.izz\"]",
+            "estimate = [\"base.mass\", \"base.izz\", \"link3.mass\", \"link3.izz\", \
+             \"link3.com_x\", \"link3.com_y\"]",
+        );
+    let model = ModelFile::parse(&text, std::path::Path::new("trajectory-com.toml")).unwrap();
+    assert!(
+        model
+            .estimator
+            .post_capture
+            .as_ref()
+            .unwrap()
+            .estimate
+            .len()
+            == 6
+    );
+    allocates_nothing(&model);
+}
+
 fn allocates_nothing(model: &ModelFile) {
     let samples = common::samples(6000, Some(3000));
     let mut est = Estimator::new(model).unwrap();
