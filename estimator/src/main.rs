@@ -289,22 +289,21 @@ fn main() -> ExitCode {
             output,
             sigmas,
         } if is_spatial(&model) => {
-            if let Some(s) = sigmas {
-                eprintln!(
-                    "estimator: error: --sigmas {}: not available for spatial models yet \
-                     (model file {})",
-                    s.display(),
-                    model.display()
-                );
-                return ExitCode::FAILURE;
-            }
-            match estimator_core::spatial::offline::run_spatial(&model, &input, &output) {
+            match estimator_core::spatial::offline::run_spatial(
+                &model,
+                &input,
+                &output,
+                sigmas.as_deref(),
+            ) {
                 Ok(summary) => {
                     eprintln!(
-                        "estimator: {} spatial samples, {} parameters -> {}{}",
+                        "estimator: {} spatial samples, {} parameters -> {}{}{}",
                         summary.samples,
                         summary.names.len(),
                         output.display(),
+                        sigmas
+                            .as_ref()
+                            .map_or(String::new(), |s| format!(", sigmas -> {}", s.display())),
                         summary
                             .capture_time
                             .map_or(String::new(), |t| format!(", capture at t = {t} s"))

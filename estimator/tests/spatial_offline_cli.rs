@@ -51,21 +51,53 @@ fn offline_estimates_a_spatial_log() {
         "pre-capture link2 mass {mass}"
     );
 
-    // [estimator.noise] is parsed but not used yet: said so
+    // --sigmas: the same layout, the RLS's sigmas (P times the residual variance); with
+    // [estimator.noise] the noise-weighted estimator's, which on this noise-free log must
+    // cover the truth
+    let sigmas = |model: &str| {
+        let out = Command::new(env!("CARGO_BIN_EXE_estimator"))
+            .args(["offline", "--model"])
+            .arg(dir.path().join(model))
+            .arg("--input")
+            .arg(dir.path().join("samples.csv"))
+            .arg("--output")
+            .arg(dir.path().join("estimates.csv"))
+            .arg("--sigmas")
+            .arg(dir.path().join("sigmas.csv"))
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr).to_string();
+        assert!(out.status.success() && !err.contains("warning"), "{err}");
+        (
+            EstimatesTable::load(&dir.path().join("estimates.csv")).unwrap(),
+            EstimatesTable::load(&dir.path().join("sigmas.csv")).unwrap(),
+        )
+    };
+    let (_, plain) = sigmas("model.toml");
+    assert_eq!(plain.names, table.names);
+    assert_eq!(plain.rows.len(), 801);
+    assert!(plain.rows[399].iter().all(|s| s.is_finite() && *s >= 0.0));
     let model = std::fs::read_to_string(dir.path().join("model.toml")).unwrap();
     let noisy = model.replace(
         "forgetting = 1.0\n",
-        "forgetting = 1.0\n\n[estimator.noise]\nq = 1e-4\ndq = 1e-4\nddq = 1e-4\nattitude = 1e-4\n",
+        "forgetting = 1.0\n\n[estimator.noise]\nq = 1e-5\ndq = 1e-5\nddq = 1e-5\nattitude = 1e-5\n",
     );
     assert_ne!(noisy, model);
     std::fs::write(dir.path().join("noisy.toml"), noisy).unwrap();
-    let out = offline(dir.path(), "noisy.toml");
-    let err = String::from_utf8_lossy(&out.stderr);
+    let (estimates, sigma) = sigmas("noisy.toml");
+    assert_eq!(sigma.names, table.names);
+    let (e, s) = (estimates.rows.last().unwrap(), sigma.rows.last().unwrap());
+    let col = table.column("link2.mass").unwrap();
     assert!(
-        out.status.success()
-            && err.contains("warning")
-            && err.contains("[estimator.noise] is not used"),
-        "{err}"
+        s[col] > 0.0 && s[col] < 1e-2,
+        "link2 + payload mass sigma {}",
+        s[col]
+    );
+    assert!(
+        (e[col] - 50.0).abs() < 4.0 * s[col],
+        "{} +- {}",
+        e[col],
+        s[col]
     );
 
     // an unidentifiable set, a planar log, a broken row

@@ -57,7 +57,7 @@
 //! zero, with the prior's covariance `p0 I` in its sigma.
 
 use crate::regressor::{KnownUnknownSplit, Regressor, RegressorMatrix};
-use crate::rls::{Covariance, Rls};
+use crate::rls::{Covariance, RlsN};
 use nalgebra::SMatrix;
 use shared_types::{Geometry, NoiseConfig, Sample, MAX_DOF, MAX_PARAMS, PARAMS_PER_BODY};
 
@@ -68,7 +68,7 @@ pub const COMPENSATION_LIMIT: f64 = 0.9;
 
 /// Central-difference step on the angles (rad) for `dY/dq`; `Y` is quadratic in qdot and
 /// linear in qddot, so their derivatives are exact (no step error).
-const ANGLE_STEP: f64 = 1.0e-5;
+pub const ANGLE_STEP: f64 = 1.0e-5;
 
 /// Jacobi sweeps at most (quadratic convergence: 5-8 reach the tolerance for n <= 18).
 const JACOBI_SWEEPS: usize = 30;
@@ -78,117 +78,141 @@ const JACOBI_TOLERANCE: f64 = 1e-14;
 /// Largest number of noisy coordinates: angles (x and y drop out), rates, accelerations.
 const MAX_COORDS: usize = 3 * MAX_DOF - 2;
 
-type RowMatrix = SMatrix<f64, MAX_DOF, MAX_DOF>;
+/// How the unknowns enter the regressor's columns (the split of eq. 31): the planar split
+/// takes a subset of the columns, the spatial one a linear map of them (`theta = A z + b`).
+/// `R` x `P` is the regressor's shape.
+pub trait UnknownColumns<const R: usize, const P: usize> {
+    /// Number of unknowns.
+    fn n_unknown(&self) -> usize;
+    /// Entry (row, j) of `Y_u = Y A` for a regressor-shaped `y`.
+    fn unknown_entry(&self, y: &SMatrix<f64, R, P>, row: usize, j: usize) -> f64;
+    /// Row `row` of `Y theta_k`, the known part of the parameters `theta` (regressor columns,
+    /// `n_params` in use) through `y`.
+    fn known_part(&self, y: &SMatrix<f64, R, P>, row: usize, theta: &[f64], n_params: usize)
+        -> f64;
+}
 
-/// Per-sample linearization of the equation error in the measurement noise, and the whitening
-/// it implies (model: the noise levels; data: the derivative workspace, sized in `new`).
+impl UnknownColumns<MAX_DOF, MAX_PARAMS> for KnownUnknownSplit {
+    fn n_unknown(&self) -> usize {
+        self.unknown().len()
+    }
+    fn unknown_entry(&self, y: &RegressorMatrix, row: usize, j: usize) -> f64 {
+        y[(row, self.unknown()[j])]
+    }
+    fn known_part(&self, y: &RegressorMatrix, row: usize, theta: &[f64], n_params: usize) -> f64 {
+        (0..n_params)
+            .filter(|&col| !self.is_unknown(col))
+            .map(|col| y[(row, col)] * theta[col])
+            .sum()
+    }
+}
+
+/// Linearization of the equation error in the measurement noise and the whitening it implies,
+/// for any regressor of `R` equations and `P` columns with at most `C` noisy coordinates. The
+/// robot kind fills one `D_j = dY/dz_j` per noisy coordinate
+/// ([`EquationNoiseN::push_central`], [`EquationNoiseN::push_linear`]), then
+/// [`EquationNoiseN::factor`] builds and factors R; the workspace is sized in `new`.
 #[derive(Debug, Clone)]
-pub struct EquationNoise {
-    config: NoiseConfig,
+pub struct EquationNoiseN<const R: usize, const P: usize, const C: usize> {
     n_dof: usize,
     n_params: usize,
     n_coords: usize,
     /// noise variance of each coordinate
-    variance: [f64; MAX_COORDS],
+    variance: [f64; C],
     /// `D_j = dY/dz_j`, one full regressor-shaped matrix per noisy coordinate
-    dy: Box<[RegressorMatrix]>,
+    dy: Box<[SMatrix<f64, R, P>]>,
     /// `D_j theta`: how coordinate j's noise moves each equation
-    g: [[f64; MAX_DOF]; MAX_COORDS],
+    g: [[f64; R]; C],
     /// lower Cholesky factor of the row covariance R (leading n_dof block)
-    l: RowMatrix,
+    l: SMatrix<f64, R, R>,
     /// `d^2 (Y theta) / dz_j^2` (zero for the accelerations: Y is linear in them)
-    curvature: [[f64; MAX_DOF]; MAX_COORDS],
-    center: Regressor,
-    perturbed: Regressor,
-    minus: Regressor,
+    curvature: [[f64; R]; C],
     /// scratch: `L^-1 D_ju` and `L^-1 D_jk theta_k`
-    dju: RegressorMatrix,
-    ejk: [f64; MAX_DOF],
+    dju: Box<SMatrix<f64, R, P>>,
+    ejk: [f64; R],
     /// this sample's `B_i` (unknown block) and `c_i`
-    b: Covariance,
-    c: [f64; MAX_PARAMS],
+    b: Box<SMatrix<f64, P, P>>,
+    c: [f64; P],
 }
 
-impl EquationNoise {
-    pub fn new(config: &NoiseConfig) -> Self {
-        EquationNoise {
-            config: *config,
+impl<const R: usize, const P: usize, const C: usize> Default for EquationNoiseN<R, P, C> {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl<const R: usize, const P: usize, const C: usize> EquationNoiseN<R, P, C> {
+    pub fn new() -> Self {
+        EquationNoiseN {
             n_dof: 0,
             n_params: 0,
             n_coords: 0,
-            variance: [0.0; MAX_COORDS],
-            dy: vec![RegressorMatrix::zeros(); MAX_COORDS].into_boxed_slice(),
-            g: [[0.0; MAX_DOF]; MAX_COORDS],
-            l: RowMatrix::identity(),
-            curvature: [[0.0; MAX_DOF]; MAX_COORDS],
-            center: Regressor::new(),
-            perturbed: Regressor::new(),
-            minus: Regressor::new(),
-            dju: RegressorMatrix::zeros(),
-            ejk: [0.0; MAX_DOF],
-            b: Covariance::zeros(),
-            c: [0.0; MAX_PARAMS],
+            variance: [0.0; C],
+            dy: vec![SMatrix::zeros(); C].into_boxed_slice(),
+            g: [[0.0; R]; C],
+            l: SMatrix::identity(),
+            curvature: [[0.0; R]; C],
+            dju: Box::new(SMatrix::zeros()),
+            ejk: [0.0; R],
+            b: Box::new(SMatrix::zeros()),
+            c: [0.0; P],
         }
     }
 
-    pub fn config(&self) -> &NoiseConfig {
-        &self.config
+    /// Starts a sample's linearization: `n_dof` equations, `n_params` regressor columns.
+    pub fn begin(&mut self, n_dof: usize, n_params: usize) {
+        self.n_dof = n_dof;
+        self.n_params = n_params;
+        self.n_coords = 0;
     }
 
-    /// Fills `D_j` for every noisy coordinate of `s` and factors the row covariance
+    /// One noisy coordinate by central differences: `D_j = (Y(plus) - Y(minus)) / span`, and
+    /// the curvature of `Y theta` along it, `(Y(plus) - 2 Y(center) + Y(minus)) theta /
+    /// (span / 2)^2`.
+    pub fn push_central(
+        &mut self,
+        plus: &SMatrix<f64, R, P>,
+        minus: &SMatrix<f64, R, P>,
+        center: &SMatrix<f64, R, P>,
+        span: f64,
+        variance: f64,
+        theta: &[f64],
+    ) {
+        let j = self.n_coords;
+        self.variance[j] = variance;
+        self.dy[j] = (plus - minus) / span;
+        let h2 = 0.25 * span * span;
+        for row in 0..self.n_dof {
+            self.curvature[j][row] = (0..self.n_params)
+                .map(|c| (plus[(row, c)] - 2.0 * center[(row, c)] + minus[(row, c)]) * theta[c])
+                .sum::<f64>()
+                / h2;
+        }
+        self.n_coords += 1;
+    }
+
+    /// One noisy coordinate in which `Y` is linear (no curvature): `D_j = dy`.
+    pub fn push_linear(&mut self, dy: &SMatrix<f64, R, P>, variance: f64) {
+        let j = self.n_coords;
+        self.dy[j] = *dy;
+        self.curvature[j] = [0.0; R];
+        self.variance[j] = variance;
+        self.n_coords += 1;
+    }
+
+    /// Builds and factors the row covariance
     /// `R = sum_j sigma_j^2 [(D_j theta)(D_j theta)' + sigma_j^2 h_j h_j' / 2 + D_ju H D_ju']`
     /// at the parameters `theta` (all of them, in regressor column order) with the unknowns'
-    /// covariance `uncertainty` (H, leading block). Returns false if R is not positive definite
-    /// (e.g. non-finite theta).
-    pub fn linearize(
+    /// covariance `uncertainty` (H, leading block). Returns false if R is not positive
+    /// definite (e.g. non-finite theta).
+    pub fn factor(
         &mut self,
-        geometry: &Geometry,
-        s: &Sample,
         theta: &[f64],
-        split: &KnownUnknownSplit,
-        uncertainty: &Covariance,
+        unknown: &impl UnknownColumns<R, P>,
+        uncertainty: &SMatrix<f64, P, P>,
     ) -> bool {
-        let n_dof = geometry.n_dof();
-        self.n_dof = n_dof;
-        self.n_params = geometry.n_bodies() * PARAMS_PER_BODY;
-        let mut j = 0;
-        // angles: x and y drop out of Y entirely (translation invariance)
-        self.center.build(geometry, s);
-        for dof in 2..n_dof {
-            let (mut plus, mut minus) = (*s, *s);
-            plus.q[dof] += ANGLE_STEP;
-            minus.q[dof] -= ANGLE_STEP;
-            self.variance[j] = self.config.q * self.config.q;
-            self.central(geometry, &plus, &minus, 2.0 * ANGLE_STEP, j, theta);
-            j += 1;
-        }
-        // rates: Y is a quadratic form in qdot (no linear term), so the central difference
-        // with a unit step is exact; qddot set to zero leaves only that form
-        let mut rates = *s;
-        rates.ddq = [0.0; MAX_DOF];
-        self.center.build(geometry, &rates);
-        for dof in 0..n_dof {
-            let (mut plus, mut minus) = (rates, rates);
-            plus.dq[dof] += 1.0;
-            minus.dq[dof] -= 1.0;
-            self.variance[j] = self.config.dq * self.config.dq;
-            self.central(geometry, &plus, &minus, 2.0, j, theta);
-            j += 1;
-        }
-        // accelerations: Y is linear in qddot; with qdot = 0 and qddot = e_dof it is D_j itself
-        for dof in 0..n_dof {
-            let mut unit = *s;
-            unit.dq = [0.0; MAX_DOF];
-            unit.ddq = [0.0; MAX_DOF];
-            unit.ddq[dof] = 1.0;
-            self.perturbed.build(geometry, &unit);
-            self.dy[j] = self.perturbed.y;
-            self.curvature[j] = [0.0; MAX_DOF];
-            self.variance[j] = self.config.ddq * self.config.ddq;
-            j += 1;
-        }
-        self.n_coords = j;
-        let mut r = RowMatrix::identity();
+        let n_dof = self.n_dof;
+        let mut r = SMatrix::<f64, R, R>::identity();
         for row in 0..n_dof {
             r[(row, row)] = 0.0;
         }
@@ -209,21 +233,20 @@ impl EquationNoise {
         }
         // the unknowns are uncertain (covariance H): E[R] over theta adds
         // sum_j sigma_j^2 D_ju H D_ju'
-        let unknown = split.unknown();
-        let n_u = unknown.len();
+        let n_u = unknown.n_unknown();
         for j in 0..self.n_coords {
             let v = self.variance[j];
             for row in 0..n_dof {
                 for k in 0..n_u {
                     self.dju[(row, k)] = (0..n_u)
-                        .map(|i| self.dy[j][(row, unknown[i])] * uncertainty[(i, k)])
+                        .map(|i| unknown.unknown_entry(&self.dy[j], row, i) * uncertainty[(i, k)])
                         .sum();
                 }
             }
             for a in 0..n_dof {
                 for b in 0..=a {
                     let t: f64 = (0..n_u)
-                        .map(|k| self.dju[(a, k)] * self.dy[j][(b, unknown[k])])
+                        .map(|k| self.dju[(a, k)] * unknown.unknown_entry(&self.dy[j], b, k))
                         .sum();
                     r[(a, b)] += v * t;
                 }
@@ -246,65 +269,35 @@ impl EquationNoise {
         }
     }
 
-    /// `D_j = (Y(plus) - Y(minus)) / span`, and the curvature of `Y theta` along the
-    /// coordinate, `(Y(plus) - 2 Y(center) + Y(minus)) theta / (span / 2)^2`.
-    fn central(
-        &mut self,
-        g: &Geometry,
-        plus: &Sample,
-        minus: &Sample,
-        span: f64,
-        j: usize,
-        theta: &[f64],
-    ) {
-        self.perturbed.build(g, plus);
-        self.minus.build(g, minus);
-        self.dy[j] = (self.perturbed.y - self.minus.y) / span;
-        let h2 = 0.25 * span * span;
-        for row in 0..self.n_dof {
-            self.curvature[j][row] = (0..self.n_params)
-                .map(|c| {
-                    (self.perturbed.y[(row, c)] - 2.0 * self.center.y[(row, c)]
-                        + self.minus.y[(row, c)])
-                        * theta[c]
-                })
-                .sum::<f64>()
-                / h2;
-        }
-    }
-
-    /// Row covariance R of the equations of the last [`EquationNoise::linearize`] (leading
+    /// Row covariance R of the equations of the last [`EquationNoiseN::factor`] (leading
     /// n_dof x n_dof block), rebuilt from its factor.
-    pub fn row_covariance(&self) -> RowMatrix {
+    pub fn row_covariance(&self) -> SMatrix<f64, R, R> {
         self.l * self.l.transpose()
     }
 
     /// Whitens eq. 31 in place (`y_u <- L^-1 y_u`, `rhs <- L^-1 rhs`, rows in the leading n_dof
-    /// block) and computes this sample's bias terms `B_i`, `c_i` for the split's unknowns.
+    /// block) and computes this sample's bias terms `B_i`, `c_i` for the unknowns.
     pub fn whiten(
         &mut self,
-        split: &KnownUnknownSplit,
-        y_u: &mut RegressorMatrix,
-        rhs: &mut [f64; MAX_DOF],
+        unknown: &impl UnknownColumns<R, P>,
+        y_u: &mut SMatrix<f64, R, P>,
+        rhs: &mut [f64; R],
         theta: &[f64],
     ) {
-        let (n_dof, n_u) = (self.n_dof, split.unknown().len());
+        let (n_dof, n_u) = (self.n_dof, unknown.n_unknown());
         for col in 0..n_u {
             forward_matrix_column(&self.l, n_dof, y_u, col);
         }
         forward(&self.l, n_dof, rhs);
         self.b.fill(0.0);
-        self.c = [0.0; MAX_PARAMS];
+        self.c = [0.0; P];
         for j in 0..self.n_coords {
             let v = self.variance[j];
             for row in 0..n_dof {
-                for (k, &col) in split.unknown().iter().enumerate() {
-                    self.dju[(row, k)] = self.dy[j][(row, col)];
+                for k in 0..n_u {
+                    self.dju[(row, k)] = unknown.unknown_entry(&self.dy[j], row, k);
                 }
-                self.ejk[row] = (0..self.n_params)
-                    .filter(|&col| !split.is_unknown(col))
-                    .map(|col| self.dy[j][(row, col)] * theta[col])
-                    .sum();
+                self.ejk[row] = unknown.known_part(&self.dy[j], row, theta, self.n_params);
             }
             for col in 0..n_u {
                 forward_matrix_column(&self.l, n_dof, &mut self.dju, col);
@@ -327,6 +320,146 @@ impl EquationNoise {
         }
     }
 
+    /// `out[.., k] = L^-1 column k`, the columns given as regressor entries (the held
+    /// parameters' after a capture): `n` columns, `entry(row, k)`.
+    pub fn whiten_with(
+        &self,
+        n: usize,
+        entry: impl Fn(usize, usize) -> f64,
+        out: &mut SMatrix<f64, R, P>,
+    ) {
+        for k in 0..n {
+            for row in 0..self.n_dof {
+                out[(row, k)] = entry(row, k);
+            }
+            forward_matrix_column(&self.l, self.n_dof, out, k);
+        }
+    }
+
+    /// This sample's `B_i = sum_j sigma_j^2 (L^-1 D_ju)' (L^-1 D_ju)`.
+    pub fn bias_information(&self) -> &SMatrix<f64, P, P> {
+        &self.b
+    }
+
+    /// This sample's `c_i = sum_j sigma_j^2 (L^-1 D_ju)' L^-1 D_jk theta_k`.
+    pub fn bias_offset(&self) -> &[f64; P] {
+        &self.c
+    }
+}
+
+/// The planar robot's equation noise: per sample the noisy coordinates of [`Sample`] (angles,
+/// rates, accelerations) through the planar [`Regressor`].
+#[derive(Debug, Clone)]
+pub struct EquationNoise {
+    config: NoiseConfig,
+    core: EquationNoiseN<MAX_DOF, MAX_PARAMS, MAX_COORDS>,
+    center: Regressor,
+    perturbed: Regressor,
+    minus: Regressor,
+}
+
+impl EquationNoise {
+    pub fn new(config: &NoiseConfig) -> Self {
+        EquationNoise {
+            config: *config,
+            core: EquationNoiseN::new(),
+            center: Regressor::new(),
+            perturbed: Regressor::new(),
+            minus: Regressor::new(),
+        }
+    }
+
+    pub fn config(&self) -> &NoiseConfig {
+        &self.config
+    }
+
+    /// Fills `D_j` for every noisy coordinate of `s` and factors the row covariance R at the
+    /// parameters `theta` (all of them, in regressor column order) with the unknowns'
+    /// covariance `uncertainty` ([`EquationNoiseN::factor`]). Returns false if R is not
+    /// positive definite (e.g. non-finite theta).
+    pub fn linearize(
+        &mut self,
+        geometry: &Geometry,
+        s: &Sample,
+        theta: &[f64],
+        split: &KnownUnknownSplit,
+        uncertainty: &Covariance,
+    ) -> bool {
+        let n_dof = geometry.n_dof();
+        self.core
+            .begin(n_dof, geometry.n_bodies() * PARAMS_PER_BODY);
+        let q2 = self.config.q * self.config.q;
+        // angles: x and y drop out of Y entirely (translation invariance)
+        self.center.build(geometry, s);
+        for dof in 2..n_dof {
+            let (mut plus, mut minus) = (*s, *s);
+            plus.q[dof] += ANGLE_STEP;
+            minus.q[dof] -= ANGLE_STEP;
+            self.central(geometry, &plus, &minus, 2.0 * ANGLE_STEP, q2, theta);
+        }
+        // rates: Y is a quadratic form in qdot (no linear term), so the central difference
+        // with a unit step is exact; qddot set to zero leaves only that form
+        let mut rates = *s;
+        rates.ddq = [0.0; MAX_DOF];
+        self.center.build(geometry, &rates);
+        let dq2 = self.config.dq * self.config.dq;
+        for dof in 0..n_dof {
+            let (mut plus, mut minus) = (rates, rates);
+            plus.dq[dof] += 1.0;
+            minus.dq[dof] -= 1.0;
+            self.central(geometry, &plus, &minus, 2.0, dq2, theta);
+        }
+        // accelerations: Y is linear in qddot; with qdot = 0 and qddot = e_dof it is D_j itself
+        for dof in 0..n_dof {
+            let mut unit = *s;
+            unit.dq = [0.0; MAX_DOF];
+            unit.ddq = [0.0; MAX_DOF];
+            unit.ddq[dof] = 1.0;
+            self.perturbed.build(geometry, &unit);
+            self.core
+                .push_linear(&self.perturbed.y, self.config.ddq * self.config.ddq);
+        }
+        self.core.factor(theta, split, uncertainty)
+    }
+
+    fn central(
+        &mut self,
+        g: &Geometry,
+        plus: &Sample,
+        minus: &Sample,
+        span: f64,
+        variance: f64,
+        theta: &[f64],
+    ) {
+        self.perturbed.build(g, plus);
+        self.minus.build(g, minus);
+        self.core.push_central(
+            &self.perturbed.y,
+            &self.minus.y,
+            &self.center.y,
+            span,
+            variance,
+            theta,
+        );
+    }
+
+    /// Row covariance R of the equations of the last [`EquationNoise::linearize`].
+    pub fn row_covariance(&self) -> SMatrix<f64, MAX_DOF, MAX_DOF> {
+        self.core.row_covariance()
+    }
+
+    /// Whitens eq. 31 in place and computes this sample's bias terms
+    /// ([`EquationNoiseN::whiten`]).
+    pub fn whiten(
+        &mut self,
+        split: &KnownUnknownSplit,
+        y_u: &mut RegressorMatrix,
+        rhs: &mut [f64; MAX_DOF],
+        theta: &[f64],
+    ) {
+        self.core.whiten(split, y_u, rhs, theta);
+    }
+
     /// `out[.., k] = L^-1 y[.., columns[k]]`: whitened columns of the full regressor (the held
     /// parameters' after a capture).
     pub fn whiten_columns(
@@ -335,27 +468,21 @@ impl EquationNoise {
         columns: &[usize],
         out: &mut RegressorMatrix,
     ) {
-        for (k, &col) in columns.iter().enumerate() {
-            for row in 0..self.n_dof {
-                out[(row, k)] = y[(row, col)];
-            }
-            forward_matrix_column(&self.l, self.n_dof, out, k);
-        }
+        self.core
+            .whiten_with(columns.len(), |row, k| y[(row, columns[k])], out);
     }
 
-    /// This sample's `B_i = sum_j sigma_j^2 (L^-1 D_ju)' (L^-1 D_ju)`.
     pub fn bias_information(&self) -> &Covariance {
-        &self.b
+        self.core.bias_information()
     }
 
-    /// This sample's `c_i = sum_j sigma_j^2 (L^-1 D_ju)' L^-1 D_jk theta_k`.
     pub fn bias_offset(&self) -> &[f64; MAX_PARAMS] {
-        &self.c
+        self.core.bias_offset()
     }
 }
 
 /// `x <- L^-1 x` for the leading n rows (L lower triangular).
-fn forward(l: &RowMatrix, n: usize, x: &mut [f64; MAX_DOF]) {
+fn forward<const R: usize>(l: &SMatrix<f64, R, R>, n: usize, x: &mut [f64; R]) {
     for i in 0..n {
         let mut v = x[i];
         for k in 0..i {
@@ -366,7 +493,12 @@ fn forward(l: &RowMatrix, n: usize, x: &mut [f64; MAX_DOF]) {
 }
 
 /// Column `col` of `m` <- L^-1 that column (leading n rows).
-fn forward_matrix_column(l: &RowMatrix, n: usize, m: &mut RegressorMatrix, col: usize) {
+fn forward_matrix_column<const R: usize, const P: usize>(
+    l: &SMatrix<f64, R, R>,
+    n: usize,
+    m: &mut SMatrix<f64, R, P>,
+    col: usize,
+) {
     for i in 0..n {
         let mut v = m[(i, col)];
         for k in 0..i {
@@ -378,64 +510,67 @@ fn forward_matrix_column(l: &RowMatrix, n: usize, m: &mut RegressorMatrix, col: 
 
 /// The accumulated bias terms and the reported estimate with its covariance.
 #[derive(Debug, Clone)]
-pub struct BiasCompensation {
+pub struct BiasCompensationN<const P: usize, const R: usize> {
     n: usize,
     p0: f64,
     /// the unknowns' values when the phase started (the prior the fallback is anchored to)
-    theta_ref: [f64; MAX_PARAMS],
+    theta_ref: [f64; P],
     /// `B = sum lambda^(N-i) B_i`
-    b: Covariance,
+    b: Box<SMatrix<f64, P, P>>,
     /// `c = sum lambda^(N-i) c_i`
-    c: [f64; MAX_PARAMS],
+    c: [f64; P],
     /// `M = lambda^2N P0^-1 + sum lambda^2(N-i) (Y_i' W Y_i + B_i)`
-    m: Covariance,
-    theta: [f64; MAX_PARAMS],
+    m: Box<SMatrix<f64, P, P>>,
+    theta: [f64; P],
     /// covariance of `theta` (leading n x n block)
-    cov: Covariance,
+    cov: Box<SMatrix<f64, P, P>>,
     /// how many eigen-directions the last solve compensated
     compensated_directions: usize,
     /// after a capture: the parameters held at their pre-capture estimates (columns), the
     /// covariance of those estimates, and `K = sum lambda^(N-i) Y_u' W Y_h` (n x n_held)
-    held: [usize; MAX_PARAMS],
+    held: [usize; P],
     n_held: usize,
-    held_cov: Covariance,
-    k: Covariance,
+    held_cov: Box<SMatrix<f64, P, P>>,
+    k: Box<SMatrix<f64, P, P>>,
     /// eigenvectors of `S' B S` from the last solve (the next one starts from them)
-    v: Covariance,
+    v: Box<SMatrix<f64, P, P>>,
     // scratch
-    s: Covariance,
-    s_inv: Covariance,
-    rotation: Covariance,
-    m_tilde: Covariance,
-    prior: Covariance,
-    work: Covariance,
-    q: Covariance,
+    s: Box<SMatrix<f64, P, P>>,
+    s_inv: Box<SMatrix<f64, P, P>>,
+    rotation: Box<SMatrix<f64, P, P>>,
+    m_tilde: Box<SMatrix<f64, P, P>>,
+    prior: Box<SMatrix<f64, P, P>>,
+    work: Box<SMatrix<f64, P, P>>,
+    q: Box<SMatrix<f64, P, P>>,
 }
 
-impl BiasCompensation {
+/// The planar estimator's bias compensation (`MAX_PARAMS` unknowns, `MAX_DOF` rows).
+pub type BiasCompensation = BiasCompensationN<MAX_PARAMS, MAX_DOF>;
+
+impl<const P: usize, const R: usize> BiasCompensationN<P, R> {
     pub fn new(theta0: &[f64], p0: f64) -> Self {
-        let mut bc = BiasCompensation {
+        let mut bc = BiasCompensationN {
             n: 0,
             p0,
-            theta_ref: [0.0; MAX_PARAMS],
-            b: Covariance::zeros(),
-            c: [0.0; MAX_PARAMS],
-            m: Covariance::zeros(),
-            theta: [0.0; MAX_PARAMS],
-            cov: Covariance::zeros(),
+            theta_ref: [0.0; P],
+            b: Box::new(SMatrix::zeros()),
+            c: [0.0; P],
+            m: Box::new(SMatrix::zeros()),
+            theta: [0.0; P],
+            cov: Box::new(SMatrix::zeros()),
             compensated_directions: 0,
-            held: [0; MAX_PARAMS],
+            held: [0; P],
             n_held: 0,
-            held_cov: Covariance::zeros(),
-            k: Covariance::zeros(),
-            v: Covariance::identity(),
-            s: Covariance::zeros(),
-            s_inv: Covariance::zeros(),
-            rotation: Covariance::zeros(),
-            m_tilde: Covariance::zeros(),
-            prior: Covariance::zeros(),
-            work: Covariance::zeros(),
-            q: Covariance::zeros(),
+            held_cov: Box::new(SMatrix::zeros()),
+            k: Box::new(SMatrix::zeros()),
+            v: Box::new(SMatrix::identity()),
+            s: Box::new(SMatrix::zeros()),
+            s_inv: Box::new(SMatrix::zeros()),
+            rotation: Box::new(SMatrix::zeros()),
+            m_tilde: Box::new(SMatrix::zeros()),
+            prior: Box::new(SMatrix::zeros()),
+            work: Box::new(SMatrix::zeros()),
+            q: Box::new(SMatrix::zeros()),
         };
         bc.reset(theta0, p0);
         bc
@@ -448,15 +583,15 @@ impl BiasCompensation {
         let n = theta0.len();
         self.n = n;
         self.p0 = p0;
-        self.theta_ref = [0.0; MAX_PARAMS];
+        self.theta_ref = [0.0; P];
         self.theta_ref[..n].copy_from_slice(theta0);
         self.theta = self.theta_ref;
         self.b.fill(0.0);
-        self.c = [0.0; MAX_PARAMS];
+        self.c = [0.0; P];
         self.m.fill(0.0);
         self.cov.fill(0.0);
         self.k.fill(0.0);
-        self.v = Covariance::identity();
+        self.v.fill_with_identity();
         for i in 0..n {
             self.m[(i, i)] = 1.0 / p0;
             self.cov[(i, i)] = p0;
@@ -470,22 +605,33 @@ impl BiasCompensation {
     /// the held error): their covariance is kept to enter the post-capture sigma. Those given
     /// a restart value (`restarted`) are held at that value, taken as exact.
     pub fn hold(&mut self, old_unknown: &[usize], split: &KnownUnknownSplit, restarted: &[usize]) {
-        let mut slots = [0usize; MAX_PARAMS];
+        self.hold_where(old_unknown, |col| split.is_unknown(col), restarted);
+    }
+
+    /// [`BiasCompensationN::hold`] with the new unknowns given by `is_unknown` (of the entries
+    /// of `old_unknown`, whatever they index: regressor columns, or parameter ids).
+    pub fn hold_where(
+        &mut self,
+        old_unknown: &[usize],
+        is_unknown: impl Fn(usize) -> bool,
+        restarted: &[usize],
+    ) {
+        let mut slots = [0usize; P];
         self.n_held = 0;
         for (i, &col) in old_unknown.iter().enumerate() {
-            if !split.is_unknown(col) && !restarted.contains(&col) {
+            if !is_unknown(col) && !restarted.contains(&col) {
                 self.held[self.n_held] = col;
                 slots[self.n_held] = i;
                 self.n_held += 1;
             }
         }
-        let mut h = Covariance::zeros();
+        let mut h = SMatrix::<f64, P, P>::zeros();
         for a in 0..self.n_held {
             for b in 0..self.n_held {
                 h[(a, b)] = self.cov[(slots[a], slots[b])];
             }
         }
-        self.held_cov = h;
+        *self.held_cov = h;
     }
 
     /// Columns of the parameters held at their pre-capture estimates (empty before a capture).
@@ -506,11 +652,11 @@ impl BiasCompensation {
     pub fn accumulate(
         &mut self,
         lambda: f64,
-        y_w: &RegressorMatrix,
-        y_held: &RegressorMatrix,
+        y_w: &SMatrix<f64, R, P>,
+        y_held: &SMatrix<f64, R, P>,
         rows: usize,
-        b_i: &Covariance,
-        c_i: &[f64; MAX_PARAMS],
+        b_i: &SMatrix<f64, P, P>,
+        c_i: &[f64; P],
     ) {
         let n = self.n;
         let l2 = lambda * lambda;
@@ -537,7 +683,7 @@ impl BiasCompensation {
     /// alternative's), `w_i = v_i' (z_ls + S' c) / (1 - lambda_i)`; elsewhere one compensation
     /// step from the phase's prior, `w_i = v_i' (z_ls + S' c) + lambda_i v_i' z_ref`, whose
     /// error is `lambda_i` times the prior's along `v_i` (variance `m_i + lambda_i^2 p0 |..|^2`).
-    pub fn solve(&mut self, rls: &Rls) {
+    pub fn solve(&mut self, rls: &RlsN<P, R>) {
         let n = self.n;
         // S = U D^1/2 (upper triangular) and its inverse
         let (u, d) = rls.factors();
@@ -564,13 +710,13 @@ impl BiasCompensation {
         symmetrize(&mut self.q, n);
         jacobi_eigen(&mut self.q, &mut self.rotation, n);
         mul_nn(&self.v, &self.rotation, &mut self.work, n);
-        self.v = self.work;
+        *self.v = *self.work;
         mul_tn(&self.s, &self.m, &mut self.work, n);
         mul_nn(&self.work, &self.s, &mut self.m_tilde, n);
         // z_ls + S' c, and z_ref
         let theta_ls = rls.theta();
-        let mut zc = [0.0; MAX_PARAMS];
-        let mut zref = [0.0; MAX_PARAMS];
+        let mut zc = [0.0; P];
+        let mut zref = [0.0; P];
         for i in 0..n {
             zc[i] = (i..n)
                 .map(|k| self.s_inv[(i, k)] * theta_ls[k])
@@ -583,9 +729,9 @@ impl BiasCompensation {
         mul_nn(&self.work, &self.v, &mut self.m_tilde, n);
         mul_tn(&self.v, &self.s_inv, &mut self.work, n); // V' S^-1
         mul_nt(&self.work, &self.work, &mut self.prior, n);
-        let mut w = [0.0; MAX_PARAMS];
-        let mut gain = [1.0; MAX_PARAMS];
-        let mut anchor = [0.0; MAX_PARAMS];
+        let mut w = [0.0; P];
+        let mut gain = [1.0; P];
+        let mut anchor = [0.0; P];
         self.compensated_directions = 0;
         for i in 0..n {
             let lambda = self.q[(i, i)];
@@ -656,7 +802,7 @@ impl BiasCompensation {
     }
 
     /// Its covariance (leading n x n block).
-    pub fn covariance(&self) -> &Covariance {
+    pub fn covariance(&self) -> &SMatrix<f64, P, P> {
         &self.cov
     }
 
@@ -709,7 +855,7 @@ impl BiasCompensation {
         let Some(&nh) = values.get(base) else {
             return false;
         };
-        let valid_nh = nh >= 0.0 && nh <= (MAX_PARAMS - n) as f64 && nh.fract() == 0.0;
+        let valid_nh = nh >= 0.0 && nh <= (P - n) as f64 && nh.fract() == 0.0;
         if !valid_nh {
             return false;
         }
@@ -735,9 +881,9 @@ impl BiasCompensation {
             m.fill(0.0);
         }
         self.held_cov.fill(0.0);
-        self.c = [0.0; MAX_PARAMS];
-        self.theta_ref = [0.0; MAX_PARAMS];
-        self.theta = [0.0; MAX_PARAMS];
+        self.c = [0.0; P];
+        self.theta_ref = [0.0; P];
+        self.theta = [0.0; P];
         for j in 0..n {
             for i in 0..n {
                 self.b[(i, j)] = values[j * n + i];
@@ -773,7 +919,7 @@ impl BiasCompensation {
 }
 
 /// Makes the leading n x n block exactly symmetric (the mean of it and its transpose).
-fn symmetrize(m: &mut Covariance, n: usize) {
+fn symmetrize<const P: usize>(m: &mut SMatrix<f64, P, P>, n: usize) {
     for a in 0..n {
         for b in 0..a {
             let v = 0.5 * (m[(a, b)] + m[(b, a)]);
@@ -784,7 +930,7 @@ fn symmetrize(m: &mut Covariance, n: usize) {
 }
 
 /// Inverse of the upper triangular leading n x n block of `s` (non-zero diagonal).
-fn upper_inverse(s: &Covariance, out: &mut Covariance, n: usize) {
+fn upper_inverse<const P: usize>(s: &SMatrix<f64, P, P>, out: &mut SMatrix<f64, P, P>, n: usize) {
     out.fill(0.0);
     for j in 0..n {
         out[(j, j)] = 1.0 / s[(j, j)];
@@ -798,8 +944,7 @@ fn upper_inverse(s: &Covariance, out: &mut Covariance, n: usize) {
 /// Cyclic Jacobi eigen-decomposition of the symmetric leading n x n block of `a`: on return
 /// its diagonal holds the eigenvalues and the columns of `v` the eigenvectors (a = V L V').
 /// Each rotation updates only rows and columns p and q (the symmetric form).
-fn jacobi_eigen(a: &mut Covariance, v: &mut Covariance, n: usize) {
-    const S: usize = MAX_PARAMS;
+fn jacobi_eigen<const P: usize>(a: &mut SMatrix<f64, P, P>, v: &mut SMatrix<f64, P, P>, n: usize) {
     v.fill(0.0);
     for i in 0..n {
         v[(i, i)] = 1.0;
@@ -809,7 +954,7 @@ fn jacobi_eigen(a: &mut Covariance, v: &mut Covariance, n: usize) {
         // off-diagonal entries below JACOBI_TOLERANCE of the matrix's size are round-off: a
         // sweep that finds none above it is the last
         let size = (0..n)
-            .flat_map(|j| (0..n).map(move |i| i + j * S))
+            .flat_map(|j| (0..n).map(move |i| i + j * P))
             .map(|k| a[k] * a[k])
             .sum::<f64>()
             .sqrt();
@@ -817,12 +962,12 @@ fn jacobi_eigen(a: &mut Covariance, v: &mut Covariance, n: usize) {
         let mut rotated = false;
         for p in 0..n {
             for q in p + 1..n {
-                let apq = a[p + q * S];
+                let apq = a[p + q * P];
                 if apq.is_nan() || apq.abs() <= threshold {
                     continue;
                 }
                 rotated = true;
-                let (app, aqq) = (a[p + p * S], a[q + q * S]);
+                let (app, aqq) = (a[p + p * P], a[q + q * P]);
                 let h = (aqq - app) / (2.0 * apq);
                 let t = if h.abs() > 1e150 {
                     0.5 / h
@@ -835,21 +980,21 @@ fn jacobi_eigen(a: &mut Covariance, v: &mut Covariance, n: usize) {
                     if k == p || k == q {
                         continue;
                     }
-                    let (akp, akq) = (a[k + p * S], a[k + q * S]);
+                    let (akp, akq) = (a[k + p * P], a[k + q * P]);
                     let (new_p, new_q) = (c * akp - s * akq, s * akp + c * akq);
-                    a[k + p * S] = new_p;
-                    a[p + k * S] = new_p;
-                    a[k + q * S] = new_q;
-                    a[q + k * S] = new_q;
+                    a[k + p * P] = new_p;
+                    a[p + k * P] = new_p;
+                    a[k + q * P] = new_q;
+                    a[q + k * P] = new_q;
                 }
-                a[p + p * S] = app - t * apq;
-                a[q + q * S] = aqq + t * apq;
-                a[p + q * S] = 0.0;
-                a[q + p * S] = 0.0;
+                a[p + p * P] = app - t * apq;
+                a[q + q * P] = aqq + t * apq;
+                a[p + q * P] = 0.0;
+                a[q + p * P] = 0.0;
                 for k in 0..n {
-                    let (vkp, vkq) = (v[k + p * S], v[k + q * S]);
-                    v[k + p * S] = c * vkp - s * vkq;
-                    v[k + q * S] = s * vkp + c * vkq;
+                    let (vkp, vkq) = (v[k + p * P], v[k + q * P]);
+                    v[k + p * P] = c * vkp - s * vkq;
+                    v[k + q * P] = s * vkp + c * vkq;
                 }
             }
         }
@@ -860,24 +1005,29 @@ fn jacobi_eigen(a: &mut Covariance, v: &mut Covariance, n: usize) {
 }
 
 /// The leading n x n block of m, column by column.
-fn block(m: &Covariance, n: usize) -> impl Iterator<Item = f64> + '_ {
+fn block<const P: usize>(m: &SMatrix<f64, P, P>, n: usize) -> impl Iterator<Item = f64> + '_ {
     (0..n).flat_map(move |j| (0..n).map(move |i| m[(i, j)]))
 }
 
 /// Column j of a column-major fixed matrix (leading n entries).
 #[inline]
-fn col(m: &[f64], j: usize, n: usize) -> &[f64] {
-    &m[j * MAX_PARAMS..j * MAX_PARAMS + n]
+fn col<const P: usize>(m: &[f64], j: usize, n: usize) -> &[f64] {
+    &m[j * P..j * P + n]
 }
 
 /// out = a b (leading n x n blocks): each column of out a combination of a's columns.
-fn mul_nn(a: &Covariance, b: &Covariance, out: &mut Covariance, n: usize) {
+fn mul_nn<const P: usize>(
+    a: &SMatrix<f64, P, P>,
+    b: &SMatrix<f64, P, P>,
+    out: &mut SMatrix<f64, P, P>,
+    n: usize,
+) {
     let (a, b, o) = (a.as_slice(), b.as_slice(), out.as_mut_slice());
     for j in 0..n {
-        let oc = &mut o[j * MAX_PARAMS..j * MAX_PARAMS + n];
+        let oc = &mut o[j * P..j * P + n];
         oc.fill(0.0);
-        for (k, &bkj) in col(b, j, n).iter().enumerate() {
-            for (o, &x) in oc.iter_mut().zip(col(a, k, n)) {
+        for (k, &bkj) in col::<P>(b, j, n).iter().enumerate() {
+            for (o, &x) in oc.iter_mut().zip(col::<P>(a, k, n)) {
                 *o += bkj * x;
             }
         }
@@ -885,25 +1035,35 @@ fn mul_nn(a: &Covariance, b: &Covariance, out: &mut Covariance, n: usize) {
 }
 
 /// out = a' b: dot products of columns.
-fn mul_tn(a: &Covariance, b: &Covariance, out: &mut Covariance, n: usize) {
+fn mul_tn<const P: usize>(
+    a: &SMatrix<f64, P, P>,
+    b: &SMatrix<f64, P, P>,
+    out: &mut SMatrix<f64, P, P>,
+    n: usize,
+) {
     let (a, b) = (a.as_slice(), b.as_slice());
     for j in 0..n {
-        let bc = col(b, j, n);
+        let bc = col::<P>(b, j, n);
         for i in 0..n {
-            out[(i, j)] = col(a, i, n).iter().zip(bc).map(|(x, y)| x * y).sum();
+            out[(i, j)] = col::<P>(a, i, n).iter().zip(bc).map(|(x, y)| x * y).sum();
         }
     }
 }
 
 /// out = a b': a sum of outer products of columns.
-fn mul_nt(a: &Covariance, b: &Covariance, out: &mut Covariance, n: usize) {
+fn mul_nt<const P: usize>(
+    a: &SMatrix<f64, P, P>,
+    b: &SMatrix<f64, P, P>,
+    out: &mut SMatrix<f64, P, P>,
+    n: usize,
+) {
     let (a, b, o) = (a.as_slice(), b.as_slice(), out.as_mut_slice());
     for j in 0..n {
-        let oc = &mut o[j * MAX_PARAMS..j * MAX_PARAMS + n];
+        let oc = &mut o[j * P..j * P + n];
         oc.fill(0.0);
         for k in 0..n {
-            let bjk = b[j + k * MAX_PARAMS];
-            for (o, &x) in oc.iter_mut().zip(col(a, k, n)) {
+            let bjk = b[j + k * P];
+            for (o, &x) in oc.iter_mut().zip(col::<P>(a, k, n)) {
                 *o += bjk * x;
             }
         }
@@ -911,10 +1071,12 @@ fn mul_nt(a: &Covariance, b: &Covariance, out: &mut Covariance, n: usize) {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use shared_types::{ModelFile, ParamId};
     use std::path::Path;
+
+    type RowMatrix = SMatrix<f64, MAX_DOF, MAX_DOF>;
 
     const ROBOT: &str = r#"
 name = "two-link"
@@ -946,7 +1108,7 @@ ddq = 2.0e-3
 "#;
 
     /// Deterministic standard normal draws (LCG + Box-Muller).
-    struct Normal(u64);
+    pub(crate) struct Normal(pub(crate) u64);
     impl Normal {
         fn uniform(&mut self) -> f64 {
             self.0 = self
@@ -955,7 +1117,7 @@ ddq = 2.0e-3
                 .wrapping_add(1442695040888963407);
             ((self.0 >> 11) as f64 + 0.5) / (1u64 << 53) as f64
         }
-        fn next(&mut self) -> f64 {
+        pub(crate) fn next(&mut self) -> f64 {
             let (u, v) = (self.uniform(), self.uniform());
             (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()
         }

@@ -12,10 +12,19 @@
 //!
 //! A phase whose unknowns no motion can identify (a regrouping across a joint) is refused at
 //! construction, naming the combination. [`SpatialEstimator::step`] does not allocate.
+//!
+//! With `[estimator.noise]` the equations are weighed by their noise and the errors-in-variables
+//! bias is compensated exactly as for planar robots ([`crate::noise`]: the same code, through
+//! [`super::noise`]), and the sigmas follow from the noise. Without it the sigmas are the RLS's
+//! (P times the residual variance per equation). Either way the unknowns' covariance is mapped
+//! to the reported form by the gradient of the reported values (CoM = h / m, inertia about the
+//! CoM = I_O - m S(c)).
 
 use super::identifiability::{null_directions, stacked_regressor};
 use super::kinematics::SpatialGeometry;
+use super::noise::SpatialEquationNoise;
 use super::regressor::SpatialRegressor;
+use crate::noise::{BiasCompensationN, UnknownColumns};
 use crate::rls::RlsN;
 use nalgebra::SMatrix;
 use shared_types::spatial::{
@@ -25,6 +34,8 @@ use shared_types::spatial::{
 
 /// The RLS of spatial robots: up to 80 unknowns, 13 equations per sample.
 pub type SpatialRls = RlsN<SPATIAL_MAX_PARAMS, SPATIAL_MAX_DOF>;
+/// The bias compensation of spatial robots (`[estimator.noise]`).
+pub type SpatialBiasCompensation = BiasCompensationN<SPATIAL_MAX_PARAMS, SPATIAL_MAX_DOF>;
 type UnknownMatrix = SMatrix<f64, SPATIAL_MAX_DOF, SPATIAL_MAX_PARAMS>;
 
 /// Failure to set up a spatial estimator.
@@ -36,6 +47,13 @@ pub enum SpatialEstimatorError {
          these known)"
     )]
     Unidentifiable { phase: String, combination: String },
+    #[error(
+        "with [estimator.noise], the CoM of \"{0}\" is estimated before the capture, so after \
+         it either all of {0}'s CoM and inertia or none of its parameters must be estimated \
+         (the held-parameter uncertainty is carried for the first moments, not for a CoM held \
+         at its estimate under a re-estimated mass)"
+    )]
+    NoiseHeldCom(String),
     #[error("spatial model has {joints} joints but the sample has {sample}")]
     Shape { joints: usize, sample: usize },
     #[error("sample at t = {t}: {what} = {value} is not usable (non-finite, or not a unit quaternion); sample refused")]
@@ -208,6 +226,72 @@ impl UnknownMap {
         }
     }
 
+    /// The barycentric parameters `theta = A z + b` the unknowns z imply.
+    fn theta(&self, z: &[f64], out: &mut [f64; SPATIAL_MAX_PARAMS]) {
+        *out = self.b;
+        for j in 0..self.n {
+            for (idx, coef) in &self.terms[j][..self.counts[j]] {
+                out[*idx] += coef * z[j];
+            }
+        }
+    }
+
+    /// The slot of a parameter among the unknowns.
+    fn slot(&self, id: SpatialParamId) -> Option<usize> {
+        self.ids[..self.n].iter().position(|u| *u == id)
+    }
+
+    /// The gradient of the reported value of `id` in the unknowns (`reported`: the values the
+    /// current unknowns imply), as at most 5 (slot, derivative) pairs; None if `id` is not
+    /// estimated in this phase. CoM-free bodies: `c = h / m`, `I_C = I_O - m S(h / m)`.
+    fn gradient(&self, id: SpatialParamId, reported: &[f64]) -> Option<([(usize, f64); 5], usize)> {
+        let own = self.slot(id)?;
+        let mut g = [(own, 1.0), (0, 0.0), (0, 0.0), (0, 0.0), (0, 0.0)];
+        let k = id.body;
+        if !self.com_free[k] || !(id.param.is_com() || id.param.is_inertia()) {
+            return Some((g, 1));
+        }
+        let m = reported[10 * k];
+        let c = [
+            reported[10 * k + 1],
+            reported[10 * k + 2],
+            reported[10 * k + 3],
+        ];
+        let mass = self.slot(SpatialParamId::new(k, SpatialParam::Mass));
+        let h = |i: usize| self.slot(SpatialParamId::new(k, SpatialParam::ALL[1 + i]));
+        let mut count = 1;
+        if id.param.is_com() {
+            let i = id.param.offset() - 1;
+            g[0].1 = 1.0 / m;
+            if let Some(v) = mass {
+                g[1] = (v, -c[i] / m);
+                count = 2;
+            }
+            return Some((g, count));
+        }
+        // d S_j / d c_i of S(c) = [cy^2 + cz^2, cx^2 + cz^2, cx^2 + cy^2, -cx cy, -cx cz, -cy cz]
+        let [x, y, z] = c;
+        let ds: [[f64; 6]; 3] = [
+            [0.0, 2.0 * x, 2.0 * x, -y, -z, 0.0],
+            [2.0 * y, 0.0, 2.0 * y, -x, 0.0, -z],
+            [2.0 * z, 2.0 * z, 0.0, 0.0, -x, -y],
+        ];
+        let j = id.param.offset() - 4;
+        for (i, d) in ds.iter().enumerate() {
+            if d[j] != 0.0 {
+                if let Some(v) = h(i) {
+                    g[count] = (v, -d[j]);
+                    count += 1;
+                }
+            }
+        }
+        if let Some(v) = mass {
+            g[count] = (v, parallel_axis(c)[j]);
+            count += 1;
+        }
+        Some((g, count))
+    }
+
     /// Checks the unknowns against the structural null space of the chain; names a
     /// combination of unknowns that no motion identifies.
     fn check(&self, robot: &SpatialRobot, phase: &str) -> Result<(), SpatialEstimatorError> {
@@ -240,6 +324,36 @@ impl UnknownMap {
     }
 }
 
+impl UnknownColumns<SPATIAL_MAX_DOF, SPATIAL_MAX_PARAMS> for UnknownMap {
+    fn n_unknown(&self) -> usize {
+        self.n
+    }
+    fn unknown_entry(&self, y: &UnknownMatrix, row: usize, j: usize) -> f64 {
+        self.terms[j][..self.counts[j]]
+            .iter()
+            .map(|(idx, coef)| coef * y[(row, *idx)])
+            .sum()
+    }
+    /// `Y b`: the known part is the map's own (theta is `A z + b` with z the unknowns).
+    fn known_part(&self, y: &UnknownMatrix, row: usize, _theta: &[f64], n_params: usize) -> f64 {
+        (0..n_params).map(|c| y[(row, c)] * self.b[c]).sum()
+    }
+}
+
+/// `[estimator.noise]`'s state: the equations' noise and the bias compensation.
+#[derive(Debug, Clone)]
+struct NoiseWeighting {
+    equations: SpatialEquationNoise,
+    compensation: SpatialBiasCompensation,
+    /// the barycentric parameters at the phase's start (the weighting falls back on them when
+    /// the current estimates make the row covariance singular)
+    theta_prior: [f64; SPATIAL_MAX_PARAMS],
+    /// after a capture: the pre-capture map, whose columns are the held unknowns'
+    held_map: Option<Box<UnknownMap>>,
+    /// the held unknowns' whitened columns
+    y_held: Box<UnknownMatrix>,
+}
+
 /// The spatial estimator: pre-capture, then (on the first sample with the gripper closed)
 /// post-capture with the unknowns of `[estimator.post_capture]`.
 #[derive(Debug, Clone)]
@@ -255,8 +369,12 @@ pub struct SpatialEstimator {
     reported: [f64; SPATIAL_MAX_PARAMS],
     post_map: Option<Box<UnknownMap>>,
     post_capture: bool,
+    /// the barycentric parameters in use (`A z + b`)
+    theta: [f64; SPATIAL_MAX_PARAMS],
+    noise: Option<Box<NoiseWeighting>>,
     reported_ids: Vec<SpatialParamId>,
     estimates: Vec<f64>,
+    sigmas: Vec<f64>,
 }
 
 impl SpatialEstimator {
@@ -279,32 +397,85 @@ impl SpatialEstimator {
                 }
                 let (m, _) = UnknownMap::new(&r, &pc.estimate, robot.n_bodies());
                 m.check(robot, "post-capture [estimator.post_capture] estimate")?;
+                if e.noise.is_some() {
+                    check_held_com(&map, &m, robot)?;
+                }
                 Some(Box::new(m))
             }
         };
+        let n = e.estimate.len();
+        let noise = e.noise.as_ref().map(|cfg| {
+            let mut theta_prior = [0.0; SPATIAL_MAX_PARAMS];
+            map.theta(&z0, &mut theta_prior);
+            Box::new(NoiseWeighting {
+                equations: SpatialEquationNoise::new(cfg),
+                compensation: SpatialBiasCompensation::new(&z0[..n], e.p0),
+                theta_prior,
+                // sized here: the capture only overwrites it
+                held_map: post_map.as_ref().map(|_| Box::new(map.clone())),
+                y_held: Box::new(UnknownMatrix::zeros()),
+            })
+        });
         let reported_ids = e.reported_params();
         let mut est = SpatialEstimator {
             model: model.clone(),
             geometry: SpatialGeometry::new(robot),
             regressor: Box::new(SpatialRegressor::new()),
-            rls: Box::new(SpatialRls::new(&z0[..e.estimate.len()], e.p0, e.forgetting)),
+            rls: Box::new(SpatialRls::new(&z0[..n], e.p0, e.forgetting)),
             map: Box::new(map),
             y_u: Box::new(UnknownMatrix::zeros()),
             rhs: [0.0; SPATIAL_MAX_DOF],
             reported,
             post_map,
             post_capture: false,
+            theta: [0.0; SPATIAL_MAX_PARAMS],
+            noise,
             estimates: vec![0.0; reported_ids.len()],
+            sigmas: vec![0.0; reported_ids.len()],
             reported_ids,
         };
         est.publish();
         Ok(est)
     }
 
+    /// The unknowns' current values: the RLS's, or with `[estimator.noise]` the compensated.
+    fn unknowns(&self) -> &[f64] {
+        match &self.noise {
+            None => self.rls.theta(),
+            Some(w) => w.compensation.theta(),
+        }
+    }
+
+    /// Covariance of the unknowns in slots a and b.
+    fn covariance(&self, a: usize, b: usize) -> f64 {
+        match &self.noise {
+            None => self.rls.scaled_covariance(a, b),
+            Some(w) => w.compensation.covariance()[(a, b)],
+        }
+    }
+
+    /// The reported values, their sigmas (the unknowns' covariance through the gradient of the
+    /// reported form) and the barycentric theta in use.
     fn publish(&mut self) {
-        self.map.report(self.rls.theta(), &mut self.reported);
+        let mut z = [0.0; SPATIAL_MAX_PARAMS];
+        let unknowns = self.unknowns();
+        z[..unknowns.len()].copy_from_slice(unknowns);
+        self.map.report(&z, &mut self.reported);
+        self.map.theta(&z, &mut self.theta);
         for (i, id) in self.reported_ids.iter().enumerate() {
             self.estimates[i] = self.reported[id.index()];
+            self.sigmas[i] = match self.map.gradient(*id, &self.reported) {
+                None => 0.0,
+                Some((g, count)) => {
+                    let mut v = 0.0;
+                    for (a, ga) in &g[..count] {
+                        for (b, gb) in &g[..count] {
+                            v += ga * gb * self.covariance(*a, *b);
+                        }
+                    }
+                    v.max(0.0).sqrt()
+                }
+            };
         }
     }
 
@@ -355,7 +526,48 @@ impl SpatialEstimator {
             &mut self.y_u,
             &mut self.rhs,
         );
+        if let Some(w) = self.noise.as_deref_mut() {
+            let (eq, h) = (&mut w.equations, w.compensation.covariance());
+            let theta = if eq.linearize(&self.geometry, s, &self.theta, &*self.map, h) {
+                &self.theta
+            } else {
+                // the current estimates make R singular (e.g. non-physical): weigh by the prior
+                eq.linearize(&self.geometry, s, &w.theta_prior, &*self.map, h);
+                &w.theta_prior
+            };
+            eq.equations()
+                .whiten(&*self.map, &mut self.y_u, &mut self.rhs, theta);
+        }
         let update = self.rls.update(&self.y_u, &self.rhs, rows);
+        if let Some(w) = self.noise.as_deref_mut() {
+            let bc = &mut w.compensation;
+            if update.covariance_reset {
+                bc.restart();
+            } else {
+                let eq = w.equations.equations();
+                if let Some(old) = &w.held_map {
+                    let y = &self.regressor.y;
+                    let held = bc.held();
+                    eq.whiten_with(
+                        held.len(),
+                        |row, k| {
+                            let slot = old.slot(SpatialParamId::from_index(held[k]));
+                            slot.map_or(0.0, |j| old.unknown_entry(y, row, j))
+                        },
+                        &mut w.y_held,
+                    );
+                }
+                bc.accumulate(
+                    self.rls.forgetting(),
+                    &self.y_u,
+                    &w.y_held,
+                    rows,
+                    eq.bias_information(),
+                    eq.bias_offset(),
+                );
+            }
+            bc.solve(&self.rls);
+        }
         self.publish();
         Ok(SpatialStepReport {
             innovation_norm: update.innovation_norm,
@@ -376,9 +588,32 @@ impl SpatialEstimator {
         // the coefficients of the map follow the values now in use (allocation-free rebuild
         // into the pre-sized map)
         let (map, z0) = UnknownMap::new(&self.reported, &pc.estimate, self.model.robot.n_bodies());
-        *self.map = map;
+        let old = std::mem::replace(&mut *self.map, map);
         let p0 = self.model.estimator.p0;
-        self.rls.reset(&z0[..pc.estimate.len()], p0);
+        let n = pc.estimate.len();
+        self.rls.reset(&z0[..n], p0);
+        if let Some(w) = self.noise.as_deref_mut() {
+            // the old unknowns the new phase holds known keep their estimates' covariance
+            let mut old_ids = [0usize; SPATIAL_MAX_PARAMS];
+            for (j, id) in old.ids[..old.n].iter().enumerate() {
+                old_ids[j] = id.index();
+            }
+            let mut restarted = [usize::MAX; SPATIAL_MAX_PARAMS];
+            for (j, (id, _)) in pc.initial.iter().enumerate() {
+                restarted[j] = id.index();
+            }
+            let new = &self.map;
+            w.compensation.hold_where(
+                &old_ids[..old.n],
+                |idx| new.slot(SpatialParamId::from_index(idx)).is_some(),
+                &restarted[..pc.initial.len()],
+            );
+            w.compensation.reset(&z0[..n], p0);
+            self.map.theta(&z0, &mut w.theta_prior);
+            if let Some(h) = &mut w.held_map {
+                **h = old;
+            }
+        }
     }
 
     pub fn reported_params(&self) -> &[SpatialParamId] {
@@ -387,6 +622,12 @@ impl SpatialEstimator {
     /// The estimates of [`Self::reported_params`], in that order (reported form).
     pub fn estimates(&self) -> &[f64] {
         &self.estimates
+    }
+    /// Their 1-sigma uncertainties (0 for a parameter held known in the current phase): with
+    /// `[estimator.noise]` from the noise, else the RLS's covariance times its residual
+    /// variance per equation.
+    pub fn sigmas(&self) -> &[f64] {
+        &self.sigmas
     }
     pub fn is_post_capture(&self) -> bool {
         self.post_capture
@@ -398,4 +639,27 @@ impl SpatialEstimator {
     pub fn all_values(&self) -> &[f64] {
         &self.reported[..10 * self.model.robot.n_bodies()]
     }
+}
+
+/// With `[estimator.noise]`: a body whose CoM is estimated before the capture must, after it,
+/// have all its CoM and inertia estimated or none of its parameters (the held part of its
+/// first moments is then exactly its pre-capture unknowns).
+fn check_held_com(
+    pre: &UnknownMap,
+    post: &UnknownMap,
+    robot: &SpatialRobot,
+) -> Result<(), SpatialEstimatorError> {
+    for k in 0..robot.n_bodies() {
+        if !pre.com_free[k] {
+            continue;
+        }
+        let estimated = |p: &SpatialParam| post.slot(SpatialParamId::new(k, *p)).is_some();
+        let any = SpatialParam::ALL.iter().any(estimated);
+        if any && !post.com_free[k] {
+            return Err(SpatialEstimatorError::NoiseHeldCom(
+                robot.bodies[k].name.clone(),
+            ));
+        }
+    }
+    Ok(())
 }

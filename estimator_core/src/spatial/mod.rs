@@ -8,12 +8,15 @@
 //! - [`estimator`]: RLS on the unknowns (reported names, linear map to the barycentric
 //!   columns), capture phases, refusal of unidentifiable sets.
 //! - [`offline`]: `estimator offline` on a spatial model and log.
+//! - [`noise`]: `[estimator.noise]` on the 3-D regressor (the planar noise weighting and bias
+//!   compensation, generic over the regressor's shape).
 //! - [`identifiability`]: the parameter combinations no motion identifies (stacked-regressor
 //!   SVD, joint by joint as in the Recursive Parameter Nullspace Algorithm).
 
 pub mod estimator;
 pub mod identifiability;
 pub mod kinematics;
+pub mod noise;
 pub mod offline;
 pub mod regressor;
 

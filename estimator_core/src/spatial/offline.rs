@@ -1,6 +1,7 @@
 //! `estimator offline` on a spatial model (`kind = "spatial"`): the spatial sample log in, the
 //! estimates CSV out (INTERFACE.md: header `t,<param>,...` in reported order, one row per
-//! sample, shortest round-trip numbers).
+//! sample, shortest round-trip numbers) and with `--sigmas` the estimator's own 1-sigma of
+//! every estimate in the same layout (0 for a parameter held known at that row).
 
 use super::estimator::{SpatialEstimator, SpatialEstimatorError};
 use shared_types::spatial::{SpatialModelFile, SpatialSampleLogReader};
@@ -27,7 +28,7 @@ pub enum SpatialOfflineError {
     },
     #[error("sample log {path}: no samples after the header")]
     Empty { path: PathBuf },
-    #[error("estimates file {path}: cannot write: {source}")]
+    #[error("output file {path}: cannot write: {source}")]
     Write {
         path: PathBuf,
         source: std::io::Error,
@@ -44,11 +45,13 @@ pub struct SpatialOfflineSummary {
     pub warnings: Vec<String>,
 }
 
-/// Estimates from `input` with the model of `model`, writes `output`.
+/// Estimates from `input` with the model of `model`, writes `output` (and the sigmas to
+/// `sigmas` if given).
 pub fn run_spatial(
     model: &Path,
     input: &Path,
     output: &Path,
+    sigmas: Option<&Path>,
 ) -> Result<SpatialOfflineSummary, SpatialOfflineError> {
     let m = SpatialModelFile::load(model)?;
     let mut est = SpatialEstimator::new(&m).map_err(|source| SpatialOfflineError::Estimator {
@@ -65,22 +68,14 @@ pub fn run_spatial(
         path: output.to_path_buf(),
         source,
     };
-    let file = std::fs::File::create(output).map_err(write_err)?;
-    let mut out =
-        EstimatesCsvWriter::new(std::io::BufWriter::new(file), &names).map_err(write_err)?;
+    let mut out = create(output, &names)?;
+    let mut sigma_out = sigmas.map(|p| create(p, &names)).transpose()?;
     let mut summary = SpatialOfflineSummary {
         samples: 0,
         names,
         capture_time: None,
         warnings: Vec::new(),
     };
-    if m.estimator.noise.is_some() {
-        summary.warnings.push(format!(
-            "model file {}: [estimator.noise] is not used for spatial models yet: the equations \
-             are not weighted by their noise and the regressor-noise bias is not compensated",
-            model.display()
-        ));
-    }
     while let Some(row) = reader.next() {
         let s = row?;
         let report = est.step(&s).map_err(|source| SpatialOfflineError::Sample {
@@ -92,6 +87,13 @@ pub fn run_spatial(
             summary.capture_time = Some(s.t);
         }
         out.write(s.t, est.estimates()).map_err(write_err)?;
+        if let (Some(w), Some(path)) = (&mut sigma_out, sigmas) {
+            w.write(s.t, est.sigmas())
+                .map_err(|source| SpatialOfflineError::Write {
+                    path: path.to_path_buf(),
+                    source,
+                })?;
+        }
         summary.samples += 1;
     }
     if m.estimator.post_capture.is_some() && summary.capture_time.is_none() {
@@ -106,5 +108,23 @@ pub fn run_spatial(
         });
     }
     out.finish().map_err(write_err)?;
+    if let (Some(w), Some(path)) = (sigma_out, sigmas) {
+        w.finish().map_err(|source| SpatialOfflineError::Write {
+            path: path.to_path_buf(),
+            source,
+        })?;
+    }
     Ok(summary)
+}
+
+type CsvFile = EstimatesCsvWriter<std::io::BufWriter<std::fs::File>>;
+
+/// An estimates-layout CSV at `path` with its header.
+fn create(path: &Path, names: &[String]) -> Result<CsvFile, SpatialOfflineError> {
+    let write_err = |source| SpatialOfflineError::Write {
+        path: path.to_path_buf(),
+        source,
+    };
+    let file = std::fs::File::create(path).map_err(write_err)?;
+    EstimatesCsvWriter::new(std::io::BufWriter::new(file), names).map_err(write_err)
 }

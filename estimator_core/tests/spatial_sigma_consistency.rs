@@ -1,0 +1,110 @@
+//! Honest sigmas on spatial robots: with `[estimator.noise]`, the noise-weighted RLS's own
+//! 1-sigma matches its actual error over noise draws of the small spatial scenario (the
+//! simulator's seeded sensor noise at the paper's levels, attitude included): the average
+//! normalised squared error (ANEES) of every parameter lies in [0.5, 2] just before the
+//! capture and at the end. Figures in docs/RESULTS.md (`--nocapture` prints them).
+
+use estimator_core::spatial::SpatialEstimator;
+use sensor_sim::spatial::scenario::SpatialNoise;
+use sensor_sim::spatial::{SpatialScenario, SpatialSimulator};
+use shared_types::NoiseConfig;
+use std::path::Path;
+
+/// The paper's resolver / tachometer / accelerometer levels (rad, rad/s, rad/s^2 and the SI
+/// units of the base's position, velocity, acceleration), the attitude as the resolvers.
+const NOISE: NoiseConfig = NoiseConfig {
+    q: 1.745e-4,
+    dq: 5.236e-5,
+    ddq: 1.0e-4,
+    attitude: Some(1.745e-4),
+};
+const DRAWS: u64 = 24;
+
+#[test]
+fn spatial_noise_weighted_sigmas_are_honest_over_noise_draws() {
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../deploy/scenarios/spatial/small.toml"
+    );
+    let base = SpatialScenario::load(Path::new(path)).unwrap();
+    let tc = base.capture.unwrap().0;
+    let mut model = base.prior_model.clone();
+    model.estimator.noise = Some(NOISE);
+    let names: Vec<String> = model
+        .estimator
+        .reported_params()
+        .iter()
+        .map(|id| model.robot.param_name(*id).to_string())
+        .collect();
+    let n = names.len();
+    // per instant (pre-capture end, end) and parameter: sum of NEES, of error^2, of sigma^2
+    let mut nees = [vec![0.0; n], vec![0.0; n]];
+    let mut err2 = [vec![0.0; n], vec![0.0; n]];
+    let mut sig2 = [vec![0.0; n], vec![0.0; n]];
+    for seed in 1..=DRAWS {
+        let mut sc = base.clone();
+        sc.noise = Some(SpatialNoise {
+            seed,
+            position: NOISE.q,
+            attitude: NOISE.attitude.unwrap(),
+            joint: NOISE.q,
+            velocity: NOISE.dq,
+            rate: NOISE.dq,
+            accel: NOISE.ddq,
+            angular_accel: NOISE.ddq,
+        });
+        let mut est = SpatialEstimator::new(&model).unwrap();
+        let mut last_pre: Option<(Vec<f64>, Vec<f64>, Vec<f64>)> = None;
+        let mut last = None;
+        for out in SpatialSimulator::new(&sc) {
+            est.step(&out.sample).unwrap();
+            let truth: Vec<f64> = est
+                .reported_params()
+                .iter()
+                .map(|id| out.params[id.index()])
+                .collect();
+            let row = (est.estimates().to_vec(), est.sigmas().to_vec(), truth);
+            if out.sample.t < tc - 1e-9 {
+                last_pre = Some(row);
+            } else {
+                last = Some(row);
+            }
+        }
+        for (i, row) in [last_pre.unwrap(), last.unwrap()].iter().enumerate() {
+            let (e, s, t) = row;
+            for j in 0..n {
+                let d2 = (e[j] - t[j]).powi(2);
+                assert!(
+                    s[j] > 0.0 && s[j].is_finite(),
+                    "seed {seed}: {} sigma {}",
+                    names[j],
+                    s[j]
+                );
+                nees[i][j] += d2 / (s[j] * s[j]) / DRAWS as f64;
+                err2[i][j] += d2 / DRAWS as f64;
+                sig2[i][j] += s[j] * s[j] / DRAWS as f64;
+            }
+        }
+    }
+    let mut bad = Vec::new();
+    for (i, when) in ["pre-capture end (t = 3.99 s)", "end (t = 8 s)"]
+        .iter()
+        .enumerate()
+    {
+        println!("{when}, {DRAWS} draws: parameter | RMS error | RMS sigma | ANEES");
+        for j in 0..n {
+            let anees = nees[i][j];
+            println!(
+                "  {:<12} {:>10.3e} {:>10.3e} {:>6.2}",
+                names[j],
+                err2[i][j].sqrt(),
+                sig2[i][j].sqrt(),
+                anees
+            );
+            if !(0.5..=2.0).contains(&anees) {
+                bad.push(format!("{when}: {} ANEES {anees:.2}", names[j]));
+            }
+        }
+    }
+    assert!(bad.is_empty(), "{bad:?}");
+}
