@@ -5,6 +5,8 @@
 //!   velocity, and the origin / angular accelerations (forward recursion).
 //! - [`regressor`]: the modular regressor in 3-D (paper eq. 26 with ten barycentric parameters
 //!   per body, the gyroscopic terms w x (I w) included).
+//! - [`dynamics`]: forward dynamics from the parameters (mass matrix = the kinetic energy's
+//!   Hessian, bias forces from the regressor), RK4 with quaternion normalisation.
 //! - [`estimator`]: RLS on the unknowns (reported names, linear map to the barycentric
 //!   columns), capture phases, refusal of unidentifiable sets.
 //! - [`offline`]: `estimator offline` on a spatial model and log.
@@ -13,6 +15,7 @@
 //! - [`identifiability`]: the parameter combinations no motion identifies (stacked-regressor
 //!   SVD, joint by joint as in the Recursive Parameter Nullspace Algorithm).
 
+pub mod dynamics;
 pub mod estimator;
 pub mod identifiability;
 pub mod kinematics;
