@@ -2,6 +2,8 @@
 //! (pre-capture samples from the simulator, cycled):
 //! - `ours 10u`: `SpatialEstimator::step` with the end body's ten parameters unknown (3-D
 //!   regressor, unknown map, U-D RLS);
+//! - `ours 10u + noise`: the same with `[estimator.noise]` (the equations' noise linearized and
+//!   whitened, the bias compensated, the sigmas from the noise);
 //! - `ours 80u`: the same regressor and U-D RLS with all 80 barycentric parameters unknown
 //!   (the estimator itself refuses that set: 21 directions are unidentifiable; this measures
 //!   the cost of the size only);
@@ -115,6 +117,22 @@ fn main() {
     let ours10 = measure("ours 10u", |i| {
         black_box(est.step(at(i)).unwrap());
     });
+
+    let mut noisy_model = model.clone();
+    noisy_model.estimator.noise = Some(shared_types::NoiseConfig {
+        q: 1.745e-4,
+        dq: 5.236e-5,
+        ddq: 1.0e-4,
+        attitude: Some(1.745e-4),
+    });
+    let mut noisy = SpatialEstimator::new(&noisy_model).unwrap();
+    let noise10 = measure("ours 10u + noise", |i| {
+        black_box(noisy.step(at(i)).unwrap());
+    });
+    println!(
+        "[estimator.noise] / plain RLS, 10u: {:.1}x",
+        noise10 / ours10
+    );
 
     let mut reg = SpatialRegressor::new();
     let mut theta = vec![0.0; 80];

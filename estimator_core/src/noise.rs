@@ -127,7 +127,8 @@ pub struct EquationNoiseN<const R: usize, const P: usize, const C: usize> {
     l: SMatrix<f64, R, R>,
     /// `d^2 (Y theta) / dz_j^2` (zero for the accelerations: Y is linear in them)
     curvature: [[f64; R]; C],
-    /// scratch: `L^-1 D_ju` and `L^-1 D_jk theta_k`
+    /// scratch: `D_ju`, `L^-1 D_ju` (or `D_ju H`) and `L^-1 D_jk theta_k`
+    du: Box<SMatrix<f64, R, P>>,
     dju: Box<SMatrix<f64, R, P>>,
     ejk: [f64; R],
     /// this sample's `B_i` (unknown block) and `c_i`
@@ -152,6 +153,7 @@ impl<const R: usize, const P: usize, const C: usize> EquationNoiseN<R, P, C> {
             g: [[0.0; R]; C],
             l: SMatrix::identity(),
             curvature: [[0.0; R]; C],
+            du: Box::new(SMatrix::zeros()),
             dju: Box::new(SMatrix::zeros()),
             ejk: [0.0; R],
             b: Box::new(SMatrix::zeros()),
@@ -236,18 +238,22 @@ impl<const R: usize, const P: usize, const C: usize> EquationNoiseN<R, P, C> {
         let n_u = unknown.n_unknown();
         for j in 0..self.n_coords {
             let v = self.variance[j];
+            // D_ju once (the unknowns' columns of D_j), then (D_ju H) D_ju'
+            for row in 0..n_dof {
+                for k in 0..n_u {
+                    self.du[(row, k)] = unknown.unknown_entry(&self.dy[j], row, k);
+                }
+            }
             for row in 0..n_dof {
                 for k in 0..n_u {
                     self.dju[(row, k)] = (0..n_u)
-                        .map(|i| unknown.unknown_entry(&self.dy[j], row, i) * uncertainty[(i, k)])
+                        .map(|i| self.du[(row, i)] * uncertainty[(i, k)])
                         .sum();
                 }
             }
             for a in 0..n_dof {
                 for b in 0..=a {
-                    let t: f64 = (0..n_u)
-                        .map(|k| self.dju[(a, k)] * unknown.unknown_entry(&self.dy[j], b, k))
-                        .sum();
+                    let t: f64 = (0..n_u).map(|k| self.dju[(a, k)] * self.du[(b, k)]).sum();
                     r[(a, b)] += v * t;
                 }
             }

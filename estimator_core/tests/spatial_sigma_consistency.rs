@@ -2,7 +2,9 @@
 //! 1-sigma matches its actual error over noise draws of the small spatial scenario (the
 //! simulator's seeded sensor noise at the paper's levels, attitude included): the average
 //! normalised squared error (ANEES) of every parameter lies in [0.5, 2] just before the
-//! capture and at the end. Figures in docs/RESULTS.md (`--nocapture` prints them).
+//! capture and at the end; also when a parameter estimated before the capture is held at its
+//! estimate after it (its uncertainty carried into the post-capture sigmas). Figures in
+//! docs/RESULTS.md (`--nocapture` prints them).
 
 use estimator_core::spatial::SpatialEstimator;
 use sensor_sim::spatial::scenario::SpatialNoise;
@@ -22,6 +24,18 @@ const DRAWS: u64 = 24;
 
 #[test]
 fn spatial_noise_weighted_sigmas_are_honest_over_noise_draws() {
+    anees_over_draws(&[]);
+}
+
+/// The base's mass and izz estimated before the capture, held at their estimates after it.
+#[test]
+fn held_parameters_uncertainty_enters_the_post_capture_sigmas() {
+    anees_over_draws(&["base.mass", "base.izz"]);
+}
+
+/// Runs the small scenario over the draws with `also` estimated before the capture (and held
+/// after it); asserts every ANEES in [0.5, 2].
+fn anees_over_draws(also: &[&str]) {
     let path = concat!(
         env!("CARGO_MANIFEST_DIR"),
         "/../deploy/scenarios/spatial/small.toml"
@@ -30,6 +44,10 @@ fn spatial_noise_weighted_sigmas_are_honest_over_noise_draws() {
     let tc = base.capture.unwrap().0;
     let mut model = base.prior_model.clone();
     model.estimator.noise = Some(NOISE);
+    for name in also {
+        let id = model.robot.parse_param(name).unwrap();
+        model.estimator.estimate.push(id);
+    }
     let names: Vec<String> = model
         .estimator
         .reported_params()
@@ -74,6 +92,10 @@ fn spatial_noise_weighted_sigmas_are_honest_over_noise_draws() {
             let (e, s, t) = row;
             for j in 0..n {
                 let d2 = (e[j] - t[j]).powi(2);
+                if i == 1 && s[j] == 0.0 {
+                    // held known after the capture
+                    continue;
+                }
                 assert!(
                     s[j] > 0.0 && s[j].is_finite(),
                     "seed {seed}: {} sigma {}",
@@ -91,9 +113,12 @@ fn spatial_noise_weighted_sigmas_are_honest_over_noise_draws() {
         .iter()
         .enumerate()
     {
-        println!("{when}, {DRAWS} draws: parameter | RMS error | RMS sigma | ANEES");
+        println!("{when}, {DRAWS} draws, also {also:?}: parameter | RMS error | RMS sigma | ANEES");
         for j in 0..n {
             let anees = nees[i][j];
+            if i == 1 && sig2[i][j] == 0.0 {
+                continue;
+            }
             println!(
                 "  {:<12} {:>10.3e} {:>10.3e} {:>6.2}",
                 names[j],
