@@ -254,6 +254,15 @@ fn main() -> ExitCode {
             ExitCode::FAILURE
         }
         Command::Run(args) => run(args),
+        Command::Crb { model, .. } if is_spatial(&model) => {
+            eprintln!(
+                "estimator: error: model file {}: the bound (estimator crb) is not available for \
+                 spatial models yet: it needs the output-error model of the spatial chain, of which \
+                 only the forward dynamics exist (estimator_core::spatial::dynamics)",
+                model.display()
+            );
+            ExitCode::FAILURE
+        }
         Command::Crb {
             model,
             input,

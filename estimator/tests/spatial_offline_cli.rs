@@ -100,6 +100,22 @@ fn offline_estimates_a_spatial_log() {
         s[col]
     );
 
+    // the bound is refused for spatial models, naming the file
+    let out = Command::new(env!("CARGO_BIN_EXE_estimator"))
+        .args(["crb", "--model"])
+        .arg(dir.path().join("noisy.toml"))
+        .arg("--input")
+        .arg(dir.path().join("samples.csv"))
+        .arg("--output")
+        .arg(dir.path().join("crb.csv"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && err.contains("noisy.toml") && err.contains("spatial"),
+        "{err}"
+    );
+
     // an unidentifiable set, a planar log, a broken row
     let model = std::fs::read_to_string(dir.path().join("model.toml")).unwrap();
     let both = model.replacen(
