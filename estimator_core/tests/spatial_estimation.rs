@@ -169,3 +169,33 @@ fn an_unidentifiable_set_is_refused_naming_the_combination() {
         SpatialEstimator::new(&SpatialModelFile::parse(&t2, Path::new("m.toml")).unwrap()).is_ok()
     );
 }
+
+/// With `[estimator.noise]`, a body whose CoM is estimated before the capture and only partly
+/// after it (its mass re-estimated under a CoM held at its estimate) is refused naming the
+/// body: the held-parameter uncertainty is carried for the first moments only. All ten are
+/// accepted; without the noise weighting the partial set is accepted too.
+#[test]
+fn noise_weighting_refuses_a_partly_re_estimated_com_body() {
+    let noise = shared_types::NoiseConfig {
+        q: 1e-4,
+        dq: 1e-4,
+        ddq: 1e-4,
+        attitude: None,
+    };
+    let base = small_model();
+    let link2 = |p: SpatialParam| shared_types::spatial::SpatialParamId::new(2, p);
+    let with = |post: Vec<SpatialParam>, noisy: bool| {
+        let mut m = base.clone();
+        m.estimator.noise = noisy.then_some(noise);
+        m.estimator.post_capture.as_mut().unwrap().estimate = post.into_iter().map(link2).collect();
+        SpatialEstimator::new(&m)
+    };
+    let e = with(vec![SpatialParam::Mass], true).unwrap_err();
+    assert!(
+        matches!(e, SpatialEstimatorError::NoiseHeldCom(ref b) if b == "link2"),
+        "{e}"
+    );
+    assert!(e.to_string().contains("link2"), "{e}");
+    assert!(with(vec![SpatialParam::Mass], false).is_ok());
+    assert!(with(SpatialParam::ALL.to_vec(), true).is_ok());
+}
