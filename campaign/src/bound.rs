@@ -169,25 +169,28 @@ impl Bound {
     }
 }
 
-/// THE place where `estimator_core::crb` (issue 10 item 1) is wired in: the Cramer-Rao bound of
-/// the output-error model with the initial state unknown, for the parameter values and
-/// `[estimator.noise]` of `truth_model` (the scenario's true robot), along `samples` (the
-/// noise-free run), at each of `times`. Until the core has it this says so.
-pub fn compute_bound(
-    truth_model: &ModelFile,
-    samples: &[Sample],
-    times: &[f64],
-) -> Result<Bound, BoundError> {
-    // rows on a grid every chosen time lies on (the bound's cost is in its accumulation,
-    // not in the rows)
-    let every = [1.0, 0.5, 0.1, 0.05, 0.01, 0.001]
+/// The coarsest of 1, 0.5, 0.1, 0.05, 0.01 and 0.001 s that every one of `times` lies on (the
+/// bound's cost is in its accumulation, not in the rows).
+pub fn grid_for(times: &[f64]) -> f64 {
+    [1.0, 0.5, 0.1, 0.05, 0.01, 0.001]
         .into_iter()
         .find(|e| {
             times
                 .iter()
                 .all(|t| ((t / e).round() * e - t).abs() <= TIME_TOLERANCE)
         })
-        .unwrap_or(0.001);
+        .unwrap_or(0.001)
+}
+
+/// THE place where `estimator_core::crb` (issue 10 item 1) is wired in: the Cramer-Rao bound of
+/// the output-error model with the initial state unknown, for the parameter values and
+/// `[estimator.noise]` of `truth_model` (the scenario's true robot), along `samples` (the
+/// noise-free run), a row every `every` seconds ([`grid_for`] the evaluation times).
+pub fn compute_bound(
+    truth_model: &ModelFile,
+    samples: &[Sample],
+    every: f64,
+) -> Result<Bound, BoundError> {
     let table = estimator_core::crb::bound(truth_model, samples, every)
         .map_err(|e| BoundError::Compute(e.to_string()))?;
     Ok(Bound {

@@ -12,6 +12,7 @@
 //! taken in seed order afterwards, so the figures do not depend on `--jobs`.
 
 use crate::method::{Method, MethodEstimator};
+use crate::settle::{SettleSpec, Tracker};
 use crate::stats::DrawError;
 use estimator_core::StepError;
 use sensor_sim::sensors::{NoiseModel, Sensors};
@@ -44,8 +45,18 @@ pub struct Prepared {
     pub names: Vec<String>,
 }
 
-/// One draw: `[method][time][parameter]`, None where the parameter is held known at that time.
-pub type DrawResult = Vec<Vec<Vec<Option<DrawError>>>>;
+/// One draw's errors at the evaluation times: `[method][time][parameter]`, None where the
+/// parameter is held known at that time.
+pub type AtTimes = Vec<Vec<Vec<Option<DrawError>>>>;
+
+/// What one draw found.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DrawResult {
+    pub at_times: AtTimes,
+    /// with a [`SettleSpec`]: `[method][tracked parameter]` the row from which the error
+    /// stayed within the accuracy (`settle`), None if it never did; empty without one
+    pub settled: Vec<Vec<Option<usize>>>,
+}
 
 /// A draw that failed.
 #[derive(Debug, Clone, thiserror::Error)]
@@ -57,18 +68,34 @@ pub struct DrawFailed {
     pub source: StepError,
 }
 
-/// Runs every method on the samples of one seed; `rows` are the evaluation rows (indices into
-/// `truth`, ascending).
+/// What a draw evaluates.
+#[derive(Debug, Clone, Copy)]
+pub struct Evaluation<'a> {
+    /// the evaluation rows (indices into the truth, ascending)
+    pub rows: &'a [usize],
+    /// the time to an accuracy: every method then runs to the end of the run and its tracked
+    /// parameters' errors are followed at every sample
+    pub settle: Option<&'a SettleSpec>,
+}
+
+/// Runs every method on the samples of one seed.
 pub fn draw(
     seed: u64,
     noise: &NoiseModel,
     methods: &[Prepared],
     truth: &[Truth],
-    rows: &[usize],
+    eval: Evaluation<'_>,
 ) -> Result<DrawResult, DrawFailed> {
-    let last = rows.iter().copied().max().unwrap_or(0);
+    let Evaluation { rows, settle } = eval;
+    let last = match settle {
+        Some(_) => truth.len().saturating_sub(1),
+        None => rows.iter().copied().max().unwrap_or(0),
+    };
     let mut out = Vec::with_capacity(methods.len());
-    for m in methods {
+    let mut settled = Vec::new();
+    for (k, m) in methods.iter().enumerate() {
+        let tracked: &[usize] = settle.map_or(&[], |s| &s.tracked[k]);
+        let mut tracker = Tracker::new(tracked.len());
         let mut sensors = Sensors::new(NoiseModel { seed, ..*noise });
         let mut est = m.estimator.clone();
         let mut per_time = Vec::with_capacity(rows.len());
@@ -80,6 +107,12 @@ pub fn draw(
                 t: sample.t,
                 source,
             })?;
+            if let Some(spec) = settle {
+                for (n, &j) in tracked.iter().enumerate() {
+                    let truth_j = true_value(tr, m.params[j]);
+                    tracker.add(spec, n, i, est.estimates()[j], truth_j);
+                }
+            }
             for _ in rows.iter().filter(|&&r| r == i) {
                 per_time.push(
                     m.params
@@ -98,8 +131,14 @@ pub fn draw(
             }
         }
         out.push(per_time);
+        if let Some(spec) = settle {
+            settled.push(tracker.settled(spec, last + 1));
+        }
     }
-    Ok(out)
+    Ok(DrawResult {
+        at_times: out,
+        settled,
+    })
 }
 
 /// Runs [`draw`] for every seed on `jobs` threads; results in seed order. `progress` gets
@@ -111,7 +150,7 @@ pub fn run_draws(
     noise: &NoiseModel,
     methods: &[Prepared],
     truth: &[Truth],
-    rows: &[usize],
+    eval: Evaluation<'_>,
     progress: &(dyn Fn(usize, usize, u64, f64) + Sync),
 ) -> Result<Vec<DrawResult>, DrawFailed> {
     let next = AtomicUsize::new(0);
@@ -128,7 +167,7 @@ pub fn run_draws(
                 }
                 let i = next.fetch_add(1, Ordering::Relaxed);
                 let Some(&seed) = seeds.get(i) else { break };
-                let r = draw(seed, noise, methods, truth, rows);
+                let r = draw(seed, noise, methods, truth, eval);
                 if r.is_err() {
                     failed.store(true, Ordering::Relaxed);
                 }

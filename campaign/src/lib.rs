@@ -9,6 +9,7 @@
 //! - [`draws`]: the noise-free run, one draw per seed, the threads.
 //! - [`stats`]: the figures over the draws.
 //! - [`bound`]: the bound from a crb.csv; where `estimator_core::crb` is wired in.
+//! - [`settle`]: the time to an accuracy after the capture, the bound's and the methods'.
 //! - [`run`]: the campaign itself ([`run::run`]).
 //! - [`report`]: `campaign.csv`, `campaign.md` and the bound's inputs.
 
@@ -17,6 +18,7 @@ pub mod draws;
 pub mod method;
 pub mod report;
 pub mod run;
+pub mod settle;
 pub mod stats;
 
 pub use method::Method;

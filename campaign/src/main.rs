@@ -61,6 +61,13 @@ struct RunArgs {
     /// rls+prefilter's cut-off, Hz (default: the scenario's [estimator.prefilter], else 0.5)
     #[arg(long, value_name = "HZ")]
     prefilter_hz: Option<f64>,
+    /// also the time to PCT % of the true value after the capture (t = 0 without one), per
+    /// parameter of the last phase: the bound's (its 2 sigma below PCT %; with --compute-bound
+    /// at every sample) and each method's (the first time after which the error stays below
+    /// PCT %, median and worst over the draws); every draw then runs to the end of the
+    /// scenario; written to settle.csv and campaign.md
+    #[arg(long, value_name = "PCT")]
+    settle_pct: Option<f64>,
     /// no progress lines on stderr
     #[arg(long)]
     quiet: bool,
@@ -115,6 +122,7 @@ fn main() -> ExitCode {
         },
         forgetting: a.forgetting,
         prefilter_hz: a.prefilter_hz,
+        settle_pct: a.settle_pct,
         progress: !a.quiet,
     };
     match campaign::run(&cfg) {

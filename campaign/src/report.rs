@@ -3,11 +3,16 @@
 //!   reads by name (`method, parameter, t, rms_error, mean_error, bound, ratio, consistency`,
 //!   parameter units) and the same in % of the true value (`*_pct`), the number of draws and
 //!   the estimator's mean own sigma;
-//! - `campaign.md`: the same as a markdown table (methods side by side), with the settings;
+//! - `campaign.md`: the same as a markdown table (methods side by side), with the settings,
+//!   and with `--settle-pct` the times to the accuracy;
+//! - `settle.csv` (with `--settle-pct`): per method and parameter of the last phase the
+//!   bound's time to the accuracy, the methods' median and worst over the draws, and every
+//!   draw's (`settle`);
 //! - `truth_model.toml`, `truth_samples.csv`: the true robot with the campaign's
 //!   `[estimator.noise]` and the noise-free run, the inputs of `estimator crb` for the bound.
 
 use crate::run::CampaignResult;
+use crate::settle::SettleRow;
 use crate::stats::Row;
 use std::collections::BTreeSet;
 use std::fmt::Write as _;
@@ -72,6 +77,39 @@ pub fn csv(rows: &[Row]) -> String {
             field(a.mean_sigma()),
             field(r.pct(a.mean_sigma())),
         ];
+        s.push_str(&fields.join(","));
+        s.push('\n');
+    }
+    s
+}
+
+/// The header of `settle.csv`: times in s after the reference instant; empty where not
+/// reached within the run; then one column per draw (seed order).
+pub const SETTLE_HEADER: &str =
+    "method,parameter,truth,pct,t_ref,bound_s,draws,settled,median_s,worst_s,worst_over_bound";
+
+/// `settle.csv` as text.
+pub fn settle_csv(pct: f64, t_ref: f64, rows: &[SettleRow], seeds: &[u64]) -> String {
+    let mut s = String::from(SETTLE_HEADER);
+    for seed in seeds {
+        let _ = write!(s, ",seed_{seed}_s");
+    }
+    s.push('\n');
+    for r in rows {
+        let mut fields = vec![
+            r.method.clone(),
+            r.parameter.clone(),
+            format!("{}", r.truth),
+            format!("{pct}"),
+            format!("{t_ref}"),
+            field(r.bound_s),
+            r.draws_s.len().to_string(),
+            r.settled().to_string(),
+            field(r.median_s()),
+            field(r.worst_s()),
+            field(r.worst_over_bound()),
+        ];
+        fields.extend(r.draws_s.iter().map(|d| field(*d)));
         s.push_str(&fields.join(","));
         s.push('\n');
     }
@@ -170,11 +208,70 @@ pub fn markdown(res: &CampaignResult) -> String {
         }
         let _ = writeln!(s);
     }
+    if let Some((pct, t_ref, rows)) = &res.settle {
+        settle_markdown(&mut s, *pct, *t_ref, rows, &methods);
+    }
     s
 }
 
-/// Writes `campaign.csv` and `campaign.md` into `dir`.
+fn settle_markdown(s: &mut String, pct: f64, t_ref: f64, rows: &[SettleRow], methods: &[&str]) {
+    let _ = writeln!(
+        s,
+        "\nTime to {pct} % of the truth after t = {t_ref} s (s; bound: its 2 sigma below {pct} %; \
+         a method: the error below {pct} % from then to the end, median / worst over the draws, \
+         \"-\" where not reached within the run; worst / bound: the goal is <= 1.5)\n"
+    );
+    let _ = write!(s, "| parameter | bound |");
+    for m in methods {
+        let _ = write!(s, " {m}: median | worst | settled | worst / bound |");
+    }
+    let _ = writeln!(s);
+    let _ = write!(s, "|---|---|");
+    for _ in methods {
+        let _ = write!(s, "---|---|---|---|");
+    }
+    let _ = writeln!(s);
+    let mut params: Vec<&str> = Vec::new();
+    for r in rows {
+        if !params.contains(&r.parameter.as_str()) {
+            params.push(&r.parameter);
+        }
+    }
+    for p in params {
+        let bound = rows
+            .iter()
+            .filter(|r| r.parameter == p)
+            .find_map(|r| r.bound_s);
+        let _ = write!(s, "| {p} | {} |", short(bound));
+        for m in methods {
+            match rows.iter().find(|r| r.method == *m && r.parameter == p) {
+                None => {
+                    let _ = write!(s, " - | - | - | - |");
+                }
+                Some(r) => {
+                    let _ = write!(
+                        s,
+                        " {} | {} | {}/{} | {} |",
+                        short(r.median_s()),
+                        short(r.worst_s()),
+                        r.settled(),
+                        r.draws_s.len(),
+                        short(r.worst_over_bound())
+                    );
+                }
+            }
+        }
+        let _ = writeln!(s);
+    }
+}
+
+/// Writes `campaign.csv`, `campaign.md` and with `--settle-pct` `settle.csv` into `dir`.
 pub fn write(res: &CampaignResult, dir: &Path) -> Result<(), ReportError> {
+    if let Some((pct, t_ref, rows)) = &res.settle {
+        let path = dir.join("settle.csv");
+        std::fs::write(&path, settle_csv(*pct, *t_ref, rows, &res.seeds))
+            .map_err(ReportError::write(&path))?;
+    }
     let path = dir.join("campaign.csv");
     std::fs::write(&path, csv(&res.rows)).map_err(ReportError::write(&path))?;
     let path = dir.join("campaign.md");

@@ -1,10 +1,11 @@
 //! `campaign run`: one scenario over N noise seeds for each method, the statistics per method,
 //! parameter and evaluation time, and the files of [`crate::report`].
 
-use crate::bound::{compute_bound, Bound, BoundError};
-use crate::draws::{run_draws, true_value, truth_run, DrawFailed, Prepared};
+use crate::bound::{compute_bound, grid_for, Bound, BoundError};
+use crate::draws::{run_draws, true_value, truth_run, DrawFailed, Evaluation, Prepared};
 use crate::method::{build_estimator, Method, MethodError, MethodSettings};
 use crate::report::{self, ReportError};
+use crate::settle::{self, SettleRow, SettleSpec};
 use crate::stats::{Accumulator, Row};
 use sensor_sim::sensors::NoiseModel;
 use sensor_sim::{Scenario, ScenarioError, SimError, Truth};
@@ -49,6 +50,9 @@ pub struct CampaignConfig {
     /// `rls+prefilter`'s cut-off (default: the scenario's prefilter, else
     /// [`DEFAULT_PREFILTER_HZ`])
     pub prefilter_hz: Option<f64>,
+    /// the time to this accuracy (% of the true value) after the capture, for the parameters
+    /// of the last phase (`settle`)
+    pub settle_pct: Option<f64>,
     /// progress lines on stderr
     pub progress: bool,
 }
@@ -74,6 +78,8 @@ pub enum CampaignError {
     Forgetting(f64),
     #[error("--prefilter-hz {hz}: must be in (0, {nyquist}) (half the scenario's output rate)")]
     Prefilter { hz: f64, nyquist: f64 },
+    #[error("--settle-pct {0}: must be a finite accuracy > 0 (% of the true value)")]
+    SettlePct(f64),
     #[error("{0}")]
     Draw(#[from] DrawFailed),
     #[error(transparent)]
@@ -94,6 +100,9 @@ pub struct CampaignResult {
     pub bound_source: Option<String>,
     /// per method, time and parameter, in that order
     pub rows: Vec<Row>,
+    /// with `settle_pct`: the accuracy, the reference instant (s) and per method and
+    /// tracked parameter the times to it
+    pub settle: Option<(f64, f64, Vec<SettleRow>)>,
 }
 
 /// The `[estimator.noise]` of the scenario's sensors: the scenario's `[estimator.noise]` when
@@ -208,6 +217,11 @@ pub fn run(cfg: &CampaignConfig) -> Result<CampaignResult, CampaignError> {
             return Err(CampaignError::Forgetting(l));
         }
     }
+    if let Some(p) = cfg.settle_pct {
+        if !(p.is_finite() && p > 0.0) {
+            return Err(CampaignError::SettlePct(p));
+        }
+    }
     let sc = Scenario::load(&cfg.scenario)?;
     let base = sc.prior_model();
     let (noise, mut notes) = noise_settings(&sc);
@@ -268,6 +282,16 @@ pub fn run(cfg: &CampaignConfig) -> Result<CampaignResult, CampaignError> {
     truth_model.robot = sc.robot.clone();
     truth_model.estimator.noise = Some(noise);
     truth_model.estimator.prefilter = None;
+    let capture_row = settle::reference_row(&truth);
+    if let Some(pc) = truth_model.estimator.post_capture.as_mut() {
+        // the bound after the capture is at the true values then, not at the restart guesses
+        let at = &truth[capture_row];
+        pc.initial = pc.estimate.iter().map(|&id| (id, at.value(id))).collect();
+        pc.com = (0..sc.robot.bodies.len())
+            .filter(|&b| at.com[b] != sc.robot.bodies[b].com)
+            .map(|b| (b, at.com[b]))
+            .collect();
+    }
     write_truth_files(&sc, &truth_model, &truth, &cfg.out)?;
 
     let eval_times: Vec<f64> = rows.iter().map(|&r| truth[r].t).collect();
@@ -276,9 +300,31 @@ pub fn run(cfg: &CampaignConfig) -> Result<CampaignResult, CampaignError> {
         BoundSource::File(p) => Some(Bound::load(p)?),
         BoundSource::Compute => {
             let samples: Vec<_> = truth.iter().map(|t| t.sample).collect();
-            Some(compute_bound(&truth_model, &samples, &eval_times)?)
+            // the time to an accuracy needs the bound at every sample
+            let every = match cfg.settle_pct {
+                Some(_) => 1.0 / sc.output_rate,
+                None => grid_for(&eval_times),
+            };
+            Some(compute_bound(&truth_model, &samples, every)?)
         }
     };
+    // the parameters of the last phase
+    let last_phase = match &base.estimator.post_capture {
+        Some(pc) if sc.capture.is_some() => pc.estimate.clone(),
+        _ => base.estimator.estimate.clone(),
+    };
+    let settle_spec = cfg.settle_pct.map(|pct| SettleSpec {
+        pct,
+        from_row: if sc.capture.is_some() { capture_row } else { 0 },
+        tracked: methods
+            .iter()
+            .map(|m| {
+                (0..m.params.len())
+                    .filter(|&j| last_phase.contains(&m.params[j]))
+                    .collect()
+            })
+            .collect(),
+    });
     // every bound a row needs, looked up before the draws run (a bad file fails at once)
     let mut bounds = Vec::with_capacity(methods.len());
     for m in &methods {
@@ -305,9 +351,29 @@ pub fn run(cfg: &CampaignConfig) -> Result<CampaignResult, CampaignError> {
             );
         }
     };
+    let eval = Evaluation {
+        rows: &rows,
+        settle: settle_spec.as_ref(),
+    };
     let draws = run_draws(
-        &cfg.seeds, cfg.jobs, &sc.noise, &methods, &truth, &rows, &progress,
+        &cfg.seeds, cfg.jobs, &sc.noise, &methods, &truth, eval, &progress,
     )?;
+    let settle = settle_spec.as_ref().map(|spec| {
+        let mut out = Vec::new();
+        for (k, m) in methods.iter().enumerate() {
+            let settled: Vec<&[Option<usize>]> =
+                draws.iter().map(|d| d.settled[k].as_slice()).collect();
+            out.extend(settle::rows(
+                m,
+                &spec.tracked[k],
+                &settled,
+                &truth,
+                spec,
+                bound.as_ref(),
+            ));
+        }
+        (spec.pct, truth[spec.from_row].t, out)
+    });
 
     let mut out_rows = Vec::new();
     for (k, m) in methods.iter().enumerate() {
@@ -316,7 +382,7 @@ pub fn run(cfg: &CampaignConfig) -> Result<CampaignResult, CampaignError> {
                 let mut acc = Accumulator::default();
                 let mut estimated = false;
                 for d in &draws {
-                    if let Some(e) = d[k][ti][j] {
+                    if let Some(e) = d.at_times[k][ti][j] {
                         estimated = true;
                         acc.add(e);
                     }
@@ -344,6 +410,7 @@ pub fn run(cfg: &CampaignConfig) -> Result<CampaignResult, CampaignError> {
         notes,
         bound_source: bound.map(|b| b.source),
         rows: out_rows,
+        settle,
     };
     report::write(&result, &cfg.out)?;
     Ok(result)

@@ -22,6 +22,7 @@ fn config(scenario: &Path, out: &Path, jobs: usize) -> CampaignConfig {
         bound: BoundSource::None,
         forgetting: None,
         prefilter_hz: None,
+        settle_pct: None,
         progress: false,
     }
 }

@@ -7,7 +7,8 @@
 //!   the current estimates after a restart) compete with the equation-error least-squares
 //!   solution of those samples (paper eq. 31, batch): the one whose simulated trajectory fits
 //!   the samples better starts the fit (guesses 170x off after a capture are far outside any
-//!   Gauss-Newton basin; the equation error has none).
+//!   Gauss-Newton basin; the equation error has none). An unknown the solution gets
+//!   non-physical (<= 0: those few noisy samples leave it undetermined) keeps its start value.
 //! - Bootstrap: the window grows from the first samples (a growing-horizon fit from the
 //!   guesses, theta in log form with a trust region) up to [`BOOT_SAMPLES`]; once the fit
 //!   matches the noise (health below [`HEALTH_OK`]) it slides at [`WINDOW_SAMPLES`].
@@ -305,12 +306,16 @@ impl TrajectoryEstimator {
             }
         }
         let mut solution = [0.0; MAX_Z];
-        if !self.ls.solve(&mut solution) || solution[..p].iter().any(|v| v.is_nan() || *v <= 0.0) {
+        if !self.ls.solve(&mut solution) {
             return;
         }
+        // an unknown the few samples leave undetermined may come out non-physical (the noise
+        // in the regressor): it keeps its start value, the others take the solution
         let mut candidate = self.theta;
         for (j, &c) in self.model.unknown().iter().enumerate() {
-            candidate[c] = solution[j];
+            if solution[j].is_finite() && solution[j] > 0.0 {
+                candidate[c] = solution[j];
+            }
         }
         let current = self.theta;
         if self.trajectory_cost(&candidate) < self.trajectory_cost(&current) {

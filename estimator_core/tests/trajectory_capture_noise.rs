@@ -1,0 +1,49 @@
+//! `method = "trajectory"` after a capture on noisy data (`deploy/scenarios/capture_heavy_noise.toml`:
+//! the heavy debris caught at 1 s, arm 4 + debris restarting 170x off in mass, NOISE.md's
+//! noise): the fit converges on the truth within seconds of the capture. The few samples
+//! after the capture leave the base's izz undetermined in the equation-error start solution
+//! (it comes out negative); the start then keeps its restart value for that unknown and takes
+//! the solution for the others, instead of discarding the solution and walking 170x from the
+//! restart values (which took until 5 s after the capture, with 35 restarts).
+
+use estimator_core::{Estimator, Phase};
+use sensor_sim::{Scenario, Simulator};
+use shared_types::{EstimationMethod, NoiseConfig};
+use std::path::Path;
+
+#[test]
+fn the_fit_is_within_one_percent_four_seconds_after_a_heavy_capture() {
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../deploy/scenarios/capture_heavy_noise.toml"
+    );
+    let mut sc = Scenario::load(Path::new(path)).unwrap();
+    sc.duration = 5.0;
+    let mut model = sc.prior_model();
+    model.estimator.method = EstimationMethod::Trajectory;
+    model.estimator.noise = Some(NoiseConfig {
+        q: 1.745e-4,
+        dq: 5.236e-5,
+        ddq: 1.0e-4,
+        attitude: None,
+    });
+    let mut est = Estimator::new(&model).unwrap();
+    let mut last = None;
+    for out in Simulator::new(&sc).unwrap() {
+        let out = out.unwrap();
+        est.step(&out.sample).unwrap();
+        last = Some(out.truth);
+    }
+    let truth = last.unwrap();
+    assert_eq!(est.phase(), Phase::PostCapture);
+    assert!(est.trajectory().unwrap().converged());
+    for (j, id) in est.reported_params().to_vec().into_iter().enumerate() {
+        let (e, t) = (est.estimates()[j], truth.value(id));
+        assert!(
+            (e - t).abs() < 0.01 * t,
+            "{}: {e} against the truth {t} at t = {}",
+            model.robot.param_name(id),
+            truth.t
+        );
+    }
+}
