@@ -62,7 +62,8 @@
 //! - [`output_error`]: the measured trajectory as the response to the logged forces, its
 //!   sensitivities, a Gauss-Newton pass and the batch maximum-likelihood fit.
 //! - [`sqrt_info`]: square-root information (Givens QR) least squares.
-//! - [`trajectory`]: `method = "trajectory"`, the moving-horizon output-error estimator.
+//! - [`trajectory`]: `method = "trajectory"`, the moving-horizon output-error estimator;
+//!   [`sample_window`]: its window of samples.
 //! - [`crb`]: the Cramer-Rao bound as a function of time; [`crb_run`]: `estimator crb`.
 
 pub mod barycentric;
@@ -79,6 +80,7 @@ pub mod phases;
 pub mod prefilter;
 pub mod regressor;
 pub mod rls;
+pub mod sample_window;
 pub mod spatial;
 pub mod sqrt_info;
 pub mod state;

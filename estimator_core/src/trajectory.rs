@@ -29,6 +29,7 @@
 use crate::dynamics::{DynamicsError, MAX_STATE};
 use crate::output_error::{measured_state, OutputModel, Pass};
 use crate::regressor::Regressor;
+use crate::sample_window::SampleWindow;
 use crate::sqrt_info::{SqrtInfo, MAX_Z};
 use nalgebra::SMatrix;
 use shared_types::{Geometry, NoiseConfig, Sample, MAX_PARAMS};
@@ -70,7 +71,7 @@ pub struct TrajectoryEstimator {
     model: OutputModel,
     /// every parameter: known values and the current estimates
     theta: [f64; MAX_PARAMS],
-    window: Vec<Sample>,
+    window: SampleWindow,
     /// estimate of the state at `window[0]`
     x_start: [f64; MAX_STATE],
     arrival: Arrival,
@@ -122,7 +123,7 @@ impl TrajectoryEstimator {
         let model = OutputModel::new(geometry, unknown, noise, force_hold_s);
         TrajectoryEstimator {
             theta: *theta,
-            window: Vec::with_capacity(WINDOW_CAPACITY),
+            window: SampleWindow::with_capacity(WINDOW_CAPACITY),
             x_start: [0.0; MAX_STATE],
             arrival: Arrival {
                 info: SqrtInfo::new(model.nz()),

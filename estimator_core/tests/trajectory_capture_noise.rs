@@ -4,7 +4,8 @@
 //! after the capture leave the base's izz undetermined in the equation-error start solution
 //! (it comes out negative); the start then keeps its restart value for that unknown and takes
 //! the solution for the others, instead of discarding the solution and walking 170x from the
-//! restart values (which took until 5 s after the capture, with 35 restarts).
+//! restart values (which took until 5 s after the capture, with 35 restarts). A clone of the
+//! estimator runs exactly as the original.
 
 use estimator_core::{Estimator, Phase};
 use sensor_sim::{Scenario, Simulator};
@@ -28,12 +29,22 @@ fn the_fit_is_within_one_percent_four_seconds_after_a_heavy_capture() {
         attitude: None,
     });
     let mut est = Estimator::new(&model).unwrap();
+    // a clone (as a campaign's draw takes) runs exactly as the original: its window keeps the
+    // capacity sized in `new` (a derived clone had none, and the fit restarted whenever the
+    // window reached the next power of two)
+    let mut copy = est.clone();
     let mut last = None;
     for out in Simulator::new(&sc).unwrap() {
         let out = out.unwrap();
         est.step(&out.sample).unwrap();
+        copy.step(&out.sample).unwrap();
         last = Some(out.truth);
     }
+    assert_eq!(copy.estimates(), est.estimates());
+    assert_eq!(
+        copy.trajectory().unwrap().restarts(),
+        est.trajectory().unwrap().restarts()
+    );
     let truth = last.unwrap();
     assert_eq!(est.phase(), Phase::PostCapture);
     assert!(est.trajectory().unwrap().converged());
