@@ -10,7 +10,6 @@
 
 use crate::kinematics::KinematicsData;
 use crate::regressor::Regressor;
-use nalgebra::{SMatrix, SVector};
 use shared_types::{BodyParam, Geometry, ParamId, Sample, MAX_DOF};
 
 /// Largest state `x = [q; qdot]`.
@@ -83,6 +82,46 @@ impl ForceSegment {
     }
 }
 
+/// Solves `M x = b` in place for the symmetric `n x n` matrix whose lower triangle is in `m`,
+/// by its Cholesky factor `L L'` (overwriting that triangle); false when `M` is not positive
+/// definite (a pivot <= 0 or not finite).
+fn cholesky_solve(m: &mut [[f64; MAX_DOF]; MAX_DOF], n: usize, b: &mut [f64; MAX_DOF]) -> bool {
+    for j in 0..n {
+        let mut d = m[j][j];
+        for k in 0..j {
+            d -= m[j][k] * m[j][k];
+        }
+        if !(d > 0.0 && d.is_finite()) {
+            return false;
+        }
+        let ljj = d.sqrt();
+        m[j][j] = ljj;
+        for i in j + 1..n {
+            let mut v = m[i][j];
+            for k in 0..j {
+                v -= m[i][k] * m[j][k];
+            }
+            m[i][j] = v / ljj;
+        }
+    }
+    // L y = b, then L' x = y
+    for i in 0..n {
+        let mut v = b[i];
+        for k in 0..i {
+            v -= m[i][k] * b[k];
+        }
+        b[i] = v / m[i][i];
+    }
+    for i in (0..n).rev() {
+        let mut v = b[i];
+        for k in i + 1..n {
+            v -= m[k][i] * b[k];
+        }
+        b[i] = v / m[i][i];
+    }
+    true
+}
+
 /// Forward-dynamics workspace: the geometry in use and every buffer, sized once.
 #[derive(Debug, Clone)]
 pub struct ForwardDynamics {
@@ -134,42 +173,37 @@ impl ForwardDynamics {
         self.sample.dq[..n].copy_from_slice(&dq[..n]);
         self.sample.ddq = [0.0; MAX_DOF];
         // h = Y(q, qdot, 0) theta (eq. 26 at zero acceleration)
-        self.regressor.build(&g, &self.sample);
-        self.regressor.generalized_forces(theta, &mut self.tau);
+        self.regressor
+            .forces(&g, &self.sample, theta, &mut self.tau);
         let kin: &KinematicsData = &self.regressor.kinematics;
-        let mut m = SMatrix::<f64, MAX_DOF, MAX_DOF>::identity();
-        for i in 0..n {
-            m[(i, i)] = 0.0;
-        }
+        // M's lower triangle; body k moves with the dofs up to its own joint (k + 2) only
+        let mut m = [[0.0; MAX_DOF]; MAX_DOF];
         for k in 0..g.n_bodies() {
-            for (dof, col) in self.jv[k].iter_mut().enumerate().take(n) {
+            let reach = n.min(k + 3);
+            for (dof, col) in self.jv[k].iter_mut().enumerate().take(reach) {
                 *col = kin.com_jacobian_column(k, dof);
             }
             let mass = theta[ParamId::new(k, BodyParam::Mass).index()];
             let izz = theta[ParamId::new(k, BodyParam::Izz).index()];
             // Jw_k = 1 on theta and q1..qk: dofs 2..=k+2
-            for i in 0..n {
+            for i in 0..reach {
                 let ji = self.jv[k][i];
                 let wi = kin.angular_jacobian(k, i);
                 for j in 0..=i {
                     let jj = self.jv[k][j];
                     let v = mass * (ji[0] * jj[0] + ji[1] * jj[1])
                         + izz * wi * kin.angular_jacobian(k, j);
-                    m[(i, j)] += v;
+                    m[i][j] += v;
                 }
             }
         }
-        for i in 0..n {
-            for j in 0..i {
-                m[(j, i)] = m[(i, j)];
-            }
-        }
-        let mut rhs = SVector::<f64, MAX_DOF>::zeros();
+        let mut rhs = [0.0; MAX_DOF];
         for i in 0..n {
             rhs[i] = tau[i] - self.tau[i];
         }
-        let chol = m.cholesky().ok_or(DynamicsError::NotPositiveDefinite)?;
-        chol.solve_mut(&mut rhs);
+        if !cholesky_solve(&mut m, n, &mut rhs) {
+            return Err(DynamicsError::NotPositiveDefinite);
+        }
         for i in 0..n {
             if !rhs[i].is_finite() {
                 return Err(DynamicsError::NonFinite);

@@ -94,6 +94,37 @@ impl Regressor {
         self.kinematics.angular_jacobian(k, dof) * self.kinematics.alpha[k]
     }
 
+    /// `Y(q, qdot, qddot) theta` of sample `s` straight from its kinematics, without forming Y
+    /// (the forward dynamics' bias forces, `dynamics`): the sums of [`Regressor::build`] then
+    /// [`Regressor::generalized_forces`] in the same order, without their terms that are exact
+    /// zeros (body k's columns on the dofs beyond its own joint, k + 2; a parameter that is 0,
+    /// e.g. a first moment with the CoM known), so the same value up to the sign of a zero.
+    pub fn forces(&mut self, g: &Geometry, s: &Sample, theta: &[f64], out: &mut [f64]) {
+        self.kinematics.update(g, s);
+        self.n_dof = g.n_dof();
+        self.n_params = g.n_bodies() * PARAMS_PER_BODY;
+        for (dof, o) in out.iter_mut().enumerate().take(self.n_dof) {
+            let mut sum = -0.0;
+            for k in dof.saturating_sub(2)..g.n_bodies() {
+                let [cs, sn] = self.kinematics.cos_sin[k];
+                for p in BodyParam::ALL {
+                    let th = theta[ParamId::new(k, p).index()];
+                    if th == 0.0 {
+                        continue;
+                    }
+                    let y = match p {
+                        BodyParam::Mass => self.mass_column_entry(k, dof),
+                        BodyParam::Izz => self.inertia_column_entry(k, dof),
+                        BodyParam::ComX => self.first_moment_column_entry(k, dof, [cs, sn]),
+                        BodyParam::ComY => self.first_moment_column_entry(k, dof, [-sn, cs]),
+                    };
+                    sum += y * th;
+                }
+            }
+            *o = sum;
+        }
+    }
+
     /// `Y theta` for the generalized forces the parameters theta imply (paper eq. 26).
     pub fn generalized_forces(&self, theta: &[f64], out: &mut [f64]) {
         for (dof, o) in out.iter_mut().enumerate().take(self.n_dof) {
