@@ -185,15 +185,14 @@ impl ForwardDynamics {
             }
             let mass = theta[ParamId::new(k, BodyParam::Mass).index()];
             let izz = theta[ParamId::new(k, BodyParam::Izz).index()];
-            // Jw_k = 1 on theta and q1..qk: dofs 2..=k+2
+            // Jw_k = 1 on theta and q1..qk (dofs 2..=k+2, all below `reach`), 0 on x, y: the
+            // inertia term izz Jw_i Jw_j is izz or an exact 0
             for i in 0..reach {
                 let ji = self.jv[k][i];
-                let wi = kin.angular_jacobian(k, i);
                 for j in 0..=i {
                     let jj = self.jv[k][j];
-                    let v = mass * (ji[0] * jj[0] + ji[1] * jj[1])
-                        + izz * wi * kin.angular_jacobian(k, j);
-                    m[i][j] += v;
+                    let v = mass * (ji[0] * jj[0] + ji[1] * jj[1]);
+                    m[i][j] += if j >= 2 { v + izz } else { v };
                 }
             }
         }

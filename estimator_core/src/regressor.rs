@@ -106,19 +106,23 @@ impl Regressor {
         for (dof, o) in out.iter_mut().enumerate().take(self.n_dof) {
             let mut sum = -0.0;
             for k in dof.saturating_sub(2)..g.n_bodies() {
-                let [cs, sn] = self.kinematics.cos_sin[k];
-                for p in BodyParam::ALL {
-                    let th = theta[ParamId::new(k, p).index()];
-                    if th == 0.0 {
-                        continue;
+                let c = ParamId::new(k, BodyParam::Mass).index();
+                let th = &theta[c..c + PARAMS_PER_BODY];
+                // the entries of `build`, in its column order
+                if th[0] != 0.0 {
+                    sum += self.mass_column_entry(k, dof) * th[0];
+                }
+                if th[1] != 0.0 {
+                    sum += self.inertia_column_entry(k, dof) * th[1];
+                }
+                if th[2] != 0.0 || th[3] != 0.0 {
+                    let [cs, sn] = self.kinematics.cos_sin[k];
+                    if th[2] != 0.0 {
+                        sum += self.first_moment_column_entry(k, dof, [cs, sn]) * th[2];
                     }
-                    let y = match p {
-                        BodyParam::Mass => self.mass_column_entry(k, dof),
-                        BodyParam::Izz => self.inertia_column_entry(k, dof),
-                        BodyParam::ComX => self.first_moment_column_entry(k, dof, [cs, sn]),
-                        BodyParam::ComY => self.first_moment_column_entry(k, dof, [-sn, cs]),
-                    };
-                    sum += y * th;
+                    if th[3] != 0.0 {
+                        sum += self.first_moment_column_entry(k, dof, [-sn, cs]) * th[3];
+                    }
                 }
             }
             *o = sum;
