@@ -133,3 +133,26 @@ fn settle_times_match_a_hand_computation_and_the_bound_is_at_the_truth() {
     assert_eq!(body, 4);
     assert!((com[0] - 2.5).abs() < 1e-9 && (com[1] - 0.8).abs() < 1e-9);
 }
+
+#[test]
+fn a_settle_accuracy_that_is_not_positive_is_refused() {
+    let d = tempfile::tempdir().unwrap();
+    let path = scenario(d.path());
+    for pct in [0.0, -1.0, f64::NAN] {
+        let cfg = CampaignConfig {
+            scenario: path.clone(),
+            seeds: vec![1],
+            methods: vec![Method::Rls],
+            times: vec![2.0],
+            out: d.path().join("out"),
+            jobs: 1,
+            bound: BoundSource::None,
+            forgetting: None,
+            prefilter_hz: None,
+            settle_pct: Some(pct),
+            progress: false,
+        };
+        let e = run(&cfg).unwrap_err().to_string();
+        assert!(e.contains("--settle-pct") && e.contains("> 0"), "{pct}: {e}");
+    }
+}
