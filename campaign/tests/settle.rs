@@ -153,6 +153,9 @@ fn a_settle_accuracy_that_is_not_positive_is_refused() {
             progress: false,
         };
         let e = run(&cfg).unwrap_err().to_string();
-        assert!(e.contains("--settle-pct") && e.contains("> 0"), "{pct}: {e}");
+        assert!(
+            e.contains("--settle-pct") && e.contains("> 0"),
+            "{pct}: {e}"
+        );
     }
 }
