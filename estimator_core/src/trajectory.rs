@@ -7,7 +7,9 @@
 //!   the current estimates after a restart) compete with the equation-error least-squares
 //!   solution of those samples (paper eq. 31, batch): the one whose simulated trajectory fits
 //!   the samples better starts the fit (guesses 170x off after a capture are far outside any
-//!   Gauss-Newton basin; the equation error has none).
+//!   Gauss-Newton basin; the equation error has none). An unknown mass or izz the solution
+//!   gets non-physical (<= 0: those few noisy samples leave it undetermined) keeps its start
+//!   value.
 //! - Parameters: the fit moves the unknowns in the coordinates of `parameterisation` (ln m,
 //!   ln izz about the CoM, the CoM's offset from the reference point in metres): every iterate
 //!   is a physically consistent body (m > 0, izz > 0, `m izz_r - |h|^2 > 0`), by construction,
@@ -36,6 +38,7 @@ use crate::dynamics::{DynamicsError, MAX_STATE};
 use crate::output_error::{measured_state, OutputModel, Pass};
 use crate::parameterisation::SlotMatrix;
 use crate::regressor::Regressor;
+use crate::sample_window::SampleWindow;
 use crate::sqrt_info::{SqrtInfo, MAX_Z};
 use nalgebra::SMatrix;
 use shared_types::{Geometry, NoiseConfig, Sample, MAX_PARAMS};
@@ -79,7 +82,7 @@ pub struct TrajectoryEstimator {
     model: OutputModel,
     /// every parameter: known values and the current estimates
     theta: [f64; MAX_PARAMS],
-    window: Vec<Sample>,
+    window: SampleWindow,
     /// estimate of the state at `window[0]`
     x_start: [f64; MAX_STATE],
     arrival: Arrival,
@@ -134,7 +137,7 @@ impl TrajectoryEstimator {
         let model = OutputModel::new(geometry, unknown, noise, force_hold_s);
         TrajectoryEstimator {
             theta: *theta,
-            window: Vec::with_capacity(WINDOW_CAPACITY),
+            window: SampleWindow::with_capacity(WINDOW_CAPACITY),
             x_start: [0.0; MAX_STATE],
             arrival: Arrival {
                 info: SqrtInfo::new(model.nz()),
@@ -350,9 +353,15 @@ impl TrajectoryEstimator {
         if !self.ls.solve(&mut solution) {
             return;
         }
+        // an unknown mass or izz the few samples leave undetermined may come out non-physical
+        // (the noise in the regressor): it keeps its start value, the others take the solution
+        // (a first moment is signed)
         let mut candidate = self.theta;
+        let chart = self.model.chart();
         for (j, &c) in self.model.unknown().iter().enumerate() {
-            candidate[c] = solution[j];
+            if solution[j].is_finite() && (solution[j] > 0.0 || chart.is_offset(j)) {
+                candidate[c] = solution[j];
+            }
         }
         let mut zt = [0.0; MAX_PARAMS];
         if !self.model.chart().to_z(&candidate, &mut zt) {
