@@ -51,6 +51,11 @@ fn main() {
     let bound = crb::bound(&truth_model, &clean, 1.0).unwrap();
     let mut theta = [0.0; MAX_PARAMS];
     sc.robot.theta(&mut theta);
+    // the reported truth (mass, izz about the CoM, the CoM itself) of the true robot
+    let geometry = sc.robot.geometry();
+    let truth_of = |id: shared_types::ParamId| {
+        estimator_core::barycentric::reported_value(&theta, geometry.com[id.body], id)
+    };
     let rows: Vec<usize> = at
         .iter()
         .map(|t| {
@@ -71,14 +76,14 @@ fn main() {
                 let ids = est.reported_params().to_vec();
                 out.push(
                     (0..n)
-                        .map(|i| (est.estimates()[i] - theta[ids[i].index()], est.sigmas()[i]))
+                        .map(|i| (est.estimates()[i] - truth_of(ids[i]), est.sigmas()[i]))
                         .collect(),
                 );
             }
         }
         let worst = out.last().map_or(0.0, |r: &Vec<(f64, f64)>| {
             let ids = est.reported_params();
-            (0..n).fold(0.0f64, |w, i| w.max((r[i].0 / theta[ids[i].index()]).abs()))
+            (0..n).fold(0.0f64, |w, i| w.max((r[i].0 / truth_of(ids[i])).abs()))
         });
         eprintln!(
             "draw {seed}: worst error at the end {:.3} %, {} restarts, health {:.2}",
@@ -108,7 +113,7 @@ fn main() {
     println!("|---|{}", "---|---|---|---|".repeat(at.len()));
     let ids = prior.estimator.reported_params();
     for i in 0..n {
-        let truth = theta[ids[i].index()];
+        let truth = truth_of(ids[i]);
         print!("| {} |", prior.robot.param_name(ids[i]));
         for (r, &k) in rows.iter().enumerate() {
             let b = bound

@@ -61,7 +61,10 @@
 //! - [`dynamics`]: forward dynamics `M qddot + h = Q` from the parameters, one RK4 step.
 //! - [`output_error`]: the measured trajectory as the response to the logged forces, its
 //!   sensitivities, a Gauss-Newton pass and the batch maximum-likelihood fit.
+//! - [`parameterisation`]: the fit's coordinates of the unknown parameters (ln m, CoM offset,
+//!   ln izz about the CoM), a chart of the physically consistent barycentric parameters.
 //! - [`sqrt_info`]: square-root information (Givens QR) least squares.
+//! - [`sample_window`]: the trajectory estimator's sample window (its clone keeps its capacity).
 //! - [`trajectory`]: `method = "trajectory"`, the moving-horizon output-error estimator.
 //! - [`crb`]: the Cramer-Rao bound as a function of time; [`crb_run`]: `estimator crb`.
 
@@ -80,6 +83,7 @@ pub mod phases;
 pub mod prefilter;
 pub mod regressor;
 pub mod rls;
+pub mod sample_window;
 pub mod spatial;
 pub mod sqrt_info;
 pub mod state;

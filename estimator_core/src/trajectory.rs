@@ -36,6 +36,7 @@ use crate::dynamics::{DynamicsError, MAX_STATE};
 use crate::output_error::{measured_state, OutputModel, Pass};
 use crate::parameterisation::SlotMatrix;
 use crate::regressor::Regressor;
+use crate::sample_window::SampleWindow;
 use crate::sqrt_info::{SqrtInfo, MAX_Z};
 use nalgebra::SMatrix;
 use shared_types::{Geometry, NoiseConfig, Sample, MAX_PARAMS};
@@ -79,7 +80,7 @@ pub struct TrajectoryEstimator {
     model: OutputModel,
     /// every parameter: known values and the current estimates
     theta: [f64; MAX_PARAMS],
-    window: Vec<Sample>,
+    window: SampleWindow,
     /// estimate of the state at `window[0]`
     x_start: [f64; MAX_STATE],
     arrival: Arrival,
@@ -134,7 +135,7 @@ impl TrajectoryEstimator {
         let model = OutputModel::new(geometry, unknown, noise, force_hold_s);
         TrajectoryEstimator {
             theta: *theta,
-            window: Vec::with_capacity(WINDOW_CAPACITY),
+            window: SampleWindow::with_capacity(WINDOW_CAPACITY),
             x_start: [0.0; MAX_STATE],
             arrival: Arrival {
                 info: SqrtInfo::new(model.nz()),
@@ -331,7 +332,7 @@ impl TrajectoryEstimator {
         let geometry = *self.model.dynamics.geometry();
         self.ls.reset(p);
         let mut row = [0.0; MAX_Z];
-        for s in &self.window {
+        for s in self.window.iter() {
             self.regressor.build(&geometry, s);
             for dof in 0..geometry.n_dof() {
                 let mut rhs = s.tau[dof];

@@ -74,7 +74,9 @@ fn trajectory_step_with_an_unknown_com_allocates_nothing_over_thousands_of_sampl
 
 fn allocates_nothing(model: &ModelFile) {
     let samples = common::samples(6000, Some(3000));
-    let mut est = Estimator::new(model).unwrap();
+    // a clone, as the campaign runs one per draw: it keeps every buffer's capacity (a derived
+    // clone of the trajectory window had none and grew, restarting the fit at each doubling)
+    let mut est = Estimator::new(model).unwrap().clone();
     let mut poisoned = samples[10];
     poisoned.ddq[4] = f64::NAN;
 
