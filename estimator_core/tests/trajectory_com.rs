@@ -189,3 +189,44 @@ fn full_captures_with_the_fuel_burn_com_unknown() {
     check("full_capture_medium", false, 5.0, 1e-2, 1e-3);
     check("full_capture_heavy", false, 25.0, 1e-2, 5e-3);
 }
+
+/// Start values that are not a consistent body (izz about the reference point below the
+/// parallel-axis term of the first moment) have no coordinates in the fit's chart: no pass
+/// starts from them; the equation-error start of the window replaces them and the fit goes on.
+#[test]
+fn inconsistent_start_values_are_replaced_by_the_equation_error_start() {
+    use estimator_core::barycentric;
+    use estimator_core::trajectory::TrajectoryEstimator;
+    let sc = scenario("case2_postcapture_medium");
+    let model = com_unknown(&sc);
+    let g = model.robot.geometry();
+    let unknown: Vec<usize> = model
+        .estimator
+        .estimate
+        .iter()
+        .map(|id| id.index())
+        .collect();
+    let mut theta = [0.0; shared_types::MAX_PARAMS];
+    model.robot.theta(&mut theta);
+    let link4 = model.robot.body_index("link4").unwrap();
+    let [_, izz, hx, _] = barycentric::columns(link4);
+    // m = 22.45, h_x = 100 kg m: |h|^2 / m = 445 > izz_r = 3.75
+    theta[hx] = 100.0;
+    assert!(!barycentric::is_consistent(&theta, link4));
+    assert!(theta[izz] < 10.0);
+    let noise = model.estimator.noise.unwrap();
+    let mut fit = TrajectoryEstimator::new(&g, &unknown, &noise, None, &theta);
+    let outputs: Vec<SimOutput> = Simulator::new(&sc).unwrap().map(|o| o.unwrap()).collect();
+    for o in outputs.iter().take(400) {
+        fit.step(&o.sample);
+    }
+    assert!(fit.passes() > 0);
+    assert!(barycentric::is_consistent(fit.theta(), link4));
+    let truth = outputs[399].truth;
+    let id = ParamId::new(link4, BodyParam::Mass);
+    let mass = barycentric::reported_value(fit.theta(), g.com[link4], id);
+    assert!(
+        ((mass - truth.value(id)) / truth.value(id)).abs() < 1e-3,
+        "link4.mass {mass}"
+    );
+}
