@@ -61,6 +61,8 @@
 //! - [`dynamics`]: forward dynamics `M qddot + h = Q` from the parameters, one RK4 step.
 //! - [`output_error`]: the measured trajectory as the response to the logged forces, its
 //!   sensitivities, a Gauss-Newton pass and the batch maximum-likelihood fit.
+//! - [`parameterisation`]: the fit's coordinates of the unknown parameters (ln m, CoM offset,
+//!   ln izz about the CoM), a chart of the physically consistent barycentric parameters.
 //! - [`sqrt_info`]: square-root information (Givens QR) least squares.
 //! - [`trajectory`]: `method = "trajectory"`, the moving-horizon output-error estimator;
 //!   [`sample_window`]: its window of samples.

@@ -334,7 +334,7 @@ impl TrajectoryEstimator {
         let geometry = *self.model.dynamics.geometry();
         self.ls.reset(p);
         let mut row = [0.0; MAX_Z];
-        for s in &self.window {
+        for s in self.window.iter() {
             self.regressor.build(&geometry, s);
             for dof in 0..geometry.n_dof() {
                 let mut rhs = s.tau[dof];
