@@ -272,7 +272,7 @@ fn doubtful_runs_exit_zero_with_a_warning() {
     let err = stderr(&out);
     assert!(out.status.success(), "{err}");
     assert!(
-        err.contains("warning: no excitation at all in the pre-capture phase: the variance of base.mass, base.izz, link1.mass"),
+        err.contains("warning: no excitation at all in the pre-capture phase: the prior's share of the variance of base.mass, base.izz, link1.mass"),
         "{err}"
     );
 

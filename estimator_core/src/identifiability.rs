@@ -15,25 +15,109 @@
 //! known this needs special geometry; with the CoMs of two adjacent bodies unknown it always
 //! happens.
 //!
-//! **Excitation** (not yet, or no longer, informed by the data): online, from the covariance
-//! the estimator holds. `P_jj / p0` (`Estimator::prior_share`) is the parameter's variance
-//! against the prior's: 1 before any data, small once the data held (forgetting-weighted, the
-//! last ~1 / (1 - lambda) samples) carry much more information on it than the prior. A
-//! parameter whose ratio is at least [`NOT_EXCITED_SHARE`] (0.5) is *not excited*: the data
-//! held carry less information on it than the prior (the same limit as the warning of
-//! `estimator offline`, which names the parameters never informed in a phase).
-//! Its residual-based sigma can still be ~0
-//! (exact data at rest: 0 = 0), so it is reported with `estimate_flags::NOT_EXCITED` and never
-//! as converged. Directions no motion identifies are refused up front (above); directions the
-//! motion leaves unexcited keep their prior variance (with forgetting it grows, up to the
-//! windup cap), so every parameter they involve stays flagged.
+//! **Excitation** (not yet, or no longer, informed by the data): online, from the information
+//! the estimator holds and its noise, two tests per reported parameter (`Estimator::
+//! not_excited_mask`, `estimate_flags::NOT_EXCITED`):
+//!
+//! 1. *Information*: with forgetting the prior is forgotten like the data, so the information
+//!    held is `P^-1 = I / p_prior + J`, `p_prior = min(p0 lambda^-N, windup cap)` the variance
+//!    with no data since the reset (`Rls::prior_variance`) and `J` the data's. Scaled by the
+//!    prior, `p_prior P^-1 = I + p_prior J`: a combination (unit direction v) whose scaled
+//!    information `v' p_prior P^-1 v` is at most `1 / NOT_EXCITED_SHARE` = 2 is informed no
+//!    more by the data than by the prior ([`unexcited_combinations`]: the smallest singular
+//!    values of the scaled information). Per reported value `g' theta` (g its gradient) the
+//!    prior's share of its variance, `|P g|^2 / (p_prior g' P g)` ([`prior_share`], from
+//!    `P = P (I / p_prior) P + P J P`), is 1 when nothing informs it and also when it only
+//!    enters an unexcited combination (a structurally unidentifiable direction, or a joint
+//!    that never moves), whatever its units; it tends to 0 once the data dominate. At or
+//!    above [`NOT_EXCITED_SHARE`] it is not excited. (This replaced `P_jj / p0`, which
+//!    ignored that the prior is forgotten too: in the paper's Fig. 2 runs the data held on the
+//!    base carry 1e3 times the forgotten prior's information and the noise-free estimates
+//!    are exact, yet `P_jj` stayed above p0 / 2 for base.mass and base.izz to the end.)
+//! 2. *Noise*: its 1-sigma (the published sigma: from `[estimator.noise]`, else from the
+//!    residuals) relative to its scale, |value| for a mass or izz and the body's size
+//!    `max(|joint|, |CoM reference|)` for a CoM coordinate, is above [`NOT_DETERMINED_SIGMA`]:
+//!    the data inform it, but not above the noise.
+//!
+//! Its residual-based sigma can be ~0 (exact data at rest: 0 = 0), so an unexcited estimate is
+//! reported with the flag and never as converged. Directions no motion identifies are refused
+//! up front (above); directions the motion leaves unexcited keep their prior variance (with
+//! forgetting it grows, up to the windup cap), so every parameter they involve stays flagged.
 
-use nalgebra::DMatrix;
+use nalgebra::{DMatrix, SMatrix};
 use shared_types::{BodyParam, Geometry, ParamId, RobotModel};
 
-/// `P_jj / p0` at or above which a parameter is not excited: the data held carry less
-/// information on it than the prior.
+/// The prior's share of a parameter's variance at or above which it is not excited: the data
+/// held carry less information on it than the (forgotten) prior.
 pub const NOT_EXCITED_SHARE: f64 = 0.5;
+
+/// Relative 1-sigma above which a parameter the data inform is still not determined by them
+/// (the noise dominates): 10 %.
+pub const NOT_DETERMINED_SIGMA: f64 = 0.1;
+
+/// The prior's share of the variance of the combination `g' theta` of the unknowns, `g` as
+/// (unknown index, coefficient) pairs: `|P g|^2 / (p_prior g' P g)` with `P` the covariance
+/// of the unknowns (leading `n` x `n` block) and `p_prior` the variance they would have with
+/// no data (`Rls::prior_variance`). In [0, 1] up to rounding (the windup cap makes the prior
+/// only approximately `p_prior I`); NaN for a non-finite P.
+pub fn prior_share<const N: usize>(
+    p: &SMatrix<f64, N, N>,
+    n: usize,
+    prior_variance: f64,
+    g: &[(usize, f64)],
+) -> f64 {
+    let mut pg2 = 0.0;
+    let mut gpg = 0.0;
+    for k in 0..n {
+        let pg: f64 = g.iter().map(|&(j, a)| p[(k, j)] * a).sum();
+        pg2 += pg * pg;
+        if let Some(&(_, a)) = g.iter().find(|&&(j, _)| j == k) {
+            gpg += a * pg;
+        }
+    }
+    if gpg > 0.0 {
+        pg2 / (prior_variance * gpg)
+    } else if gpg == 0.0 && pg2 == 0.0 {
+        // a zero combination (or zero variance) carries no prior
+        0.0
+    } else {
+        f64::NAN
+    }
+}
+
+/// A combination of the unknowns that the data inform no more than the prior: unit direction
+/// (over the unknowns, in their units) and the prior's share of its variance, the reciprocal
+/// of the scaled information `v' p_prior P^-1 v` (the eigenvalues of `P / p_prior`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct UnexcitedCombination {
+    pub prior_share: f64,
+    pub direction: Vec<f64>,
+}
+
+/// The combinations of the `n` unknowns whose prior share is at least [`NOT_EXCITED_SHARE`],
+/// least informed first: the eigenvectors of `P / p_prior` with eigenvalue >= 0.5, i.e. the
+/// smallest singular values (<= 2) of the information scaled by the prior's. Allocates: for
+/// reports and tests, not the tick path.
+pub fn unexcited_combinations<const N: usize>(
+    p: &SMatrix<f64, N, N>,
+    n: usize,
+    prior_variance: f64,
+) -> Vec<UnexcitedCombination> {
+    let scaled = DMatrix::from_fn(n, n, |i, j| p[(i, j)] / prior_variance);
+    let eig = scaled.symmetric_eigen();
+    let mut out: Vec<UnexcitedCombination> = eig
+        .eigenvalues
+        .iter()
+        .enumerate()
+        .filter(|(_, &e)| e.is_nan() || e >= NOT_EXCITED_SHARE)
+        .map(|(i, &e)| UnexcitedCombination {
+            prior_share: e,
+            direction: eig.eigenvectors.column(i).iter().copied().collect(),
+        })
+        .collect();
+    out.sort_by(|a, b| b.prior_share.total_cmp(&a.prior_share));
+    out
+}
 
 /// The structural null directions of the full parameter vector (theta, regressor column order,
 /// barycentric about the reference points `g.com`), one per joint.
@@ -168,9 +252,13 @@ mod tests {
 
     /// Regressor rows over many random states, stacked.
     fn stacked(g: &Geometry) -> DMatrix<f64> {
+        stacked_n(g, 40)
+    }
+
+    /// Regressor rows over `rows` random states, stacked.
+    fn stacked_n(g: &Geometry, rows: usize) -> DMatrix<f64> {
         let n_dof = BASE_DOF + g.n_links;
         let n_params = g.n_bodies() * shared_types::PARAMS_PER_BODY;
-        let rows = 40;
         let mut y = DMatrix::zeros(rows * n_dof, n_params);
         let mut reg = Regressor::new();
         let mut x = 0.37f64;
@@ -213,6 +301,89 @@ mod tests {
             let sv = y.singular_values();
             let rank = sv.iter().filter(|&&s| s > 1e-9 * sv[0]).count();
             assert_eq!(rank, 3 * n_links + 4, "{n_links} links");
+        }
+    }
+
+    /// RLS over `states` random states on the unknowns `unknown` of `g`, exact data of a
+    /// random true robot: (P of the unknowns, prior variance).
+    fn informed(
+        g: &Geometry,
+        unknown: &[usize],
+        lambda: f64,
+        states: usize,
+    ) -> (crate::rls::Covariance, f64) {
+        let y = stacked_n(g, states);
+        let n_dof = BASE_DOF + g.n_links;
+        let truth: Vec<f64> = (0..y.ncols()).map(|c| 1.0 + 0.1 * c as f64).collect();
+        let mut rls = crate::rls::Rls::new(&vec![0.5; unknown.len()], 1e6, lambda);
+        for s in 0..states {
+            let mut y_u = crate::regressor::RegressorMatrix::zeros();
+            let mut rhs = [0.0; shared_types::MAX_DOF];
+            for d in 0..n_dof {
+                let row = s * n_dof + d;
+                for (j, &c) in unknown.iter().enumerate() {
+                    y_u[(d, j)] = y[(row, c)];
+                }
+                rhs[d] = (0..y.ncols()).map(|c| y[(row, c)] * truth[c]).sum();
+                for c in (0..y.ncols()).filter(|c| !unknown.contains(c)) {
+                    rhs[d] -= y[(row, c)] * truth[c];
+                }
+            }
+            rls.update(&y_u, &rhs, n_dof);
+        }
+        (rls.covariance(), rls.prior_variance())
+    }
+
+    /// The online excitation test against the closed form: with two adjacent bodies entirely
+    /// unknown (a point mass at their joint belongs to either), the one combination the data
+    /// leave to the prior is the closed-form null direction, and every parameter it involves
+    /// is flagged; the paper's set (masses and izz, CoMs known) on the same motion has no such
+    /// combination and no parameter flagged.
+    #[test]
+    fn the_unidentifiable_combination_is_flagged_online_and_an_identifiable_set_is_not() {
+        let g = robot(4, 9);
+        let pair: Vec<usize> = (3..5)
+            .flat_map(|k| BodyParam::ALL.map(|p| ParamId::new(k, p).index()))
+            .collect();
+        let closed = &unidentifiable(&g, &pair)[0];
+        let norm = closed
+            .direction
+            .iter()
+            .map(|(_, a)| a * a)
+            .sum::<f64>()
+            .sqrt();
+        for lambda in [1.0, 0.99] {
+            let (p, pv) = informed(&g, &pair, lambda, 600);
+            let combos = unexcited_combinations(&p, pair.len(), pv);
+            assert_eq!(combos.len(), 1, "lambda {lambda}: {combos:?}");
+            assert!(combos[0].prior_share > 0.99, "{combos:?}");
+            if lambda == 1.0 {
+                // no forgetting, no windup cap: exactly the closed-form direction
+                let dot: f64 = closed
+                    .direction
+                    .iter()
+                    .map(|&(c, a)| {
+                        a / norm * combos[0].direction[pair.iter().position(|&u| u == c).unwrap()]
+                    })
+                    .sum();
+                assert!((dot.abs() - 1.0).abs() < 1e-6, "{dot}");
+            }
+            for (j, &c) in pair.iter().enumerate() {
+                let share = prior_share(&p, pair.len(), pv, &[(j, 1.0)]);
+                let involved = closed.direction.iter().any(|&(d, _)| d == c);
+                assert_eq!(share >= NOT_EXCITED_SHARE, involved, "column {c}: {share}");
+            }
+        }
+        let paper: Vec<usize> = (0..g.n_bodies())
+            .flat_map(|k| [BodyParam::Mass, BodyParam::Izz].map(|p| ParamId::new(k, p).index()))
+            .collect();
+        for lambda in [1.0, 0.99] {
+            let (p, pv) = informed(&g, &paper, lambda, 600);
+            assert!(unexcited_combinations(&p, paper.len(), pv).is_empty());
+            for j in 0..paper.len() {
+                let share = prior_share(&p, paper.len(), pv, &[(j, 1.0)]);
+                assert!(share < 1e-3, "column {}: {share}", paper[j]);
+            }
         }
     }
 

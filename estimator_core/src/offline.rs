@@ -9,8 +9,9 @@ use std::fmt;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
-/// A parameter whose variance never fell below this share of the prior's p0 in a phase was not
-/// excited: the data carried less information on it than the prior.
+/// A parameter whose variance the prior accounted for at least this share of throughout a phase
+/// (`identifiability::prior_share`) was not excited: the data carried less information on it
+/// than the prior.
 pub const EXCITATION_SHARE: f64 = crate::identifiability::NOT_EXCITED_SHARE;
 
 /// Non-physical estimates are worth a warning when they are in the last row, or in more than
@@ -62,7 +63,8 @@ pub enum OfflineWarning {
     /// Runs of the gripper bit shorter than `gripper_debounce_samples` before the capture:
     /// ignored (no capture), but the log's gripper signal is suspect.
     GripperGlitches { count: u64, debounce: u32 },
-    /// In `phase`, these parameters' variance never fell below [`EXCITATION_SHARE`] of p0.
+    /// In `phase`, the prior's share of these parameters' variance
+    /// (`Estimator::prior_share`) never fell below [`EXCITATION_SHARE`].
     NotExcited {
         phase: Phase,
         params: Vec<String>,
@@ -111,8 +113,9 @@ impl fmt::Display for OfflineWarning {
                 }
                 write!(
                     f,
-                    "the variance of {} never fell below {EXCITATION_SHARE} of the prior's p0 \
-                     (the data carried less information than the prior): {} the prior guess",
+                    "the prior's share of the variance of {} never fell below \
+                     {EXCITATION_SHARE} (the data carried less information than the prior, \
+                     forgotten like them): {} the prior guess",
                     params.join(", "),
                     if params.len() == 1 {
                         "its estimate is close to"

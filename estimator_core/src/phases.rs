@@ -14,7 +14,7 @@ use crate::identifiability;
 use crate::noise::{BiasCompensation, EquationNoise};
 use crate::prefilter::Prefilter;
 use crate::regressor::{KnownUnknownSplit, Regressor, RegressorMatrix};
-use crate::rls::Rls;
+use crate::rls::{Covariance, Rls};
 use crate::state::EstimatorState;
 use crate::trajectory::TrajectoryEstimator;
 use shared_types::{
@@ -163,6 +163,13 @@ pub struct Estimator {
     body_slots: Vec<[Option<usize>; 4]>,
     estimates: Vec<f64>,
     sigmas: Vec<f64>,
+    /// per reported parameter the prior's share of its variance (`identifiability`), None
+    /// while it is held known
+    prior_shares: Vec<Option<f64>>,
+    /// bit i: reported parameter i is not excited (`identifiability`)
+    not_excited: u64,
+    /// workspace: the RLS's P for the excitation test
+    covariance: Covariance,
 }
 
 impl Estimator {
@@ -265,6 +272,9 @@ impl Estimator {
             sigmas: vec![0.0; reported.len()],
             reported_slot: vec![None; reported.len()],
             body_slots: vec![[None; 4]; reported.len()],
+            prior_shares: vec![None; reported.len()],
+            not_excited: 0,
+            covariance: Covariance::zeros(),
             reported,
         };
         est.locate_reported();
@@ -336,27 +346,37 @@ impl Estimator {
         &self.sigmas
     }
 
-    /// For each reported parameter estimated in the current phase, its variance as a share of
-    /// the prior's `p0` (1 before any data; much less once the data inform it); None while it
-    /// is held known. With `[estimator.noise]` the variance of the reported (compensated)
-    /// estimate, else that of the RLS's P.
+    /// For each reported parameter estimated in the current phase, the prior's share of its
+    /// variance (`identifiability::prior_share`: 1 before any data or while the data leave it
+    /// in an unexcited combination, ~0 once they dominate); None while it is held known. With
+    /// `method = "trajectory"` its variance over p0.
     pub fn prior_share(&self, reported: usize) -> Option<f64> {
-        self.reported_slot[reported].map(|j| match (&self.trajectory, self.noise.as_deref()) {
-            (Some(t), _) => t.sigma(j).powi(2) / self.p0,
-            (None, None) => self.rls.variance(j) / self.p0,
-            (None, Some((_, bc))) => bc.covariance()[(j, j)] / self.p0,
-        })
+        self.prior_shares[reported]
     }
 
-    /// Bit i set: reported parameter i is estimated in this phase but not yet excited (its
-    /// prior share is at least `identifiability::NOT_EXCITED_SHARE`).
+    /// Bit i set: reported parameter i is estimated in this phase but not excited
+    /// (`identifiability`): its prior share is at least `identifiability::NOT_EXCITED_SHARE`,
+    /// or its relative 1-sigma above `identifiability::NOT_DETERMINED_SIGMA`.
     pub fn not_excited_mask(&self) -> u64 {
-        (0..self.reported.len().min(64))
-            .filter(|&i| {
-                self.prior_share(i)
-                    .is_some_and(|s| s.is_nan() || s >= identifiability::NOT_EXCITED_SHARE)
+        self.not_excited
+    }
+
+    /// The combinations of the current unknowns that the data inform no more than the prior
+    /// (`identifiability::unexcited_combinations`), as (unknown's theta column, coefficient)
+    /// lists; empty with `method = "trajectory"`. Allocates: for reports and tests.
+    pub fn unexcited_combinations(&self) -> Vec<(f64, Vec<(usize, f64)>)> {
+        if self.trajectory.is_some() {
+            return Vec::new();
+        }
+        let unknown = self.split.unknown();
+        let p = self.rls.covariance();
+        identifiability::unexcited_combinations(&p, unknown.len(), self.rls.prior_variance())
+            .into_iter()
+            .map(|c| {
+                let dir = unknown.iter().copied().zip(c.direction).collect();
+                (c.prior_share, dir)
             })
-            .fold(0, |m, i| m | 1 << i)
+            .collect()
     }
 
     /// Every parameter's value in use, in regressor column order, barycentric about the
@@ -400,6 +420,7 @@ impl Estimator {
             &c.rls_d,
             c.residual_variance,
             c.weight,
+            self.robot.n_dof(),
         );
         let (n_dof, n_params) = (self.robot.n_dof(), self.robot.n_params());
         if let Some(f) = &mut self.prefilter {
@@ -460,7 +481,7 @@ impl Estimator {
                         captured_now: false,
                         covariance_reset: false,
                         non_physical: self.non_physical(),
-                        not_excited: self.not_excited_mask().count_ones() as usize,
+                        not_excited: self.not_excited.count_ones() as usize,
                         gripper_pending: true,
                     });
                 }
@@ -503,7 +524,7 @@ impl Estimator {
                 captured_now,
                 covariance_reset: false,
                 non_physical: self.non_physical(),
-                not_excited: self.not_excited_mask().count_ones() as usize,
+                not_excited: self.not_excited.count_ones() as usize,
                 gripper_pending: false,
             });
         }
@@ -564,7 +585,7 @@ impl Estimator {
             residual_norm: update.innovation_norm,
             captured_now,
             covariance_reset: update.covariance_reset,
-            not_excited: self.not_excited_mask().count_ones() as usize,
+            not_excited: self.not_excited.count_ones() as usize,
             non_physical: self.non_physical(),
             gripper_pending: false,
         })
@@ -707,6 +728,61 @@ impl Estimator {
                     v.max(0.0).sqrt()
                 }
             };
+        }
+        self.update_excitation();
+    }
+
+    /// The excitation test of every reported parameter (`identifiability`), after `publish`
+    /// computed the sigmas.
+    fn update_excitation(&mut self) {
+        let n = self.split.unknown().len();
+        if self.trajectory.is_none() {
+            self.rls.covariance_into(&mut self.covariance);
+        }
+        let prior_variance = self.rls.prior_variance();
+        let mut mask = 0u64;
+        for i in 0..self.reported.len() {
+            let share = self.reported_slot[i].map(|j| match &self.trajectory {
+                Some(t) => t.sigma(j).powi(2) / self.p0,
+                None => {
+                    let id = self.reported[i];
+                    let grad = barycentric::reported_gradient(&self.theta, id);
+                    let mut g = [(0, 0.0); 4];
+                    let mut len = 0;
+                    for (slot, &a) in self.body_slots[i].iter().zip(&grad) {
+                        if let (Some(slot), true) = (slot, a != 0.0) {
+                            g[len] = (*slot, a);
+                            len += 1;
+                        }
+                    }
+                    identifiability::prior_share(&self.covariance, n, prior_variance, &g[..len])
+                }
+            });
+            self.prior_shares[i] = share;
+            let Some(share) = share else { continue };
+            let scale = self.scale_of(i);
+            let sigma = self.sigmas[i];
+            let undetermined = scale > 0.0
+                && (sigma.is_nan() || sigma > identifiability::NOT_DETERMINED_SIGMA * scale);
+            if (share.is_nan() || share >= identifiability::NOT_EXCITED_SHARE || undetermined)
+                && i < 64
+            {
+                mask |= 1 << i;
+            }
+        }
+        self.not_excited = mask;
+    }
+
+    /// The scale of reported parameter i for its relative sigma: |value| for a mass or izz,
+    /// the body's size `max(|joint|, |CoM reference|)` for a CoM coordinate.
+    fn scale_of(&self, i: usize) -> f64 {
+        let id = self.reported[i];
+        if id.param.is_com() {
+            let k = id.body;
+            let norm = |v: [f64; 2]| v[0].hypot(v[1]);
+            norm(self.geometry.joint[k]).max(norm(self.geometry.com[k]))
+        } else {
+            self.estimates[i].abs()
         }
     }
 }

@@ -54,6 +54,9 @@ pub struct RlsN<const P: usize, const R: usize> {
     /// windup guard: bound on every variance P_ii, 1e3 p0 / lambda
     variance_cap: f64,
     p0: f64,
+    /// the variance every parameter would have with no data since the last reset:
+    /// `min(p0 lambda^-N, cap)` after N updates (the prior, forgotten like the data)
+    prior_variance: f64,
     /// theta before the update in progress, restored if the update breaks down
     theta_before: [f64; P],
     covariance_resets: u64,
@@ -101,6 +104,7 @@ impl<const P: usize, const R: usize> RlsN<P, R> {
             forgetting,
             variance_cap: 0.0,
             p0,
+            prior_variance: p0,
             theta_before: [0.0; P],
             covariance_resets: 0,
             scale: [1.0; P],
@@ -130,6 +134,7 @@ impl<const P: usize, const R: usize> RlsN<P, R> {
         self.u = SMatrix::<f64, P, P>::identity();
         self.d = [0.0; P];
         self.d[..self.n].fill(p0);
+        self.prior_variance = p0;
     }
 
     pub fn len(&self) -> usize {
@@ -154,6 +159,12 @@ impl<const P: usize, const R: usize> RlsN<P, R> {
         self.p0
     }
 
+    /// The variance each parameter would have if no data had come in since P was last set to
+    /// `p0 I`: `min(p0 lambda^-N, cap)` after N updates (the windup cap bounds it like P).
+    pub fn prior_variance(&self) -> f64 {
+        self.prior_variance
+    }
+
     /// The factors of `P = U D U'`: U unit upper triangular (strict upper part of the leading
     /// n x n block in use), D's diagonal.
     pub fn factors(&self) -> (&SMatrix<f64, P, P>, &[f64]) {
@@ -162,8 +173,14 @@ impl<const P: usize, const R: usize> RlsN<P, R> {
 
     /// P = U D U' (leading n x n block; zero elsewhere).
     pub fn covariance(&self) -> SMatrix<f64, P, P> {
-        let n = self.n;
         let mut p = SMatrix::<f64, P, P>::zeros();
+        self.covariance_into(&mut p);
+        p
+    }
+
+    /// Writes P = U D U' into the leading n x n block of `p` (the rest untouched).
+    pub fn covariance_into(&self, p: &mut SMatrix<f64, P, P>) {
+        let n = self.n;
         for j in 0..n {
             for i in 0..=j {
                 // P_ij = sum_{k >= j} U_ik D_k U_jk  (U_kk = 1, U upper triangular)
@@ -174,7 +191,6 @@ impl<const P: usize, const R: usize> RlsN<P, R> {
                 p[(j, i)] = v;
             }
         }
-        p
     }
 
     /// Entry P_ij = sum_{k >= max(i, j)} U_ik D_k U_jk of the covariance factor.
@@ -264,6 +280,7 @@ impl<const P: usize, const R: usize> RlsN<P, R> {
         for j in 0..n {
             self.d[j] *= inv_lambda;
         }
+        self.prior_variance = (self.prior_variance * inv_lambda).min(self.variance_cap);
         let mut capped = false;
         for i in 0..n {
             let v = self.variance(i);
@@ -338,7 +355,11 @@ impl<const P: usize, const R: usize> RlsN<P, R> {
         }
     }
 
-    /// Restores a state written by [`Rls::state`]: `u` is the n x n block column-major.
+    /// Restores a state written by [`Rls::state`]: `u` is the n x n block column-major;
+    /// `rows` the equations per update. [`RlsN::prior_variance`] is not saved: it follows from
+    /// the forgetting-weighted count, `weight = rows (1 - lambda^N) / (1 - lambda)` after N
+    /// updates (exact unless a numerical breakdown reset P in between, which is rare and only
+    /// shifts the excitation flags, never the estimates).
     pub fn restore(
         &mut self,
         theta: &[f64],
@@ -346,6 +367,7 @@ impl<const P: usize, const R: usize> RlsN<P, R> {
         d: &[f64],
         residual_variance: f64,
         weight: f64,
+        rows: usize,
     ) {
         let n = theta.len();
         self.n = n;
@@ -360,6 +382,18 @@ impl<const P: usize, const R: usize> RlsN<P, R> {
         self.d[..n].copy_from_slice(d);
         self.residual_variance = residual_variance;
         self.weight = weight;
+        let lambda = self.forgetting;
+        self.prior_variance = if lambda >= 1.0 || rows == 0 {
+            self.p0
+        } else {
+            // lambda^N from the weight; at or below 0 the prior is long forgotten (at the cap)
+            let decay = 1.0 - weight * (1.0 - lambda) / rows as f64;
+            if decay > 0.0 {
+                (self.p0 / decay).min(self.variance_cap)
+            } else {
+                self.variance_cap
+            }
+        };
     }
 
     /// Sum of squared errors `rhs - Y theta` at the current theta.

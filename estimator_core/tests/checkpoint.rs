@@ -24,7 +24,8 @@ fn resume_bit_identically(model: &shared_types::ModelFile) {
     let model = model.clone();
     let fp = model_fingerprint(&model);
     let samples = common::samples(3000, Some(1500));
-    for cut in [700, 2200] {
+    // 100: the forgotten prior not yet at the windup cap (its variance is re-derived on restore)
+    for cut in [100, 700, 1600, 2200] {
         let mut original = Estimator::new(&model).unwrap();
         for s in &samples[..cut] {
             original.step(s).unwrap();
@@ -47,6 +48,15 @@ fn resume_bit_identically(model: &shared_types::ModelFile) {
             restored.step(s).unwrap();
             assert_eq!(original.estimates(), restored.estimates());
             assert_eq!(original.sigmas(), restored.sigmas());
+            assert_eq!(original.not_excited_mask(), restored.not_excited_mask());
+            let (a, b) = (
+                original.rls().prior_variance(),
+                restored.rls().prior_variance(),
+            );
+            assert!(
+                (a - b).abs() <= 1e-9 * a,
+                "cut {cut}: prior variance {a} vs {b}"
+            );
         }
     }
 }

@@ -41,14 +41,9 @@ fn com_unknown(sc: &Scenario) -> ModelFile {
     model
 }
 
-/// Worst relative error of every reported parameter over `t >= from`, and at the last sample.
-/// With `excited_at_end`, asserts that no parameter is flagged not excited at the end.
-fn errors(
-    sc: &Scenario,
-    model: &ModelFile,
-    from: f64,
-    excited_at_end: bool,
-) -> Vec<(String, f64, f64)> {
+/// Worst relative error of every reported parameter over `t >= from`, and at the last sample;
+/// the not-excited mask at the end (`identifiability`).
+fn errors(sc: &Scenario, model: &ModelFile, from: f64) -> (Vec<(String, f64, f64)>, u64) {
     let mut est = Estimator::new(model).unwrap();
     let ids = est.reported_params().to_vec();
     let mut worst = vec![0.0f64; ids.len()];
@@ -64,13 +59,12 @@ fn errors(
             }
         }
     }
-    if excited_at_end {
-        assert_eq!(est.not_excited_mask(), 0, "{}", model.robot.name);
-    }
-    ids.iter()
+    let errors = ids
+        .iter()
         .enumerate()
         .map(|(j, id)| (model.robot.param_name(*id).to_string(), worst[j], last[j]))
-        .collect()
+        .collect();
+    (errors, est.not_excited_mask())
 }
 
 /// Asserts every reported parameter within `settle_tol` from `settle_from` on and within
@@ -78,11 +72,22 @@ fn errors(
 fn check(name: &str, settle_from: f64, settle_tol: f64, end_tol: f64) {
     let sc = scenario(name);
     let model = com_unknown(&sc);
-    // the Fig. 2 runs end on weak excitation (0.5 N m on joint 1): with lambda = 0.99 the data
-    // held on the base (and, heavy, on link4) carry less information than the prior, and those
-    // stay flagged not excited (measured), though exact data keep the estimates right
-    let excited_at_end = !name.starts_with("full_capture");
-    for (param, worst, last) in errors(&sc, &model, settle_from, excited_at_end) {
+    let (errors, not_excited) = errors(&sc, &model, settle_from);
+    // every parameter excited at the end, except in the heavy Fig. 2 run: 0.5 N m on joint 1
+    // barely moves the arm + 3800 kg debris, and from ~46 s on the data held (lambda = 0.99)
+    // on link4's mass, izz and CoM carry no more information than the forgotten prior at the
+    // windup cap (prior share 0.5-1.2, measured), although exact data keep them within 6e-6
+    let allowed = if name == "full_capture_heavy" {
+        !0b11 // base.mass, base.izz are the first two reported parameters
+    } else {
+        0
+    };
+    assert_eq!(
+        not_excited & !allowed,
+        0,
+        "{name}: not excited {not_excited:#x}"
+    );
+    for (param, worst, last) in errors {
         println!(
             "{name} {param}: worst from {settle_from} s {:.2e} %, at the end {:.2e} %",
             worst * 100.0,

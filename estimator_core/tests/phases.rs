@@ -376,6 +376,60 @@ fn unexcited_parameters_are_flagged_and_excited_ones_are_not() {
     assert!(first_excited.is_some_and(|i| i < 300), "{first_excited:?}");
 }
 
+/// A base that only translates, joints fixed: no body ever turns, so no izz enters the
+/// equations, while the joint torques that carry the arm along inform every mass. Each izz is
+/// flagged not excited (the data leave it to the prior, however exact they are), every mass
+/// is cleared, and the unexcited combinations are exactly the izz directions.
+#[test]
+fn a_translation_only_motion_leaves_every_izz_not_excited_and_clears_the_masses() {
+    use shared_types::{BodyParam, BASE_DOF};
+    let model = common::model();
+    let g = model.robot.geometry();
+    let truth = common::truth(false);
+    let mut reg = estimator_core::regressor::Regressor::new();
+    let mut est = Estimator::new(&model).unwrap();
+    for i in 0..3000 {
+        let t = i as f64 * 0.01;
+        let mut s = shared_types::Sample::zeroed(3);
+        s.t = t;
+        for (d, w) in [(0, 0.9), (1, 1.3)] {
+            s.q[d] = 0.2 * (w * t).sin();
+            s.dq[d] = 0.2 * w * (w * t).cos();
+            s.ddq[d] = -0.2 * w * w * (w * t).sin();
+        }
+        s.q[2] = 0.3;
+        for k in 0..3 {
+            s.q[BASE_DOF + k] = 0.4 + 0.2 * k as f64;
+        }
+        reg.build(&g, &s);
+        reg.generalized_forces(&truth, &mut s.tau);
+        est.step(&s).unwrap();
+    }
+    let mask = est.not_excited_mask();
+    for (i, id) in est.reported_params().iter().enumerate() {
+        let flagged = mask >> i & 1 == 1;
+        assert_eq!(
+            flagged,
+            id.param == BodyParam::Izz,
+            "{id:?}: mask {mask:#x}"
+        );
+    }
+    let combos = est.unexcited_combinations();
+    assert_eq!(combos.len(), 4, "{combos:?}");
+    let izz: Vec<usize> = (0..4)
+        .map(|k| shared_types::ParamId::new(k, BodyParam::Izz).index())
+        .collect();
+    for (share, direction) in &combos {
+        assert!(*share > 0.99, "{share}");
+        let on_izz: f64 = direction
+            .iter()
+            .filter(|(c, _)| izz.contains(c))
+            .map(|(_, a)| a * a)
+            .sum();
+        assert!((on_izz - 1.0).abs() < 1e-9, "{direction:?}");
+    }
+}
+
 /// The `Estimator` is moved by value (`new`, `from_checkpoint`, embedders' threads): its large
 /// workspaces (noise weighting, the trajectory window) live behind a `Box` allocated in `new`,
 /// so it fits comfortably on a small thread stack. (It once grew to 195 KiB and overflowed a
