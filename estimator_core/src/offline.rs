@@ -325,36 +325,38 @@ pub fn estimate_log<R: std::io::BufRead>(
     })
 }
 
-/// Per phase, the smallest variance share of p0 each estimated parameter reached.
+/// Per phase, which parameters were estimated and which of them the data ever informed more
+/// than the prior (`Estimator::prior_dominated_mask` clear at some sample).
 struct Excitation {
-    least: Vec<Option<f64>>,
+    estimated: Vec<bool>,
+    informed: Vec<bool>,
     warnings: Vec<OfflineWarning>,
 }
 
 impl Excitation {
     fn new(n: usize) -> Self {
         Excitation {
-            least: vec![None; n],
+            estimated: vec![false; n],
+            informed: vec![false; n],
             warnings: Vec::new(),
         }
     }
 
     fn take(&mut self, estimator: &Estimator) {
-        for (i, least) in self.least.iter_mut().enumerate() {
-            if let Some(share) = estimator.prior_share(i) {
-                *least = Some(least.map_or(share, |l: f64| l.min(share)));
+        let dominated = estimator.prior_dominated_mask();
+        for i in 0..self.estimated.len() {
+            if estimator.is_estimated(i) {
+                self.estimated[i] = true;
+                self.informed[i] |= i >= 64 || dominated >> i & 1 == 0;
             }
         }
     }
 
     fn end_phase(&mut self, phase: Phase, names: &[String]) {
-        let estimated = self.least.iter().filter(|l| l.is_some()).count();
-        let params: Vec<String> = self
-            .least
-            .iter()
-            .zip(names)
-            .filter(|(l, _)| l.is_some_and(|l| l.is_nan() || l >= EXCITATION_SHARE))
-            .map(|(_, n)| n.clone())
+        let estimated = self.estimated.iter().filter(|&&e| e).count();
+        let params: Vec<String> = (0..names.len())
+            .filter(|&i| self.estimated[i] && !self.informed[i])
+            .map(|i| names[i].clone())
             .collect();
         if !params.is_empty() {
             self.warnings.push(OfflineWarning::NotExcited {
@@ -363,6 +365,7 @@ impl Excitation {
                 params,
             });
         }
-        self.least.fill(None);
+        self.estimated.fill(false);
+        self.informed.fill(false);
     }
 }

@@ -163,13 +163,17 @@ pub struct Estimator {
     body_slots: Vec<[Option<usize>; 4]>,
     estimates: Vec<f64>,
     sigmas: Vec<f64>,
-    /// per reported parameter the prior's share of its variance (`identifiability`), None
-    /// while it is held known
-    prior_shares: Vec<Option<f64>>,
+    /// bit i: the prior's share of reported parameter i's variance is at least
+    /// `identifiability::NOT_EXCITED_SHARE` (the information test alone)
+    prior_dominated: u64,
     /// bit i: reported parameter i is not excited (`identifiability`)
     not_excited: u64,
     /// workspace: the RLS's P for the excitation test
     covariance: Covariance,
+    /// the regressor's first-moment columns are needed: a CoM is unknown, a known first
+    /// moment is not 0, or the prefilter filters every column (its state is checkpointed);
+    /// else they only multiply a known 0 and are skipped (`Regressor::build_known_coms`)
+    first_moments: bool,
 }
 
 impl Estimator {
@@ -272,9 +276,10 @@ impl Estimator {
             sigmas: vec![0.0; reported.len()],
             reported_slot: vec![None; reported.len()],
             body_slots: vec![[None; 4]; reported.len()],
-            prior_shares: vec![None; reported.len()],
+            prior_dominated: 0,
             not_excited: 0,
             covariance: Covariance::zeros(),
+            first_moments: true,
             reported,
         };
         est.locate_reported();
@@ -350,8 +355,34 @@ impl Estimator {
     /// variance (`identifiability::prior_share`: 1 before any data or while the data leave it
     /// in an unexcited combination, ~0 once they dominate); None while it is held known. With
     /// `method = "trajectory"` its variance over p0.
+    /// Computed on demand (the full P, O(n^3)); the tick path tests a bound first (see
+    /// [`Estimator::prior_dominated_mask`]).
     pub fn prior_share(&self, reported: usize) -> Option<f64> {
-        self.prior_shares[reported]
+        let j = self.reported_slot[reported]?;
+        if let Some(t) = &self.trajectory {
+            return Some(t.sigma(j).powi(2) / self.p0);
+        }
+        let (g, len) = self.gradient_slots(reported);
+        let p = self.rls.covariance();
+        let n = self.split.unknown().len();
+        Some(identifiability::prior_share(
+            &p,
+            n,
+            self.rls.prior_variance(),
+            &g[..len],
+        ))
+    }
+
+    /// Reported parameter i is estimated in the current phase (not held known).
+    pub fn is_estimated(&self, reported: usize) -> bool {
+        self.reported_slot[reported].is_some()
+    }
+
+    /// Bit i set: reported parameter i is estimated now and the prior's share of its variance
+    /// is at least `identifiability::NOT_EXCITED_SHARE` (or not a number): the information
+    /// half of [`Estimator::not_excited_mask`].
+    pub fn prior_dominated_mask(&self) -> u64 {
+        self.prior_dominated
     }
 
     /// Bit i set: reported parameter i is estimated in this phase but not excited
@@ -502,7 +533,7 @@ impl Estimator {
                 self.theta[c] = t.theta()[c];
             }
             // the a-priori prediction error of eq. 31 at the estimates, for the report
-            self.regressor.build(&self.geometry, s);
+            self.build_regressor(s);
             self.split.apply(
                 &self.regressor,
                 &self.theta,
@@ -528,7 +559,7 @@ impl Estimator {
                 gripper_pending: false,
             });
         }
-        self.regressor.build(&self.geometry, s);
+        self.build_regressor(s);
         self.tau = s.tau;
         if let Some(f) = &mut self.prefilter {
             let (n_dof, n_params) = (self.regressor.n_dof(), self.regressor.n_params());
@@ -589,6 +620,16 @@ impl Estimator {
             non_physical: self.non_physical(),
             gripper_pending: false,
         })
+    }
+
+    /// Y for the sample, without the first-moment columns when they only multiply a known 0
+    /// (the same estimates, bit for bit: `KnownUnknownSplit::apply` skips them then).
+    fn build_regressor(&mut self, s: &Sample) {
+        if self.first_moments {
+            self.regressor.build(&self.geometry, s);
+        } else {
+            self.regressor.build_known_coms(&self.geometry, s);
+        }
     }
 
     fn validate(&self, s: &Sample) -> Result<(), StepError> {
@@ -663,8 +704,16 @@ impl Estimator {
         self.locate_reported();
     }
 
-    /// Where each reported parameter sits among the current unknowns (after the split changed).
+    /// Where each reported parameter sits among the current unknowns (after the split changed),
+    /// and whether the first-moment columns are needed.
     fn locate_reported(&mut self) {
+        let theta = &self.theta;
+        let known_zero = (0..self.robot.n_bodies()).all(|k| {
+            let [_, _, hx, hy] = barycentric::columns(k);
+            theta[hx] == 0.0 && theta[hy] == 0.0
+        });
+        self.first_moments =
+            self.split.has_unknown_com() || self.prefilter.is_some() || !known_zero;
         let unknown = self.split.unknown();
         let slot_of = |col: usize| unknown.iter().position(|&u| u == col);
         for (i, id) in self.reported.iter().enumerate() {
@@ -733,44 +782,62 @@ impl Estimator {
     }
 
     /// The excitation test of every reported parameter (`identifiability`), after `publish`
-    /// computed the sigmas.
+    /// computed the sigmas. The prior's share of any combination is at most
+    /// `lambda_max(P) / p_prior <= trace(P) / p_prior`; while that bound is below
+    /// `NOT_EXCITED_SHARE` (once the data dominate) no share can reach it and the full P
+    /// (O(n^3)) is not formed.
     fn update_excitation(&mut self) {
         let n = self.split.unknown().len();
-        if self.trajectory.is_none() {
+        let prior_variance = self.rls.prior_variance();
+        let exact = self.trajectory.is_none() && {
+            let trace: f64 = (0..n).map(|j| self.rls.variance(j)).sum();
+            trace.is_nan() || trace >= identifiability::NOT_EXCITED_SHARE * prior_variance
+        };
+        if exact {
             self.rls.covariance_into(&mut self.covariance);
         }
-        let prior_variance = self.rls.prior_variance();
-        let mut mask = 0u64;
-        for i in 0..self.reported.len() {
-            let share = self.reported_slot[i].map(|j| match &self.trajectory {
+        let (mut dominated, mut mask) = (0u64, 0u64);
+        for i in 0..self.reported.len().min(64) {
+            let Some(j) = self.reported_slot[i] else {
+                continue;
+            };
+            let share = match &self.trajectory {
                 Some(t) => t.sigma(j).powi(2) / self.p0,
-                None => {
-                    let id = self.reported[i];
-                    let grad = barycentric::reported_gradient(&self.theta, id);
-                    let mut g = [(0, 0.0); 4];
-                    let mut len = 0;
-                    for (slot, &a) in self.body_slots[i].iter().zip(&grad) {
-                        if let (Some(slot), true) = (slot, a != 0.0) {
-                            g[len] = (*slot, a);
-                            len += 1;
-                        }
-                    }
+                None if exact => {
+                    let (g, len) = self.gradient_slots(i);
                     identifiability::prior_share(&self.covariance, n, prior_variance, &g[..len])
                 }
-            });
-            self.prior_shares[i] = share;
-            let Some(share) = share else { continue };
+                None => 0.0,
+            };
             let scale = self.scale_of(i);
             let sigma = self.sigmas[i];
             let undetermined = scale > 0.0
                 && (sigma.is_nan() || sigma > identifiability::NOT_DETERMINED_SIGMA * scale);
-            if (share.is_nan() || share >= identifiability::NOT_EXCITED_SHARE || undetermined)
-                && i < 64
-            {
+            let prior = share.is_nan() || share >= identifiability::NOT_EXCITED_SHARE;
+            if prior {
+                dominated |= 1 << i;
+            }
+            if prior || undetermined {
                 mask |= 1 << i;
             }
         }
+        self.prior_dominated = dominated;
         self.not_excited = mask;
+    }
+
+    /// The gradient of reported parameter i over the current unknowns of its body, as
+    /// (slot, coefficient) pairs (the leading `len` of the array).
+    fn gradient_slots(&self, i: usize) -> ([(usize, f64); 4], usize) {
+        let grad = barycentric::reported_gradient(&self.theta, self.reported[i]);
+        let mut g = [(0, 0.0); 4];
+        let mut len = 0;
+        for (slot, &a) in self.body_slots[i].iter().zip(&grad) {
+            if let (Some(slot), true) = (slot, a != 0.0) {
+                g[len] = (*slot, a);
+                len += 1;
+            }
+        }
+        (g, len)
     }
 
     /// The scale of reported parameter i for its relative sigma: |value| for a mass or izz,

@@ -27,6 +27,8 @@ pub struct Regressor {
     pub y: RegressorMatrix,
     n_dof: usize,
     n_params: usize,
+    /// the first-moment columns hold values (false: zero, see [`Regressor::build_known_coms`])
+    first_moments: bool,
 }
 
 impl Regressor {
@@ -36,6 +38,7 @@ impl Regressor {
             y: RegressorMatrix::zeros(),
             n_dof: 0,
             n_params: 0,
+            first_moments: false,
         }
     }
 
@@ -49,23 +52,50 @@ impl Regressor {
 
     /// Builds Y(q, qdot, qddot) for the sample (paper eq. 26), body by body.
     pub fn build(&mut self, g: &Geometry, s: &Sample) {
+        self.build_columns(g, s, true);
+    }
+
+    /// Builds Y with the first-moment columns left at zero: for a caller whose every first
+    /// moment is known to be 0 (every CoM known, h = 0 about the reference points, the paper's
+    /// eq. 26), where those columns only multiply a known 0. The mass and inertia columns are
+    /// the same bits as [`Regressor::build`]'s.
+    pub fn build_known_coms(&mut self, g: &Geometry, s: &Sample) {
+        self.build_columns(g, s, false);
+    }
+
+    fn build_columns(&mut self, g: &Geometry, s: &Sample, first_moments: bool) {
         self.kinematics.update(g, s);
         self.n_dof = g.n_dof();
         self.n_params = g.n_bodies() * PARAMS_PER_BODY;
         for k in 0..g.n_bodies() {
-            let [cs, sn] = self.kinematics.cos_sin[k];
-            for p in BodyParam::ALL {
+            for p in [BodyParam::Mass, BodyParam::Izz] {
                 let col = ParamId::new(k, p).index();
                 for dof in 0..self.n_dof {
                     self.y[(dof, col)] = match p {
                         BodyParam::Mass => self.mass_column_entry(k, dof),
-                        BodyParam::Izz => self.inertia_column_entry(k, dof),
-                        BodyParam::ComX => self.first_moment_column_entry(k, dof, [cs, sn]),
-                        BodyParam::ComY => self.first_moment_column_entry(k, dof, [-sn, cs]),
+                        _ => self.inertia_column_entry(k, dof),
                     };
                 }
             }
+            let [cs, sn] = self.kinematics.cos_sin[k];
+            let cx = ParamId::new(k, BodyParam::ComX).index();
+            let cy = ParamId::new(k, BodyParam::ComY).index();
+            for dof in 0..self.n_dof {
+                if first_moments {
+                    self.y[(dof, cx)] = self.first_moment_column_entry(k, dof, [cs, sn]);
+                    self.y[(dof, cy)] = self.first_moment_column_entry(k, dof, [-sn, cs]);
+                } else if self.first_moments {
+                    self.y[(dof, cx)] = 0.0;
+                    self.y[(dof, cy)] = 0.0;
+                }
+            }
         }
+        self.first_moments = first_moments;
+    }
+
+    /// Whether the last build computed the first-moment columns (else they are zero).
+    pub fn has_first_moments(&self) -> bool {
+        self.first_moments
     }
 
     /// Entry `dof` of the first-moment column along the body axis `e` (inertial frame):
@@ -115,6 +145,10 @@ impl Default for Regressor {
 pub struct KnownUnknownSplit {
     unknown: heapless::Vec<usize, MAX_PARAMS>,
     is_unknown: [bool; MAX_PARAMS],
+    /// the known columns that are not first moments, ascending
+    known_paper: heapless::Vec<usize, MAX_PARAMS>,
+    /// every known column, ascending
+    known: heapless::Vec<usize, MAX_PARAMS>,
 }
 
 impl KnownUnknownSplit {
@@ -122,13 +156,28 @@ impl KnownUnknownSplit {
         let mut split = KnownUnknownSplit {
             unknown: heapless::Vec::new(),
             is_unknown: [false; MAX_PARAMS],
+            known_paper: heapless::Vec::new(),
+            known: heapless::Vec::new(),
         };
         for id in unknown {
             // ids are validated and de-duplicated by the model file, so capacity holds
             let _ = split.unknown.push(id.index());
             split.is_unknown[id.index()] = true;
         }
+        for c in (0..MAX_PARAMS).filter(|&c| !split.is_unknown[c]) {
+            let _ = split.known.push(c);
+            if !ParamId::from_index(c).param.is_com() {
+                let _ = split.known_paper.push(c);
+            }
+        }
         split
+    }
+
+    /// Some unknown is a first moment (a CoM is estimated).
+    pub fn has_unknown_com(&self) -> bool {
+        self.unknown
+            .iter()
+            .any(|&c| ParamId::from_index(c).param.is_com())
     }
 
     /// Column indices (into theta) of the unknowns, in estimation order.
@@ -141,7 +190,9 @@ impl KnownUnknownSplit {
     }
 
     /// Paper eq. 31: `Y_u theta_u = tau - Y_k theta_k`. Writes `Y_u` (n_dof x n_unknown, in the
-    /// leading block of `y_u`) and the right-hand side.
+    /// leading block of `y_u`) and the right-hand side. When `reg` was built without the
+    /// first-moment columns ([`Regressor::build_known_coms`], no CoM unknown and every first
+    /// moment 0) the known part skips them: they subtract `Y_h 0`.
     pub fn apply(
         &self,
         reg: &Regressor,
@@ -150,17 +201,85 @@ impl KnownUnknownSplit {
         y_u: &mut RegressorMatrix,
         rhs: &mut [f64; MAX_DOF],
     ) {
+        let known = if reg.has_first_moments() {
+            &self.known
+        } else {
+            &self.known_paper
+        };
+        let n_params = reg.n_params();
         for dof in 0..reg.n_dof() {
             let mut r = tau[dof];
-            for c in 0..reg.n_params() {
-                if !self.is_unknown[c] {
-                    r -= reg.y[(dof, c)] * theta[c];
-                }
+            for &c in known.iter().take_while(|&&c| c < n_params) {
+                r -= reg.y[(dof, c)] * theta[c];
             }
             rhs[dof] = r;
             for (j, &c) in self.unknown.iter().enumerate() {
                 y_u[(dof, j)] = reg.y[(dof, c)];
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use shared_types::BASE_DOF;
+
+    /// Skipping the first-moment columns changes nothing else: the mass and inertia columns
+    /// and, with every first moment known to be 0, the split's `Y_u` and right-hand side are
+    /// the same bits as with the full build; the skipped columns read as 0.
+    #[test]
+    fn the_build_without_first_moments_gives_the_same_equations() {
+        let n_links = 4;
+        let mut g = Geometry {
+            n_links,
+            com: [[0.0; 2]; shared_types::MAX_BODIES],
+            joint: [[0.0; 2]; shared_types::MAX_BODIES],
+        };
+        for k in 0..=n_links {
+            g.com[k] = [0.4 + 0.1 * k as f64, 0.05 * k as f64 - 0.1];
+            g.joint[k] = [1.5 + 0.2 * k as f64, 0.1];
+        }
+        let mut s = Sample::zeroed(n_links);
+        for i in 0..BASE_DOF + n_links {
+            s.q[i] = 0.3 * i as f64 - 0.5;
+            s.dq[i] = 0.1 * i as f64 - 0.2;
+            s.ddq[i] = 0.05 * i as f64 - 0.15;
+            s.tau[i] = 0.7 * i as f64 - 1.0;
+        }
+        let mut theta = [0.0; MAX_PARAMS];
+        for k in 0..=n_links {
+            theta[ParamId::new(k, BodyParam::Mass).index()] = 10.0 + k as f64;
+            theta[ParamId::new(k, BodyParam::Izz).index()] = 2.0 + 0.5 * k as f64;
+        }
+        let unknown = [
+            ParamId::new(0, BodyParam::Mass),
+            ParamId::new(0, BodyParam::Izz),
+            ParamId::new(n_links, BodyParam::Mass),
+            ParamId::new(n_links, BodyParam::Izz),
+        ];
+        let split = KnownUnknownSplit::new(&unknown);
+        assert!(!split.has_unknown_com());
+        let (mut full, mut skip) = (Regressor::new(), Regressor::new());
+        // a full build first, so the skipping build must clear what it left behind
+        skip.build(&g, &s);
+        full.build(&g, &s);
+        skip.build_known_coms(&g, &s);
+        assert!(full.has_first_moments() && !skip.has_first_moments());
+        for k in 0..=n_links {
+            for p in BodyParam::ALL {
+                let c = ParamId::new(k, p).index();
+                for d in 0..full.n_dof() {
+                    let want = if p.is_com() { 0.0 } else { full.y[(d, c)] };
+                    assert_eq!(skip.y[(d, c)].to_bits(), want.to_bits(), "{k} {p:?} {d}");
+                }
+            }
+        }
+        let (mut yf, mut ys) = (RegressorMatrix::zeros(), RegressorMatrix::zeros());
+        let (mut rf, mut rs) = ([0.0; MAX_DOF], [0.0; MAX_DOF]);
+        split.apply(&full, &theta, &s.tau, &mut yf, &mut rf);
+        split.apply(&skip, &theta, &s.tau, &mut ys, &mut rs);
+        assert_eq!(yf, ys);
+        assert_eq!(rf.map(f64::to_bits), rs.map(f64::to_bits));
     }
 }

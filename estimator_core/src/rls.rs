@@ -178,17 +178,37 @@ impl<const P: usize, const R: usize> RlsN<P, R> {
         p
     }
 
-    /// Writes P = U D U' into the leading n x n block of `p` (the rest untouched).
+    /// Writes P = U D U' into the leading n x n block of `p` (the rest untouched):
+    /// `P_ij = sum_{k >= max(i, j)} (U_ik D_k) U_jk`, accumulated column by column of U (k
+    /// ascending, the same sums in the same order as [`RlsN::covariance_entry`], so the same
+    /// bits), on the column-major storage without bounds checks in the inner loop.
     pub fn covariance_into(&self, p: &mut SMatrix<f64, P, P>) {
         let n = self.n;
+        let u = self.u.as_slice();
+        let out = p.as_mut_slice();
         for j in 0..n {
-            for i in 0..=j {
-                // P_ij = sum_{k >= j} U_ik D_k U_jk  (U_kk = 1, U upper triangular)
-                let v: f64 = (j..n)
-                    .map(|k| self.u_at(i, k) * self.d[k] * self.u_at(j, k))
-                    .sum();
-                p[(i, j)] = v;
-                p[(j, i)] = v;
+            out[j * P..j * P + n].fill(0.0);
+        }
+        let mut a = [0.0; P];
+        for k in 0..n {
+            let d = self.d[k];
+            // column k of U: U_ik for i < k, 1 on the diagonal
+            let col = &u[k * P..k * P + k];
+            for (ai, &uik) in a.iter_mut().zip(col) {
+                *ai = uik * d;
+            }
+            a[k] = d;
+            for j in 0..=k {
+                let ujk = if j == k { 1.0 } else { col[j] };
+                let out_j = &mut out[j * P..j * P + j + 1];
+                for (o, &ai) in out_j.iter_mut().zip(&a[..=j]) {
+                    *o += ai * ujk;
+                }
+            }
+        }
+        for j in 0..n {
+            for i in 0..j {
+                out[i * P + j] = out[j * P + i];
             }
         }
     }
@@ -463,6 +483,31 @@ mod tests {
             for j in 0..n {
                 assert!((rls.covariance()[(i, j)] - p_batch[(i, j)]).abs() < 1e-10);
                 assert_eq!(rls.covariance()[(i, j)], rls.covariance()[(j, i)]);
+            }
+        }
+    }
+
+    #[test]
+    fn the_covariance_matrix_equals_its_entries_bit_for_bit() {
+        let mut rng = Lcg(7);
+        let n = 9;
+        let theta0: Vec<f64> = (0..n).map(|_| rng.next()).collect();
+        let mut rls = Rls::new(&theta0, 1e3, 0.98);
+        for _ in 0..30 {
+            let mut y = RegressorMatrix::zeros();
+            let mut rhs = [0.0; shared_types::MAX_DOF];
+            for r in 0..4 {
+                for j in 0..n {
+                    y[(r, j)] = rng.next();
+                }
+                rhs[r] = rng.next();
+            }
+            rls.update(&y, &rhs, 4);
+        }
+        let p = rls.covariance();
+        for i in 0..n {
+            for j in 0..n {
+                assert_eq!(p[(i, j)].to_bits(), rls.covariance_entry(i, j).to_bits());
             }
         }
     }

@@ -8,7 +8,7 @@ use estimator_core::Estimator;
 use sensor_sim::{Scenario, SimOutput, Simulator};
 use std::path::PathBuf;
 
-/// Measured: every parameter clear from 5.6 s (pre-capture) and from 32.6 s (post-capture),
+/// Measured: every parameter clear from 4.2 s (pre-capture) and from 32.2 s (post-capture),
 /// to the end; flagged at the first sample and right after the capture.
 #[test]
 fn the_main_job_clears_the_flag_once_excited_in_both_phases() {
