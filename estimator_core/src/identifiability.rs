@@ -20,16 +20,18 @@
 //! not_excited_mask`, `estimate_flags::NOT_EXCITED`):
 //!
 //! 1. *Information*: with forgetting the prior is forgotten like the data, so the information
-//!    held is `P^-1 = I / p_prior + J`, `p_prior = min(p0 lambda^-N, windup cap)` the variance
-//!    with no data since the reset (`Rls::prior_variance`) and `J` the data's. Scaled by the
-//!    prior, `p_prior P^-1 = I + p_prior J`: a combination (unit direction v) whose scaled
-//!    information `v' p_prior P^-1 v` is at most `1 / NOT_EXCITED_SHARE` = 2 is informed no
-//!    more by the data than by the prior ([`unexcited_combinations`]: the smallest singular
-//!    values of the scaled information). Per reported value `g' theta` (g its gradient) the
-//!    prior's share of its variance, `|P g|^2 / (p_prior g' P g)` ([`prior_share`], from
-//!    `P = P (I / p_prior) P + P J P`), is 1 when nothing informs it and also when it only
-//!    enters an unexcited combination (a structurally unidentifiable direction, or a joint
-//!    that never moves), whatever its units; it tends to 0 once the data dominate. At or
+//!    held is `P^-1 = P_prior^-1 + J`, `P_prior = diag(min(P0_jj lambda^-N, windup cap))` the
+//!    covariance with no data since the reset (`Rls::prior_variance`; `P0 = p0 I`, or scaled
+//!    to the body's size for an unknown CoM, `Estimator` `prior_scales_for`) and `J` the
+//!    data's. Scaled by the prior, `P_prior^1/2 P^-1 P_prior^1/2 = I + P_prior^1/2 J
+//!    P_prior^1/2`: a combination (unit direction v in these coordinates) whose scaled
+//!    information is at most `1 / NOT_EXCITED_SHARE` = 2 is informed no more by the data than
+//!    by the prior ([`unexcited_combinations`]: the smallest singular values of the scaled
+//!    information). Per reported value `g' theta` (g its gradient) the prior's share of its
+//!    variance, `(P g)' P_prior^-1 (P g) / (g' P g)` ([`prior_share`], from
+//!    `P = P P_prior^-1 P + P J P`), is 1 when nothing informs it and also when it only
+//!    enters an unexcited combination (a structurally unidentifiable direction, or a motion
+//!    that leaves it out), whatever its units; it tends to 0 once the data dominate. At or
 //!    above [`NOT_EXCITED_SHARE`] it is not excited. (This replaced `P_jj / p0`, which
 //!    ignored that the prior is forgotten too: in the paper's Fig. 2 runs the data held on the
 //!    base carry 1e3 times the forgotten prior's information and the noise-free estimates
@@ -56,27 +58,28 @@ pub const NOT_EXCITED_SHARE: f64 = 0.5;
 pub const NOT_DETERMINED_SIGMA: f64 = 0.1;
 
 /// The prior's share of the variance of the combination `g' theta` of the unknowns, `g` as
-/// (unknown index, coefficient) pairs: `|P g|^2 / (p_prior g' P g)` with `P` the covariance
-/// of the unknowns (leading `n` x `n` block) and `p_prior` the variance they would have with
-/// no data (`Rls::prior_variance`). In [0, 1] up to rounding (the windup cap makes the prior
-/// only approximately `p_prior I`); NaN for a non-finite P.
+/// (unknown index, coefficient) pairs: `(P g)' P_prior^-1 (P g) / (g' P g)` with `P` the
+/// covariance of the unknowns (leading `n` x `n` block) and `prior_variance` the diagonal of
+/// `P_prior`, what they would have with no data (`Rls::prior_variance`). In [0, 1] up to
+/// rounding (the windup cap makes the prior only approximately diagonal); NaN for a
+/// non-finite P.
 pub fn prior_share<const N: usize>(
     p: &SMatrix<f64, N, N>,
     n: usize,
-    prior_variance: f64,
+    prior_variance: &[f64],
     g: &[(usize, f64)],
 ) -> f64 {
     let mut pg2 = 0.0;
     let mut gpg = 0.0;
     for k in 0..n {
         let pg: f64 = g.iter().map(|&(j, a)| p[(k, j)] * a).sum();
-        pg2 += pg * pg;
+        pg2 += pg * pg / prior_variance[k];
         if let Some(&(_, a)) = g.iter().find(|&&(j, _)| j == k) {
             gpg += a * pg;
         }
     }
     if gpg > 0.0 {
-        pg2 / (prior_variance * gpg)
+        pg2 / gpg
     } else if gpg == 0.0 && pg2 == 0.0 {
         // a zero combination (or zero variance) carries no prior
         0.0
@@ -86,8 +89,8 @@ pub fn prior_share<const N: usize>(
 }
 
 /// A combination of the unknowns that the data inform no more than the prior: unit direction
-/// (over the unknowns, in their units) and the prior's share of its variance, the reciprocal
-/// of the scaled information `v' p_prior P^-1 v` (the eigenvalues of `P / p_prior`).
+/// (over the unknowns, each scaled by its prior sigma) and the prior's share of its variance,
+/// the reciprocal of the scaled information (an eigenvalue of `P_prior^-1/2 P P_prior^-1/2`).
 #[derive(Debug, Clone, PartialEq)]
 pub struct UnexcitedCombination {
     pub prior_share: f64,
@@ -95,15 +98,18 @@ pub struct UnexcitedCombination {
 }
 
 /// The combinations of the `n` unknowns whose prior share is at least [`NOT_EXCITED_SHARE`],
-/// least informed first: the eigenvectors of `P / p_prior` with eigenvalue >= 0.5, i.e. the
+/// least informed first: the eigenvectors of `P_prior^-1/2 P P_prior^-1/2` with eigenvalue at
+/// least 0.5, i.e. the
 /// smallest singular values (<= 2) of the information scaled by the prior's. Allocates: for
 /// reports and tests, not the tick path.
 pub fn unexcited_combinations<const N: usize>(
     p: &SMatrix<f64, N, N>,
     n: usize,
-    prior_variance: f64,
+    prior_variance: &[f64],
 ) -> Vec<UnexcitedCombination> {
-    let scaled = DMatrix::from_fn(n, n, |i, j| p[(i, j)] / prior_variance);
+    let scaled = DMatrix::from_fn(n, n, |i, j| {
+        p[(i, j)] / (prior_variance[i] * prior_variance[j]).sqrt()
+    });
     let eig = scaled.symmetric_eigen();
     let mut out: Vec<UnexcitedCombination> = eig
         .eigenvalues
@@ -331,7 +337,7 @@ mod tests {
             }
             rls.update(&y_u, &rhs, n_dof);
         }
-        (rls.covariance(), rls.prior_variance())
+        (rls.covariance(), rls.prior_variance(0))
     }
 
     /// The online excitation test against the closed form: with two adjacent bodies entirely
@@ -354,7 +360,7 @@ mod tests {
             .sqrt();
         for lambda in [1.0, 0.99] {
             let (p, pv) = informed(&g, &pair, lambda, 600);
-            let combos = unexcited_combinations(&p, pair.len(), pv);
+            let combos = unexcited_combinations(&p, pair.len(), &vec![pv; pair.len()]);
             assert_eq!(combos.len(), 1, "lambda {lambda}: {combos:?}");
             assert!(combos[0].prior_share > 0.99, "{combos:?}");
             if lambda == 1.0 {
@@ -369,7 +375,7 @@ mod tests {
                 assert!((dot.abs() - 1.0).abs() < 1e-6, "{dot}");
             }
             for (j, &c) in pair.iter().enumerate() {
-                let share = prior_share(&p, pair.len(), pv, &[(j, 1.0)]);
+                let share = prior_share(&p, pair.len(), &vec![pv; pair.len()], &[(j, 1.0)]);
                 let involved = closed.direction.iter().any(|&(d, _)| d == c);
                 assert_eq!(share >= NOT_EXCITED_SHARE, involved, "column {c}: {share}");
             }
@@ -379,9 +385,9 @@ mod tests {
             .collect();
         for lambda in [1.0, 0.99] {
             let (p, pv) = informed(&g, &paper, lambda, 600);
-            assert!(unexcited_combinations(&p, paper.len(), pv).is_empty());
+            assert!(unexcited_combinations(&p, paper.len(), &vec![pv; paper.len()]).is_empty());
             for j in 0..paper.len() {
-                let share = prior_share(&p, paper.len(), pv, &[(j, 1.0)]);
+                let share = prior_share(&p, paper.len(), &vec![pv; paper.len()], &[(j, 1.0)]);
                 assert!(share < 1e-3, "column {}: {share}", paper[j]);
             }
         }

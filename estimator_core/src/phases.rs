@@ -170,6 +170,8 @@ pub struct Estimator {
     not_excited: u64,
     /// workspace: the RLS's P for the excitation test
     covariance: Covariance,
+    /// workspace: each unknown's prior variance, forgotten (`Rls::prior_variance`)
+    prior_variances: [f64; MAX_PARAMS],
     /// the regressor's first-moment columns are needed: a CoM is unknown, a known first
     /// moment is not 0, or the prefilter filters every column (its state is checkpointed);
     /// else they only multiply a known 0 and are skipped (`Regressor::build_known_coms`)
@@ -279,10 +281,12 @@ impl Estimator {
             prior_dominated: 0,
             not_excited: 0,
             covariance: Covariance::zeros(),
+            prior_variances: [0.0; MAX_PARAMS],
             first_moments: true,
             reported,
         };
         est.locate_reported();
+        est.rls.scale_prior(&est.prior_scales());
         est.publish();
         Ok(est)
     }
@@ -365,12 +369,8 @@ impl Estimator {
         let (g, len) = self.gradient_slots(reported);
         let p = self.rls.covariance();
         let n = self.split.unknown().len();
-        Some(identifiability::prior_share(
-            &p,
-            n,
-            self.rls.prior_variance(),
-            &g[..len],
-        ))
+        let prior: Vec<f64> = (0..n).map(|k| self.rls.prior_variance(k)).collect();
+        Some(identifiability::prior_share(&p, n, &prior, &g[..len]))
     }
 
     /// Reported parameter i is estimated in the current phase (not held known).
@@ -401,7 +401,10 @@ impl Estimator {
         }
         let unknown = self.split.unknown();
         let p = self.rls.covariance();
-        identifiability::unexcited_combinations(&p, unknown.len(), self.rls.prior_variance())
+        let prior: Vec<f64> = (0..unknown.len())
+            .map(|k| self.rls.prior_variance(k))
+            .collect();
+        identifiability::unexcited_combinations(&p, unknown.len(), &prior)
             .into_iter()
             .map(|c| {
                 let dir = unknown.iter().copied().zip(c.direction).collect();
@@ -451,8 +454,9 @@ impl Estimator {
             &c.rls_d,
             c.residual_variance,
             c.weight,
-            self.robot.n_dof(),
         );
+        let scale = self.prior_scales();
+        self.rls.restore_prior(self.robot.n_dof(), &scale);
         let (n_dof, n_params) = (self.robot.n_dof(), self.robot.n_params());
         if let Some(f) = &mut self.prefilter {
             f.restore(c.prefilter_primed, &c.prefilter, n_dof, n_params);
@@ -622,6 +626,46 @@ impl Estimator {
         })
     }
 
+    /// The RLS prior's scale per unknown (P0 = p0 diag(scale)): 1, except for a body whose CoM
+    /// is unknown, where the prior is that of a point mass of unknown size anywhere within the
+    /// body's size `L = max(|joint|, |CoM reference|)` of the reference point: `h = m d`,
+    /// `izz_r ~ m |d|^2`, so variances p0 for m, `p0 L^2` for h and `p0 L^4` for izz_r. With
+    /// `p0 I` instead the data's first informed directions move m and h in raw units while
+    /// izz_r stays at its guess, which leaves the restarted body non-physical for seconds
+    /// (`m izz_r < |h|^2`; docs/RESULTS.md). With `[estimator.noise]` the prior stays p0 I.
+    fn prior_scales_for(&self, split: &KnownUnknownSplit, g: &Geometry) -> [f64; MAX_PARAMS] {
+        let mut scale = [1.0; MAX_PARAMS];
+        if self.noise.is_some() {
+            // the bias compensation models the prior as p0 I (`noise`): kept
+            return scale;
+        }
+        let unknown = split.unknown();
+        for (j, &c) in unknown.iter().enumerate() {
+            let id = ParamId::from_index(c);
+            let k = id.body;
+            let com_unknown = unknown.iter().any(|&u| {
+                ParamId::from_index(u).body == k && ParamId::from_index(u).param.is_com()
+            });
+            if !com_unknown {
+                continue;
+            }
+            let norm = |v: [f64; 2]| v[0].hypot(v[1]);
+            let l2 = norm(g.joint[k]).max(norm(g.com[k])).powi(2);
+            if l2 > 0.0 && l2.is_finite() {
+                scale[j] = match id.param {
+                    BodyParam::Mass => 1.0,
+                    BodyParam::Izz => l2 * l2,
+                    BodyParam::ComX | BodyParam::ComY => l2,
+                };
+            }
+        }
+        scale
+    }
+
+    fn prior_scales(&self) -> [f64; MAX_PARAMS] {
+        self.prior_scales_for(&self.split, &self.geometry)
+    }
+
     /// Y for the sample, without the first-moment columns when they only multiply a known 0
     /// (the same estimates, bit for bit: `KnownUnknownSplit::apply` skips them then).
     fn build_regressor(&mut self, s: &Sample) {
@@ -687,6 +731,8 @@ impl Estimator {
             theta_u[j] = self.theta[c];
         }
         self.rls.reset(&theta_u[..n], self.p0);
+        self.rls
+            .scale_prior(&self.prior_scales_for(&self.split, &self.geometry));
         if let Some((_, bc)) = self.noise.as_deref_mut() {
             // a held parameter given a restart value is held at that value, not at its estimate
             let restarted: heapless::Vec<usize, MAX_PARAMS> =
@@ -788,10 +834,14 @@ impl Estimator {
     /// (O(n^3)) is not formed.
     fn update_excitation(&mut self) {
         let n = self.split.unknown().len();
-        let prior_variance = self.rls.prior_variance();
+        for j in 0..n {
+            self.prior_variances[j] = self.rls.prior_variance(j);
+        }
         let exact = self.trajectory.is_none() && {
-            let trace: f64 = (0..n).map(|j| self.rls.variance(j)).sum();
-            trace.is_nan() || trace >= identifiability::NOT_EXCITED_SHARE * prior_variance
+            let trace: f64 = (0..n)
+                .map(|j| self.rls.variance(j) / self.prior_variances[j])
+                .sum();
+            trace.is_nan() || trace >= identifiability::NOT_EXCITED_SHARE
         };
         if exact {
             self.rls.covariance_into(&mut self.covariance);
@@ -805,7 +855,8 @@ impl Estimator {
                 Some(t) => t.sigma(j).powi(2) / self.p0,
                 None if exact => {
                     let (g, len) = self.gradient_slots(i);
-                    identifiability::prior_share(&self.covariance, n, prior_variance, &g[..len])
+                    let prior = &self.prior_variances[..n];
+                    identifiability::prior_share(&self.covariance, n, prior, &g[..len])
                 }
                 None => 0.0,
             };

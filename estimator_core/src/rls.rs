@@ -54,9 +54,12 @@ pub struct RlsN<const P: usize, const R: usize> {
     /// windup guard: bound on every variance P_ii, 1e3 p0 / lambda
     variance_cap: f64,
     p0: f64,
-    /// the variance every parameter would have with no data since the last reset:
-    /// `min(p0 lambda^-N, cap)` after N updates (the prior, forgotten like the data)
+    /// the variance a parameter of unit prior scale would have with no data since the last
+    /// reset: `p0 lambda^-N` after N updates (the prior, forgotten like the data), bounded
+    /// by `cap / min(prior_scale)`
     prior_variance: f64,
+    /// P0 = p0 diag(prior_scale) (1 unless set by [`RlsN::scale_prior`])
+    prior_scale: [f64; P],
     /// theta before the update in progress, restored if the update breaks down
     theta_before: [f64; P],
     covariance_resets: u64,
@@ -105,6 +108,7 @@ impl<const P: usize, const R: usize> RlsN<P, R> {
             variance_cap: 0.0,
             p0,
             prior_variance: p0,
+            prior_scale: [1.0; P],
             theta_before: [0.0; P],
             covariance_resets: 0,
             scale: [1.0; P],
@@ -123,6 +127,7 @@ impl<const P: usize, const R: usize> RlsN<P, R> {
         self.n = theta0.len();
         self.theta = [0.0; P];
         self.theta[..self.n].copy_from_slice(theta0);
+        self.prior_scale = [1.0; P];
         self.reset_covariance(p0);
         self.variance_cap = WINDUP_CAP_FACTOR * p0 / self.forgetting;
         self.p0 = p0;
@@ -133,8 +138,32 @@ impl<const P: usize, const R: usize> RlsN<P, R> {
     fn reset_covariance(&mut self, p0: f64) {
         self.u = SMatrix::<f64, P, P>::identity();
         self.d = [0.0; P];
-        self.d[..self.n].fill(p0);
+        for j in 0..self.n {
+            self.d[j] = p0 * self.prior_scale[j];
+        }
         self.prior_variance = p0;
+    }
+
+    /// Right after [`RlsN::reset`]: P0 = p0 diag(scale) instead of p0 I (a prior scaled to
+    /// the parameters' units, e.g. `identifiability` for an unknown CoM). Also the covariance
+    /// a numerical breakdown resets to.
+    pub fn scale_prior(&mut self, scale: &[f64]) {
+        self.prior_scale[..self.n].copy_from_slice(&scale[..self.n]);
+        self.reset_covariance(self.p0);
+    }
+
+    /// The prior scale of unknown j (P0_jj / p0).
+    pub fn prior_scale(&self, j: usize) -> f64 {
+        self.prior_scale[j]
+    }
+
+    /// The largest growth of the unit-scale prior variance: past it every scaled prior
+    /// variance is at the windup cap.
+    fn growth_cap(&self) -> f64 {
+        let least = self.prior_scale[..self.n]
+            .iter()
+            .fold(1.0f64, |m, &s| m.min(s));
+        self.variance_cap / least
     }
 
     pub fn len(&self) -> usize {
@@ -159,10 +188,10 @@ impl<const P: usize, const R: usize> RlsN<P, R> {
         self.p0
     }
 
-    /// The variance each parameter would have if no data had come in since P was last set to
-    /// `p0 I`: `min(p0 lambda^-N, cap)` after N updates (the windup cap bounds it like P).
-    pub fn prior_variance(&self) -> f64 {
-        self.prior_variance
+    /// The variance unknown j would have if no data had come in since P was last set to P0:
+    /// `min(P0_jj lambda^-N, cap)` after N updates (the windup cap bounds it like P).
+    pub fn prior_variance(&self, j: usize) -> f64 {
+        (self.prior_variance * self.prior_scale[j]).min(self.variance_cap)
     }
 
     /// The factors of `P = U D U'`: U unit upper triangular (strict upper part of the leading
@@ -300,7 +329,7 @@ impl<const P: usize, const R: usize> RlsN<P, R> {
         for j in 0..n {
             self.d[j] *= inv_lambda;
         }
-        self.prior_variance = (self.prior_variance * inv_lambda).min(self.variance_cap);
+        self.prior_variance = (self.prior_variance * inv_lambda).min(self.growth_cap());
         let mut capped = false;
         for i in 0..n {
             let v = self.variance(i);
@@ -375,11 +404,8 @@ impl<const P: usize, const R: usize> RlsN<P, R> {
         }
     }
 
-    /// Restores a state written by [`Rls::state`]: `u` is the n x n block column-major;
-    /// `rows` the equations per update. [`RlsN::prior_variance`] is not saved: it follows from
-    /// the forgetting-weighted count, `weight = rows (1 - lambda^N) / (1 - lambda)` after N
-    /// updates (exact unless a numerical breakdown reset P in between, which is rare and only
-    /// shifts the excitation flags, never the estimates).
+    /// Restores a state written by [`Rls::state`]: `u` is the n x n block column-major; then
+    /// [`RlsN::restore_prior`].
     pub fn restore(
         &mut self,
         theta: &[f64],
@@ -387,7 +413,6 @@ impl<const P: usize, const R: usize> RlsN<P, R> {
         d: &[f64],
         residual_variance: f64,
         weight: f64,
-        rows: usize,
     ) {
         let n = theta.len();
         self.n = n;
@@ -402,6 +427,17 @@ impl<const P: usize, const R: usize> RlsN<P, R> {
         self.d[..n].copy_from_slice(d);
         self.residual_variance = residual_variance;
         self.weight = weight;
+    }
+
+    /// After [`RlsN::restore`]: the prior's scale (as given to [`RlsN::scale_prior`]) and its
+    /// forgotten variance, which a checkpoint does not carry: it follows from the
+    /// forgetting-weighted count, `weight = rows (1 - lambda^N) / (1 - lambda)` after N updates
+    /// of `rows` equations (exact unless a numerical breakdown reset P in between, which is
+    /// rare and only shifts the excitation flags, never the estimates).
+    pub fn restore_prior(&mut self, rows: usize, prior_scale: &[f64]) {
+        let (n, weight) = (self.n, self.weight);
+        self.prior_scale = [1.0; P];
+        self.prior_scale[..n].copy_from_slice(&prior_scale[..n]);
         let lambda = self.forgetting;
         self.prior_variance = if lambda >= 1.0 || rows == 0 {
             self.p0
@@ -409,9 +445,9 @@ impl<const P: usize, const R: usize> RlsN<P, R> {
             // lambda^N from the weight; at or below 0 the prior is long forgotten (at the cap)
             let decay = 1.0 - weight * (1.0 - lambda) / rows as f64;
             if decay > 0.0 {
-                (self.p0 / decay).min(self.variance_cap)
+                (self.p0 / decay).min(self.growth_cap())
             } else {
-                self.variance_cap
+                self.growth_cap()
             }
         };
     }

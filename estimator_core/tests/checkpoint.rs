@@ -50,8 +50,8 @@ fn resume_bit_identically(model: &shared_types::ModelFile) {
             assert_eq!(original.sigmas(), restored.sigmas());
             assert_eq!(original.not_excited_mask(), restored.not_excited_mask());
             let (a, b) = (
-                original.rls().prior_variance(),
-                restored.rls().prior_variance(),
+                original.rls().prior_variance(0),
+                restored.rls().prior_variance(0),
             );
             assert!(
                 (a - b).abs() <= 1e-9 * a,

@@ -2,9 +2,9 @@
 //! Newton-Euler simulator: the paper's capture scenarios with the outmost arm's mass, izz and
 //! CoM all unknown after the capture, the guess being the arm's pre-capture CoM (1, 0) m, far
 //! from the lumped CoM (2.5, 0.8) m. Noise-free: every reported parameter within 0.1 % of the
-//! truth by the end; within 1 % from 5 s after the capture on where the motion informs the
-//! parameters that fast (cases II/III); in the paper's Fig. 2 runs (0.5 N m on joint 1 only)
-//! it takes 6 s (medium) and 10 s (heavy), the CoM known being no faster there.
+//! truth by the end; within 1 % from 5 s after the capture (in the paper's Fig. 2 runs, 0.5 N m
+//! on joint 1 only, since the restart prior is scaled to the body's size for an unknown CoM:
+//! `Estimator` `prior_scales_for`; with `p0 I` it took 6 s medium and 10 s heavy).
 
 use estimator_core::Estimator;
 use sensor_sim::{Scenario, SimOutput, Simulator};
@@ -42,15 +42,18 @@ fn com_unknown(sc: &Scenario) -> ModelFile {
 }
 
 /// Worst relative error of every reported parameter over `t >= from`, and at the last sample;
-/// the not-excited mask at the end (`identifiability`).
-fn errors(sc: &Scenario, model: &ModelFile, from: f64) -> (Vec<(String, f64, f64)>, u64) {
+/// the not-excited mask at the end (`identifiability`); the last t with a non-physical body.
+fn errors(sc: &Scenario, model: &ModelFile, from: f64) -> (Vec<(String, f64, f64)>, u64, f64) {
     let mut est = Estimator::new(model).unwrap();
     let ids = est.reported_params().to_vec();
     let mut worst = vec![0.0f64; ids.len()];
     let mut last = vec![0.0f64; ids.len()];
+    let mut non_physical = f64::NEG_INFINITY;
     for o in Simulator::new(sc).unwrap() {
         let SimOutput { sample, truth } = o.unwrap();
-        est.step(&sample).unwrap();
+        if est.step(&sample).unwrap().non_physical > 0 {
+            non_physical = sample.t;
+        }
         for (j, id) in ids.iter().enumerate() {
             let want = truth.value(*id);
             last[j] = ((est.estimates()[j] - want) / want).abs();
@@ -64,15 +67,15 @@ fn errors(sc: &Scenario, model: &ModelFile, from: f64) -> (Vec<(String, f64, f64
         .enumerate()
         .map(|(j, id)| (model.robot.param_name(*id).to_string(), worst[j], last[j]))
         .collect();
-    (errors, est.not_excited_mask())
+    (errors, est.not_excited_mask(), non_physical)
 }
 
 /// Asserts every reported parameter within `settle_tol` from `settle_from` on and within
-/// `end_tol` at the last sample (relative errors).
-fn check(name: &str, settle_from: f64, settle_tol: f64, end_tol: f64) {
+/// `end_tol` at the last sample (relative errors); returns the last t with a non-physical body.
+fn check(name: &str, settle_from: f64, settle_tol: f64, end_tol: f64) -> f64 {
     let sc = scenario(name);
     let model = com_unknown(&sc);
-    let (errors, not_excited) = errors(&sc, &model, settle_from);
+    let (errors, not_excited, non_physical) = errors(&sc, &model, settle_from);
     // every parameter excited at the end, except in the heavy Fig. 2 run: 0.5 N m on joint 1
     // barely moves the arm + 3800 kg debris, and from ~46 s on the data held (lambda = 0.99)
     // on link4's mass, izz and CoM carry no more information than the forgotten prior at the
@@ -104,10 +107,12 @@ fn check(name: &str, settle_from: f64, settle_tol: f64, end_tol: f64) {
             last * 100.0
         );
     }
+    non_physical
 }
 
 /// Cases II/III (captured from t = 0, all joints at 2 deg/s): measured worst from 5 s on
-/// 0.020 % (medium link4.izz) and 0.00027 % (heavy); at 10 s <= 3.6e-8 (relative).
+/// 0.0011 % (medium link4.izz) and 0.000026 % (heavy); at 10 s <= 3.5e-9 (relative). (With
+/// the `p0 I` prior: 0.020 % and 0.00027 %.)
 #[test]
 fn post_capture_cases_with_the_debris_com_unknown() {
     check("case2_postcapture_medium", 5.0, 1e-3, 1e-6);
@@ -115,21 +120,26 @@ fn post_capture_cases_with_the_debris_com_unknown() {
 }
 
 /// Paper Fig. 2 process, capture at 30 s, 0.5 N m on joint 1 only and the base's fuel burn over
-/// 30-32 s. The motion, not the CoM, sets the pace here: with the CoM known the worst error 5 s
-/// after the capture is already 0.15 % (medium) and 14.6 % (heavy link4.izz). With it unknown,
-/// measured: medium link4.izz 1.19 % at 35 s, 0.29 % from 36 s, <= 0.0032 % from 40 s; at the end
-/// 1.5e-14 (relative).
+/// 30-32 s. With the CoM known the worst error 5 s after the capture is 0.15 % (medium) and
+/// 14.6 % (heavy link4.izz). With it unknown and the restart prior scaled to the body's size,
+/// measured: medium 0.133 % (base.mass) at 35 s, all < 1 % from 3.0 s after the capture,
+/// <= 8.6e-4 % from 40 s, at the end 1.6e-14 (relative); non-physical until 31.19 s (with
+/// `p0 I`: 1.22 % link4.izz at 35 s, non-physical until 31.87 s).
 #[test]
 fn full_capture_medium_with_the_debris_com_unknown() {
-    check("full_capture_medium", 36.0, 1e-2, 1e-11);
-    check("full_capture_medium", 40.0, 2e-4, 1e-11);
+    let non_physical = check("full_capture_medium", 35.0, 1e-2, 1e-11);
+    assert!(non_physical < 31.5, "non-physical until {non_physical} s");
+    check("full_capture_medium", 40.0, 2e-5, 1e-11);
 }
 
-/// Heavy debris: measured 47 % (link4.izz) at 35 s, 1.9 % from 38 s, <= 0.35 % from 40 s;
-/// at the end <= 6.0e-6 (link4.izz, relative).
+/// Heavy debris: measured 0.979 % (link4.com_y) at 35 s, <= 0.034 % from 40 s; at the end
+/// <= 7.7e-7 (relative); non-physical until 32.40 s (with `p0 I`: 48 % link4.izz at 35 s,
+/// 0.35 % from 40 s, 6.0e-6 at the end, non-physical until 33.82 s).
 #[test]
 fn full_capture_heavy_with_the_debris_com_unknown() {
-    check("full_capture_heavy", 40.0, 1e-2, 2e-5);
+    let non_physical = check("full_capture_heavy", 35.0, 1e-2, 2e-6);
+    assert!(non_physical < 32.6, "non-physical until {non_physical} s");
+    check("full_capture_heavy", 40.0, 5e-4, 2e-6);
 }
 
 /// The shipped scenario of that run (`deploy/scenarios/full_capture_heavy_com_unknown.toml`)
