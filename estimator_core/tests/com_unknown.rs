@@ -77,9 +77,9 @@ fn check(name: &str, settle_from: f64, settle_tol: f64, end_tol: f64) -> f64 {
     let model = com_unknown(&sc);
     let (errors, not_excited, non_physical) = errors(&sc, &model, settle_from);
     // every parameter excited at the end, except in the heavy Fig. 2 run: 0.5 N m on joint 1
-    // barely moves the arm + 3800 kg debris, and from ~46 s on the data held (lambda = 0.99)
+    // barely moves the arm + 3800 kg debris, and from ~44 s on the data held (lambda = 0.99)
     // on link4's mass, izz and CoM carry no more information than the forgotten prior at the
-    // windup cap (prior share 0.5-1.2, measured), although exact data keep them within 6e-6
+    // windup cap (measured), although exact data keep them within 7.7e-7
     let allowed = if name == "full_capture_heavy" {
         !0b11 // base.mass, base.izz are the first two reported parameters
     } else {
