@@ -11,10 +11,26 @@ use estimator_core::{Estimator, Phase};
 
 #[test]
 fn restored_estimator_continues_bit_identically_before_and_after_capture() {
+    // with link3's CoM unknown after the capture: its RLS prior is scaled to the body's size
+    // (not in the checkpoint, re-derived on restore)
+    let com = common::MODEL
+        .replace(
+            "estimate = [\"base.mass\", \"base.izz\", \"link3.mass\", \"link3.izz\"]",
+            "estimate = [\"base.mass\", \"base.izz\", \"link3.mass\", \"link3.izz\", \
+         \"link3.com_x\", \"link3.com_y\"]",
+        )
+        // a guess 0.6 m off, 1.53 m from the origin: L^2 = 2.34
+        .replace(
+            "com = { \"link3\" = [0.9, 0.3] }",
+            "com = { \"link3\" = [1.5, 0.3] }",
+        );
+    assert!(com.contains("[1.5, 0.3]"));
+    let com = shared_types::ModelFile::parse(&com, std::path::Path::new("com.toml")).unwrap();
     for model in [
         common::model(),
         common::model_with_prefilter(),
         common::model_with_noise(),
+        com,
     ] {
         resume_bit_identically(&model);
     }
@@ -43,20 +59,29 @@ fn resume_bit_identically(model: &shared_types::ModelFile) {
         assert_eq!(c.tick, cut as u64 - 1);
         assert_eq!(restored.phase(), original.phase());
         assert_eq!(restored.phase() == Phase::PostCapture, cut > 1500);
+        let com_unknown = restored
+            .unknown()
+            .iter()
+            .any(|&c| shared_types::ParamId::from_index(c).param.is_com());
+        let scaled = (0..restored.rls().len()).any(|j| restored.rls().prior_scale(j) != 1.0);
+        assert_eq!(scaled, com_unknown && model.estimator.noise.is_none());
         for s in &samples[cut..] {
             original.step(s).unwrap();
             restored.step(s).unwrap();
             assert_eq!(original.estimates(), restored.estimates());
             assert_eq!(original.sigmas(), restored.sigmas());
             assert_eq!(original.not_excited_mask(), restored.not_excited_mask());
-            let (a, b) = (
-                original.rls().prior_variance(0),
-                restored.rls().prior_variance(0),
-            );
-            assert!(
-                (a - b).abs() <= 1e-9 * a,
-                "cut {cut}: prior variance {a} vs {b}"
-            );
+            for j in 0..original.rls().len() {
+                let (a, b) = (
+                    original.rls().prior_variance(j),
+                    restored.rls().prior_variance(j),
+                );
+                assert!(
+                    (a - b).abs() <= 1e-9 * a,
+                    "cut {cut}: prior variance {a} vs {b}"
+                );
+                assert_eq!(original.rls().prior_scale(j), restored.rls().prior_scale(j));
+            }
         }
     }
 }
