@@ -9,8 +9,9 @@ use std::fmt;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
-/// A parameter whose variance never fell below this share of the prior's p0 in a phase was not
-/// excited: the data carried less information on it than the prior.
+/// A parameter whose variance the prior accounted for at least this share of throughout a phase
+/// (`identifiability::prior_share`) was not excited: the data carried less information on it
+/// than the prior.
 pub const EXCITATION_SHARE: f64 = crate::identifiability::NOT_EXCITED_SHARE;
 
 /// Non-physical estimates are worth a warning when they are in the last row, or in more than
@@ -62,7 +63,8 @@ pub enum OfflineWarning {
     /// Runs of the gripper bit shorter than `gripper_debounce_samples` before the capture:
     /// ignored (no capture), but the log's gripper signal is suspect.
     GripperGlitches { count: u64, debounce: u32 },
-    /// In `phase`, these parameters' variance never fell below [`EXCITATION_SHARE`] of p0.
+    /// In `phase`, the prior's share of these parameters' variance
+    /// (`Estimator::prior_share`) never fell below [`EXCITATION_SHARE`].
     NotExcited {
         phase: Phase,
         params: Vec<String>,
@@ -111,8 +113,9 @@ impl fmt::Display for OfflineWarning {
                 }
                 write!(
                     f,
-                    "the variance of {} never fell below {EXCITATION_SHARE} of the prior's p0 \
-                     (the data carried less information than the prior): {} the prior guess",
+                    "the prior's share of the variance of {} never fell below \
+                     {EXCITATION_SHARE} (the data carried less information than the prior, \
+                     forgotten like them): {} the prior guess",
                     params.join(", "),
                     if params.len() == 1 {
                         "its estimate is close to"
@@ -322,36 +325,38 @@ pub fn estimate_log<R: std::io::BufRead>(
     })
 }
 
-/// Per phase, the smallest variance share of p0 each estimated parameter reached.
+/// Per phase, which parameters were estimated and which of them the data ever informed more
+/// than the prior (`Estimator::prior_dominated_mask` clear at some sample).
 struct Excitation {
-    least: Vec<Option<f64>>,
+    estimated: Vec<bool>,
+    informed: Vec<bool>,
     warnings: Vec<OfflineWarning>,
 }
 
 impl Excitation {
     fn new(n: usize) -> Self {
         Excitation {
-            least: vec![None; n],
+            estimated: vec![false; n],
+            informed: vec![false; n],
             warnings: Vec::new(),
         }
     }
 
     fn take(&mut self, estimator: &Estimator) {
-        for (i, least) in self.least.iter_mut().enumerate() {
-            if let Some(share) = estimator.prior_share(i) {
-                *least = Some(least.map_or(share, |l: f64| l.min(share)));
+        let dominated = estimator.prior_dominated_mask();
+        for i in 0..self.estimated.len() {
+            if estimator.is_estimated(i) {
+                self.estimated[i] = true;
+                self.informed[i] |= i >= 64 || dominated >> i & 1 == 0;
             }
         }
     }
 
     fn end_phase(&mut self, phase: Phase, names: &[String]) {
-        let estimated = self.least.iter().filter(|l| l.is_some()).count();
-        let params: Vec<String> = self
-            .least
-            .iter()
-            .zip(names)
-            .filter(|(l, _)| l.is_some_and(|l| l.is_nan() || l >= EXCITATION_SHARE))
-            .map(|(_, n)| n.clone())
+        let estimated = self.estimated.iter().filter(|&&e| e).count();
+        let params: Vec<String> = (0..names.len())
+            .filter(|&i| self.estimated[i] && !self.informed[i])
+            .map(|i| names[i].clone())
             .collect();
         if !params.is_empty() {
             self.warnings.push(OfflineWarning::NotExcited {
@@ -360,6 +365,7 @@ impl Excitation {
                 params,
             });
         }
-        self.least.fill(None);
+        self.estimated.fill(false);
+        self.informed.fill(false);
     }
 }

@@ -14,7 +14,7 @@ use crate::identifiability;
 use crate::noise::{BiasCompensation, EquationNoise};
 use crate::prefilter::Prefilter;
 use crate::regressor::{KnownUnknownSplit, Regressor, RegressorMatrix};
-use crate::rls::Rls;
+use crate::rls::{Covariance, Rls};
 use crate::state::EstimatorState;
 use crate::trajectory::TrajectoryEstimator;
 use shared_types::{
@@ -158,6 +158,19 @@ pub struct Estimator {
     body_slots: Vec<[Option<usize>; 4]>,
     estimates: Vec<f64>,
     sigmas: Vec<f64>,
+    /// bit i: the prior's share of reported parameter i's variance is at least
+    /// `identifiability::NOT_EXCITED_SHARE` (the information test alone)
+    prior_dominated: u64,
+    /// bit i: reported parameter i is not excited (`identifiability`)
+    not_excited: u64,
+    /// workspace: the RLS's P for the excitation test
+    covariance: Covariance,
+    /// workspace: each unknown's prior variance, forgotten (`Rls::prior_variance`)
+    prior_variances: [f64; MAX_PARAMS],
+    /// the regressor's first-moment columns are needed: a CoM is unknown, a known first
+    /// moment is not 0, or the prefilter filters every column (its state is checkpointed);
+    /// else they only multiply a known 0 and are skipped (`Regressor::build_known_coms`)
+    first_moments: bool,
 }
 
 impl Estimator {
@@ -247,9 +260,15 @@ impl Estimator {
             sigmas: vec![0.0; reported.len()],
             reported_slot: vec![None; reported.len()],
             body_slots: vec![[None; 4]; reported.len()],
+            prior_dominated: 0,
+            not_excited: 0,
+            covariance: Covariance::zeros(),
+            prior_variances: [0.0; MAX_PARAMS],
+            first_moments: true,
             reported,
         };
         est.locate_reported();
+        est.rls.scale_prior(&est.prior_scales());
         est.publish();
         Ok(est)
     }
@@ -318,27 +337,62 @@ impl Estimator {
         &self.sigmas
     }
 
-    /// For each reported parameter estimated in the current phase, its variance as a share of
-    /// the prior's `p0` (1 before any data; much less once the data inform it); None while it
-    /// is held known. With `[estimator.noise]` the variance of the reported (compensated)
-    /// estimate, else that of the RLS's P.
+    /// For each reported parameter estimated in the current phase, the prior's share of its
+    /// variance (`identifiability::prior_share`: 1 before any data or while the data leave it
+    /// in an unexcited combination, ~0 once they dominate); None while it is held known. With
+    /// `method = "trajectory"` its variance over p0.
+    /// Computed on demand (the full P, O(n^3)); the tick path tests a bound first (see
+    /// [`Estimator::prior_dominated_mask`]).
     pub fn prior_share(&self, reported: usize) -> Option<f64> {
-        self.reported_slot[reported].map(|j| match (&self.trajectory, self.noise.as_deref()) {
-            (Some(t), _) => t.sigma(j).powi(2) / self.p0,
-            (None, None) => self.rls.variance(j) / self.p0,
-            (None, Some((_, bc))) => bc.covariance()[(j, j)] / self.p0,
-        })
+        let j = self.reported_slot[reported]?;
+        if let Some(t) = &self.trajectory {
+            return Some(t.sigma(j).powi(2) / self.p0);
+        }
+        let (g, len) = self.gradient_slots(reported);
+        let p = self.rls.covariance();
+        let n = self.split.unknown().len();
+        let prior: Vec<f64> = (0..n).map(|k| self.rls.prior_variance(k)).collect();
+        Some(identifiability::prior_share(&p, n, &prior, &g[..len]))
     }
 
-    /// Bit i set: reported parameter i is estimated in this phase but not yet excited (its
-    /// prior share is at least `identifiability::NOT_EXCITED_SHARE`).
+    /// Reported parameter i is estimated in the current phase (not held known).
+    pub fn is_estimated(&self, reported: usize) -> bool {
+        self.reported_slot[reported].is_some()
+    }
+
+    /// Bit i set: reported parameter i is estimated now and the prior's share of its variance
+    /// is at least `identifiability::NOT_EXCITED_SHARE` (or not a number): the information
+    /// half of [`Estimator::not_excited_mask`].
+    pub fn prior_dominated_mask(&self) -> u64 {
+        self.prior_dominated
+    }
+
+    /// Bit i set: reported parameter i is estimated in this phase but not excited
+    /// (`identifiability`): its prior share is at least `identifiability::NOT_EXCITED_SHARE`,
+    /// or its relative 1-sigma above `identifiability::NOT_DETERMINED_SIGMA`.
     pub fn not_excited_mask(&self) -> u64 {
-        (0..self.reported.len().min(64))
-            .filter(|&i| {
-                self.prior_share(i)
-                    .is_some_and(|s| s.is_nan() || s >= identifiability::NOT_EXCITED_SHARE)
+        self.not_excited
+    }
+
+    /// The combinations of the current unknowns that the data inform no more than the prior
+    /// (`identifiability::unexcited_combinations`), as (unknown's theta column, coefficient)
+    /// lists; empty with `method = "trajectory"`. Allocates: for reports and tests.
+    pub fn unexcited_combinations(&self) -> Vec<(f64, Vec<(usize, f64)>)> {
+        if self.trajectory.is_some() {
+            return Vec::new();
+        }
+        let unknown = self.split.unknown();
+        let p = self.rls.covariance();
+        let prior: Vec<f64> = (0..unknown.len())
+            .map(|k| self.rls.prior_variance(k))
+            .collect();
+        identifiability::unexcited_combinations(&p, unknown.len(), &prior)
+            .into_iter()
+            .map(|c| {
+                let dir = unknown.iter().copied().zip(c.direction).collect();
+                (c.prior_share, dir)
             })
-            .fold(0, |m, i| m | 1 << i)
+            .collect()
     }
 
     /// Every parameter's value in use, in regressor column order, barycentric about the
@@ -383,6 +437,8 @@ impl Estimator {
             c.residual_variance,
             c.weight,
         );
+        let scale = self.prior_scales();
+        self.rls.restore_prior(self.robot.n_dof(), &scale);
         let (n_dof, n_params) = (self.robot.n_dof(), self.robot.n_params());
         if let Some(f) = &mut self.prefilter {
             f.restore(c.prefilter_primed, &c.prefilter, n_dof, n_params);
@@ -442,7 +498,7 @@ impl Estimator {
                         captured_now: false,
                         covariance_reset: false,
                         non_physical: self.non_physical(),
-                        not_excited: self.not_excited_mask().count_ones() as usize,
+                        not_excited: self.not_excited.count_ones() as usize,
                         gripper_pending: true,
                     });
                 }
@@ -463,7 +519,7 @@ impl Estimator {
                 self.theta[c] = t.theta()[c];
             }
             // the a-priori prediction error of eq. 31 at the estimates, for the report
-            self.regressor.build(&self.geometry, s);
+            self.build_regressor(s);
             self.split.apply(
                 &self.regressor,
                 &self.theta,
@@ -485,11 +541,11 @@ impl Estimator {
                 captured_now,
                 covariance_reset: false,
                 non_physical: self.non_physical(),
-                not_excited: self.not_excited_mask().count_ones() as usize,
+                not_excited: self.not_excited.count_ones() as usize,
                 gripper_pending: false,
             });
         }
-        self.regressor.build(&self.geometry, s);
+        self.build_regressor(s);
         self.tau = s.tau;
         if let Some(f) = &mut self.prefilter {
             let (n_dof, n_params) = (self.regressor.n_dof(), self.regressor.n_params());
@@ -546,10 +602,60 @@ impl Estimator {
             residual_norm: update.innovation_norm,
             captured_now,
             covariance_reset: update.covariance_reset,
-            not_excited: self.not_excited_mask().count_ones() as usize,
+            not_excited: self.not_excited.count_ones() as usize,
             non_physical: self.non_physical(),
             gripper_pending: false,
         })
+    }
+
+    /// The RLS prior's scale per unknown (P0 = p0 diag(scale)): 1, except for a body whose CoM
+    /// is unknown, where the prior is that of a point mass of unknown size anywhere within the
+    /// body's size `L = max(|joint|, |CoM reference|)` of the reference point: `h = m d`,
+    /// `izz_r ~ m |d|^2`, so variances p0 for m, `p0 L^2` for h and `p0 L^4` for izz_r. With
+    /// `p0 I` instead the data's first informed directions move m and h in raw units while
+    /// izz_r stays at its guess, which leaves the restarted body non-physical for seconds
+    /// (`m izz_r < |h|^2`; docs/RESULTS.md). With `[estimator.noise]` the prior stays p0 I.
+    fn prior_scales_for(&self, split: &KnownUnknownSplit, g: &Geometry) -> [f64; MAX_PARAMS] {
+        let mut scale = [1.0; MAX_PARAMS];
+        if self.noise.is_some() {
+            // the bias compensation models the prior as p0 I (`noise`): kept
+            return scale;
+        }
+        let unknown = split.unknown();
+        for (j, &c) in unknown.iter().enumerate() {
+            let id = ParamId::from_index(c);
+            let k = id.body;
+            let com_unknown = unknown.iter().any(|&u| {
+                ParamId::from_index(u).body == k && ParamId::from_index(u).param.is_com()
+            });
+            if !com_unknown {
+                continue;
+            }
+            let norm = |v: [f64; 2]| v[0].hypot(v[1]);
+            let l2 = norm(g.joint[k]).max(norm(g.com[k])).powi(2);
+            if l2 > 0.0 && l2.is_finite() {
+                scale[j] = match id.param {
+                    BodyParam::Mass => 1.0,
+                    BodyParam::Izz => l2 * l2,
+                    BodyParam::ComX | BodyParam::ComY => l2,
+                };
+            }
+        }
+        scale
+    }
+
+    fn prior_scales(&self) -> [f64; MAX_PARAMS] {
+        self.prior_scales_for(&self.split, &self.geometry)
+    }
+
+    /// Y for the sample, without the first-moment columns when they only multiply a known 0
+    /// (the same estimates, bit for bit: `KnownUnknownSplit::apply` skips them then).
+    fn build_regressor(&mut self, s: &Sample) {
+        if self.first_moments {
+            self.regressor.build(&self.geometry, s);
+        } else {
+            self.regressor.build_known_coms(&self.geometry, s);
+        }
     }
 
     fn validate(&self, s: &Sample) -> Result<(), StepError> {
@@ -607,6 +713,8 @@ impl Estimator {
             theta_u[j] = self.theta[c];
         }
         self.rls.reset(&theta_u[..n], self.p0);
+        self.rls
+            .scale_prior(&self.prior_scales_for(&self.split, &self.geometry));
         if let Some((_, bc)) = self.noise.as_deref_mut() {
             // a held parameter given a restart value is held at that value, not at its estimate
             let restarted: heapless::Vec<usize, MAX_PARAMS> =
@@ -624,8 +732,16 @@ impl Estimator {
         self.locate_reported();
     }
 
-    /// Where each reported parameter sits among the current unknowns (after the split changed).
+    /// Where each reported parameter sits among the current unknowns (after the split changed),
+    /// and whether the first-moment columns are needed.
     fn locate_reported(&mut self) {
+        let theta = &self.theta;
+        let known_zero = (0..self.robot.n_bodies()).all(|k| {
+            let [_, _, hx, hy] = barycentric::columns(k);
+            theta[hx] == 0.0 && theta[hy] == 0.0
+        });
+        self.first_moments =
+            self.split.has_unknown_com() || self.prefilter.is_some() || !known_zero;
         let unknown = self.split.unknown();
         let slot_of = |col: usize| unknown.iter().position(|&u| u == col);
         for (i, id) in self.reported.iter().enumerate() {
@@ -681,6 +797,84 @@ impl Estimator {
                     v.max(0.0).sqrt()
                 }
             };
+        }
+        self.update_excitation();
+    }
+
+    /// The excitation test of every reported parameter (`identifiability`), after `publish`
+    /// computed the sigmas. The prior's share of any combination is at most
+    /// `lambda_max(P) / p_prior <= trace(P) / p_prior`; while that bound is below
+    /// `NOT_EXCITED_SHARE` (once the data dominate) no share can reach it and the full P
+    /// (O(n^3)) is not formed.
+    fn update_excitation(&mut self) {
+        let n = self.split.unknown().len();
+        for j in 0..n {
+            self.prior_variances[j] = self.rls.prior_variance(j);
+        }
+        let exact = self.trajectory.is_none() && {
+            let trace: f64 = (0..n)
+                .map(|j| self.rls.variance(j) / self.prior_variances[j])
+                .sum();
+            trace.is_nan() || trace >= identifiability::NOT_EXCITED_SHARE
+        };
+        if exact {
+            self.rls.covariance_into(&mut self.covariance);
+        }
+        let (mut dominated, mut mask) = (0u64, 0u64);
+        for i in 0..self.reported.len().min(64) {
+            let Some(j) = self.reported_slot[i] else {
+                continue;
+            };
+            let share = match &self.trajectory {
+                Some(t) => t.sigma(j).powi(2) / self.p0,
+                None if exact => {
+                    let (g, len) = self.gradient_slots(i);
+                    let prior = &self.prior_variances[..n];
+                    identifiability::prior_share(&self.covariance, n, prior, &g[..len])
+                }
+                None => 0.0,
+            };
+            let scale = self.scale_of(i);
+            let sigma = self.sigmas[i];
+            let undetermined = scale > 0.0
+                && (sigma.is_nan() || sigma > identifiability::NOT_DETERMINED_SIGMA * scale);
+            let prior = share.is_nan() || share >= identifiability::NOT_EXCITED_SHARE;
+            if prior {
+                dominated |= 1 << i;
+            }
+            if prior || undetermined {
+                mask |= 1 << i;
+            }
+        }
+        self.prior_dominated = dominated;
+        self.not_excited = mask;
+    }
+
+    /// The gradient of reported parameter i over the current unknowns of its body, as
+    /// (slot, coefficient) pairs (the leading `len` of the array).
+    fn gradient_slots(&self, i: usize) -> ([(usize, f64); 4], usize) {
+        let grad = barycentric::reported_gradient(&self.theta, self.reported[i]);
+        let mut g = [(0, 0.0); 4];
+        let mut len = 0;
+        for (slot, &a) in self.body_slots[i].iter().zip(&grad) {
+            if let (Some(slot), true) = (slot, a != 0.0) {
+                g[len] = (*slot, a);
+                len += 1;
+            }
+        }
+        (g, len)
+    }
+
+    /// The scale of reported parameter i for its relative sigma: |value| for a mass or izz,
+    /// the body's size `max(|joint|, |CoM reference|)` for a CoM coordinate.
+    fn scale_of(&self, i: usize) -> f64 {
+        let id = self.reported[i];
+        if id.param.is_com() {
+            let k = id.body;
+            let norm = |v: [f64; 2]| v[0].hypot(v[1]);
+            norm(self.geometry.joint[k]).max(norm(self.geometry.com[k]))
+        } else {
+            self.estimates[i].abs()
         }
     }
 }

@@ -54,6 +54,12 @@ pub struct RlsN<const P: usize, const R: usize> {
     /// windup guard: bound on every variance P_ii, 1e3 p0 / lambda
     variance_cap: f64,
     p0: f64,
+    /// the variance a parameter of unit prior scale would have with no data since the last
+    /// reset: `p0 lambda^-N` after N updates (the prior, forgotten like the data), bounded
+    /// by `cap / min(prior_scale)`
+    prior_variance: f64,
+    /// P0 = p0 diag(prior_scale) (1 unless set by [`RlsN::scale_prior`])
+    prior_scale: [f64; P],
     /// theta before the update in progress, restored if the update breaks down
     theta_before: [f64; P],
     covariance_resets: u64,
@@ -101,6 +107,8 @@ impl<const P: usize, const R: usize> RlsN<P, R> {
             forgetting,
             variance_cap: 0.0,
             p0,
+            prior_variance: p0,
+            prior_scale: [1.0; P],
             theta_before: [0.0; P],
             covariance_resets: 0,
             scale: [1.0; P],
@@ -119,6 +127,7 @@ impl<const P: usize, const R: usize> RlsN<P, R> {
         self.n = theta0.len();
         self.theta = [0.0; P];
         self.theta[..self.n].copy_from_slice(theta0);
+        self.prior_scale = [1.0; P];
         self.reset_covariance(p0);
         self.variance_cap = WINDUP_CAP_FACTOR * p0 / self.forgetting;
         self.p0 = p0;
@@ -129,7 +138,32 @@ impl<const P: usize, const R: usize> RlsN<P, R> {
     fn reset_covariance(&mut self, p0: f64) {
         self.u = SMatrix::<f64, P, P>::identity();
         self.d = [0.0; P];
-        self.d[..self.n].fill(p0);
+        for j in 0..self.n {
+            self.d[j] = p0 * self.prior_scale[j];
+        }
+        self.prior_variance = p0;
+    }
+
+    /// Right after [`RlsN::reset`]: P0 = p0 diag(scale) instead of p0 I (a prior scaled to
+    /// the parameters' units, e.g. `identifiability` for an unknown CoM). Also the covariance
+    /// a numerical breakdown resets to.
+    pub fn scale_prior(&mut self, scale: &[f64]) {
+        self.prior_scale[..self.n].copy_from_slice(&scale[..self.n]);
+        self.reset_covariance(self.p0);
+    }
+
+    /// The prior scale of unknown j (P0_jj / p0).
+    pub fn prior_scale(&self, j: usize) -> f64 {
+        self.prior_scale[j]
+    }
+
+    /// The largest growth of the unit-scale prior variance: past it every scaled prior
+    /// variance is at the windup cap.
+    fn growth_cap(&self) -> f64 {
+        let least = self.prior_scale[..self.n]
+            .iter()
+            .fold(1.0f64, |m, &s| m.min(s));
+        self.variance_cap / least
     }
 
     pub fn len(&self) -> usize {
@@ -154,6 +188,12 @@ impl<const P: usize, const R: usize> RlsN<P, R> {
         self.p0
     }
 
+    /// The variance unknown j would have if no data had come in since P was last set to P0:
+    /// `min(P0_jj lambda^-N, cap)` after N updates (the windup cap bounds it like P).
+    pub fn prior_variance(&self, j: usize) -> f64 {
+        (self.prior_variance * self.prior_scale[j]).min(self.variance_cap)
+    }
+
     /// The factors of `P = U D U'`: U unit upper triangular (strict upper part of the leading
     /// n x n block in use), D's diagonal.
     pub fn factors(&self) -> (&SMatrix<f64, P, P>, &[f64]) {
@@ -162,19 +202,44 @@ impl<const P: usize, const R: usize> RlsN<P, R> {
 
     /// P = U D U' (leading n x n block; zero elsewhere).
     pub fn covariance(&self) -> SMatrix<f64, P, P> {
-        let n = self.n;
         let mut p = SMatrix::<f64, P, P>::zeros();
+        self.covariance_into(&mut p);
+        p
+    }
+
+    /// Writes P = U D U' into the leading n x n block of `p` (the rest untouched):
+    /// `P_ij = sum_{k >= max(i, j)} (U_ik D_k) U_jk`, accumulated column by column of U (k
+    /// ascending, the same sums in the same order as [`RlsN::covariance_entry`], so the same
+    /// bits), on the column-major storage without bounds checks in the inner loop.
+    pub fn covariance_into(&self, p: &mut SMatrix<f64, P, P>) {
+        let n = self.n;
+        let u = self.u.as_slice();
+        let out = p.as_mut_slice();
         for j in 0..n {
-            for i in 0..=j {
-                // P_ij = sum_{k >= j} U_ik D_k U_jk  (U_kk = 1, U upper triangular)
-                let v: f64 = (j..n)
-                    .map(|k| self.u_at(i, k) * self.d[k] * self.u_at(j, k))
-                    .sum();
-                p[(i, j)] = v;
-                p[(j, i)] = v;
+            out[j * P..j * P + n].fill(0.0);
+        }
+        let mut a = [0.0; P];
+        for k in 0..n {
+            let d = self.d[k];
+            // column k of U: U_ik for i < k, 1 on the diagonal
+            let col = &u[k * P..k * P + k];
+            for (ai, &uik) in a.iter_mut().zip(col) {
+                *ai = uik * d;
+            }
+            a[k] = d;
+            for j in 0..=k {
+                let ujk = if j == k { 1.0 } else { col[j] };
+                let out_j = &mut out[j * P..j * P + j + 1];
+                for (o, &ai) in out_j.iter_mut().zip(&a[..=j]) {
+                    *o += ai * ujk;
+                }
             }
         }
-        p
+        for j in 0..n {
+            for i in 0..j {
+                out[i * P + j] = out[j * P + i];
+            }
+        }
     }
 
     /// Entry P_ij = sum_{k >= max(i, j)} U_ik D_k U_jk of the covariance factor.
@@ -264,6 +329,7 @@ impl<const P: usize, const R: usize> RlsN<P, R> {
         for j in 0..n {
             self.d[j] *= inv_lambda;
         }
+        self.prior_variance = (self.prior_variance * inv_lambda).min(self.growth_cap());
         let mut capped = false;
         for i in 0..n {
             let v = self.variance(i);
@@ -338,7 +404,8 @@ impl<const P: usize, const R: usize> RlsN<P, R> {
         }
     }
 
-    /// Restores a state written by [`Rls::state`]: `u` is the n x n block column-major.
+    /// Restores a state written by [`Rls::state`]: `u` is the n x n block column-major; then
+    /// [`RlsN::restore_prior`].
     pub fn restore(
         &mut self,
         theta: &[f64],
@@ -360,6 +427,29 @@ impl<const P: usize, const R: usize> RlsN<P, R> {
         self.d[..n].copy_from_slice(d);
         self.residual_variance = residual_variance;
         self.weight = weight;
+    }
+
+    /// After [`RlsN::restore`]: the prior's scale (as given to [`RlsN::scale_prior`]) and its
+    /// forgotten variance, which a checkpoint does not carry: it follows from the
+    /// forgetting-weighted count, `weight = rows (1 - lambda^N) / (1 - lambda)` after N updates
+    /// of `rows` equations (exact unless a numerical breakdown reset P in between, which is
+    /// rare and only shifts the excitation flags, never the estimates).
+    pub fn restore_prior(&mut self, rows: usize, prior_scale: &[f64]) {
+        let (n, weight) = (self.n, self.weight);
+        self.prior_scale = [1.0; P];
+        self.prior_scale[..n].copy_from_slice(&prior_scale[..n]);
+        let lambda = self.forgetting;
+        self.prior_variance = if lambda >= 1.0 || rows == 0 {
+            self.p0
+        } else {
+            // lambda^N from the weight; at or below 0 the prior is long forgotten (at the cap)
+            let decay = 1.0 - weight * (1.0 - lambda) / rows as f64;
+            if decay > 0.0 {
+                (self.p0 / decay).min(self.growth_cap())
+            } else {
+                self.growth_cap()
+            }
+        };
     }
 
     /// Sum of squared errors `rhs - Y theta` at the current theta.
@@ -429,6 +519,31 @@ mod tests {
             for j in 0..n {
                 assert!((rls.covariance()[(i, j)] - p_batch[(i, j)]).abs() < 1e-10);
                 assert_eq!(rls.covariance()[(i, j)], rls.covariance()[(j, i)]);
+            }
+        }
+    }
+
+    #[test]
+    fn the_covariance_matrix_equals_its_entries_bit_for_bit() {
+        let mut rng = Lcg(7);
+        let n = 9;
+        let theta0: Vec<f64> = (0..n).map(|_| rng.next()).collect();
+        let mut rls = Rls::new(&theta0, 1e3, 0.98);
+        for _ in 0..30 {
+            let mut y = RegressorMatrix::zeros();
+            let mut rhs = [0.0; shared_types::MAX_DOF];
+            for r in 0..4 {
+                for j in 0..n {
+                    y[(r, j)] = rng.next();
+                }
+                rhs[r] = rng.next();
+            }
+            rls.update(&y, &rhs, 4);
+        }
+        let p = rls.covariance();
+        for i in 0..n {
+            for j in 0..n {
+                assert_eq!(p[(i, j)].to_bits(), rls.covariance_entry(i, j).to_bits());
             }
         }
     }
