@@ -31,6 +31,7 @@ use shared_types::messages::{
     Accelerometer, Actuator, BaseNav, MergeError, MsgHeader, Resolver, Sensor, Tachometer,
     LAYOUT_VERSION,
 };
+use shared_types::spatial::SpatialSample;
 use shared_types::{Sample, MAX_ABS_SAMPLE_VALUE};
 
 /// Open ticks the assembler holds at once (must exceed the lockstep window).
@@ -67,16 +68,57 @@ impl SensorMsg {
             SensorMsg::Actuator(_) => Sensor::Actuator,
         }
     }
-    fn merge_into(&self, s: &mut Sample) -> Result<(), MergeError> {
-        match self {
-            SensorMsg::Resolver(m) => m.merge_into(s),
-            SensorMsg::Tachometer(m) => m.merge_into(s),
-            SensorMsg::Accelerometer(m) => m.merge_into(s),
-            SensorMsg::BaseNav(m) => {
-                m.merge_into(s);
-                Ok(())
-            }
-            SensorMsg::Actuator(m) => m.merge_into(s),
+}
+
+/// A measurement the assembler builds from the five sensor messages of a tick: the planar
+/// [`Sample`] or the [`SpatialSample`]. A message of the other robot kind is refused.
+pub trait AssembledSample: Copy {
+    /// At rest, `n_links` links, t = 0.
+    fn zeroed(n_links: usize) -> Self;
+    fn t(&self) -> f64;
+    fn set_t(&mut self, t: f64);
+    /// Writes what `msg` measured into the sample (its robot kind and link count checked).
+    fn merge(&mut self, msg: &SensorMsg) -> Result<(), MergeError>;
+}
+
+impl AssembledSample for Sample {
+    fn zeroed(n_links: usize) -> Self {
+        Sample::zeroed(n_links)
+    }
+    fn t(&self) -> f64 {
+        self.t
+    }
+    fn set_t(&mut self, t: f64) {
+        self.t = t;
+    }
+    fn merge(&mut self, msg: &SensorMsg) -> Result<(), MergeError> {
+        match msg {
+            SensorMsg::Resolver(m) => m.merge_into(self),
+            SensorMsg::Tachometer(m) => m.merge_into(self),
+            SensorMsg::Accelerometer(m) => m.merge_into(self),
+            SensorMsg::BaseNav(m) => m.merge_into(self),
+            SensorMsg::Actuator(m) => m.merge_into(self),
+        }
+    }
+}
+
+impl AssembledSample for SpatialSample {
+    fn zeroed(n_links: usize) -> Self {
+        SpatialSample::zeroed(n_links)
+    }
+    fn t(&self) -> f64 {
+        self.t
+    }
+    fn set_t(&mut self, t: f64) {
+        self.t = t;
+    }
+    fn merge(&mut self, msg: &SensorMsg) -> Result<(), MergeError> {
+        match msg {
+            SensorMsg::Resolver(m) => m.merge_into_spatial(self),
+            SensorMsg::Tachometer(m) => m.merge_into_spatial(self),
+            SensorMsg::Accelerometer(m) => m.merge_into_spatial(self),
+            SensorMsg::BaseNav(m) => m.merge_into_spatial(self),
+            SensorMsg::Actuator(m) => m.merge_into_spatial(self),
         }
     }
 }
@@ -165,17 +207,17 @@ pub struct AssemblerCounters {
 }
 
 #[derive(Debug, Clone, Copy)]
-struct Slot {
+struct Slot<S> {
     tick: u64,
     mask: u8,
-    sample: Sample,
+    sample: S,
 }
 
-/// The per-tick assembler.
+/// The per-tick assembler, of planar samples unless told otherwise.
 #[derive(Debug, Clone)]
-pub struct Assembler {
+pub struct Assembler<S = Sample> {
     n_links: usize,
-    slots: Box<[Slot; RING]>,
+    slots: Box<[Slot<S>; RING]>,
     /// first tick not yet emitted or abandoned
     next: u64,
     /// last tick seen per sensor (stream order check)
@@ -194,12 +236,26 @@ pub struct Assembler {
 }
 
 impl Assembler {
-    /// For a robot of `n_links` links; the only allocation happens here.
+    /// Planar samples of a robot of `n_links` links; the only allocation happens here.
     pub fn new(n_links: usize) -> Assembler {
+        Assembler::with_samples(n_links)
+    }
+}
+
+impl Assembler<SpatialSample> {
+    /// Spatial samples of a chain of `n_links` joints.
+    pub fn new_spatial(n_links: usize) -> Assembler<SpatialSample> {
+        Assembler::with_samples(n_links)
+    }
+}
+
+impl<S: AssembledSample> Assembler<S> {
+    /// Samples of type `S` for `n_links` links; the only allocation happens here.
+    pub fn with_samples(n_links: usize) -> Assembler<S> {
         let empty = Slot {
             tick: u64::MAX,
             mask: 0,
-            sample: Sample::zeroed(n_links),
+            sample: S::zeroed(n_links),
         };
         Assembler {
             n_links,
@@ -240,7 +296,7 @@ impl Assembler {
         now_ns: u64,
         max_age_ns: u64,
         msg: &SensorMsg,
-    ) -> Result<Option<(u64, Sample)>, AssembleError> {
+    ) -> Result<Option<(u64, S)>, AssembleError> {
         let sensor = msg.sensor().name();
         if h.layout_version != LAYOUT_VERSION {
             self.counters.layout_mismatch += 1;
@@ -287,7 +343,7 @@ impl Assembler {
         tick: u64,
         t: f64,
         msg: &SensorMsg,
-    ) -> Result<Option<(u64, Sample)>, AssembleError> {
+    ) -> Result<Option<(u64, S)>, AssembleError> {
         let sensor = msg.sensor();
         let si = sensor as usize;
         let name = sensor.name();
@@ -370,19 +426,19 @@ impl Assembler {
             *slot = Slot {
                 tick,
                 mask: 0,
-                sample: Sample::zeroed(self.n_links),
+                sample: S::zeroed(self.n_links),
             };
-            slot.sample.t = t;
-        } else if slot.sample.t.to_bits() != t.to_bits() {
+            slot.sample.set_t(t);
+        } else if slot.sample.t().to_bits() != t.to_bits() {
             self.counters.invalid += 1;
             return Err(AssembleError::TimeMismatch {
                 tick,
                 sensor: sensor.name(),
                 t,
-                expected: slot.sample.t,
+                expected: slot.sample.t(),
             });
         }
-        if let Err(source) = msg.merge_into(&mut slot.sample) {
+        if let Err(source) = slot.sample.merge(msg) {
             self.counters.invalid += 1;
             return Err(AssembleError::Merge { tick, source });
         }
@@ -395,7 +451,7 @@ impl Assembler {
         self.abandon_until(tick);
         // tick < u64::MAX (refused above)
         self.next = tick + 1;
-        self.last_t = Some(sample.t);
+        self.last_t = Some(sample.t());
         self.counters.complete += 1;
         Ok(Some((tick, sample)))
     }
@@ -426,7 +482,7 @@ impl Assembler {
     /// A message beyond the horizon: refused, unless with it every sensor's latest refused
     /// tick lies beyond the horizon within [`RING`] of the others (the stream did move there):
     /// then every tick up to the furthest of them is abandoned and the streams go on from there.
-    fn refuse_far(&mut self, si: usize, tick: u64) -> Result<Option<(u64, Sample)>, AssembleError> {
+    fn refuse_far(&mut self, si: usize, tick: u64) -> Result<Option<(u64, S)>, AssembleError> {
         self.counters.beyond_horizon += 1;
         let next = self.next;
         let sensor = Sensor::ALL[si].name();
@@ -874,9 +930,79 @@ mod tests {
         assert_eq!(a.counters().gaps, 5);
     }
 
+    fn spatial_msgs(tick: u64, n: usize) -> (SpatialSample, [SensorMsg; 5]) {
+        let mut s = SpatialSample::zeroed(n);
+        s.t = tick as f64 * 0.01;
+        for i in 0..s.n_dof() {
+            s.dq[i] = tick as f64 - i as f64;
+            s.tau[i] = 0.5 * i as f64;
+        }
+        s.q[7..7 + n].fill(0.25);
+        s.gripper = tick >= 2;
+        let f = shared_types::messages::split_spatial_sample(&s);
+        let m = [
+            SensorMsg::Resolver(f.resolver),
+            SensorMsg::Tachometer(f.tachometer),
+            SensorMsg::Accelerometer(f.accelerometer),
+            SensorMsg::BaseNav(f.base_nav),
+            SensorMsg::Actuator(f.actuator),
+        ];
+        (s, m)
+    }
+
+    #[test]
+    fn spatial_ticks_come_out_bit_exact_and_planar_messages_are_refused() {
+        let mut a = Assembler::new_spatial(7);
+        for tick in 0..4 {
+            let (s, m) = spatial_msgs(tick, 7);
+            let mut out = None;
+            for i in [3, 1, 4, 0, 2] {
+                out = a.accept(tick, s.t, &m[i]).unwrap().or(out);
+            }
+            assert_eq!(out, Some((tick, s)));
+        }
+        // a planar robot's message (or a spatial one of another chain length) is invalid
+        let e = a.accept(4, 0.04, &msgs(4)[3]).unwrap_err().to_string();
+        assert!(e.contains("base_nav") && e.contains("planar"), "{e}");
+        let (_, m6) = spatial_msgs(4, 6);
+        let e = a.accept(4, 0.04, &m6[0]).unwrap_err().to_string();
+        assert!(e.contains("n_links = 6"), "{e}");
+        let mut planar = Assembler::new(7);
+        let (_, m) = spatial_msgs(0, 7);
+        assert!(planar.accept(0, 0.0, &m[4]).is_err());
+        assert_eq!((a.counters().invalid, planar.counters().invalid), (2, 1));
+    }
+
     mod arbitrary {
         use super::*;
         use proptest::prelude::*;
+
+        proptest! {
+            /// Spatial messages with arbitrary ticks, chain lengths and robot kinds: bounded
+            /// work, and whatever completes is exactly the spatial sample of its tick.
+            #[test]
+            fn arbitrary_spatial_streams_complete_only_exact_samples(
+                msgs in prop::collection::vec(
+                    (prop_oneof![0u64..40, any::<u64>()], 0usize..5, 5usize..=7, any::<u32>()),
+                    1..120,
+                ),
+            ) {
+                let mut a = Assembler::new_spatial(7);
+                for (k, (tick, sensor, n, kind)) in msgs.iter().enumerate() {
+                    let (s, mut m) = spatial_msgs(*tick % 40, *n);
+                    if kind % 4 == 0 {
+                        if let SensorMsg::BaseNav(b) = &mut m[*sensor] {
+                            b.robot = *kind;
+                        }
+                    }
+                    if let Ok(Some((t, got))) = a.accept(*tick, s.t, &m[*sensor]) {
+                        prop_assert_eq!(t, *tick);
+                        prop_assert_eq!(got, spatial_msgs(*tick % 40, 7).0);
+                    }
+                    prop_assert!(a.slot_visits() <= (k as u64 + 1) * 2 * RING as u64);
+                }
+            }
+        }
 
         fn any_tick() -> impl Strategy<Value = u64> {
             prop_oneof![

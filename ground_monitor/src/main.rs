@@ -242,7 +242,7 @@ impl Monitor {
         row.t = t;
         row.phase = e.phase;
         row.flags = e.flags;
-        row.not_excited = e.not_excited;
+        row.not_excited = e.not_excited_mask();
         row.values.clear();
         row.values.extend_from_slice(e.values());
         row.sigmas.clear();
@@ -259,11 +259,16 @@ impl Monitor {
             .unwrap_or_else(|| std::mem::take(&mut self.truth_spare));
         tv.clear();
         let complete = match (&self.info, truth) {
-            (Some(info), Some(tr)) => (0..info.n_params as usize).all(|i| {
-                let v = info.param(i).and_then(|p| tr.value(p));
-                tv.extend(v);
-                v.is_some()
-            }),
+            // the truth of another robot kind is no truth of these parameters
+            (Some(info), Some(tr)) if tr.robot == info.robot => {
+                (0..info.n_params as usize).all(|i| {
+                    let v = info
+                        .slot(i)
+                        .and_then(|(body, offset)| tr.value_at(body, offset));
+                    tv.extend(v);
+                    v.is_some()
+                })
+            }
             _ => false,
         };
         if complete {

@@ -15,7 +15,8 @@ use serde::{Deserialize, Serialize};
 use std::io::{Read, Write};
 
 /// Version of the frame format of `run_record.postcard`.
-pub const RECORD_FORMAT: u32 = 3;
+/// 4: `Row::not_excited` is a `u128` (spatial robots report up to 80 parameters).
+pub const RECORD_FORMAT: u32 = 4;
 
 /// A frame longer than this is refused by [`read_record`] (a row of 8 links is ~1 KiB).
 pub const MAX_FRAME_BYTES: usize = 1 << 20;
@@ -36,8 +37,9 @@ pub struct Row {
     pub t: f64,
     pub phase: u8,
     pub flags: u32,
-    /// Bit i set: parameter i estimated but not yet excited (`Estimates::not_excited`).
-    pub not_excited: u64,
+    /// Bit i set: parameter i estimated but not yet excited (`Estimates::not_excited`, up to
+    /// the 80 parameters of a spatial robot).
+    pub not_excited: u128,
     pub values: Vec<f64>,
     pub sigmas: Vec<f64>,
     /// True value of each parameter at this tick (evaluation runs only).
@@ -902,7 +904,7 @@ mod tests {
             "{err:?}"
         );
         let err = read_record(&framed(&[header(1)])[..]).unwrap_err();
-        assert_eq!(err.to_string(), "record format 1, this monitor reads 3");
+        assert_eq!(err.to_string(), "record format 1, this monitor reads 4");
         // a corrupt body: an enum tag past the last variant
         let mut corrupt = good;
         corrupt[4] = 0x7f;

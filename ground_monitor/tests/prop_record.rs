@@ -35,7 +35,7 @@ fn row(n: usize) -> impl Strategy<Value = Row> {
                 t,
                 phase,
                 flags,
-                not_excited: tick.rotate_left(7),
+                not_excited: u128::from(tick.rotate_left(7)) << (tick % 17),
                 values,
                 sigmas,
                 truth,

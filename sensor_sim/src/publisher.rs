@@ -22,7 +22,7 @@ use shared_types::messages::{
     Sensor, Status, Tachometer,
 };
 use shared_types::services::{self as names, LOCKSTEP_WINDOW};
-use shared_types::{Sample, SampleLogWriter, MAX_BODIES};
+use shared_types::{BodyParam, Sample, SampleLogWriter, MAX_BODIES};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
@@ -364,19 +364,15 @@ impl SamplePublisher {
         // truth first: it is in the monitor's queue before the estimate of this tick can be
         if let Some(tr) = truth {
             let n = tr.n_bodies().min(MAX_BODIES);
-            let mut m = messages::Truth {
-                n_bodies: n as u32,
-                captured: u8::from(sample.gripper),
-                _pad: [0; 3],
-                mass: [0.0; MAX_BODIES],
-                izz: [0.0; MAX_BODIES],
-                com_x: [0.0; MAX_BODIES],
-                com_y: [0.0; MAX_BODIES],
-            };
-            m.mass[..n].copy_from_slice(&tr.mass[..n]);
-            m.izz[..n].copy_from_slice(&tr.izz[..n]);
+            let mut m = messages::Truth::zeroed(messages::robot_kind::PLANAR);
+            m.n_bodies = n as u32;
+            m.captured = u8::from(sample.gripper);
             for k in 0..n {
-                (m.com_x[k], m.com_y[k]) = (tr.com[k][0], tr.com[k][1]);
+                let block = &mut m.value[k];
+                block[BodyParam::Mass.offset()] = tr.mass[k];
+                block[BodyParam::Izz.offset()] = tr.izz[k];
+                block[BodyParam::ComX.offset()] = tr.com[k][0];
+                block[BodyParam::ComY.offset()] = tr.com[k][1];
             }
             self.truth.send(tick, t, &m)?;
         }

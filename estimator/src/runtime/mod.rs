@@ -279,7 +279,7 @@ impl Runtime {
             src,
         )?
         .notify_from(handle(names::ESTIMATOR_STATUS_SERVICE));
-        let empty_info = EstimatorInfo::new("", 0, &[], |_| String::new());
+        let empty_info = EstimatorInfo::empty();
         let info_tx = RingWriter::create(&node, names::ESTIMATOR_INFO_SERVICE, 1, empty_info, src)?
             .notify_from(handle(names::ESTIMATOR_INFO_SERVICE));
         let info = EstimatorInfo::new(
@@ -676,7 +676,7 @@ impl Runtime {
                 e.residual_norm = report.residual_norm;
                 e.health = self.estimator.health().unwrap_or(f64::NAN);
                 e.flags = crate::runtime::health_flags(&report);
-                e.not_excited = self.estimator.not_excited_mask();
+                e.set_not_excited_mask(u128::from(self.estimator.not_excited_mask()));
                 self.not_excited += u64::from(report.not_excited > 0);
                 self.non_physical += u64::from(report.non_physical > 0);
                 self.covariance_resets += u64::from(report.covariance_reset);

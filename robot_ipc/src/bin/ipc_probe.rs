@@ -23,8 +23,7 @@ use robot_ipc::{
     create_node, Clock, FixedWaitSet, IpcSettings, MonotonicClock, Qos, Receiver, Sender,
     WaitOutcome, Wake,
 };
-use shared_types::messages::{Actuator, ProcessKind};
-use shared_types::MAX_LINKS;
+use shared_types::messages::{robot_kind, Actuator, ProcessKind, SensorFrame, WIRE_MAX_LINKS};
 use std::process::{Command, ExitCode};
 use std::time::{Duration, Instant};
 
@@ -63,13 +62,9 @@ struct Args {
 }
 
 fn payload() -> Actuator {
-    Actuator {
-        n_links: 4,
-        gripper_closed: 0,
-        _pad: [0; 3],
-        joint_torque: [0.5; MAX_LINKS],
-        base_force: [0.0; 3],
-    }
+    let mut m = SensorFrame::zeroed(4, robot_kind::PLANAR).actuator;
+    m.joint_torque = [0.5; WIRE_MAX_LINKS];
+    m
 }
 
 /// The child: waits for the subscriber, then sends `count` messages on a `period` schedule.
