@@ -1,10 +1,13 @@
 //! The `run` and `replay` commands: a scenario simulated live, or a recorded sample log, sent
-//! through [`crate::publisher::SamplePublisher`].
+//! through [`crate::publisher::SamplePublisher`]; planar or spatial (INTERFACE.md Extensions),
+//! on the same services.
 
 use crate::publisher::{
-    links_in_log, PublishError, PublishOptions, PublishSummary, SamplePublisher,
+    links_in_log, spatial_truth, PublishError, PublishOptions, PublishSummary, SamplePublisher,
 };
+use crate::spatial::{SpatialScenario, SpatialSimulator};
 use crate::{Scenario, Simulator};
+use shared_types::spatial::SpatialSampleLogReader;
 use shared_types::SampleLogReader;
 use std::path::Path;
 
@@ -58,13 +61,67 @@ pub fn run_scenario(
     finish(publisher, result)
 }
 
-/// Publishes a recorded sample log, one tick per row (tick = row index), from row `from_tick`.
+/// Simulates the spatial scenario `s` and publishes every output row with its truth, like
+/// [`run_scenario`].
+pub fn run_spatial_scenario(
+    s: &SpatialScenario,
+    opts: PublishOptions,
+    model_out: Option<&Path>,
+) -> Result<PublishSummary, LiveError> {
+    if let Some(path) = model_out {
+        std::fs::write(path, s.prior_model.to_toml()).map_err(|source| LiveError::WriteModel {
+            path: path.to_path_buf(),
+            source,
+        })?;
+    }
+    let mut publisher = SamplePublisher::new_spatial(opts, s.robot.n_links(), s.capture.is_some())?;
+    publisher.wait_for_consumers()?;
+    let result = (|| {
+        for (tick, out) in SpatialSimulator::new(s).enumerate() {
+            let truth = spatial_truth(&out.params, out.truth.gripper);
+            publisher.publish_spatial(tick as u64, &out.sample, Some(&truth))?;
+        }
+        Ok::<(), LiveError>(())
+    })();
+    finish(publisher, result)
+}
+
+/// Whether a sample log's header is that of a spatial log (it has the quaternion column `qw`).
+pub fn is_spatial_log(input: &Path) -> Result<bool, LiveError> {
+    use std::io::BufRead;
+    let f = std::fs::File::open(input)
+        .map_err(|e| LiveError::Log(format!("sample log {}: {e}", input.display())))?;
+    let mut first = String::new();
+    std::io::BufReader::new(f)
+        .read_line(&mut first)
+        .map_err(|e| LiveError::Log(format!("sample log {}: {e}", input.display())))?;
+    Ok(first.trim().split(',').any(|c| c.trim() == "qw"))
+}
+
+/// Publishes a recorded sample log, one tick per row (tick = row index), from row `from_tick`;
+/// a spatial log (INTERFACE.md Extensions) as spatial samples.
 pub fn replay_log(
     input: &Path,
     from_tick: u64,
     opts: PublishOptions,
 ) -> Result<PublishSummary, LiveError> {
     let n_links = links_in_log(input).map_err(LiveError::Log)?;
+    if is_spatial_log(input)? {
+        let reader = SpatialSampleLogReader::open(input, n_links)?;
+        let mut publisher = SamplePublisher::new_spatial(opts, n_links, reader.has_gripper())?;
+        publisher.wait_for_consumers()?;
+        let result = (|| {
+            for (tick, sample) in reader.enumerate() {
+                let sample = sample?;
+                if (tick as u64) < from_tick {
+                    continue;
+                }
+                publisher.publish_spatial(tick as u64, &sample, None)?;
+            }
+            Ok::<(), LiveError>(())
+        })();
+        return finish(publisher, result);
+    }
     let reader = SampleLogReader::open(input, n_links)?;
     let mut publisher = SamplePublisher::new(opts, n_links, reader.has_gripper())?;
     publisher.wait_for_consumers()?;
@@ -90,10 +147,15 @@ const RATE_ROWS: usize = 1001;
 /// (the replay would fail on it too).
 pub fn log_rate_hz(input: &Path) -> Result<f64, LiveError> {
     let n_links = links_in_log(input).map_err(LiveError::Log)?;
-    let reader = SampleLogReader::open(input, n_links)?;
     let mut t = Vec::with_capacity(RATE_ROWS);
-    for sample in reader.take(RATE_ROWS) {
-        t.push(sample?.t);
+    if is_spatial_log(input)? {
+        for sample in SpatialSampleLogReader::open(input, n_links)?.take(RATE_ROWS) {
+            t.push(sample?.t);
+        }
+    } else {
+        for sample in SampleLogReader::open(input, n_links)?.take(RATE_ROWS) {
+            t.push(sample?.t);
+        }
     }
     Ok(rate_of(&t).unwrap_or(crate::scenario::DEFAULT_OUTPUT_RATE))
 }
@@ -146,5 +208,50 @@ mod tests {
         assert_eq!(rate_of(&holed), Some(100.0));
         assert_eq!(rate_of(&[0.0]), None);
         assert_eq!(rate_of(&[]), None);
+    }
+}
+
+#[cfg(test)]
+mod spatial_tests {
+    use super::{is_spatial_log, log_rate_hz};
+    use crate::publisher::spatial_truth;
+    use shared_types::messages::robot_kind;
+    use shared_types::spatial::{
+        SpatialParam, SpatialParamId, SpatialSample, SpatialSampleLogWriter,
+    };
+
+    #[test]
+    fn a_spatial_log_is_told_from_a_planar_one_and_its_rate_read() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("samples.csv");
+        let f = std::fs::File::create(&path).unwrap();
+        let mut w = SpatialSampleLogWriter::new(f, 2, true).unwrap();
+        for k in 0..11 {
+            let mut s = SpatialSample::zeroed(2);
+            s.t = f64::from(k) / 50.0;
+            w.write(&s).unwrap();
+        }
+        w.finish().unwrap();
+        assert!(is_spatial_log(&path).unwrap());
+        assert_eq!(log_rate_hz(&path).unwrap(), 50.0);
+        let planar = dir.path().join("planar.csv");
+        std::fs::write(&planar, "t,x,y,theta,q1\n").unwrap();
+        assert!(!is_spatial_log(&planar).unwrap());
+    }
+
+    #[test]
+    fn the_spatial_truth_carries_each_body_block_in_order() {
+        let params: Vec<f64> = (0..30).map(f64::from).collect();
+        let m = spatial_truth(&params, true);
+        assert_eq!(
+            (m.n_bodies, m.robot, m.captured),
+            (3, robot_kind::SPATIAL, 1)
+        );
+        let id = SpatialParamId::new(2, SpatialParam::Iyz);
+        assert_eq!(m.spatial_value(id), Some(29.0));
+        assert_eq!(
+            m.spatial_value(SpatialParamId::new(3, SpatialParam::Mass)),
+            None
+        );
     }
 }

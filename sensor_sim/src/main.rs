@@ -41,7 +41,7 @@ enum Command {
         #[arg(long, value_name = "FILE")]
         output: PathBuf,
     },
-    /// Simulate a scenario live and publish it on the sensor services.
+    /// Simulate a scenario (planar or spatial) live and publish it on the sensor services.
     Run {
         /// scenario file (TOML, docs/SCENARIOS.md)
         #[arg(long, value_name = "FILE")]
@@ -52,9 +52,10 @@ enum Command {
         #[command(flatten)]
         live: LiveArgs,
     },
-    /// Publish a recorded sample log on the sensor services.
+    /// Publish a recorded sample log (planar, or spatial: a `qw` column) on the sensor services.
     Replay {
-        /// sample log to publish (CSV, INTERFACE.md), one tick per row
+        /// sample log to publish (CSV, INTERFACE.md; spatial logs as in its Extensions), one
+        /// tick per row
         #[arg(long, value_name = "FILE")]
         input: PathBuf,
         /// start at this row (its tick number is its row index: a replay of the remainder of
@@ -202,13 +203,27 @@ fn start_live(rt: &robot_ipc::RealtimeArgs) -> bool {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.command {
-        Command::Run { scenario, .. } if is_spatial(&scenario) => {
-            eprintln!(
-                "sensor_sim: error: scenario file {}: a spatial scenario can be simulated \
-                 (sensor_sim simulate) but not yet published: the sensor services carry planar samples",
-                scenario.display()
-            );
-            ExitCode::FAILURE
+        Command::Run {
+            scenario,
+            model_output,
+            live: args,
+        } if is_spatial(&scenario) => {
+            if !start_live(&args.rt) {
+                return ExitCode::FAILURE;
+            }
+            let s = match SpatialScenario::load(&scenario) {
+                Ok(s) => s,
+                Err(e) => {
+                    eprintln!("sensor_sim: error: {e}");
+                    return ExitCode::FAILURE;
+                }
+            };
+            let rate = args.rate_hz.unwrap_or(s.output_rate);
+            live(sensor_sim::live::run_spatial_scenario(
+                &s,
+                args.options(rate),
+                model_output.as_deref(),
+            ))
         }
         Command::Run {
             scenario,

@@ -22,6 +22,7 @@ use shared_types::messages::{
     Sensor, Status, Tachometer,
 };
 use shared_types::services::{self as names, LOCKSTEP_WINDOW};
+use shared_types::spatial::{SpatialSample, SpatialSampleLogWriter, SPATIAL_PARAMS_PER_BODY};
 use shared_types::{BodyParam, Sample, SampleLogWriter, MAX_BODIES};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -109,6 +110,37 @@ struct Acker {
 /// Output buffer of `--samples-out`, bytes (a sample row is ~500 B).
 const SAMPLES_OUT_BUFFER: usize = 64 << 10;
 
+/// `--samples-out` in the log format of the robot's kind.
+enum SamplesLog {
+    Planar(SampleLogWriter<ResidentWriter<std::fs::File>>),
+    Spatial(SpatialSampleLogWriter<ResidentWriter<std::fs::File>>),
+}
+
+impl SamplesLog {
+    fn finish(self) -> std::io::Result<()> {
+        match self {
+            SamplesLog::Planar(w) => w.finish().map(drop),
+            SamplesLog::Spatial(w) => w.finish().map(drop),
+        }
+    }
+}
+
+/// The true parameters of a spatial robot as its truth message: `params` is `[m, c(3),
+/// I_C(6)]` per body (the simulator's reported form); bodies beyond the message are dropped.
+pub fn spatial_truth(params: &[f64], captured: bool) -> messages::Truth {
+    let mut m = messages::Truth::zeroed(messages::robot_kind::SPATIAL);
+    m.captured = u8::from(captured);
+    for (k, block) in params
+        .chunks_exact(SPATIAL_PARAMS_PER_BODY)
+        .take(messages::WIRE_MAX_BODIES)
+        .enumerate()
+    {
+        m.value[k][..SPATIAL_PARAMS_PER_BODY].copy_from_slice(block);
+        m.n_bodies = k as u32 + 1;
+    }
+    m
+}
+
 /// The simulator's publishing side: one sender per sensor, truth and status. A tick's sensor
 /// messages are published without waking anyone, then the tick-complete event wakes the
 /// estimator once ([`robot_ipc::tick`]).
@@ -126,7 +158,7 @@ pub struct SamplePublisher {
     acker: Acker,
     status: Status,
     /// `--samples-out`, written through a buffer resident from start-up
-    log: Option<SampleLogWriter<ResidentWriter<std::fs::File>>>,
+    log: Option<SamplesLog>,
     started: Option<Instant>,
     clock: MonotonicClock,
     schedule: Schedule,
@@ -137,11 +169,30 @@ pub struct SamplePublisher {
 }
 
 impl SamplePublisher {
-    /// Opens every service; `n_links` and `with_gripper` shape the samples log.
+    /// Opens every service for a planar robot; `n_links` and `with_gripper` shape the samples
+    /// log.
     pub fn new(
         opts: PublishOptions,
         n_links: usize,
         with_gripper: bool,
+    ) -> Result<SamplePublisher, PublishError> {
+        SamplePublisher::open(opts, n_links, with_gripper, false)
+    }
+
+    /// The same for a spatial robot (samples log in the spatial format; [`Self::publish_spatial`]).
+    pub fn new_spatial(
+        opts: PublishOptions,
+        n_links: usize,
+        with_gripper: bool,
+    ) -> Result<SamplePublisher, PublishError> {
+        SamplePublisher::open(opts, n_links, with_gripper, true)
+    }
+
+    fn open(
+        opts: PublishOptions,
+        n_links: usize,
+        with_gripper: bool,
+        spatial: bool,
     ) -> Result<SamplePublisher, PublishError> {
         let config = opts.ipc.config()?;
         let node = create_node(&config, ProcessKind::SensorSim)?;
@@ -156,7 +207,15 @@ impl SamplePublisher {
                 };
                 let f = std::fs::File::create(path).map_err(err)?;
                 let out = ResidentWriter::with_capacity(SAMPLES_OUT_BUFFER, f);
-                Some(SampleLogWriter::new(out, n_links, with_gripper).map_err(err)?)
+                Some(if spatial {
+                    SamplesLog::Spatial(
+                        SpatialSampleLogWriter::new(out, n_links, with_gripper).map_err(err)?,
+                    )
+                } else {
+                    SamplesLog::Planar(
+                        SampleLogWriter::new(out, n_links, with_gripper).map_err(err)?,
+                    )
+                })
             }
         };
         let mut status = Status::new(ProcessKind::SensorSim);
@@ -199,7 +258,8 @@ impl SamplePublisher {
             ),
             monitor_dropped: false,
             prev_tachometer: None,
-            resend: crate::resend::ResendBuffer::new(n_links),
+            // a spatial estimator has no checkpoint to resume from: nothing to resend
+            resend: crate::resend::ResendBuffer::new(if spatial { 0 } else { n_links }),
             opts,
             _node: node,
         })
@@ -347,7 +407,8 @@ impl SamplePublisher {
         Ok(true)
     }
 
-    /// Publishes one tick on every sensor service (and its truth), after pacing.
+    /// Publishes one tick of a planar robot on every sensor service (and its truth), after
+    /// pacing.
     pub fn publish(
         &mut self,
         tick: u64,
@@ -358,11 +419,8 @@ impl SamplePublisher {
         if !self.pace(tick)? {
             return Ok(());
         }
-        let mut f = messages::split_sample(sample);
-        let t = sample.t;
-        self.opts.faults.apply(tick, &mut f);
-        // truth first: it is in the monitor's queue before the estimate of this tick can be
-        if let Some(tr) = truth {
+        let f = messages::split_sample(sample);
+        let truth = truth.map(|tr| {
             let n = tr.n_bodies().min(MAX_BODIES);
             let mut m = messages::Truth::zeroed(messages::robot_kind::PLANAR);
             m.n_bodies = n as u32;
@@ -374,18 +432,66 @@ impl SamplePublisher {
                 block[BodyParam::ComX.offset()] = tr.com[k][0];
                 block[BodyParam::ComY.offset()] = tr.com[k][1];
             }
-            self.truth.send(tick, t, &m)?;
-        }
-        self.send_sensors(tick, t, &f)?;
-        self.inject_repeats(tick, t, &f)?;
-        self.tick_done.complete()?;
+            m
+        });
+        self.send_tick(tick, sample.t, f, truth.as_ref())?;
         self.resend.keep(tick, sample);
-        if let (Some(log), Some(path)) = (&mut self.log, &self.opts.samples_out) {
+        if let (Some(SamplesLog::Planar(log)), Some(path)) = (&mut self.log, &self.opts.samples_out)
+        {
             log.write(sample).map_err(|source| PublishError::Write {
                 path: path.clone(),
                 source,
             })?;
         }
+        self.end_tick(tick, sample.t)
+    }
+
+    /// Publishes one tick of a spatial robot (INTERFACE.md Extensions order on the same
+    /// services), with its truth ([`spatial_truth`]) if given, after pacing.
+    pub fn publish_spatial(
+        &mut self,
+        tick: u64,
+        sample: &SpatialSample,
+        truth: Option<&messages::Truth>,
+    ) -> Result<(), PublishError> {
+        self.started.get_or_insert_with(Instant::now);
+        if !self.pace(tick)? {
+            return Ok(());
+        }
+        let f = messages::split_spatial_sample(sample);
+        self.send_tick(tick, sample.t, f, truth)?;
+        if let (Some(SamplesLog::Spatial(log)), Some(path)) =
+            (&mut self.log, &self.opts.samples_out)
+        {
+            log.write(sample).map_err(|source| PublishError::Write {
+                path: path.clone(),
+                source,
+            })?;
+        }
+        self.end_tick(tick, sample.t)
+    }
+
+    /// The messages of one tick: truth first (it is in the monitor's queue before the
+    /// estimate of this tick can be), the sensors (faults applied), the tick-complete event.
+    fn send_tick(
+        &mut self,
+        tick: u64,
+        t: f64,
+        mut f: messages::SensorFrame,
+        truth: Option<&messages::Truth>,
+    ) -> Result<(), PublishError> {
+        self.opts.faults.apply(tick, &mut f);
+        if let Some(m) = truth {
+            self.truth.send(tick, t, m)?;
+        }
+        self.send_sensors(tick, t, &f)?;
+        self.inject_repeats(tick, t, &f)?;
+        self.tick_done.complete()?;
+        Ok(())
+    }
+
+    /// A tick is out: the status counts it.
+    fn end_tick(&mut self, tick: u64, t: f64) -> Result<(), PublishError> {
         self.status.has_tick = 1;
         self.status.last_tick = tick;
         self.status.ticks += 1;
