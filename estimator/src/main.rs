@@ -54,7 +54,9 @@ enum Command {
         #[arg(long, value_name = "FILE")]
         equation_error: Option<PathBuf>,
     },
-    /// Run as the flight process: subscribe to the sensor services, publish estimates.
+    /// Run as the flight process: subscribe to the sensor services, publish estimates (a
+    /// planar or a spatial model, INTERFACE.md; spatial: RLS with the capture phases, sigmas
+    /// NaN, no --checkpoint yet).
     Run(RunArgs),
     /// Spatial models: print the parameter combinations no motion identifies (three per
     /// revolute joint) and whether each phase's unknowns are identifiable.
@@ -119,7 +121,7 @@ struct RunArgs {
     rt: robot_ipc::RealtimeArgs,
 }
 
-fn run(a: RunArgs) -> ExitCode {
+fn run(a: RunArgs, spatial: bool) -> ExitCode {
     use estimator::runtime::{CheckpointOptions, ReliabilityOptions, RunOptions, Runtime};
     let RunArgs {
         model,
@@ -160,16 +162,32 @@ fn run(a: RunArgs) -> ExitCode {
         period: std::time::Duration::from_micros(timing.period_us.max(1)),
         late_tolerance: std::time::Duration::from_micros(timing.late_tolerance_us),
     };
-    let period_us = timing.period.as_micros();
-    let mut runtime = match Runtime::new(opts) {
-        Ok(r) => r
-            .with_timing(timing)
-            .with_spin(std::time::Duration::from_micros(spin_us)),
-        Err(e) => {
-            eprintln!("estimator: error: {e}");
-            return ExitCode::FAILURE;
+    let spin = std::time::Duration::from_micros(spin_us);
+    if spatial {
+        match Runtime::new_spatial(opts) {
+            Ok(r) => drive(r.with_timing(timing).with_spin(spin), timing.period),
+            Err(e) => {
+                eprintln!("estimator: error: {e}");
+                ExitCode::FAILURE
+            }
         }
-    };
+    } else {
+        match Runtime::new(opts) {
+            Ok(r) => drive(r.with_timing(timing).with_spin(spin), timing.period),
+            Err(e) => {
+                eprintln!("estimator: error: {e}");
+                ExitCode::FAILURE
+            }
+        }
+    }
+}
+
+/// Runs the flight loop of a built runtime (planar or spatial core) and reports its end.
+fn drive<C: estimator::runtime::FlightCore>(
+    mut runtime: estimator::runtime::Runtime<C>,
+    period: std::time::Duration,
+) -> ExitCode {
+    let period_us = period.as_micros();
     eprintln!(
         "estimator: running, estimating {} parameters of \"{}\", sensor period {} us",
         runtime.info().n_params,
@@ -244,16 +262,10 @@ fn run(a: RunArgs) -> ExitCode {
 fn main() -> ExitCode {
     match Cli::parse().command {
         Command::Identifiability { model } => identifiability(&model),
-        Command::Run(args) if is_spatial(&args.model) => {
-            eprintln!(
-                "estimator: error: model file {}: a spatial model can be estimated offline \
-                 (estimator offline) but not yet run as the flight process: the sensor services \
-                 carry planar samples",
-                args.model.display()
-            );
-            ExitCode::FAILURE
+        Command::Run(args) => {
+            let spatial = is_spatial(&args.model);
+            run(args, spatial)
         }
-        Command::Run(args) => run(args),
         Command::Crb {
             model,
             input,

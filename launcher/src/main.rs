@@ -53,7 +53,8 @@ impl Mode {
     about = "Run sensor_sim, estimator and ground_monitor for one scenario or sample log"
 )]
 struct Cli {
-    /// scenario file to simulate live (TOML, docs/SCENARIOS.md)
+    /// scenario file to simulate live (TOML, docs/SCENARIOS.md; planar, or spatial with
+    /// kind = "spatial")
     #[arg(
         long,
         value_name = "FILE",
@@ -61,8 +62,8 @@ struct Cli {
         required_unless_present = "replay"
     )]
     scenario: Option<PathBuf>,
-    /// recorded sample log to replay (CSV, INTERFACE.md; needs --model), checked against the
-    /// model before anything starts
+    /// recorded sample log to replay (CSV, INTERFACE.md; needs --model, whose kind says
+    /// planar or spatial), checked against the model before anything starts
     #[arg(long, value_name = "FILE", requires = "model")]
     replay: Option<PathBuf>,
     /// model file for the estimator (default with --scenario: the scenario's prior model)
@@ -103,7 +104,8 @@ struct Cli {
     #[arg(long, value_name = "TICKS", value_parser = clap::value_parser!(u64).range(1..))]
     checkpoint_every: Option<u64>,
     /// restart a failed or killed estimator (resuming from its checkpoint) at most this often
-    /// (at most 3: each instance writes its outputs in one of the rings' generations)
+    /// (at most 3: each instance writes its outputs in one of the rings' generations; a
+    /// spatial estimator, without a checkpoint yet, is not restarted)
     #[arg(long, default_value_t = MAX_ESTIMATOR_RESTARTS,
           value_parser = clap::value_parser!(u32).range(0..=i64::from(MAX_ESTIMATOR_RESTARTS)))]
     max_restarts: u32,
@@ -271,11 +273,13 @@ fn plan(cli: &Cli, checked: &Checked, out: &Path) -> Plan {
         os("run"),
         os("--model"),
         out.join("model.toml").into(),
-        os("--checkpoint"),
-        out.join("estimator.ckpt").into(),
         os("--period-us"),
         checked.period_us().to_string().into(),
     ];
+    // the spatial estimator has no checkpoint yet (and so is not restarted)
+    if !checked.model.is_spatial() {
+        estimator.extend([os("--checkpoint"), out.join("estimator.ckpt").into()]);
+    }
     if let Some(n) = cli.checkpoint_every {
         estimator.extend([os("--checkpoint-every"), n.to_string().into()]);
     }
@@ -320,6 +324,12 @@ fn launch(cli: Cli) -> Result<(), LaunchError> {
         (None, Some(r)) => source::replay(r, cli.model.as_deref())?,
         (None, None) => unreachable!("clap requires one of --scenario / --replay"),
     };
+    if checked.model.is_spatial() && cli.checkpoint_every.is_some() {
+        return Err(LaunchError::Failed(format!(
+            "--checkpoint-every: the spatial estimator has no checkpoint yet (model {})",
+            checked.model_origin.display()
+        )));
+    }
     for name in PROCESSES {
         if !bin_dir.join(name).is_file() {
             return Err(LaunchError::MissingBinary { name, dir: bin_dir });
@@ -514,6 +524,7 @@ impl Run<'_> {
                     Ok(Some(s))
                         if !s.success()
                             && p.name == "estimator"
+                            && !self.checked.model.is_spatial()
                             && (self.record.estimator_restart_ms.len() as u32)
                                 < self.cli.max_restarts
                             && !robot_ipc::signals::termination_requested() =>

@@ -5,7 +5,8 @@
 //! wait-timeout paths), both with poisoned, duplicate and out-of-order messages, samples the
 //! core refuses (beyond `[estimator.sensor_range]`, from tick 601 on, the first 20 formatted
 //! with their reason), checkpoints, and a monitor that connects to the estimator's rings,
-//! disconnects and reconnects three times while the allocations are counted.
+//! disconnects and reconnects three times while the allocations are counted; and the spatial
+//! loop (`Runtime::new_spatial`) over 3 001 ticks with faults and a capture.
 
 use estimator::runtime::{CheckpointOptions, ReliabilityOptions, RunOptions, Runtime};
 use robot_ipc::{create_node, IpcSettings, RingReader};
@@ -322,4 +323,86 @@ fn realtime_estimator_loop_allocates_nothing_either() {
     assert!(c.summary.rejected > 0, "{}", c.summary.rejected);
     assert_eq!(c.monitor_received.len(), 3, "{:?}", c.monitor_received);
     assert_eq!(c.allocations, 0, "the realtime estimator loop allocated");
+}
+
+/// The spatial flight loop (the small spatial scenario stretched to 30 s: 3 001 ticks, capture
+/// at 4 s) through the real services in lockstep, with poisoned, duplicate and out-of-order
+/// messages: nothing allocated after [`WARM_UP`], the capture included.
+#[test]
+fn spatial_estimator_loop_allocates_nothing_through_iceoryx2() {
+    use sensor_sim::publisher::spatial_truth;
+    use sensor_sim::spatial::{SpatialScenario, SpatialSimulator};
+    let tag = "allocsp";
+    let dir = system_tests::scratch(tag);
+    let text = std::fs::read_to_string(system_tests::scenario("spatial/small")).unwrap();
+    let scenario = dir.join("small_30s.toml");
+    std::fs::write(&scenario, text.replace("duration = 8.0", "duration = 30.0")).unwrap();
+    let s = SpatialScenario::load(&scenario).unwrap();
+    let model = dir.join("model.toml");
+    std::fs::write(&model, s.prior_model.to_toml()).unwrap();
+    let ipc = IpcSettings {
+        prefix: system_tests::prefix(tag),
+        config_file: None,
+    };
+    let mut runtime = Runtime::new_spatial(RunOptions {
+        model,
+        ipc: ipc.clone(),
+        sensor_deadline: Duration::from_millis(500),
+        status_every: 100,
+        reliability: ReliabilityOptions::default(),
+    })
+    .unwrap();
+    assert_eq!(runtime.info().n_params, 10);
+    let publisher = std::thread::spawn(move || {
+        let opts = PublishOptions {
+            ipc,
+            mode: Mode::Lockstep,
+            rate_hz: 100.0,
+            overrun_tolerance: Duration::from_millis(1),
+            overrun_policy: OverrunPolicy::CatchUp,
+            ack_monitor: false,
+            samples_out: None,
+            startup_timeout: Duration::from_secs(30),
+            faults: FaultPlan {
+                poison_every: Some(100),
+                repeat_every: Some(250),
+            },
+        };
+        let mut p = SamplePublisher::new_spatial(opts, s.robot.n_links(), true).unwrap();
+        p.wait_for_consumers().unwrap();
+        let mut tick = 0;
+        for out in SpatialSimulator::new(&s) {
+            let truth = spatial_truth(&out.params, out.truth.gripper);
+            p.publish_spatial(tick, &out.sample, Some(&truth)).unwrap();
+            tick += 1;
+        }
+        p.finish(None).unwrap();
+        tick
+    });
+    let mut counted_ticks = 0u64;
+    let summary = runtime
+        .run(|tick| {
+            TICK.store(tick, Ordering::SeqCst);
+            if tick == WARM_UP {
+                COUNTING.with(|c| c.set(true));
+            }
+            if tick > WARM_UP {
+                counted_ticks += 1;
+            }
+        })
+        .unwrap();
+    COUNTING.with(|c| c.set(false));
+    let published = publisher.join().unwrap();
+    let allocations = ALLOCATIONS.with(Cell::get);
+    eprintln!(
+        "{tag}: {counted_ticks} ticks counted, {allocations} heap allocations; {:?}",
+        summary.counters
+    );
+    assert_eq!(published, 3_001);
+    let k = &summary.counters;
+    assert_eq!((k.complete, k.incomplete, k.invalid), (3_001 - 30, 30, 30));
+    assert_eq!((k.duplicates, k.out_of_order, k.gaps), (12, 12, 0));
+    assert_eq!(summary.rejected, 0);
+    assert!(counted_ticks >= 2_700, "{counted_ticks}");
+    assert_eq!(allocations, 0, "the spatial estimator loop allocated");
 }

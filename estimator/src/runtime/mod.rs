@@ -10,13 +10,16 @@
 //! Estimates, status and info go out through [`RingWriter`]s (shared-memory rings written in
 //! place; iceoryx2 0.10's publisher allocates per loan): a slow or dead monitor never blocks it.
 
+pub mod core;
 mod persist;
 pub mod timing;
+pub use self::core::{CoreStep, FlightCore};
 pub use persist::{CheckpointCounters, CheckpointOptions, Checkpointer, Resume};
 
-use crate::assembler::{Assembler, AssemblerCounters, SensorMsg};
+use crate::assembler::{AssembledSample, Assembler, AssemblerCounters, SensorMsg};
 use estimator_core::checkpoint::CheckpointError;
-use estimator_core::phases::{Estimator, EstimatorError, Phase};
+use estimator_core::phases::{Estimator, EstimatorError};
+use estimator_core::spatial::{SpatialEstimator, SpatialEstimatorError};
 use robot_ipc::{
     create_node, AttachmentId, ConfigError, FixedWaitSet, IpcSettings, MonotonicClock, Node,
     NotifyError, NotifyThread, Qos, ReceiveError, Receiver, RingWriter, SendError, SetupError,
@@ -24,7 +27,7 @@ use robot_ipc::{
 };
 use shared_types::messages::{
     estimate_flags, Accelerometer, Actuator, BaseNav, Estimates, EstimatorInfo, MsgHeader, Name,
-    ProcessKind, ProcessState, Resolver, Sensor, Status, Tachometer, WirePhase,
+    ProcessKind, ProcessState, Resolver, Sensor, Status, Tachometer,
 };
 use shared_types::services as names;
 use shared_types::{ModelError, ModelFile};
@@ -73,6 +76,16 @@ pub enum RunError {
         path: PathBuf,
         source: EstimatorError,
     },
+    #[error("model file {path}: {source}")]
+    SpatialEstimator {
+        path: PathBuf,
+        source: SpatialEstimatorError,
+    },
+    #[error(
+        "checkpoint {path}: a spatial estimator cannot be checkpointed yet (model file {model}): \
+         run it without --checkpoint"
+    )]
+    SpatialCheckpoint { path: PathBuf, model: PathBuf },
     #[error(transparent)]
     Config(#[from] ConfigError),
     #[error(transparent)]
@@ -175,11 +188,12 @@ impl FirstRefusals {
     }
 }
 
-/// The estimator process: model, core, assembler and its iceoryx2 ports.
-pub struct Runtime {
+/// The estimator process: model, core (planar [`Estimator`] unless told otherwise, or
+/// [`SpatialEstimator`]), assembler and its iceoryx2 ports.
+pub struct Runtime<C: FlightCore = Estimator> {
     opts: RunOptions,
-    estimator: Estimator,
-    assembler: Assembler,
+    estimator: C,
+    assembler: Assembler<C::Sample>,
     sensors: Sensors,
     /// the sensors' tick-complete event
     tick_rx: TickListener,
@@ -213,7 +227,7 @@ pub struct Runtime {
 }
 
 impl Runtime {
-    /// Loads the model, creates the core and every port. All allocation happens here.
+    /// Loads the (planar) model, creates the core and every port. All allocation happens here.
     pub fn new(opts: RunOptions) -> Result<Runtime, RunError> {
         let model = ModelFile::load(&opts.model)?;
         let mut estimator = Estimator::new(&model).map_err(|source| RunError::Estimator {
@@ -231,6 +245,53 @@ impl Runtime {
                 Some(Checkpointer::new(c, &model).map_err(RunError::CheckpointWriter)?)
             }
         };
+        let robot = &model.robot;
+        let info = EstimatorInfo::new(
+            &robot.name,
+            robot.n_links(),
+            estimator.reported_params(),
+            |p| robot.param_name(p).to_string(),
+        );
+        Runtime::with_core(opts, estimator, info, resumed, checkpointer)
+    }
+}
+
+impl Runtime<SpatialEstimator> {
+    /// Loads a spatial model (`kind = "spatial"`), creates the spatial core and every port.
+    /// All allocation happens here. `--checkpoint` is refused (no spatial checkpoint yet).
+    pub fn new_spatial(opts: RunOptions) -> Result<Runtime<SpatialEstimator>, RunError> {
+        let model = shared_types::spatial::SpatialModelFile::load(&opts.model)?;
+        if let Some(c) = &opts.reliability.checkpoint {
+            return Err(RunError::SpatialCheckpoint {
+                path: c.path.clone(),
+                model: opts.model.clone(),
+            });
+        }
+        let estimator =
+            SpatialEstimator::new(&model).map_err(|source| RunError::SpatialEstimator {
+                path: opts.model.clone(),
+                source,
+            })?;
+        let robot = &model.robot;
+        let info = EstimatorInfo::new_spatial(
+            &robot.name,
+            robot.n_links(),
+            estimator.reported_params(),
+            |p| robot.param_name(p).to_string(),
+        );
+        Runtime::with_core(opts, estimator, info, None, None)
+    }
+}
+
+impl<C: FlightCore> Runtime<C> {
+    /// Every port around a core that estimates what `info` says.
+    fn with_core(
+        opts: RunOptions,
+        estimator: C,
+        info: EstimatorInfo,
+        resumed: Option<Resume>,
+        checkpointer: Option<Checkpointer>,
+    ) -> Result<Runtime<C>, RunError> {
         let config = opts.ipc.config()?;
         let node = create_node(&config, ProcessKind::Estimator)?;
         let sensors = Sensors {
@@ -251,7 +312,6 @@ impl Runtime {
         let tick_rx = TickListener::new(&node)?;
         let sim_status = Receiver::new(&node, names::SIM_STATUS_SERVICE, Qos::STATUS)?;
         let src = ProcessKind::Estimator;
-        let robot = &model.robot;
         let rings = [
             names::ESTIMATES_SERVICE,
             names::ESTIMATOR_STATUS_SERVICE,
@@ -282,15 +342,9 @@ impl Runtime {
         let empty_info = EstimatorInfo::empty();
         let info_tx = RingWriter::create(&node, names::ESTIMATOR_INFO_SERVICE, 1, empty_info, src)?
             .notify_from(handle(names::ESTIMATOR_INFO_SERVICE));
-        let info = EstimatorInfo::new(
-            &robot.name,
-            robot.n_links(),
-            estimator.reported_params(),
-            |p| robot.param_name(p).to_string(),
-        );
         let mut estimates = Estimates::zeroed();
         estimates.n_params = info.n_params;
-        let mut assembler = Assembler::new(robot.n_links());
+        let mut assembler = Assembler::with_samples(info.n_links as usize);
         let mut status = Status::new(ProcessKind::Estimator);
         if let Some(r) = resumed {
             assembler.resume_after(r.tick, r.t);
@@ -336,7 +390,7 @@ impl Runtime {
     }
 
     /// Sets the budget and the lateness limits (default: [`TimingConfig::default`]).
-    pub fn with_timing(mut self, cfg: TimingConfig) -> Runtime {
+    pub fn with_timing(mut self, cfg: TimingConfig) -> Runtime<C> {
         self.timing = TickTiming::new(MonotonicClock, cfg);
         self
     }
@@ -344,7 +398,7 @@ impl Runtime {
     /// Realtime: from `spin` before the next tick is due (the last tick's send time + the
     /// sensor period) until it arrived or `spin` after its due time, poll without sleeping,
     /// so the tick is read without a wake-up from idle. Zero (the default): always sleep.
-    pub fn with_spin(mut self, spin: Duration) -> Runtime {
+    pub fn with_spin(mut self, spin: Duration) -> Runtime<C> {
         self.spin = spin;
         self
     }
@@ -665,20 +719,13 @@ impl Runtime {
             }
         };
         let start = self.timing.now_ns();
-        let step = self.estimator.step(&sample);
-        let compute_ns = self.timing.now_ns().saturating_sub(start);
         let e = &mut self.estimates;
+        let step = self.estimator.step_into(&sample, e);
+        let compute_ns = self.timing.now_ns().saturating_sub(start);
         match step {
             Ok(report) => {
-                let n = self.estimator.estimates().len();
-                e.value[..n].copy_from_slice(self.estimator.estimates());
-                e.sigma[..n].copy_from_slice(self.estimator.sigmas());
-                e.residual_norm = report.residual_norm;
-                e.health = self.estimator.health().unwrap_or(f64::NAN);
-                e.flags = crate::runtime::health_flags(&report);
-                e.set_not_excited_mask(u128::from(self.estimator.not_excited_mask()));
-                self.not_excited += u64::from(report.not_excited > 0);
-                self.non_physical += u64::from(report.non_physical > 0);
+                self.not_excited += u64::from(report.not_excited);
+                self.non_physical += u64::from(report.non_physical);
                 self.covariance_resets += u64::from(report.covariance_reset);
             }
             Err(why) => {
@@ -694,21 +741,18 @@ impl Runtime {
             e.flags |= estimate_flags::SENSOR_SILENT;
         }
         e.flags |= std::mem::take(&mut self.pending_flags);
-        e.phase = match self.estimator.phase() {
-            Phase::PreCapture => WirePhase::PreCapture as u8,
-            Phase::PostCapture => WirePhase::PostCapture as u8,
-        };
+        e.phase = self.estimator.phase() as u8;
         e.compute_ns = compute_ns;
         e.sensor_sent_ns = h.sent_ns;
         e.received_ns = recv_ns;
-        self.estimates_tx.write(tick, sample.t, &self.estimates)?;
+        let t = sample.t();
+        self.estimates_tx.write(tick, t, &self.estimates)?;
         self.status.has_tick = 1;
         self.status.last_tick = tick;
         self.status.ticks += 1;
-        self.last_t = sample.t;
+        self.last_t = t;
         if let Some(c) = &mut self.checkpointer {
-            // hands the encoded state to the writer thread; never waits (skipped if busy)
-            c.tick(&self.estimator, tick, sample.t);
+            self.estimator.checkpoint(c, tick, t);
         }
         if self.status.ticks % self.opts.status_every.max(1) == 0 {
             self.publish_status()?;

@@ -2,7 +2,9 @@
 //! vx, vy, vz, wx, wy, wz, dq1..dqn, ax, ay, az, dwx, dwy, dwz, ddq1..ddqn, fx, fy, fz, mx, my,
 //! mz, tau1..taun` and optional `gripper`; columns found by name. The quaternion's sign is not
 //! fixed (a log may flip it); it must be of unit norm to [`QUATERNION_NORM_TOLERANCE`] and is
-//! normalised on reading.
+//! passed on as written (the kinematics normalise it), so a sample read back from a log is
+//! bit-identical to the one written, and the flight process, which takes the published samples,
+//! sees what `estimator offline` reads from the log.
 
 use super::{
     SPATIAL_BASE_COORDS, SPATIAL_BASE_DOF, SPATIAL_MAX_COORDS, SPATIAL_MAX_DOF, SPATIAL_MAX_LINKS,
@@ -235,9 +237,6 @@ impl<R: BufRead> SpatialSampleLogReader<R> {
                 &text,
                 &format!("not a unit quaternion (norm {norm})"),
             ));
-        }
-        for x in &mut s.q[3..7] {
-            *x /= norm;
         }
         if let Some(g) = self.gripper {
             s.gripper = match field(g) {
