@@ -16,7 +16,8 @@ use shared_types::messages::{
     estimate_flags, Estimates, EstimatorInfo, ProcessKind, ProcessState, Status, Truth, WirePhase,
     LAYOUT_VERSION,
 };
-use shared_types::params::MAX_PARAMS;
+// the largest robot of either kind (80 parameters of a spatial robot)
+use shared_types::messages::WIRE_MAX_PARAMS as MAX_PARAMS;
 use shared_types::services as names;
 use shared_types::EstimatesCsvWriter;
 use std::fmt::Write as _;

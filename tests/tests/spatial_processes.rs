@@ -23,7 +23,8 @@ fn launcher(out: &Path, prefix: &str) -> Command {
     c
 }
 
-fn run_ok(c: &mut Command) {
+/// Runs the launcher to success; returns its standard output (the monitor's plain console).
+fn run_ok(c: &mut Command) -> String {
     let o = c.output().unwrap();
     assert!(
         o.status.success(),
@@ -31,6 +32,7 @@ fn run_ok(c: &mut Command) {
         o.status,
         String::from_utf8_lossy(&o.stderr)
     );
+    String::from_utf8_lossy(&o.stdout).into_owned()
 }
 
 #[test]
@@ -99,6 +101,34 @@ fn a_spatial_scenario_in_lockstep_equals_offline_and_carries_the_3d_truth() {
     }
     let summary = read(&out.join("summary.txt"));
     assert!(summary.contains("link2.iyz"), "{summary}");
+}
+
+#[test]
+fn a_spatial_scenario_runs_in_realtime_too() {
+    // 8 s on the wall clock at 100 Hz; a loaded machine may lose ticks in realtime, so only
+    // the run and the capture are checked here (lockstep is exact above)
+    let dir = scratch("spatialrt");
+    let out = dir.join("run");
+    let mut c = launcher(&out, &prefix("spatialrt"));
+    let args: Vec<_> = c.get_args().map(|a| a.to_os_string()).collect();
+    let mut rt = Command::new(c.get_program());
+    for a in args {
+        rt.arg(if a == "lockstep" {
+            "realtime".into()
+        } else {
+            a
+        });
+    }
+    let console = run_ok(rt.arg("--scenario").arg(scenario("spatial/small")));
+    // the monitor's console shows the 3-D parameters, with their errors against the truth
+    assert!(
+        console.contains(" link2.ixy=") && console.contains(" link2.com_z="),
+        "{console}"
+    );
+    let rec = read_run_record(&out.join("run_record.postcard"));
+    assert!(rec.rows.len() > 400, "{} rows", rec.rows.len());
+    assert_eq!(rec.names.len(), 10);
+    assert!(rec.rows.iter().any(|r| r.phase == 1), "no post-capture row");
 }
 
 #[test]
