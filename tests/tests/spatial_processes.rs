@@ -109,7 +109,7 @@ fn a_spatial_scenario_runs_in_realtime_too() {
     // the run and the capture are checked here (lockstep is exact above)
     let dir = scratch("spatialrt");
     let out = dir.join("run");
-    let mut c = launcher(&out, &prefix("spatialrt"));
+    let c = launcher(&out, &prefix("spatialrt"));
     let args: Vec<_> = c.get_args().map(|a| a.to_os_string()).collect();
     let mut rt = Command::new(c.get_program());
     for a in args {
