@@ -16,7 +16,8 @@ use shared_types::messages::{
     estimate_flags, Estimates, EstimatorInfo, ProcessKind, ProcessState, Status, Truth, WirePhase,
     LAYOUT_VERSION,
 };
-use shared_types::params::MAX_PARAMS;
+// the largest robot of either kind (80 parameters of a spatial robot)
+use shared_types::messages::WIRE_MAX_PARAMS as MAX_PARAMS;
 use shared_types::services as names;
 use shared_types::EstimatesCsvWriter;
 use std::fmt::Write as _;
@@ -242,7 +243,7 @@ impl Monitor {
         row.t = t;
         row.phase = e.phase;
         row.flags = e.flags;
-        row.not_excited = e.not_excited;
+        row.not_excited = e.not_excited_mask();
         row.values.clear();
         row.values.extend_from_slice(e.values());
         row.sigmas.clear();
@@ -259,11 +260,16 @@ impl Monitor {
             .unwrap_or_else(|| std::mem::take(&mut self.truth_spare));
         tv.clear();
         let complete = match (&self.info, truth) {
-            (Some(info), Some(tr)) => (0..info.n_params as usize).all(|i| {
-                let v = info.param(i).and_then(|p| tr.value(p));
-                tv.extend(v);
-                v.is_some()
-            }),
+            // the truth of another robot kind is no truth of these parameters
+            (Some(info), Some(tr)) if tr.robot == info.robot => {
+                (0..info.n_params as usize).all(|i| {
+                    let v = info
+                        .slot(i)
+                        .and_then(|(body, offset)| tr.value_at(body, offset));
+                    tv.extend(v);
+                    v.is_some()
+                })
+            }
             _ => false,
         };
         if complete {
