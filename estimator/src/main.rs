@@ -270,6 +270,9 @@ fn main() -> ExitCode {
         .run()
         {
             Ok(table) => {
+                for f in &table.floored {
+                    eprintln!("estimator: warning: {f}");
+                }
                 eprintln!(
                     "estimator: bound of {} parameters at {} instants -> {}",
                     table.names.len(),

@@ -8,11 +8,15 @@
 //!
 //! Noise: white, the levels of the scenario's `[estimator] noise` on every coordinate (as
 //! `[estimator.noise]` describes it; `--ddq` replaces the acceleration level in both), seeds
-//! 1..=N, two threads.
+//! 1..=N, two threads. `--batch`: the batch maximum-likelihood fit (`output_error::fit`) of the
+//! samples up to each time instead, started at the true values (the global optimum; from the
+//! guesses a batch fit of 10 s can end in a local one), its sigma from the information at its
+//! solution.
 
 #[path = "../tests/common/monte_carlo.rs"]
 mod monte_carlo;
 
+use estimator_core::output_error::{self, OutputModel, Pass};
 use estimator_core::{crb, Estimator};
 use sensor_sim::sensors::Sensors;
 use sensor_sim::Scenario;
@@ -21,6 +25,11 @@ use std::path::Path;
 
 fn main() {
     let mut args: Vec<String> = std::env::args().skip(1).collect();
+    let batch = args
+        .iter()
+        .position(|a| a == "--batch")
+        .map(|i| args.remove(i))
+        .is_some();
     let mut take = |name: &str| {
         let i = args.iter().position(|a| a == name)?;
         let v = args.remove(i + 1);
@@ -61,7 +70,42 @@ fn main() {
         })
         .collect();
     let n = prior.estimator.reported_params().len();
+    let fit_run = |seed: u64| -> Vec<Vec<(f64, f64)>> {
+        let mut sensors = Sensors::new(monte_carlo::uniform_noise(seed, &noise));
+        let noisy: Vec<_> = clean.iter().map(|s| sensors.measure(s)).collect();
+        let cfg = &prior.estimator;
+        let unknown: Vec<usize> = cfg.estimate.iter().map(|id| id.index()).collect();
+        let ids = cfg.reported_params();
+        rows.iter()
+            .map(|&k| {
+                let mut m =
+                    OutputModel::new(&prior.robot.geometry(), &unknown, &noise, cfg.force_hold_s);
+                let f = output_error::fit(&mut m, &noisy[..=k], &theta, 50, 3).unwrap();
+                let mut pass = Pass::new();
+                pass.begin(&m, &f.x0);
+                for j in 0..=k {
+                    pass.take(&mut m, &f.theta, &noisy[..=k], j, true).unwrap();
+                }
+                let mut ls = [0.0; MAX_PARAMS];
+                pass.info.trailing_sigmas(m.nx(), &mut ls[..unknown.len()]);
+                eprintln!(
+                    "draw {seed} at {:.0} s: chi2/row {:.3}",
+                    clean[k].t, f.chi2_per_row
+                );
+                (0..n)
+                    .map(|i| {
+                        let c = ids[i].index();
+                        let j = unknown.iter().position(|&u| u == c).unwrap();
+                        (f.theta[c] - theta[c], f.theta[c] * ls[j])
+                    })
+                    .collect()
+            })
+            .collect()
+    };
     let run = |seed: u64| -> Vec<Vec<(f64, f64)>> {
+        if batch {
+            return fit_run(seed);
+        }
         let mut sensors = Sensors::new(monte_carlo::uniform_noise(seed, &noise));
         let mut est = Estimator::new(&prior).unwrap();
         let mut out = Vec::new();

@@ -5,6 +5,9 @@
 //! `sqrt((F^-1)_jj)`. The sensitivities are those of the model's parameter values, linearised
 //! at each sample's measured state (on noise-free data: the true trajectory).
 //!
+//! The noise is `[estimator.noise]` with each level at least the output-error model's
+//! integration error (`noise_floor`): a channel declared exact does not make the bound zero.
+//!
 //! Also the per-sample (equation-error) information: each sample on its own, its state a
 //! nuisance of that sample only (what any acceleration-regressor method can extract at best).
 //!
@@ -12,6 +15,7 @@
 //! model's post-capture values, from the first captured sample with a new unknown start state.
 
 use crate::dynamics::DynamicsError;
+use crate::noise_floor;
 use crate::output_error::{measured_state, OutputModel, Pass};
 use crate::sqrt_info::{SqrtInfo, MAX_Z};
 use shared_types::{ModelFile, Sample, MAX_PARAMS};
@@ -56,6 +60,8 @@ pub struct CrbTable {
     /// reported parameters (`body.param`), the estimates.csv header after `t`
     pub names: Vec<String>,
     pub rows: Vec<CrbRow>,
+    /// declared noise levels raised to the model's integration error (`noise_floor`)
+    pub floored: Vec<noise_floor::Floored>,
 }
 
 /// One phase's accumulation.
@@ -141,7 +147,9 @@ impl PhaseInfo {
 /// The bound along `samples` for the parameter values and noise of `model`: rows every
 /// `every` s after the first sample and at the last sample.
 pub fn bound(model: &ModelFile, samples: &[Sample], every: f64) -> Result<CrbTable, CrbError> {
-    let noise = model.estimator.noise.ok_or(CrbError::NoNoise)?;
+    // a channel declared (nearly) exact counts at the model's integration error
+    let declared = model.estimator.noise.ok_or(CrbError::NoNoise)?;
+    let noise = noise_floor::floored(&declared);
     if !(every.is_finite() && every > 0.0) {
         return Err(CrbError::Every(every));
     }
@@ -212,5 +220,9 @@ pub fn bound(model: &ModelFile, samples: &[Sample], every: f64) -> Result<CrbTab
             }
         }
     }
-    Ok(CrbTable { names, rows })
+    Ok(CrbTable {
+        names,
+        rows,
+        floored: noise_floor::raised(&declared),
+    })
 }

@@ -53,6 +53,8 @@
 //! - [`prefilter`]: identical low-pass on both sides of eq. 31 against accelerometer noise.
 //! - [`noise`]: with `[estimator.noise]`, eq. 31 weighed by its noise, the errors-in-variables
 //!   bias compensated, and the sigma that follows from the noise.
+//! - [`noise_floor`]: the output-error model's integration error, the least noise level the
+//!   trajectory fit and the bound use for a channel.
 //! - [`state`]: the estimator's dynamic state, restored from a checkpoint.
 //! - [`checkpoint`]: postcard snapshots of the whole estimator state, bound to the model.
 //! - [`offline`]: a sample log in, an estimates CSV out.
@@ -73,6 +75,7 @@ pub mod dynamics;
 pub mod identifiability;
 pub mod kinematics;
 pub mod noise;
+pub mod noise_floor;
 pub mod offline;
 pub mod output_error;
 pub mod phases;

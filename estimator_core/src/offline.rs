@@ -62,6 +62,9 @@ pub enum OfflineWarning {
     /// Runs of the gripper bit shorter than `gripper_debounce_samples` before the capture:
     /// ignored (no capture), but the log's gripper signal is suspect.
     GripperGlitches { count: u64, debounce: u32 },
+    /// `method = "trajectory"`: a declared noise level below the output-error model's
+    /// integration error, raised to it (`noise_floor`).
+    NoiseFloored(crate::noise_floor::Floored),
     /// In `phase`, these parameters' variance never fell below [`EXCITATION_SHARE`] of p0.
     NotExcited {
         phase: Phase,
@@ -103,6 +106,7 @@ impl fmt::Display for OfflineWarning {
                 "the gripper bit was set for fewer than gripper_debounce_samples = {debounce} \
                  samples in a row {count} time(s) before the capture: ignored as glitches"
             ),
+            OfflineWarning::NoiseFloored(floored) => write!(f, "{floored}"),
             OfflineWarning::NotExcited { phase, params, all } => {
                 if *all {
                     write!(f, "no excitation at all in the {phase} phase: ")?;
@@ -300,6 +304,13 @@ pub fn estimate_log<R: std::io::BufRead>(
             first_t,
             at_end,
         });
+    }
+    if let (Some(noise), true) = (&model.estimator.noise, estimator.trajectory().is_some()) {
+        warnings.extend(
+            crate::noise_floor::raised(noise)
+                .into_iter()
+                .map(OfflineWarning::NoiseFloored),
+        );
     }
     if model.estimator.post_capture.is_some() && !reader.has_gripper() {
         warnings.push(OfflineWarning::NoGripperColumn);

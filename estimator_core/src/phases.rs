@@ -214,13 +214,16 @@ impl Estimator {
         let trajectory = match (trajectory, &cfg.noise) {
             (false, _) => None,
             (true, None) => return Err(EstimatorError::TrajectoryWithoutNoise),
-            (true, Some(noise)) => Some(Box::new(TrajectoryEstimator::new(
-                &model.robot.geometry(),
-                split.unknown(),
-                noise,
-                cfg.force_hold_s,
-                &theta,
-            ))),
+            (true, Some(noise)) => Some(Box::new(
+                TrajectoryEstimator::new(
+                    &model.robot.geometry(),
+                    split.unknown(),
+                    noise,
+                    cfg.force_hold_s,
+                    &theta,
+                )
+                .with_forgetting(cfg.forgetting),
+            )),
         };
         let mut theta_u = [0.0; MAX_PARAMS];
         for (j, &c) in split.unknown().iter().enumerate() {

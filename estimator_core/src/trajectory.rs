@@ -13,10 +13,16 @@
 //!   matches the noise (health below [`HEALTH_OK`]) it slides at [`WINDOW_SAMPLES`].
 //! - Sliding: the samples leaving the window are marginalised into the arrival cost at the
 //!   pass's linearisation, carried to the new start state by the sensitivity (a change of
-//!   variables: the model has no process noise).
+//!   variables: the model has no process noise), and the whole arrival cost is forgotten by
+//!   the model's forgetting factor lambda per sample that leaves (its square root R scaled by
+//!   `lambda^(dropped / 2)`, the information weighed as RLS weighs it, eq. 33): with
+//!   `lambda < 1` parameters that change (a fuel burn) are tracked and the weak start prior
+//!   fades; `lambda = 1` keeps every sample (parameters constant, the bound's assumption).
 //! - Bounded work: a pass takes [`SAMPLES_PER_TICK`] samples per tick; every buffer is sized in
 //!   `new`; a tick never allocates.
 //! - Sigmas: from the pass's whole information (arrival + window), marginal over the state.
+//! - Noise: `[estimator.noise]`, each level at least the model's integration error
+//!   (`noise_floor`).
 //! - Health: chi^2 / N of the pass's whitened residuals against `[estimator.noise]` (1 when the
 //!   model matches); above [`HEALTH_BAD`] for two passes after convergence, the fit restarts
 //!   from the current estimates with no arrival information.
@@ -26,6 +32,7 @@
 //!   fit restarts from the captured sample.
 
 use crate::dynamics::{DynamicsError, MAX_STATE};
+use crate::noise_floor;
 use crate::output_error::{measured_state, OutputModel, Pass};
 use crate::regressor::Regressor;
 use crate::sqrt_info::{SqrtInfo, MAX_Z};
@@ -45,6 +52,11 @@ pub const MIN_PASS_SAMPLES: usize = 50;
 pub const WINDOW_CAPACITY: usize = BOOT_SAMPLES + BOOT_SAMPLES / SAMPLES_PER_TICK + 8;
 /// Prior 1-sigma of ln theta at the start (a weak prior: the guesses may be off by 170x).
 pub const PRIOR_LOG_SIGMA: f64 = 10.0;
+/// With forgetting (lambda < 1): the 1-sigma of ln theta of the information floor renewed at
+/// each slide, at the pass's estimate, so that a direction no sample informs stays regular
+/// while its older information fades (the covariance windup of RLS); 1e3 is 1e4 times weaker
+/// than the start prior: its pull, on the previous estimate only, is negligible next to any data.
+pub const FLOOR_LOG_SIGMA: f64 = 1.0e3;
 /// Largest step of ln theta per Gauss-Newton iteration (trust region).
 pub const MAX_LOG_STEP: f64 = 0.5;
 /// chi^2 / N below this: the model matches the data (the fit has converged).
@@ -98,6 +110,8 @@ pub struct TrajectoryEstimator {
     theta_start: [f64; MAX_PARAMS],
     regressor: Regressor,
     ls: SqrtInfo,
+    /// forgetting factor per sample of the arrival cost (`[estimator] forgetting`)
+    forgetting: f64,
 }
 
 /// What one tick did.
@@ -118,7 +132,9 @@ impl TrajectoryEstimator {
         force_hold_s: Option<f64>,
         theta: &[f64; MAX_PARAMS],
     ) -> TrajectoryEstimator {
-        let model = OutputModel::new(geometry, unknown, noise, force_hold_s);
+        // a channel declared (nearly) exact is weighed at the model's integration error
+        let noise = noise_floor::floored(noise);
+        let model = OutputModel::new(geometry, unknown, &noise, force_hold_s);
         TrajectoryEstimator {
             theta: *theta,
             window: Vec::with_capacity(WINDOW_CAPACITY),
@@ -147,8 +163,20 @@ impl TrajectoryEstimator {
             theta_start: *theta,
             regressor: Regressor::new(),
             ls: SqrtInfo::new(0),
+            forgetting: 1.0,
             model,
         }
+    }
+
+    /// The arrival cost forgets by `lambda` per sample leaving the window (the model's
+    /// `[estimator] forgetting`, in (0, 1]; 1 = every sample kept).
+    pub fn with_forgetting(mut self, lambda: f64) -> TrajectoryEstimator {
+        self.forgetting = lambda;
+        self
+    }
+
+    pub fn forgetting(&self) -> f64 {
+        self.forgetting
     }
 
     /// Every parameter's value in use (column order).
@@ -509,6 +537,8 @@ impl TrajectoryEstimator {
         };
         // phi^-T; W = R_c,x phi^-1  (rows of R_c times phi^-1)
         let phi_inv = lu.transpose();
+        // forgetting: lambda per dropped sample on the information, its root on R and d
+        let keep = self.forgetting.powf(0.5 * self.pass_drop as f64);
         let mut fresh = SqrtInfo::new(nz);
         let mut row = [0.0; MAX_Z];
         for i in 0..nz {
@@ -528,7 +558,18 @@ impl TrajectoryEstimator {
                     .sum();
                 row[c] = ric - wg;
             }
-            fresh.add_row(&row, self.snapshot.d(i));
+            for v in &mut row[..nz] {
+                *v *= keep;
+            }
+            fresh.add_row(&row, keep * self.snapshot.d(i));
+        }
+        if keep < 1.0 {
+            // the information floor at the pass's estimate (z_a below): zero residual there
+            for j in 0..self.model.p() {
+                row[..nz].fill(0.0);
+                row[nx + j] = 1.0 / FLOOR_LOG_SIGMA;
+                fresh.add_row(&row, 0.0);
+            }
         }
         self.arrival.info = fresh;
         for i in 0..nx {
