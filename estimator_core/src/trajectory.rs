@@ -47,9 +47,13 @@ pub const WINDOW_SAMPLES: usize = 300;
 pub const BOOT_SAMPLES: usize = 1000;
 /// Fewest samples a pass runs over.
 pub const MIN_PASS_SAMPLES: usize = 50;
-/// Capacity of the sample window: the bootstrap window plus the samples arriving during one
-/// pass over it.
-pub const WINDOW_CAPACITY: usize = BOOT_SAMPLES + BOOT_SAMPLES / SAMPLES_PER_TICK + 8;
+/// Capacity of the sample window. Sliding unconverged at [`BOOT_SAMPLES`], a pass begins
+/// over `L` samples and lets `L / SAMPLES_PER_TICK` arrive before it drops `L - BOOT_SAMPLES`,
+/// so `L` settles at `BOOT_SAMPLES / (1 - 1 / SAMPLES_PER_TICK)` (1200) and the window holds up
+/// to `L (1 + 1 / SAMPLES_PER_TICK)` (1400) at a pass's end. (A capacity of
+/// `BOOT_SAMPLES + BOOT_SAMPLES / SAMPLES_PER_TICK` overflowed there and restarted an
+/// unconverged fit every ~10 s, so its arrival cost never held anything.)
+pub const WINDOW_CAPACITY: usize = BOOT_SAMPLES + 2 * BOOT_SAMPLES / (SAMPLES_PER_TICK - 1) + 8;
 /// Prior 1-sigma of ln theta at the start (a weak prior: the guesses may be off by 170x).
 pub const PRIOR_LOG_SIGMA: f64 = 10.0;
 /// With forgetting (lambda < 1): the 1-sigma of ln theta of the information floor renewed at
