@@ -4,6 +4,7 @@
 //! windows of the given length. What `noise_floor` floors a declared noise level at.
 //!
 //! `cargo run --release -p estimator_core --example model_error -- [--window N] scenario.toml..`
+//! (with `MODEL_ERROR_TRACE` set: the worst error every 0.5 s on stderr)
 
 #[path = "../tests/common/monte_carlo.rs"]
 mod monte_carlo;
