@@ -40,7 +40,7 @@ enum Command {
         /// which the bound is taken (the truth, for a simulated log) and the sensor noise
         #[arg(long, value_name = "FILE")]
         model: PathBuf,
-        /// sample log (CSV, INTERFACE.md)
+        /// sample log (CSV, INTERFACE.md; a spatial model reads the spatial log)
         #[arg(long, value_name = "FILE")]
         input: PathBuf,
         /// bound CSV to write: the header of estimates.csv, 0 for a parameter held known
@@ -254,44 +254,41 @@ fn main() -> ExitCode {
             ExitCode::FAILURE
         }
         Command::Run(args) => run(args),
-        Command::Crb { model, .. } if is_spatial(&model) => {
-            eprintln!(
-                "estimator: error: model file {}: the bound (estimator crb) is not available for \
-                 spatial models yet: it needs the output-error model of the spatial chain, of which \
-                 only the forward dynamics exist (estimator_core::spatial::dynamics)",
-                model.display()
-            );
-            ExitCode::FAILURE
-        }
         Command::Crb {
             model,
             input,
             output,
             every,
             equation_error,
-        } => match (estimator_core::crb_run::CrbRun {
-            model: &model,
-            input: &input,
-            output: &output,
-            equation_error: equation_error.as_deref(),
-            every,
-        })
-        .run()
-        {
-            Ok(table) => {
-                eprintln!(
-                    "estimator: bound of {} parameters at {} instants -> {}",
-                    table.names.len(),
-                    table.rows.len(),
-                    output.display()
-                );
-                ExitCode::SUCCESS
+        } => {
+            let files = estimator_core::crb_run::CrbRun {
+                model: &model,
+                input: &input,
+                output: &output,
+                equation_error: equation_error.as_deref(),
+                every,
+            };
+            let result = if is_spatial(&model) {
+                estimator_core::spatial::crb::run(&files)
+            } else {
+                files.run()
+            };
+            match result {
+                Ok(table) => {
+                    eprintln!(
+                        "estimator: bound of {} parameters at {} instants -> {}",
+                        table.names.len(),
+                        table.rows.len(),
+                        output.display()
+                    );
+                    ExitCode::SUCCESS
+                }
+                Err(e) => {
+                    eprintln!("estimator: error: {e}");
+                    ExitCode::FAILURE
+                }
             }
-            Err(e) => {
-                eprintln!("estimator: error: {e}");
-                ExitCode::FAILURE
-            }
-        },
+        }
         Command::Offline {
             model,
             input,

@@ -100,19 +100,45 @@ fn offline_estimates_a_spatial_log() {
         s[col]
     );
 
-    // the bound is refused for spatial models, naming the file
-    let out = Command::new(env!("CARGO_BIN_EXE_estimator"))
-        .args(["crb", "--model"])
-        .arg(dir.path().join("noisy.toml"))
-        .arg("--input")
-        .arg(dir.path().join("samples.csv"))
-        .arg("--output")
-        .arg(dir.path().join("crb.csv"))
-        .output()
-        .unwrap();
+    // the bound of the spatial output-error model: every reported parameter, positive
+    // and finite before the capture and at the end, the end link's mass bound below the noise-weighted
+    // RLS's sigma (the output error uses the whole trajectory); without noise: refused
+    let crb = |model: &str| {
+        Command::new(env!("CARGO_BIN_EXE_estimator"))
+            .args(["crb", "--model"])
+            .arg(dir.path().join(model))
+            .arg("--input")
+            .arg(dir.path().join("samples.csv"))
+            .arg("--output")
+            .arg(dir.path().join("crb.csv"))
+            .args(["--every", "2"])
+            .output()
+            .unwrap()
+    };
+    let out = crb("noisy.toml");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let bound = EstimatesTable::load(&dir.path().join("crb.csv")).unwrap();
+    assert_eq!(bound.names, table.names);
+    assert_eq!(bound.t.first(), Some(&2.0));
+    assert_eq!(bound.t.last(), Some(&8.0));
+    for (t, row) in bound.t.iter().zip(&bound.rows) {
+        if *t < 4.0 || *t == 8.0 {
+            assert!(
+                row.iter().all(|v| v.is_finite() && *v > 0.0),
+                "t = {t}: {row:?}"
+            );
+        }
+    }
+    let b = bound.rows.last().unwrap();
+    assert!(b[col] < s[col], "bound {} vs RLS sigma {}", b[col], s[col]);
+    let out = crb("model.toml");
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(
-        !out.status.success() && err.contains("noisy.toml") && err.contains("spatial"),
+        !out.status.success() && err.contains("model.toml") && err.contains("noise"),
         "{err}"
     );
 

@@ -64,7 +64,8 @@ impl CrbRun<'_> {
     }
 }
 
-fn write(
+/// Writes one bound of `table` to `path` in the estimates.csv form (also the spatial runs').
+pub(crate) fn write(
     path: &Path,
     table: &CrbTable,
     values: impl Fn(&crb::CrbRow) -> &Vec<f64>,

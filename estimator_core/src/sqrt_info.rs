@@ -12,22 +12,25 @@ use shared_types::MAX_PARAMS;
 /// Largest number of unknowns: an initial state plus every parameter.
 pub const MAX_Z: usize = MAX_STATE + MAX_PARAMS;
 
-/// `R` (n x n upper triangle) and `d`, fixed maximum size.
+/// `R` (n x n upper triangle) and `d`, at most `Z` unknowns (fixed maximum size).
 #[derive(Debug, Clone)]
-pub struct SqrtInfo {
+pub struct SqrtInfoN<const Z: usize> {
     n: usize,
-    r: SMatrix<f64, MAX_Z, MAX_Z>,
-    d: [f64; MAX_Z],
+    r: SMatrix<f64, Z, Z>,
+    d: [f64; Z],
     chi2: f64,
     rows: usize,
 }
 
-impl SqrtInfo {
-    pub fn new(n: usize) -> SqrtInfo {
-        SqrtInfo {
+/// The planar accumulator (a planar start state and every planar parameter).
+pub type SqrtInfo = SqrtInfoN<MAX_Z>;
+
+impl<const Z: usize> SqrtInfoN<Z> {
+    pub fn new(n: usize) -> Self {
+        SqrtInfoN {
             n,
             r: SMatrix::zeros(),
-            d: [0.0; MAX_Z],
+            d: [0.0; Z],
             chi2: 0.0,
             rows: 0,
         }
@@ -37,7 +40,7 @@ impl SqrtInfo {
     pub fn reset(&mut self, n: usize) {
         self.n = n;
         self.r.fill(0.0);
-        self.d = [0.0; MAX_Z];
+        self.d = [0.0; Z];
         self.chi2 = 0.0;
         self.rows = 0;
     }
@@ -67,7 +70,7 @@ impl SqrtInfo {
     /// Adds the row `a z = b` (already whitened: unit noise), `a` of length `n`.
     pub fn add_row(&mut self, a: &[f64], b: f64) {
         let n = self.n;
-        let mut row = [0.0; MAX_Z];
+        let mut row = [0.0; Z];
         row[..n].copy_from_slice(&a[..n]);
         let mut rhs = b;
         for i in 0..n {
@@ -94,10 +97,10 @@ impl SqrtInfo {
     }
 
     /// Adds every row of another accumulator over the same unknowns (its `R z = d`) and its chi2.
-    pub fn absorb(&mut self, other: &SqrtInfo) {
-        let mut row = [0.0; MAX_Z];
+    pub fn absorb(&mut self, other: &Self) {
+        let mut row = [0.0; Z];
         for i in 0..other.n {
-            row[..other.n].copy_from_slice(&[0.0; MAX_Z][..other.n]);
+            row[..other.n].fill(0.0);
             for j in i..other.n {
                 row[j] = other.r[(i, j)];
             }
@@ -132,7 +135,7 @@ impl SqrtInfo {
         let n = self.n;
         let p = n - from;
         // inverse of the trailing triangle T (p x p) by columns: T X = I, X upper triangular
-        let mut x = SMatrix::<f64, MAX_Z, MAX_Z>::zeros();
+        let mut x = SMatrix::<f64, Z, Z>::zeros();
         let mut singular = false;
         'cols: for c in 0..p {
             for i in (0..=c).rev() {

@@ -7,6 +7,9 @@
 //!   per body, the gyroscopic terms w x (I w) included).
 //! - [`dynamics`]: forward dynamics from the parameters (mass matrix = the kinetic energy's
 //!   Hessian, bias forces from the regressor), RK4 with quaternion normalisation.
+//! - [`output_error`]: the output-error model (measured channels, noise, one-step and output
+//!   sensitivities through the RK4 step, a 3-vector attitude perturbation) and its batch fit.
+//! - [`crb`]: the Cramer-Rao bound of that model (`estimator crb` on a spatial model).
 //! - [`estimator`]: RLS on the unknowns (reported names, linear map to the barycentric
 //!   columns), capture phases, refusal of unidentifiable sets.
 //! - [`offline`]: `estimator offline` on a spatial model and log.
@@ -15,12 +18,14 @@
 //! - [`identifiability`]: the parameter combinations no motion identifies (stacked-regressor
 //!   SVD, joint by joint as in the Recursive Parameter Nullspace Algorithm).
 
+pub mod crb;
 pub mod dynamics;
 pub mod estimator;
 pub mod identifiability;
 pub mod kinematics;
 pub mod noise;
 pub mod offline;
+pub mod output_error;
 pub mod regressor;
 
 pub use estimator::{SpatialEstimator, SpatialEstimatorError, SpatialRls};
