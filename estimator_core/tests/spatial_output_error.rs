@@ -9,7 +9,9 @@
 //!   check) the RMS error of every parameter of the end link lies within 30 % of its bound, and
 //!   the output-error bound lies below the per-sample (equation-error) one;
 //! - the bound of the whole small scenario at the paper's levels (printed with `--nocapture`,
-//!   docs/RESULTS.md).
+//!   docs/RESULTS.md);
+//! - no samples, a non-positive --every, a capture without a post-capture section and a model
+//!   without noise are refused.
 
 use estimator_core::spatial::crb;
 use estimator_core::spatial::dynamics::SpatialStateVec;
@@ -296,4 +298,31 @@ fn bound_of_the_small_scenario_at_the_papers_noise() {
             assert!(b <= e * (1.0 + 1e-9), "{name} at {}: {b} above {e}", r.t);
         }
     }
+}
+
+#[test]
+fn bound_refuses_what_it_cannot_compute() {
+    use estimator_core::crb::CrbError;
+    let sc = scenario();
+    let (samples, params) = simulated(&sc);
+    let mut model = truth_model(&sc, params.last().unwrap());
+    assert_eq!(crb::bound(&model, &[], 1.0).unwrap_err(), CrbError::Empty);
+    assert_eq!(
+        crb::bound(&model, &samples[..10], 0.0).unwrap_err(),
+        CrbError::Every(0.0)
+    );
+    let capture = samples.iter().position(|s| s.gripper).unwrap();
+    model.estimator.post_capture = None;
+    assert_eq!(
+        crb::bound(&model, &samples[..capture + 2], 1.0).unwrap_err(),
+        CrbError::CaptureWithoutPostCapture {
+            index: capture,
+            t: samples[capture].t
+        }
+    );
+    model.estimator.noise = None;
+    assert_eq!(
+        crb::bound(&model, &samples[..10], 1.0).unwrap_err(),
+        CrbError::NoNoise
+    );
 }
