@@ -19,7 +19,7 @@ use crate::dynamics::DynamicsError;
 use crate::noise_floor;
 use crate::output_error::{measured_state, OutputModel, Pass};
 use crate::parameterisation::SlotMatrix;
-use crate::sqrt_info::{SqrtInfo, MAX_Z};
+use crate::sqrt_info::{SqrtInfo, SqrtInfoN};
 use shared_types::{ModelFile, ParamId, Sample, MAX_PARAMS};
 
 /// Failure of [`bound`].
@@ -98,29 +98,18 @@ impl PhaseInfo {
         // the per-sample information: rows of this sample alone over (x_k, theta_u), the
         // state marginalised; the A, B of the pass's output Jacobian are those at x_k
         let m = &self.model;
-        let (n, nx, nz) = (m.n_dof(), m.nx(), m.nz());
-        self.local.reset(nz);
-        let mut row = [0.0; MAX_Z];
-        for i in 0..nx {
-            row[..nz].fill(0.0);
-            row[i] = 1.0; // x in units of its noise: its own measurement has unit weight
-            self.local.add_row(&row, 0.0);
-        }
-        let sd = m.noise().ddq;
-        for i in 0..n {
-            for j in 0..nx {
-                row[j] = m.a[(i, j)] * m.x_scale(j) / sd;
-            }
-            for j in 0..m.p() {
-                row[nx + j] = m.b[(i, j)] / sd;
-            }
-            self.local.add_row(&row, 0.0);
-        }
-        let mut trailing = [0.0; MAX_Z];
-        for i in nx..nz {
-            let d = self.local.trailing_row(nx, i, &mut trailing);
-            self.equation.add_row(&trailing, d);
-        }
+        add_sample_information(
+            &mut self.local,
+            &mut self.equation,
+            SampleRows {
+                n_eq: m.n_dof(),
+                nx: m.nx(),
+                p: m.p(),
+                sd: m.noise().ddq,
+            },
+            |i, j| m.a[(i, j)] * m.x_scale(j),
+            |i, j| m.b[(i, j)],
+        );
         Ok(())
     }
 
@@ -254,4 +243,51 @@ pub fn bound(model: &ModelFile, samples: &[Sample], every: f64) -> Result<CrbTab
         rows,
         floored: noise_floor::raised(&declared),
     })
+}
+
+/// The shape of one sample's equation-error rows: `n_eq` accelerations of 1-sigma `sd` over
+/// `nx` state and `p` parameter columns.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct SampleRows {
+    pub n_eq: usize,
+    pub nx: usize,
+    pub p: usize,
+    pub sd: f64,
+}
+
+/// The per-sample (equation-error) information of one sample, added to `equation`: the
+/// sample's own state measurement (unit weight in its noise units) and its accelerations'
+/// rows `[a(i, .) / sd, b(i, .) / sd]` over (x_k, theta_u) in `local`, the state then
+/// marginalised (the trailing rows of `local`). `a` is the output Jacobian's state block in the
+/// state's noise units, `b` its parameter block.
+pub(crate) fn add_sample_information<const Z: usize>(
+    local: &mut SqrtInfoN<Z>,
+    equation: &mut SqrtInfoN<Z>,
+    shape: SampleRows,
+    a: impl Fn(usize, usize) -> f64,
+    b: impl Fn(usize, usize) -> f64,
+) {
+    let SampleRows { n_eq, nx, p, sd } = shape;
+    let nz = nx + p;
+    local.reset(nz);
+    let mut row = [0.0; Z];
+    for i in 0..nx {
+        row[..nz].fill(0.0);
+        row[i] = 1.0; // x in units of its noise: its own measurement has unit weight
+        local.add_row(&row, 0.0);
+    }
+    for i in 0..n_eq {
+        for j in 0..nx {
+            row[j] = a(i, j) / sd;
+        }
+        for j in 0..p {
+            row[nx + j] = b(i, j) / sd;
+        }
+        local.add_row(&row, 0.0);
+    }
+    let mut trailing = [0.0; Z];
+    for i in nx..nz {
+        let d = local.trailing_row(nx, i, &mut trailing);
+        equation.add_row(&trailing, d);
+    }
 }

@@ -12,10 +12,8 @@
 //! post-capture unknowns at the model's post-capture values, with a new unknown start state.
 
 use super::kinematics::SpatialGeometry;
-use super::output_error::{
-    measured_state, SpatialOutputModel, SpatialPass, SpatialSqrtInfo, SPATIAL_MAX_Z,
-};
-use crate::crb::{CrbError, CrbRow, CrbTable};
+use super::output_error::{measured_state, SpatialOutputModel, SpatialPass, SpatialSqrtInfo};
+use crate::crb::{add_sample_information, CrbError, CrbRow, CrbTable, SampleRows};
 use crate::crb_run::CrbRunError;
 use shared_types::spatial::{
     SpatialModelFile, SpatialParamId, SpatialSample, SpatialSampleLogReader, SPATIAL_MAX_PARAMS,
@@ -57,29 +55,18 @@ impl PhaseInfo {
         // this sample alone over (dx_k, theta_u), the state marginalised; the output
         // Jacobian A, B of the pass are those at x_k
         let m = &self.model;
-        let (nd, nx, nz) = (m.n_dof(), m.nx(), m.nz());
-        self.local.reset(nz);
-        let mut row = [0.0; SPATIAL_MAX_Z];
-        for i in 0..nx {
-            row[..nz].fill(0.0);
-            row[i] = 1.0; // dx in units of its noise: its own measurement has unit weight
-            self.local.add_row(&row, 0.0);
-        }
-        let sd = m.noise().ddq;
-        for i in 0..nd {
-            for j in 0..nx {
-                row[j] = m.a[(i, j)] * m.x_scale(j) / sd;
-            }
-            for j in 0..m.p() {
-                row[nx + j] = m.b[(i, j)] / sd;
-            }
-            self.local.add_row(&row, 0.0);
-        }
-        let mut trailing = [0.0; SPATIAL_MAX_Z];
-        for i in nx..nz {
-            let d = self.local.trailing_row(nx, i, &mut trailing);
-            self.equation.add_row(&trailing, d);
-        }
+        add_sample_information(
+            &mut self.local,
+            &mut self.equation,
+            SampleRows {
+                n_eq: m.n_dof(),
+                nx: m.nx(),
+                p: m.p(),
+                sd: m.noise().ddq,
+            },
+            |i, j| m.a[(i, j)] * m.x_scale(j),
+            |i, j| m.b[(i, j)],
+        );
         Ok(())
     }
 
