@@ -175,19 +175,16 @@ fn full_captures_without_the_fuel_burn_com_unknown() {
     check("full_capture_heavy", true, 5.0, 1e-6, 1e-8);
 }
 
-/// With the base's fuel burn over 30-32 s (unmodelled by the fit: the base mass changes inside
-/// its window, and the arrival cost keeps it) the fit is slow and biased, the CoM unknown or
-/// not. CoM known, measured (heavy): base.mass below 1 % from 12.9 s after the capture, at the
-/// end 0.042 %, link4.mass 0.125 %. CoM unknown, measured: medium every unknown below 1 % from
-/// 4.45 s after the capture, at the end <= 7.3e-3 %; heavy base.mass below 1 % from 12.9 s
-/// (6.9 % at 5 s), link4.izz from 20.7 s; at the end link4.izz 0.35 %, link4.mass 0.24 %,
-/// link4.com_x 0.16 %
-/// (the bias of the burn shared with the CoM: izz about the CoM is izz_r - m |d|^2 with
-/// |d| = 2.6 m). Open: the fuel burn in the fit (issue 10, branch trajfuel).
+/// With the base's fuel burn over 30-32 s (5-7 s after the capture at 25 s): the arrival cost
+/// forgets at the model's lambda (0.99), so the fit tracks the burn and ends exact. Measured:
+/// medium every unknown below 1 % from 4.45 s after the capture, at the end <= 3.9e-9 %; heavy
+/// below 1 % from 8.65 s (link4.izz; base.mass 7.45 s: the burn itself, 5-7 s after the
+/// capture, is what the fit lags), at the end <= 6.5e-8 %. (Before the forgetting: heavy
+/// base.mass 6.9 % at 5 s, link4.izz 0.35 % at the end.)
 #[test]
 fn full_captures_with_the_fuel_burn_com_unknown() {
-    check("full_capture_medium", false, 5.0, 1e-2, 1e-3);
-    check("full_capture_heavy", false, 25.0, 1e-2, 5e-3);
+    check("full_capture_medium", false, 5.0, 1e-2, 1e-6);
+    check("full_capture_heavy", false, 9.0, 1e-2, 1e-6);
 }
 
 /// Start values that are not a consistent body (izz about the reference point below the
