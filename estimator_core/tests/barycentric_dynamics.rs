@@ -7,7 +7,7 @@
 mod common;
 
 use common::two_link::scenario;
-use estimator_core::dynamics::{ForceSegment, ForwardDynamics, MAX_STATE};
+use estimator_core::dynamics::{ForwardDynamics, MAX_STATE};
 use estimator_core::parameterisation::Chart;
 use sensor_sim::dynamics::{forward_dynamics, Robot};
 use shared_types::{BodyParam, Geometry, ParamId, Sample, MAX_DOF, MAX_PARAMS};
@@ -87,25 +87,7 @@ fn with_first_moments_the_work_of_constant_forces_equals_the_kinetic_energy_gain
     x[4] = -0.6;
     x[n + 2] = 0.01;
     x[n + 3] = 0.05;
-    let e0 = fd.kinetic_energy(&x[..n], &x[n..2 * n], &theta);
-    let (mut work, h) = (0.0, 0.002);
-    for k in 0..1000 {
-        let mut s1 = s0;
-        s0.t = k as f64 * h;
-        s1.t = s0.t + h;
-        let seg = ForceSegment::new(&[s0, s1], 0, 0.0);
-        let mut next = [0.0; MAX_STATE];
-        fd.rk4_step(&x, &seg, &theta, &mut next).unwrap();
-        work += (0..n).map(|i| s0.tau[i] * (next[i] - x[i])).sum::<f64>();
-        x = next;
-    }
-    let e1 = fd.kinetic_energy(&x[..n], &x[n..2 * n], &theta);
-    assert!(work > 0.01, "the forces did work: {work}");
-    assert!(
-        (e1 - e0 - work).abs() < 1e-9 * work,
-        "energy gained {} vs work {work}",
-        e1 - e0
-    );
+    common::assert_work_equals_kinetic_energy_gained(&mut fd, s0, x, &theta);
 }
 
 /// The mass matrix is the Hessian of the kinetic energy: `qddot = M^-1 (Q - h)` at zero rate

@@ -121,3 +121,36 @@ pub fn samples(count: usize, capture_at: Option<usize>) -> Vec<Sample> {
         })
         .collect()
 }
+
+/// Integrates 2 s (1000 RK4 steps of 2 ms) under the constant forces of `s0` from state `x`
+/// and asserts that the work of the forces, `Q' (q_end - q_start)` summed per step, equals the
+/// kinetic energy gained (to 1e-9 of the work, which must be > 0.01 J).
+pub fn assert_work_equals_kinetic_energy_gained(
+    fd: &mut estimator_core::dynamics::ForwardDynamics,
+    mut s0: Sample,
+    mut x: [f64; estimator_core::dynamics::MAX_STATE],
+    theta: &[f64],
+) {
+    use estimator_core::dynamics::{ForceSegment, MAX_STATE};
+    let n = fd.n_dof();
+    let e0 = fd.kinetic_energy(&x[..n], &x[n..2 * n], theta);
+    let (mut work, h) = (0.0, 0.002);
+    for k in 0..1000 {
+        let mut s1 = s0;
+        s0.t = k as f64 * h;
+        s1.t = s0.t + h;
+        let seg = ForceSegment::new(&[s0, s1], 0, 0.0);
+        let mut next = [0.0; MAX_STATE];
+        fd.rk4_step(&x, &seg, theta, &mut next).unwrap();
+        // constant forces: work = Q' (q_end - q_start)
+        work += (0..n).map(|i| s0.tau[i] * (next[i] - x[i])).sum::<f64>();
+        x = next;
+    }
+    let e1 = fd.kinetic_energy(&x[..n], &x[n..2 * n], theta);
+    assert!(work > 0.01, "the forces did work: {work}");
+    assert!(
+        (e1 - e0 - work).abs() < 1e-9 * work,
+        "energy gained {} vs work {work}",
+        e1 - e0
+    );
+}
