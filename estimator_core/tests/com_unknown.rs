@@ -6,6 +6,8 @@
 //! on joint 1 only, since the restart prior is scaled to the body's size for an unknown CoM:
 //! `Estimator` `prior_scales_for`; with `p0 I` it took 6 s medium and 10 s heavy).
 
+mod common;
+
 use estimator_core::Estimator;
 use sensor_sim::{Scenario, SimOutput, Simulator};
 use shared_types::{BodyParam, ModelFile, ParamId};
@@ -18,27 +20,9 @@ fn scenario(name: &str) -> Scenario {
     Scenario::load(&path).unwrap()
 }
 
-/// The scenario's prior model with link4's CoM unknown from the capture on (or from the start
-/// when the scenario begins captured), guessed at the pre-capture arm's CoM.
+/// The scenario's prior model with link4's CoM unknown (`common::link4_com_unknown`).
 fn com_unknown(sc: &Scenario) -> ModelFile {
-    let mut model = sc.prior_model();
-    let link4 = model.robot.body_index("link4").unwrap();
-    let com = [
-        ParamId::new(link4, BodyParam::ComX),
-        ParamId::new(link4, BodyParam::ComY),
-    ];
-    let guess = [1.0, 0.0];
-    match &mut model.estimator.post_capture {
-        Some(pc) => {
-            pc.estimate.extend(com);
-            pc.com = vec![(link4, guess)];
-        }
-        None => {
-            model.estimator.estimate.extend(com);
-            model.robot.bodies[link4].com = guess;
-        }
-    }
-    model
+    common::link4_com_unknown(sc)
 }
 
 /// Worst relative error of every reported parameter over `t >= from`, and at the last sample;

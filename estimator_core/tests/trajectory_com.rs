@@ -4,6 +4,8 @@
 //! pre-capture CoM (1, 0) m, far from the lumped CoM (2.5, 0.8) m; the mass and izz guesses
 //! those of the scenarios (170x off on the heavy debris mass).
 
+mod common;
+
 use estimator_core::Estimator;
 use sensor_sim::{Scenario, SimOutput, Simulator};
 use shared_types::{BodyParam, EstimationMethod, ModelFile, NoiseConfig, ParamId};
@@ -20,7 +22,7 @@ fn scenario(name: &str) -> Scenario {
 /// NOISE.md, with link4's CoM unknown from the capture on (or from the start when the scenario
 /// begins captured), guessed at the pre-capture arm's CoM.
 pub fn com_unknown(sc: &Scenario) -> ModelFile {
-    let mut model = sc.prior_model();
+    let mut model = common::link4_com_unknown(sc);
     model.estimator.method = EstimationMethod::Trajectory;
     model.estimator.noise = Some(NoiseConfig {
         q: 1.745e-4,
@@ -28,22 +30,6 @@ pub fn com_unknown(sc: &Scenario) -> ModelFile {
         ddq: 1.0e-4,
         attitude: None,
     });
-    let link4 = model.robot.body_index("link4").unwrap();
-    let com = [
-        ParamId::new(link4, BodyParam::ComX),
-        ParamId::new(link4, BodyParam::ComY),
-    ];
-    let guess = [1.0, 0.0];
-    match &mut model.estimator.post_capture {
-        Some(pc) => {
-            pc.estimate.extend(com);
-            pc.com = vec![(link4, guess)];
-        }
-        None => {
-            model.estimator.estimate.extend(com);
-            model.robot.bodies[link4].com = guess;
-        }
-    }
     model
 }
 

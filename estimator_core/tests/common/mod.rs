@@ -154,3 +154,26 @@ pub fn assert_work_equals_kinetic_energy_gained(
         e1 - e0
     );
 }
+
+/// The scenario's prior model with link4's CoM unknown from the capture on (or from the start
+/// when the scenario begins captured), guessed at the pre-capture arm's CoM (1, 0) m.
+pub fn link4_com_unknown(sc: &sensor_sim::Scenario) -> ModelFile {
+    let mut model = sc.prior_model();
+    let link4 = model.robot.body_index("link4").unwrap();
+    let com = [
+        ParamId::new(link4, BodyParam::ComX),
+        ParamId::new(link4, BodyParam::ComY),
+    ];
+    let guess = [1.0, 0.0];
+    match &mut model.estimator.post_capture {
+        Some(pc) => {
+            pc.estimate.extend(com);
+            pc.com = vec![(link4, guess)];
+        }
+        None => {
+            model.estimator.estimate.extend(com);
+            model.robot.bodies[link4].com = guess;
+        }
+    }
+    model
+}
