@@ -161,35 +161,12 @@ impl<R: BufRead> SampleLogReader<R> {
                 "model has {n_links} links; 1 to {MAX_LINKS} are supported"
             )));
         }
-        let mut first = String::new();
-        input
-            .read_line(&mut first)
-            .map_err(|source| SampleLogError::Read {
-                path: path.to_path_buf(),
-                source,
-            })?;
-        if first.trim().is_empty() {
-            return Err(header_err("file is empty: no header row".into()));
-        }
-        let got: Vec<&str> = first
-            .trim_end_matches(['\n', '\r'])
-            .split(',')
-            .map(str::trim)
-            .collect();
-        for (i, name) in got.iter().enumerate() {
-            if got[..i].contains(name) {
-                return Err(header_err(format!("duplicate column \"{name}\"")));
-            }
-        }
         let names = header(n_links);
-        let mut columns = Vec::with_capacity(names.len());
-        let mut missing = Vec::new();
-        for name in &names {
-            match got.iter().position(|g| g == name) {
-                Some(i) => columns.push(i),
-                None => missing.push(name.as_str()),
-            }
-        }
+        let HeaderMatch {
+            got,
+            columns,
+            missing,
+        } = read_header(&mut input, path, &names)?;
         if !missing.is_empty() {
             return Err(header_err(format!(
                 "missing column{} {} (model has {n_links} links)",
@@ -198,10 +175,10 @@ impl<R: BufRead> SampleLogReader<R> {
             )));
         }
         let extra_link = column_name(Quantity::Position, BASE_DOF + n_links);
-        if got.contains(&extra_link.as_str()) {
+        if got.contains(&extra_link) {
             let most = (1..=64)
                 .rev()
-                .find(|k| got.contains(&format!("q{k}").as_str()))
+                .find(|k| got.contains(&format!("q{k}")))
                 .unwrap_or(n_links);
             return Err(header_err(format!(
                 "log has joint columns up to q{most} but the model has {n_links} links"
@@ -367,6 +344,64 @@ impl<W: Write> SampleLogWriter<W> {
         self.out.flush()?;
         Ok(self.out)
     }
+}
+
+/// A log's header row matched against the columns a model needs.
+#[derive(Debug)]
+pub(crate) struct HeaderMatch {
+    /// the header's column names, in file order
+    pub got: Vec<String>,
+    /// for each needed name, its column in the file (those found, in the needed order)
+    pub columns: Vec<usize>,
+    /// the needed names the header lacks
+    pub missing: Vec<String>,
+}
+
+/// Reads the header row of the log at `path` (line 1) and finds the columns `names`: an empty
+/// file or a duplicate column is an error naming the file; missing columns are returned, for
+/// the caller's message (planar and spatial logs word it for their robot).
+pub(crate) fn read_header<R: BufRead>(
+    input: &mut R,
+    path: &Path,
+    names: &[String],
+) -> Result<HeaderMatch, SampleLogError> {
+    let header_err = |message: String| SampleLogError::Header {
+        path: path.to_path_buf(),
+        message,
+    };
+    let mut first = String::new();
+    input
+        .read_line(&mut first)
+        .map_err(|source| SampleLogError::Read {
+            path: path.to_path_buf(),
+            source,
+        })?;
+    if first.trim().is_empty() {
+        return Err(header_err("file is empty: no header row".into()));
+    }
+    let got: Vec<String> = first
+        .trim_end_matches(['\n', '\r'])
+        .split(',')
+        .map(|name| name.trim().to_string())
+        .collect();
+    for (i, name) in got.iter().enumerate() {
+        if got[..i].contains(name) {
+            return Err(header_err(format!("duplicate column \"{name}\"")));
+        }
+    }
+    let mut columns = Vec::with_capacity(names.len());
+    let mut missing = Vec::new();
+    for name in names {
+        match got.iter().position(|g| g == name) {
+            Some(i) => columns.push(i),
+            None => missing.push(name.clone()),
+        }
+    }
+    Ok(HeaderMatch {
+        got,
+        columns,
+        missing,
+    })
 }
 
 /// Splits a CSV row into field start offsets (`fields`, reused: no allocation once it has the

@@ -9,7 +9,9 @@
 use super::{
     SPATIAL_BASE_COORDS, SPATIAL_BASE_DOF, SPATIAL_MAX_COORDS, SPATIAL_MAX_DOF, SPATIAL_MAX_LINKS,
 };
-use crate::sample_log::{field_of, split_fields, SampleLogError, MAX_ABS_SAMPLE_VALUE};
+use crate::sample_log::{
+    field_of, read_header, split_fields, HeaderMatch, SampleLogError, MAX_ABS_SAMPLE_VALUE,
+};
 use std::io::{BufRead, Write};
 use std::path::{Path, PathBuf};
 
@@ -110,37 +112,14 @@ impl<R: BufRead> SpatialSampleLogReader<R> {
                 "model has {n_links} joints; 1 to {SPATIAL_MAX_LINKS} are supported"
             )));
         }
-        let mut first = String::new();
-        input
-            .read_line(&mut first)
-            .map_err(|source| SampleLogError::Read {
-                path: path.to_path_buf(),
-                source,
-            })?;
-        if first.trim().is_empty() {
-            return Err(header_err("file is empty: no header row".into()));
-        }
-        let got: Vec<&str> = first
-            .trim_end_matches(['\n', '\r'])
-            .split(',')
-            .map(str::trim)
-            .collect();
-        for (i, name) in got.iter().enumerate() {
-            if got[..i].contains(name) {
-                return Err(header_err(format!("duplicate column \"{name}\"")));
-            }
-        }
         let names = spatial_header(n_links);
-        let mut columns = Vec::with_capacity(names.len());
-        let mut missing = Vec::new();
-        for name in &names {
-            match got.iter().position(|g| g == name) {
-                Some(i) => columns.push(i),
-                None => missing.push(name.as_str()),
-            }
-        }
+        let HeaderMatch {
+            got,
+            columns,
+            missing,
+        } = read_header(&mut input, path, &names)?;
         if !missing.is_empty() {
-            let planar = got.contains(&"theta");
+            let planar = got.iter().any(|g| g == "theta");
             return Err(header_err(format!(
                 "missing column{} {} (spatial model with {n_links} joints{})",
                 if missing.len() > 1 { "s" } else { "" },
@@ -152,7 +131,7 @@ impl<R: BufRead> SpatialSampleLogReader<R> {
                 }
             )));
         }
-        if got.contains(&format!("q{}", n_links + 1).as_str()) {
+        if got.contains(&format!("q{}", n_links + 1)) {
             return Err(header_err(format!(
                 "log has a column q{} but the model has {n_links} joints",
                 n_links + 1
