@@ -261,10 +261,10 @@ impl<R: BufRead> SampleLogReader<R> {
             s.tau[dof] = number(1 + 3 * n_dof + dof)?;
         }
         if let Some(g) = self.gripper {
-            s.gripper = match field(g) {
-                "0" | "0.0" => false,
-                "1" | "1.0" => true,
-                other => return Err(self.value_err("gripper", other, "must be 0 or 1")),
+            let text = field(g);
+            s.gripper = match gripper_value(text) {
+                Some(closed) => closed,
+                None => return Err(self.value_err("gripper", text, "must be 0 or 1")),
             };
         }
         if let Some(last) = self.last_t {
@@ -286,21 +286,12 @@ impl<R: BufRead> Iterator for SampleLogReader<R> {
     type Item = Result<Sample, SampleLogError>;
 
     fn next(&mut self) -> Option<Self::Item> {
-        loop {
-            self.buf.clear();
-            self.line += 1;
-            match self.input.read_line(&mut self.buf) {
-                Ok(0) => return None,
-                Ok(_) if self.buf.trim().is_empty() => continue,
-                Ok(_) => return Some(self.parse_row()),
-                Err(source) => {
-                    return Some(Err(SampleLogError::Read {
-                        path: self.path.clone(),
-                        source,
-                    }))
-                }
-            }
-        }
+        Some(
+            match next_row(&mut self.input, &mut self.buf, &mut self.line, &self.path)? {
+                Ok(()) => self.parse_row(),
+                Err(e) => Err(e),
+            },
+        )
     }
 }
 
@@ -343,6 +334,39 @@ impl<W: Write> SampleLogWriter<W> {
     pub fn finish(mut self) -> std::io::Result<W> {
         self.out.flush()?;
         Ok(self.out)
+    }
+}
+
+/// The next non-blank row of a log into `buf` (`line`: its 1-based number): None at the end.
+pub(crate) fn next_row<R: BufRead>(
+    input: &mut R,
+    buf: &mut String,
+    line: &mut usize,
+    path: &Path,
+) -> Option<Result<(), SampleLogError>> {
+    loop {
+        buf.clear();
+        *line += 1;
+        match input.read_line(buf) {
+            Ok(0) => return None,
+            Ok(_) if buf.trim().is_empty() => continue,
+            Ok(_) => return Some(Ok(())),
+            Err(source) => {
+                return Some(Err(SampleLogError::Read {
+                    path: path.to_path_buf(),
+                    source,
+                }))
+            }
+        }
+    }
+}
+
+/// A gripper column's value: "0" / "0.0" open, "1" / "1.0" closed, anything else None.
+pub(crate) fn gripper_value(text: &str) -> Option<bool> {
+    match text {
+        "0" | "0.0" => Some(false),
+        "1" | "1.0" => Some(true),
+        _ => None,
     }
 }
 

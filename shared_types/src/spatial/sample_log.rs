@@ -10,7 +10,8 @@ use super::{
     SPATIAL_BASE_COORDS, SPATIAL_BASE_DOF, SPATIAL_MAX_COORDS, SPATIAL_MAX_DOF, SPATIAL_MAX_LINKS,
 };
 use crate::sample_log::{
-    field_of, read_header, split_fields, HeaderMatch, SampleLogError, MAX_ABS_SAMPLE_VALUE,
+    field_of, gripper_value, next_row, read_header, split_fields, HeaderMatch, SampleLogError,
+    MAX_ABS_SAMPLE_VALUE,
 };
 use std::io::{BufRead, Write};
 use std::path::{Path, PathBuf};
@@ -218,10 +219,10 @@ impl<R: BufRead> SpatialSampleLogReader<R> {
             ));
         }
         if let Some(g) = self.gripper {
-            s.gripper = match field(g) {
-                "0" | "0.0" => false,
-                "1" | "1.0" => true,
-                other => return Err(self.value_err("gripper", other, "must be 0 or 1")),
+            let text = field(g);
+            s.gripper = match gripper_value(text) {
+                Some(closed) => closed,
+                None => return Err(self.value_err("gripper", text, "must be 0 or 1")),
             };
         }
         if let Some(last) = self.last_t {
@@ -243,21 +244,12 @@ impl<R: BufRead> Iterator for SpatialSampleLogReader<R> {
     type Item = Result<SpatialSample, SampleLogError>;
 
     fn next(&mut self) -> Option<Self::Item> {
-        loop {
-            self.buf.clear();
-            self.line += 1;
-            match self.input.read_line(&mut self.buf) {
-                Ok(0) => return None,
-                Ok(_) if self.buf.trim().is_empty() => continue,
-                Ok(_) => return Some(self.parse_row()),
-                Err(source) => {
-                    return Some(Err(SampleLogError::Read {
-                        path: self.path.clone(),
-                        source,
-                    }))
-                }
-            }
-        }
+        Some(
+            match next_row(&mut self.input, &mut self.buf, &mut self.line, &self.path)? {
+                Ok(()) => self.parse_row(),
+                Err(e) => Err(e),
+            },
+        )
     }
 }
 
