@@ -125,27 +125,13 @@ pub enum SampleLogError {
 
 /// Streaming reader: one [`Sample`] per row, no allocation per row beyond the line buffer.
 pub struct SampleLogReader<R: BufRead> {
-    path: PathBuf,
-    input: R,
     n_links: usize,
-    n_columns: usize,
-    /// header index of `t`, then of every (quantity, dof) in `header()` order
-    columns: Vec<usize>,
-    names: Vec<String>,
-    gripper: Option<usize>,
-    line: usize,
-    buf: String,
-    fields: Vec<usize>,
-    last_t: Option<f64>,
+    rows: RowReader<R>,
 }
 
 impl SampleLogReader<std::io::BufReader<std::fs::File>> {
     pub fn open(path: &Path, n_links: usize) -> Result<Self, SampleLogError> {
-        let file = std::fs::File::open(path).map_err(|source| SampleLogError::Read {
-            path: path.to_path_buf(),
-            source,
-        })?;
-        SampleLogReader::new(std::io::BufReader::new(file), path, n_links)
+        SampleLogReader::new(open_log(path)?, path, n_links)
     }
 }
 
@@ -162,41 +148,27 @@ impl<R: BufRead> SampleLogReader<R> {
             )));
         }
         let names = header(n_links);
-        let HeaderMatch {
-            got,
-            columns,
-            missing,
-        } = read_header(&mut input, path, &names)?;
-        if !missing.is_empty() {
+        let found = read_header(&mut input, path, &names)?;
+        if !found.missing.is_empty() {
             return Err(header_err(format!(
                 "missing column{} {} (model has {n_links} links)",
-                if missing.len() > 1 { "s" } else { "" },
-                missing.join(", ")
+                if found.missing.len() > 1 { "s" } else { "" },
+                found.missing.join(", ")
             )));
         }
         let extra_link = column_name(Quantity::Position, BASE_DOF + n_links);
-        if got.contains(&extra_link) {
+        if found.got.contains(&extra_link) {
             let most = (1..=64)
                 .rev()
-                .find(|k| got.contains(&format!("q{k}")))
+                .find(|k| found.got.contains(&format!("q{k}")))
                 .unwrap_or(n_links);
             return Err(header_err(format!(
                 "log has joint columns up to q{most} but the model has {n_links} links"
             )));
         }
-        let gripper = got.iter().position(|g| *g == "gripper");
         Ok(SampleLogReader {
-            path: path.to_path_buf(),
-            input,
             n_links,
-            n_columns: got.len(),
-            columns,
-            names,
-            gripper,
-            line: 1,
-            buf: String::new(),
-            fields: Vec::with_capacity(got.len() + 1),
-            last_t: None,
+            rows: RowReader::new(input, path, names, found),
         })
     }
 
@@ -206,78 +178,24 @@ impl<R: BufRead> SampleLogReader<R> {
 
     /// Line number (1-based) of the row read last.
     pub fn line(&self) -> usize {
-        self.line
+        self.rows.line
     }
 
     /// Whether the log has a `gripper` column.
     pub fn has_gripper(&self) -> bool {
-        self.gripper.is_some()
+        self.rows.gripper.is_some()
     }
 
-    fn value_err(&self, column: &str, value: &str, message: &str) -> SampleLogError {
-        SampleLogError::Value {
-            path: self.path.clone(),
-            line: self.line,
-            column: column.to_string(),
-            value: value.to_string(),
-            message: message.to_string(),
-        }
-    }
-
-    fn parse_row(&mut self) -> Result<Sample, SampleLogError> {
-        let line = self.buf.trim_end_matches(['\n', '\r']);
-        split_fields(
-            line,
-            &mut self.fields,
-            self.n_columns,
-            &self.path,
-            self.line,
-        )?;
-        let field = |i: usize| field_of(line, &self.fields, i);
-        let number = |k: usize| -> Result<f64, SampleLogError> {
-            let text = field(self.columns[k]);
-            let v: f64 = text
-                .parse()
-                .map_err(|_| self.value_err(&self.names[k], text, "not a number"))?;
-            if !v.is_finite() {
-                return Err(self.value_err(&self.names[k], text, "must be finite"));
-            }
-            if v.abs() > MAX_ABS_SAMPLE_VALUE {
-                return Err(self.value_err(
-                    &self.names[k],
-                    text,
-                    "implausibly large (|value| > 1e9)",
-                ));
-            }
-            Ok(v)
-        };
+    fn sample(&mut self) -> Result<Sample, SampleLogError> {
         let mut s = Sample::zeroed(self.n_links);
-        s.t = number(0)?;
         let n_dof = s.n_dof();
-        for dof in 0..n_dof {
-            s.q[dof] = number(1 + dof)?;
-            s.dq[dof] = number(1 + n_dof + dof)?;
-            s.ddq[dof] = number(1 + 2 * n_dof + dof)?;
-            s.tau[dof] = number(1 + 3 * n_dof + dof)?;
-        }
-        if let Some(g) = self.gripper {
-            let text = field(g);
-            s.gripper = match gripper_value(text) {
-                Some(closed) => closed,
-                None => return Err(self.value_err("gripper", text, "must be 0 or 1")),
-            };
-        }
-        if let Some(last) = self.last_t {
-            if s.t <= last {
-                let text = field(self.columns[0]).to_string();
-                return Err(self.value_err(
-                    "t",
-                    &text,
-                    &format!("time must increase (previous row t = {last})"),
-                ));
-            }
-        }
-        self.last_t = Some(s.t);
+        let v = &self.rows.values;
+        s.t = v[0];
+        s.q[..n_dof].copy_from_slice(&v[1..1 + n_dof]);
+        s.dq[..n_dof].copy_from_slice(&v[1 + n_dof..1 + 2 * n_dof]);
+        s.ddq[..n_dof].copy_from_slice(&v[1 + 2 * n_dof..1 + 3 * n_dof]);
+        s.tau[..n_dof].copy_from_slice(&v[1 + 3 * n_dof..1 + 4 * n_dof]);
+        s.gripper = self.rows.finish_row()?;
         Ok(s)
     }
 }
@@ -286,12 +204,7 @@ impl<R: BufRead> Iterator for SampleLogReader<R> {
     type Item = Result<Sample, SampleLogError>;
 
     fn next(&mut self) -> Option<Self::Item> {
-        Some(
-            match next_row(&mut self.input, &mut self.buf, &mut self.line, &self.path)? {
-                Ok(()) => self.parse_row(),
-                Err(e) => Err(e),
-            },
-        )
+        Some(self.rows.read_row()?.and_then(|()| self.sample()))
     }
 }
 
@@ -337,36 +250,145 @@ impl<W: Write> SampleLogWriter<W> {
     }
 }
 
-/// The next non-blank row of a log into `buf` (`line`: its 1-based number): None at the end.
-pub(crate) fn next_row<R: BufRead>(
-    input: &mut R,
-    buf: &mut String,
-    line: &mut usize,
-    path: &Path,
-) -> Option<Result<(), SampleLogError>> {
-    loop {
-        buf.clear();
-        *line += 1;
-        match input.read_line(buf) {
-            Ok(0) => return None,
-            Ok(_) if buf.trim().is_empty() => continue,
-            Ok(_) => return Some(Ok(())),
-            Err(source) => {
-                return Some(Err(SampleLogError::Read {
-                    path: path.to_path_buf(),
-                    source,
-                }))
+/// Opens a log file for reading; an error names the file.
+pub(crate) fn open_log(path: &Path) -> Result<std::io::BufReader<std::fs::File>, SampleLogError> {
+    let file = std::fs::File::open(path).map_err(|source| SampleLogError::Read {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    Ok(std::io::BufReader::new(file))
+}
+
+/// The rows of a log whose header matched (planar and spatial alike): each row is split, its
+/// needed columns parsed in the needed order (finite, at most [`MAX_ABS_SAMPLE_VALUE`]) into
+/// `values`, reusing every buffer (no allocation per row once they have the capacity), and
+/// [`RowReader::finish_row`] checks what every row must satisfy: the gripper's value and a
+/// time that increases.
+pub(crate) struct RowReader<R: BufRead> {
+    path: PathBuf,
+    input: R,
+    n_columns: usize,
+    /// file column of each needed name
+    columns: Vec<usize>,
+    names: Vec<String>,
+    gripper: Option<usize>,
+    /// 1-based number of the line read last
+    pub line: usize,
+    buf: String,
+    fields: Vec<usize>,
+    /// the last row's values, in the needed names' order (`t` first)
+    pub values: Vec<f64>,
+    last_t: Option<f64>,
+}
+
+impl<R: BufRead> RowReader<R> {
+    /// The rows after a header that has every name of `names` (`t` first).
+    pub fn new(input: R, path: &Path, names: Vec<String>, found: HeaderMatch) -> RowReader<R> {
+        debug_assert!(found.missing.is_empty());
+        RowReader {
+            path: path.to_path_buf(),
+            input,
+            n_columns: found.got.len(),
+            gripper: found.got.iter().position(|g| *g == "gripper"),
+            fields: Vec::with_capacity(found.got.len() + 1),
+            values: vec![0.0; names.len()],
+            columns: found.columns,
+            names,
+            line: 1,
+            buf: String::new(),
+            last_t: None,
+        }
+    }
+
+    /// Whether the log has a `gripper` column.
+    pub fn has_gripper(&self) -> bool {
+        self.gripper.is_some()
+    }
+
+    /// The error of a value in the row read last.
+    pub fn value_err(&self, column: &str, value: &str, message: &str) -> SampleLogError {
+        SampleLogError::Value {
+            path: self.path.clone(),
+            line: self.line,
+            column: column.to_string(),
+            value: value.to_string(),
+            message: message.to_string(),
+        }
+    }
+
+    /// Reads the next non-blank row into `values`: None at the end of the file.
+    pub fn read_row(&mut self) -> Option<Result<(), SampleLogError>> {
+        loop {
+            self.buf.clear();
+            self.line += 1;
+            match self.input.read_line(&mut self.buf) {
+                Ok(0) => return None,
+                Ok(_) if self.buf.trim().is_empty() => continue,
+                Ok(_) => return Some(self.parse_row()),
+                Err(source) => {
+                    return Some(Err(SampleLogError::Read {
+                        path: self.path.clone(),
+                        source,
+                    }))
+                }
             }
         }
     }
-}
 
-/// A gripper column's value: "0" / "0.0" open, "1" / "1.0" closed, anything else None.
-pub(crate) fn gripper_value(text: &str) -> Option<bool> {
-    match text {
-        "0" | "0.0" => Some(false),
-        "1" | "1.0" => Some(true),
-        _ => None,
+    fn parse_row(&mut self) -> Result<(), SampleLogError> {
+        let line = self.buf.trim_end_matches(['\n', '\r']);
+        split_fields(
+            line,
+            &mut self.fields,
+            self.n_columns,
+            &self.path,
+            self.line,
+        )?;
+        for k in 0..self.names.len() {
+            let text = field_of(line, &self.fields, self.columns[k]);
+            let v: f64 = text
+                .parse()
+                .map_err(|_| self.value_err(&self.names[k], text, "not a number"))?;
+            if !v.is_finite() {
+                return Err(self.value_err(&self.names[k], text, "must be finite"));
+            }
+            if v.abs() > MAX_ABS_SAMPLE_VALUE {
+                return Err(self.value_err(
+                    &self.names[k],
+                    text,
+                    "implausibly large (|value| > 1e9)",
+                ));
+            }
+            self.values[k] = v;
+        }
+        Ok(())
+    }
+
+    /// The row's gripper state (open without the column; "0" / "0.0" open, "1" / "1.0"
+    /// closed) once its time is checked to increase; call after the kind's own checks.
+    pub fn finish_row(&mut self) -> Result<bool, SampleLogError> {
+        let line = self.buf.trim_end_matches(['\n', '\r']);
+        let closed = match self.gripper {
+            None => false,
+            Some(g) => match field_of(line, &self.fields, g) {
+                "0" | "0.0" => false,
+                "1" | "1.0" => true,
+                text => return Err(self.value_err("gripper", text, "must be 0 or 1")),
+            },
+        };
+        let t = self.values[0];
+        if let Some(last) = self.last_t {
+            if t <= last {
+                let text = field_of(line, &self.fields, self.columns[0]);
+                return Err(self.value_err(
+                    "t",
+                    text,
+                    &format!("time must increase (previous row t = {last})"),
+                ));
+            }
+        }
+        self.last_t = Some(t);
+        Ok(closed)
     }
 }
 
@@ -430,7 +452,7 @@ pub(crate) fn read_header<R: BufRead>(
 
 /// Splits a CSV row into field start offsets (`fields`, reused: no allocation once it has the
 /// capacity) and checks the count against the header's; shared by the planar and spatial readers.
-pub(crate) fn split_fields(
+fn split_fields(
     line: &str,
     fields: &mut Vec<usize>,
     n_columns: usize,
@@ -455,7 +477,7 @@ pub(crate) fn split_fields(
 }
 
 /// Field `i` of a row split by [`split_fields`], trimmed.
-pub(crate) fn field_of<'a>(line: &'a str, fields: &[usize], i: usize) -> &'a str {
+fn field_of<'a>(line: &'a str, fields: &[usize], i: usize) -> &'a str {
     let start = fields[i];
     let end = fields.get(i + 1).map_or(line.len(), |e| e - 1);
     line[start..end].trim()

@@ -9,12 +9,9 @@
 use super::{
     SPATIAL_BASE_COORDS, SPATIAL_BASE_DOF, SPATIAL_MAX_COORDS, SPATIAL_MAX_DOF, SPATIAL_MAX_LINKS,
 };
-use crate::sample_log::{
-    field_of, gripper_value, next_row, read_header, split_fields, HeaderMatch, SampleLogError,
-    MAX_ABS_SAMPLE_VALUE,
-};
+use crate::sample_log::{open_log, read_header, RowReader, SampleLogError};
 use std::io::{BufRead, Write};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 /// A logged quaternion further than this from unit norm is refused (not a rotation).
 pub const QUATERNION_NORM_TOLERANCE: f64 = 1.0e-6;
@@ -78,27 +75,13 @@ pub fn spatial_header(n_links: usize) -> Vec<String> {
 
 /// Streaming reader of a spatial log: one [`SpatialSample`] per row.
 pub struct SpatialSampleLogReader<R: BufRead> {
-    path: PathBuf,
-    input: R,
     n_links: usize,
-    n_columns: usize,
-    columns: Vec<usize>,
-    names: Vec<String>,
-    gripper: Option<usize>,
-    line: usize,
-    buf: String,
-    fields: Vec<usize>,
-    values: Vec<f64>,
-    last_t: Option<f64>,
+    rows: RowReader<R>,
 }
 
 impl SpatialSampleLogReader<std::io::BufReader<std::fs::File>> {
     pub fn open(path: &Path, n_links: usize) -> Result<Self, SampleLogError> {
-        let file = std::fs::File::open(path).map_err(|source| SampleLogError::Read {
-            path: path.to_path_buf(),
-            source,
-        })?;
-        SpatialSampleLogReader::new(std::io::BufReader::new(file), path, n_links)
+        SpatialSampleLogReader::new(open_log(path)?, path, n_links)
     }
 }
 
@@ -114,17 +97,13 @@ impl<R: BufRead> SpatialSampleLogReader<R> {
             )));
         }
         let names = spatial_header(n_links);
-        let HeaderMatch {
-            got,
-            columns,
-            missing,
-        } = read_header(&mut input, path, &names)?;
-        if !missing.is_empty() {
-            let planar = got.iter().any(|g| g == "theta");
+        let found = read_header(&mut input, path, &names)?;
+        if !found.missing.is_empty() {
+            let planar = found.got.iter().any(|g| g == "theta");
             return Err(header_err(format!(
                 "missing column{} {} (spatial model with {n_links} joints{})",
-                if missing.len() > 1 { "s" } else { "" },
-                missing.join(", "),
+                if found.missing.len() > 1 { "s" } else { "" },
+                found.missing.join(", "),
                 if planar {
                     "; this looks like a planar log"
                 } else {
@@ -132,26 +111,15 @@ impl<R: BufRead> SpatialSampleLogReader<R> {
                 }
             )));
         }
-        if got.contains(&format!("q{}", n_links + 1)) {
+        if found.got.contains(&format!("q{}", n_links + 1)) {
             return Err(header_err(format!(
                 "log has a column q{} but the model has {n_links} joints",
                 n_links + 1
             )));
         }
-        let gripper = got.iter().position(|g| *g == "gripper");
         Ok(SpatialSampleLogReader {
-            path: path.to_path_buf(),
-            input,
             n_links,
-            n_columns: got.len(),
-            values: vec![0.0; names.len()],
-            columns,
-            names,
-            gripper,
-            line: 1,
-            buf: String::new(),
-            fields: Vec::with_capacity(got.len() + 1),
-            last_t: None,
+            rows: RowReader::new(input, path, names, found),
         })
     }
 
@@ -159,83 +127,31 @@ impl<R: BufRead> SpatialSampleLogReader<R> {
         self.n_links
     }
     pub fn line(&self) -> usize {
-        self.line
+        self.rows.line
     }
     pub fn has_gripper(&self) -> bool {
-        self.gripper.is_some()
+        self.rows.has_gripper()
     }
 
-    fn value_err(&self, column: &str, value: &str, message: &str) -> SampleLogError {
-        SampleLogError::Value {
-            path: self.path.clone(),
-            line: self.line,
-            column: column.to_string(),
-            value: value.to_string(),
-            message: message.to_string(),
-        }
-    }
-
-    fn parse_row(&mut self) -> Result<SpatialSample, SampleLogError> {
-        let line = self.buf.trim_end_matches(['\n', '\r']);
-        split_fields(
-            line,
-            &mut self.fields,
-            self.n_columns,
-            &self.path,
-            self.line,
-        )?;
-        let field = |i: usize| field_of(line, &self.fields, i);
-        for k in 0..self.names.len() {
-            let text = field(self.columns[k]);
-            let v: f64 = text
-                .parse()
-                .map_err(|_| self.value_err(&self.names[k], text, "not a number"))?;
-            if !v.is_finite() {
-                return Err(self.value_err(&self.names[k], text, "must be finite"));
-            }
-            if v.abs() > MAX_ABS_SAMPLE_VALUE {
-                return Err(self.value_err(
-                    &self.names[k],
-                    text,
-                    "implausibly large (|value| > 1e9)",
-                ));
-            }
-            self.values[k] = v;
-        }
+    fn sample(&mut self) -> Result<SpatialSample, SampleLogError> {
         let mut s = SpatialSample::zeroed(self.n_links);
-        s.t = self.values[0];
+        let v = &self.rows.values;
+        s.t = v[0];
         let (nc, nd) = (s.n_coords(), s.n_dof());
-        s.q[..nc].copy_from_slice(&self.values[1..1 + nc]);
-        s.dq[..nd].copy_from_slice(&self.values[1 + nc..1 + nc + nd]);
-        s.ddq[..nd].copy_from_slice(&self.values[1 + nc + nd..1 + nc + 2 * nd]);
-        s.tau[..nd].copy_from_slice(&self.values[1 + nc + 2 * nd..1 + nc + 3 * nd]);
+        s.q[..nc].copy_from_slice(&v[1..1 + nc]);
+        s.dq[..nd].copy_from_slice(&v[1 + nc..1 + nc + nd]);
+        s.ddq[..nd].copy_from_slice(&v[1 + nc + nd..1 + nc + 2 * nd]);
+        s.tau[..nd].copy_from_slice(&v[1 + nc + 2 * nd..1 + nc + 3 * nd]);
         let norm = s.q[3..7].iter().map(|x| x * x).sum::<f64>().sqrt();
         if (norm - 1.0).abs() > QUATERNION_NORM_TOLERANCE {
             let text = format!("{}, {}, {}, {}", s.q[3], s.q[4], s.q[5], s.q[6]);
-            return Err(self.value_err(
+            return Err(self.rows.value_err(
                 "qw, qx, qy, qz",
                 &text,
                 &format!("not a unit quaternion (norm {norm})"),
             ));
         }
-        if let Some(g) = self.gripper {
-            let text = field(g);
-            s.gripper = match gripper_value(text) {
-                Some(closed) => closed,
-                None => return Err(self.value_err("gripper", text, "must be 0 or 1")),
-            };
-        }
-        if let Some(last) = self.last_t {
-            if s.t <= last {
-                let text = field(self.columns[0]).to_string();
-                return Err(self.value_err(
-                    "t",
-                    &text,
-                    &format!("time must increase (previous row t = {last})"),
-                ));
-            }
-        }
-        self.last_t = Some(s.t);
+        s.gripper = self.rows.finish_row()?;
         Ok(s)
     }
 }
@@ -244,12 +160,7 @@ impl<R: BufRead> Iterator for SpatialSampleLogReader<R> {
     type Item = Result<SpatialSample, SampleLogError>;
 
     fn next(&mut self) -> Option<Self::Item> {
-        Some(
-            match next_row(&mut self.input, &mut self.buf, &mut self.line, &self.path)? {
-                Ok(()) => self.parse_row(),
-                Err(e) => Err(e),
-            },
-        )
+        Some(self.rows.read_row()?.and_then(|()| self.sample()))
     }
 }
 
