@@ -713,6 +713,14 @@ mod tests {
     use super::*;
     use clap::CommandFactory;
 
+    /// A planned command line as one string.
+    fn s(v: &[OsString]) -> String {
+        v.iter()
+            .map(|a| a.to_string_lossy().into_owned())
+            .collect::<Vec<_>>()
+            .join(" ")
+    }
+
     #[test]
     fn the_command_line_follows_the_vocabulary() {
         Cli::command().debug_assert();
@@ -738,12 +746,6 @@ mod tests {
         assert_eq!((checked.rate_hz, checked.period_us()), (50.0, 20_000));
         let cli = Cli::try_parse_from(["deploy/run", "--scenario", "x", "--plain"]).unwrap();
         let plan = plan(&cli, &checked, Path::new("/r"));
-        let s = |v: &[OsString]| {
-            v.iter()
-                .map(|a| a.to_string_lossy().into_owned())
-                .collect::<Vec<_>>()
-                .join(" ")
-        };
         assert!(
             s(&plan.estimator).contains("--period-us 20000"),
             "{}",
@@ -790,12 +792,6 @@ mod tests {
         ])
         .unwrap();
         let plan = plan(&cli, &checked, Path::new("/r"));
-        let s = |v: &[OsString]| {
-            v.iter()
-                .map(|a| a.to_string_lossy().into_owned())
-                .collect::<Vec<_>>()
-                .join(" ")
-        };
         assert!(
             s(&plan.estimator).ends_with("--rt-priority 70 --lock-memory --cpu 1 --spin-us 300"),
             "{}",

@@ -187,6 +187,12 @@ fn live(
 }
 
 /// Signal handlers and the real-time settings, before anything is opened.
+/// An error line and the failure exit code.
+fn failure(e: impl std::fmt::Display) -> ExitCode {
+    eprintln!("sensor_sim: error: {e}");
+    ExitCode::FAILURE
+}
+
 fn start_live(rt: &robot_ipc::RealtimeArgs) -> bool {
     robot_ipc::init_logging();
     if let Err(e) = robot_ipc::signals::install() {
@@ -207,45 +213,26 @@ fn main() -> ExitCode {
             scenario,
             model_output,
             live: args,
-        } if is_spatial(&scenario) => {
-            if !start_live(&args.rt) {
-                return ExitCode::FAILURE;
-            }
-            let s = match SpatialScenario::load(&scenario) {
-                Ok(s) => s,
-                Err(e) => {
-                    eprintln!("sensor_sim: error: {e}");
-                    return ExitCode::FAILURE;
-                }
-            };
-            let rate = args.rate_hz.unwrap_or(s.output_rate);
-            live(sensor_sim::live::run_spatial_scenario(
-                &s,
-                args.options(rate),
-                model_output.as_deref(),
-            ))
-        }
-        Command::Run {
-            scenario,
-            model_output,
-            live: args,
         } => {
             if !start_live(&args.rt) {
                 return ExitCode::FAILURE;
             }
-            let s = match Scenario::load(&scenario) {
-                Ok(s) => s,
-                Err(e) => {
-                    eprintln!("sensor_sim: error: {e}");
-                    return ExitCode::FAILURE;
-                }
+            let model_output = model_output.as_deref();
+            let published = if is_spatial(&scenario) {
+                SpatialScenario::load(&scenario).map(|s| {
+                    let rate = args.rate_hz.unwrap_or(s.output_rate);
+                    sensor_sim::live::run_spatial_scenario(&s, args.options(rate), model_output)
+                })
+            } else {
+                Scenario::load(&scenario).map(|s| {
+                    let rate = args.rate_hz.unwrap_or(s.output_rate);
+                    sensor_sim::live::run_scenario(&s, args.options(rate), model_output)
+                })
             };
-            let rate = args.rate_hz.unwrap_or(s.output_rate);
-            live(sensor_sim::live::run_scenario(
-                &s,
-                args.options(rate),
-                model_output.as_deref(),
-            ))
+            match published {
+                Ok(published) => live(published),
+                Err(e) => failure(e),
+            }
         }
         Command::Replay {
             input,
@@ -271,19 +258,19 @@ fn main() -> ExitCode {
                 args.options(rate),
             ))
         }
-        Command::Model { scenario, output } if is_spatial(&scenario) => {
-            let written = SpatialScenario::load(&scenario)
-                .map_err(|e| e.to_string())
-                .and_then(|s| {
-                    std::fs::write(&output, s.prior_model.to_toml())
-                        .map_err(|e| format!("model file {}: cannot write: {e}", output.display()))
-                });
+        Command::Model { scenario, output } => {
+            let prior_model = if is_spatial(&scenario) {
+                SpatialScenario::load(&scenario).map(|s| s.prior_model.to_toml())
+            } else {
+                Scenario::load(&scenario).map(|s| s.prior_model().to_toml())
+            };
+            let written = prior_model.map_err(|e| e.to_string()).and_then(|toml| {
+                std::fs::write(&output, toml)
+                    .map_err(|e| format!("model file {}: cannot write: {e}", output.display()))
+            });
             match written {
                 Ok(()) => ExitCode::SUCCESS,
-                Err(e) => {
-                    eprintln!("sensor_sim: error: {e}");
-                    ExitCode::FAILURE
-                }
+                Err(e) => failure(e),
             }
         }
         Command::Simulate {
@@ -295,21 +282,6 @@ fn main() -> ExitCode {
                 .and_then(|s| simulate_spatial_to_dir(&s, &output_dir))
                 .map(|sum| (sum.rows, sum.t_end, sum.capture_time));
             report_simulation(&scenario, &output_dir, run)
-        }
-        Command::Model { scenario, output } => {
-            let written = Scenario::load(&scenario)
-                .map_err(|e| e.to_string())
-                .and_then(|s| {
-                    std::fs::write(&output, s.prior_model().to_toml())
-                        .map_err(|e| format!("model file {}: cannot write: {e}", output.display()))
-                });
-            match written {
-                Ok(()) => ExitCode::SUCCESS,
-                Err(e) => {
-                    eprintln!("sensor_sim: error: {e}");
-                    ExitCode::FAILURE
-                }
-            }
         }
         Command::Simulate {
             scenario,
