@@ -12,6 +12,7 @@
 
 use crate::kinematics::{perp, rotate, KinematicsData};
 use crate::regressor::Regressor;
+use nalgebra::SMatrix;
 use shared_types::{BodyParam, Geometry, ParamId, Sample, MAX_DOF};
 
 /// Largest state `x = [q; qdot]`.
@@ -102,6 +103,16 @@ fn first_moment_term(kin: &KinematicsData, theta: &[f64], k: usize) -> [f64; 2] 
 /// by its Cholesky factor `L L'` (overwriting that triangle); false when `M` is not positive
 /// definite (a pivot <= 0 or not finite).
 fn cholesky_solve(m: &mut [[f64; MAX_DOF]; MAX_DOF], n: usize, b: &mut [f64; MAX_DOF]) -> bool {
+    if !cholesky_factor(m, n) {
+        return false;
+    }
+    cholesky_substitute(m, n, b);
+    true
+}
+
+/// `L L'` of the symmetric matrix whose lower triangle is in `m`, into that triangle; false
+/// when it is not positive definite.
+fn cholesky_factor(m: &mut [[f64; MAX_DOF]; MAX_DOF], n: usize) -> bool {
     for j in 0..n {
         let mut d = m[j][j];
         for k in 0..j {
@@ -120,22 +131,26 @@ fn cholesky_solve(m: &mut [[f64; MAX_DOF]; MAX_DOF], n: usize, b: &mut [f64; MAX
             m[i][j] = v / ljj;
         }
     }
+    true
+}
+
+/// `b <- (L L')^-1 b` with the factor `L` of [`cholesky_factor`].
+fn cholesky_substitute(l: &[[f64; MAX_DOF]; MAX_DOF], n: usize, b: &mut [f64; MAX_DOF]) {
     // L y = b, then L' x = y
     for i in 0..n {
         let mut v = b[i];
         for k in 0..i {
-            v -= m[i][k] * b[k];
+            v -= l[i][k] * b[k];
         }
-        b[i] = v / m[i][i];
+        b[i] = v / l[i][i];
     }
     for i in (0..n).rev() {
         let mut v = b[i];
         for k in i + 1..n {
-            v -= m[k][i] * b[k];
+            v -= l[k][i] * b[k];
         }
-        b[i] = v / m[i][i];
+        b[i] = v / l[i][i];
     }
-    true
 }
 
 /// Forward-dynamics workspace: the geometry in use and every buffer, sized once.
@@ -146,6 +161,8 @@ pub struct ForwardDynamics {
     sample: Sample,
     jv: [[[f64; 2]; MAX_DOF]; shared_types::MAX_BODIES],
     tau: [f64; MAX_DOF],
+    /// Cholesky factor of the mass matrix of the last [`ForwardDynamics::accelerations`]
+    mass_factor: [[f64; MAX_DOF]; MAX_DOF],
 }
 
 impl ForwardDynamics {
@@ -156,6 +173,7 @@ impl ForwardDynamics {
             sample: Sample::zeroed(geometry.n_links),
             jv: [[[0.0; 2]; MAX_DOF]; shared_types::MAX_BODIES],
             tau: [0.0; MAX_DOF],
+            mass_factor: [[0.0; MAX_DOF]; MAX_DOF],
         }
     }
 
@@ -230,6 +248,7 @@ impl ForwardDynamics {
         if !cholesky_solve(&mut m, n, &mut rhs) {
             return Err(DynamicsError::NotPositiveDefinite);
         }
+        self.mass_factor = m;
         for i in 0..n {
             if !rhs[i].is_finite() {
                 return Err(DynamicsError::NonFinite);
@@ -237,6 +256,101 @@ impl ForwardDynamics {
             qdd[i] = rhs[i];
         }
         Ok(())
+    }
+
+    /// `x <- M^-1 x` with the mass matrix of the last successful
+    /// [`ForwardDynamics::accelerations`] (its Cholesky factor).
+    pub fn solve_mass(&self, x: &mut [f64; MAX_DOF]) {
+        cholesky_substitute(&self.mass_factor, self.n_dof(), x);
+    }
+
+    /// The forces `Y(q, qdot, qddot) theta = M qddot + h` of the motion (paper eq. 26, the
+    /// inverse dynamics).
+    pub fn inverse_dynamics(
+        &mut self,
+        q: &[f64],
+        dq: &[f64],
+        qdd: &[f64],
+        theta: &[f64],
+        out: &mut [f64; MAX_DOF],
+    ) {
+        let n = self.n_dof();
+        self.sample.q[..n].copy_from_slice(&q[..n]);
+        self.sample.dq[..n].copy_from_slice(&dq[..n]);
+        self.sample.ddq[..n].copy_from_slice(&qdd[..n]);
+        self.regressor
+            .forces(&self.geometry, &self.sample, theta, &mut out[..]);
+    }
+
+    /// Builds the regressor `Y(q, qdot, qddot)` (paper eq. 26; [`ForwardDynamics::regressor`]),
+    /// its first-moment columns only with `first_moments` (else zero).
+    pub fn build_regressor(&mut self, q: &[f64], dq: &[f64], qdd: &[f64], first_moments: bool) {
+        let n = self.n_dof();
+        self.sample.q[..n].copy_from_slice(&q[..n]);
+        self.sample.dq[..n].copy_from_slice(&dq[..n]);
+        self.sample.ddq[..n].copy_from_slice(&qdd[..n]);
+        if first_moments {
+            self.regressor.build(&self.geometry, &self.sample);
+        } else {
+            self.regressor
+                .build_known_coms(&self.geometry, &self.sample);
+        }
+    }
+
+    /// The workspace's regressor: Y of the last [`ForwardDynamics::build_regressor`].
+    pub fn regressor(&self) -> &Regressor {
+        &self.regressor
+    }
+
+    /// The acceleration `qddot` at `x` and its state Jacobian `a = d qddot / dx`: along the
+    /// motion `Y(q, qdot, qddot) theta = Q` (eq. 26), so `a = -M^-1 d(Y theta)/dx` at fixed
+    /// `qddot` (implicit function), here by central differences of the inverse dynamics with the
+    /// step `steps[i]` on coordinate `i`: no mass matrix nor solve per difference. M's factor
+    /// stays for [`ForwardDynamics::solve_mass`].
+    pub fn acceleration_state_jacobian(
+        &mut self,
+        x: &StateVec,
+        tau: &[f64],
+        theta: &[f64],
+        steps: &[f64],
+        qdd: &mut [f64; MAX_DOF],
+        a: &mut SMatrix<f64, MAX_DOF, MAX_STATE>,
+    ) -> Result<(), DynamicsError> {
+        let n = self.n_dof();
+        self.accelerations(&x[..n], &x[n..2 * n], tau, theta, qdd)?;
+        self.sample.q[..n].copy_from_slice(&x[..n]);
+        self.sample.dq[..n].copy_from_slice(&x[n..2 * n]);
+        self.sample.ddq[..n].copy_from_slice(&qdd[..n]);
+        let (mut fp, mut fm) = ([0.0; MAX_DOF], [0.0; MAX_DOF]);
+        for (i, &h) in steps.iter().enumerate().take(2 * n) {
+            let at = x[i];
+            self.set_coordinate(i, at + h);
+            self.regressor
+                .forces(&self.geometry, &self.sample, theta, &mut fp[..]);
+            self.set_coordinate(i, at - h);
+            self.regressor
+                .forces(&self.geometry, &self.sample, theta, &mut fm[..]);
+            self.set_coordinate(i, at);
+            let mut col = [0.0; MAX_DOF];
+            for r in 0..n {
+                col[r] = (fm[r] - fp[r]) / (2.0 * h);
+            }
+            self.solve_mass(&mut col);
+            for r in 0..n {
+                a[(r, i)] = col[r];
+            }
+        }
+        Ok(())
+    }
+
+    /// State coordinate `i` (`[q; qdot]`) of the workspace's sample.
+    fn set_coordinate(&mut self, i: usize, v: f64) {
+        let n = self.n_dof();
+        if i < n {
+            self.sample.q[i] = v;
+        } else {
+            self.sample.dq[i - n] = v;
+        }
     }
 
     /// `dx/dt = [qdot; qddot]` at `t` with the forces of `seg`.

@@ -7,14 +7,18 @@
 //!
 //! Sensitivities `S_k = dx_k / dz` by the forward sensitivity recursion through the integrator,
 //! `S_(k+1) = Phi_k S_k + [0 | Gamma_k]`, with the one-step Jacobians `Phi_k = dx_(k+1)/dx_k`,
-//! `Gamma_k = dx_(k+1)/d z_theta` by central differences of the RK4 step (checked in the tests
-//! against differences of whole simulated trajectories). [`Pass`] takes one sample after the
+//! `Gamma_k = dx_(k+1)/d z_theta` of the RK4 step by its tangent (variational) RK4: at every
+//! stage the acceleration's Jacobians, its state columns `-M^-1 d(Y theta)/dx` by central
+//! differences of the inverse dynamics and its parameter columns `-M^-1 Y dtheta/dz` exactly
+//! (eq. 26 is linear in theta), chained through the stages; the output Jacobian is the first
+//! stage's (checked in the tests against central differences of the RK4 step and against
+//! differences of whole simulated trajectories). [`Pass`] takes one sample after the
 //! other into a square-root information accumulator (`sqrt_info`): the Gauss-Newton step of a
 //! fit, the Fisher information of the bound (`crb`).
 
 use crate::barycentric;
 use crate::dynamics::{DynamicsError, ForceSegment, ForwardDynamics, StateVec, MAX_STATE};
-use crate::parameterisation::{Chart, Z_STEP};
+use crate::parameterisation::Chart;
 use crate::sqrt_info::{SqrtInfo, MAX_Z};
 use nalgebra::SMatrix;
 use shared_types::{Geometry, NoiseConfig, Sample, MAX_DOF, MAX_PARAMS};
@@ -43,7 +47,25 @@ pub struct OutputModel {
     pub a: SMatrix<f64, MAX_DOF, MAX_STATE>,
     /// `d qddot_k / d z_theta`
     pub b: SMatrix<f64, MAX_DOF, MAX_PARAMS>,
-    theta_work: [f64; MAX_PARAMS],
+    /// the workspace of the linearisations ([`OutputModel::linearise`])
+    lin: Linearisation,
+}
+
+/// The acceleration's Jacobians at one point (a stage of the RK4 or a sample), and the tangent
+/// of the RK4 step: `[Phi | Gamma]` seeded `[I | 0]`.
+#[derive(Debug, Clone)]
+struct Linearisation {
+    /// difference step of each state coordinate
+    steps: StateVec,
+    /// the chart has a CoM offset (the regressor's first-moment columns are needed)
+    offsets: bool,
+    a: SMatrix<f64, MAX_DOF, MAX_STATE>,
+    b: SMatrix<f64, MAX_DOF, MAX_PARAMS>,
+    /// the tangent of the state at the step's start, stage state, stage derivative, sum
+    tangent: SMatrix<f64, MAX_STATE, MAX_Z>,
+    stage: SMatrix<f64, MAX_STATE, MAX_Z>,
+    slope: SMatrix<f64, MAX_STATE, MAX_Z>,
+    sum: SMatrix<f64, MAX_STATE, MAX_Z>,
 }
 
 impl OutputModel {
@@ -65,7 +87,16 @@ impl OutputModel {
             gamma: SMatrix::zeros(),
             a: SMatrix::zeros(),
             b: SMatrix::zeros(),
-            theta_work: [0.0; MAX_PARAMS],
+            lin: Linearisation {
+                steps: [0.0; MAX_STATE],
+                offsets: false,
+                a: SMatrix::zeros(),
+                b: SMatrix::zeros(),
+                tangent: SMatrix::zeros(),
+                stage: SMatrix::zeros(),
+                slope: SMatrix::zeros(),
+                sum: SMatrix::zeros(),
+            },
         };
         m.set_unknown(unknown);
         m
@@ -90,6 +121,11 @@ impl OutputModel {
             self.x_scale[i] = self.noise.q;
             self.x_scale[n + i] = self.noise.dq;
         }
+        self.lin.steps = [0.0; MAX_STATE];
+        for i in 0..2 * n {
+            self.lin.steps[i] = self.state_step(i);
+        }
+        self.lin.offsets = (0..self.chart.p()).any(|j| self.chart.is_offset(j));
     }
 
     pub fn n_dof(&self) -> usize {
@@ -119,14 +155,6 @@ impl OutputModel {
     /// The coordinates of the unknown parameters in z (`parameterisation`).
     pub fn chart(&self) -> &Chart {
         &self.chart
-    }
-
-    /// `theta` moved by `sign * Z_STEP` along coordinate `j` (the chart's direction there).
-    fn perturbed(&self, theta: &[f64], j: usize, sign: f64, out: &mut [f64; MAX_PARAMS]) {
-        let (body, v) = self.chart.direction(theta, j);
-        for (&c, dv) in barycentric::columns(body).iter().zip(v) {
-            out[c] = theta[c] + sign * Z_STEP * dv;
-        }
     }
 
     pub fn noise(&self) -> &NoiseConfig {
@@ -160,7 +188,7 @@ impl OutputModel {
         (STATE_STEP * self.x_scale[i]).max(1e-9)
     }
 
-    /// `a`, `b` at `x` (central differences of the forward dynamics) and the acceleration.
+    /// `a`, `b` at `x` and the acceleration there (forces `tau`).
     pub fn output_jacobian(
         &mut self,
         x: &StateVec,
@@ -168,31 +196,49 @@ impl OutputModel {
         theta: &[f64],
         qdd: &mut [f64; MAX_DOF],
     ) -> Result<(), DynamicsError> {
-        let (n, nx) = (self.n_dof(), self.nx());
-        self.accelerations(x, tau, theta, qdd)?;
-        let (mut qp, mut qm) = ([0.0; MAX_DOF], [0.0; MAX_DOF]);
-        for i in 0..nx {
-            let h = self.state_step(i);
-            let (mut xp, mut xm) = (*x, *x);
-            xp[i] += h;
-            xm[i] -= h;
-            self.accelerations(&xp, tau, theta, &mut qp)?;
-            self.accelerations(&xm, tau, theta, &mut qm)?;
-            for r in 0..n {
-                self.a[(r, i)] = (qp[r] - qm[r]) / (2.0 * h);
+        self.linearise(x, tau, theta, qdd)?;
+        self.a.copy_from(&self.lin.a);
+        self.b.copy_from(&self.lin.b);
+        Ok(())
+    }
+
+    /// The acceleration at `x` (forces `tau`) and its Jacobians into `lin.a = d qddot / dx`
+    /// (`ForwardDynamics::acceleration_state_jacobian`) and `lin.b = d qddot / d z_theta =
+    /// -M^-1 Y(q, qdot, qddot) dtheta/dz` (eq. 26 is linear in theta: exact; the chart's
+    /// directions, `parameterisation`).
+    fn linearise(
+        &mut self,
+        x: &StateVec,
+        tau: &[f64],
+        theta: &[f64],
+        qdd: &mut [f64; MAX_DOF],
+    ) -> Result<(), DynamicsError> {
+        let n = self.n_dof();
+        self.dynamics.acceleration_state_jacobian(
+            x,
+            tau,
+            theta,
+            &self.lin.steps,
+            qdd,
+            &mut self.lin.a,
+        )?;
+        self.dynamics
+            .build_regressor(&x[..n], &x[n..2 * n], &qdd[..], self.lin.offsets);
+        let dynamics = &self.dynamics;
+        let reg = dynamics.regressor();
+        for j in 0..self.chart.p() {
+            let (body, v) = self.chart.direction(theta, j);
+            let mut col = [0.0; MAX_DOF];
+            for (&c, dv) in barycentric::columns(body).iter().zip(v) {
+                if dv != 0.0 {
+                    for (r, o) in col.iter_mut().enumerate().take(n) {
+                        *o -= reg.y[(r, c)] * dv;
+                    }
+                }
             }
-        }
-        self.theta_work[..theta.len()].copy_from_slice(theta);
-        for j in 0..self.p() {
-            let mut tw = self.theta_work;
-            self.perturbed(theta, j, 1.0, &mut tw);
-            self.dynamics
-                .accelerations(&x[..n], &x[n..2 * n], tau, &tw, &mut qp)?;
-            self.perturbed(theta, j, -1.0, &mut tw);
-            self.dynamics
-                .accelerations(&x[..n], &x[n..2 * n], tau, &tw, &mut qm)?;
-            for r in 0..n {
-                self.b[(r, j)] = (qp[r] - qm[r]) / (2.0 * Z_STEP);
+            dynamics.solve_mass(&mut col);
+            for (r, &v) in col.iter().enumerate().take(n) {
+                self.lin.b[(r, j)] = v;
             }
         }
         Ok(())
@@ -207,32 +253,129 @@ impl OutputModel {
         next: &mut StateVec,
         jacobian: bool,
     ) -> Result<(), DynamicsError> {
-        self.dynamics.rk4_step(x, seg, theta, next)?;
         if !jacobian {
-            return Ok(());
+            return self.dynamics.rk4_step(x, seg, theta, next);
         }
-        let nx = self.nx();
-        let (mut fp, mut fm) = ([0.0; MAX_STATE], [0.0; MAX_STATE]);
+        self.tangent_rk4_step(x, seg, theta, next, None)
+    }
+
+    /// [`OutputModel::step`] with `phi`, `gamma`, and the output Jacobian `a`, `b` and the
+    /// acceleration `qdd` at `x` with the sample's forces `tau`: those of the step's first stage
+    /// when its forces are `tau` (no force delay), else by [`OutputModel::output_jacobian`].
+    pub fn step_with_output(
+        &mut self,
+        x: &StateVec,
+        seg: &ForceSegment,
+        tau: &[f64],
+        theta: &[f64],
+        next: &mut StateVec,
+        qdd: &mut [f64; MAX_DOF],
+    ) -> Result<(), DynamicsError> {
+        let n = self.n_dof();
+        let mut first = [0.0; MAX_DOF];
+        seg.at(seg.t0, n, &mut first);
+        if first[..n] == tau[..n] {
+            self.tangent_rk4_step(x, seg, theta, next, Some(qdd))
+        } else {
+            self.output_jacobian(x, tau, theta, qdd)?;
+            self.tangent_rk4_step(x, seg, theta, next, None)
+        }
+    }
+
+    /// The classical RK4 step of `ForwardDynamics::rk4_step` (the same state, the same bits)
+    /// with its tangent `[Phi | Gamma] = d next / d(x, z_theta)`: every stage's derivative
+    /// `k_s = f(x_s)` has the tangent `K_s = [[0, I], [A_s]] T_s + [0 | [0; B_s]]` at the stage's
+    /// state tangent `T_s` (`T_1 = [I | 0]`, `T_2 = T_1 + h/2 K_1`, ...), and `T_next = T_1 +
+    /// h/6 (K_1 + 2 K_2 + 2 K_3 + K_4)`: the chain rule through the step, exact up to the
+    /// central differences of `A_s`. With `output`, the first stage's `A`, `B` and acceleration
+    /// become the output Jacobian `a`, `b` (the caller checked the stage's forces).
+    fn tangent_rk4_step(
+        &mut self,
+        x: &StateVec,
+        seg: &ForceSegment,
+        theta: &[f64],
+        next: &mut StateVec,
+        mut output: Option<&mut [f64; MAX_DOF]>,
+    ) -> Result<(), DynamicsError> {
+        let (n, nx, nz) = (self.n_dof(), self.nx(), self.nz());
+        let (t, h) = (seg.t0, seg.t1 - seg.t0);
+        let mut tau = [0.0; MAX_DOF];
+        let mut qdd = [0.0; MAX_DOF];
+        let mut xs = *x;
+        let mut k_sum = [0.0; MAX_STATE];
+        self.lin.tangent.fill(0.0);
         for i in 0..nx {
-            let h = self.state_step(i);
-            let (mut xp, mut xm) = (*x, *x);
-            xp[i] += h;
-            xm[i] -= h;
-            self.dynamics.rk4_step(&xp, seg, theta, &mut fp)?;
-            self.dynamics.rk4_step(&xm, seg, theta, &mut fm)?;
-            for r in 0..nx {
-                self.phi[(r, i)] = (fp[r] - fm[r]) / (2.0 * h);
+            self.lin.tangent[(i, i)] = 1.0;
+        }
+        self.lin.stage.copy_from(&self.lin.tangent);
+        // (time offset, weight in the sum, step to the next stage's state)
+        let stages = [
+            (0.0, 1.0, 0.5 * h),
+            (0.5 * h, 2.0, 0.5 * h),
+            (0.5 * h, 2.0, h),
+            (h, 1.0, 0.0),
+        ];
+        for (s, &(dt, weight, ahead)) in stages.iter().enumerate() {
+            seg.at(t + dt, n, &mut tau);
+            self.linearise(&xs, &tau, theta, &mut qdd)?;
+            if s == 0 {
+                if let Some(out) = output.take() {
+                    *out = qdd;
+                    self.a.copy_from(&self.lin.a);
+                    self.b.copy_from(&self.lin.b);
+                }
+            }
+            let lin = &mut self.lin;
+            // K = [[0, I], [A]] T + [0 | [0; B]]
+            for c in 0..nz {
+                for r in 0..n {
+                    lin.slope[(r, c)] = lin.stage[(n + r, c)];
+                }
+                for r in 0..n {
+                    let mut v = if c >= nx { lin.b[(r, c - nx)] } else { 0.0 };
+                    for i in 0..nx {
+                        v += lin.a[(r, i)] * lin.stage[(i, c)];
+                    }
+                    lin.slope[(n + r, c)] = v;
+                }
+            }
+            // the stage's derivative k = [qdot; qddot] and the sums of the step
+            let mut k = [0.0; MAX_STATE];
+            k[..n].copy_from_slice(&xs[n..2 * n]);
+            k[n..nx].copy_from_slice(&qdd[..n]);
+            for c in 0..nz {
+                for r in 0..nx {
+                    let kv = lin.slope[(r, c)];
+                    lin.sum[(r, c)] = if s == 0 {
+                        kv
+                    } else {
+                        lin.sum[(r, c)] + weight * kv
+                    };
+                    lin.stage[(r, c)] = lin.tangent[(r, c)] + ahead * kv;
+                }
+            }
+            for i in 0..nx {
+                k_sum[i] = if s == 0 {
+                    k[i]
+                } else {
+                    k_sum[i] + weight * k[i]
+                };
+                xs[i] = x[i] + ahead * k[i];
             }
         }
-        self.theta_work[..theta.len()].copy_from_slice(theta);
-        for j in 0..self.p() {
-            let mut tw = self.theta_work;
-            self.perturbed(theta, j, 1.0, &mut tw);
-            self.dynamics.rk4_step(x, seg, &tw, &mut fp)?;
-            self.perturbed(theta, j, -1.0, &mut tw);
-            self.dynamics.rk4_step(x, seg, &tw, &mut fm)?;
-            for r in 0..nx {
-                self.gamma[(r, j)] = (fp[r] - fm[r]) / (2.0 * Z_STEP);
+        *next = *x;
+        for i in 0..nx {
+            next[i] = x[i] + h / 6.0 * k_sum[i];
+        }
+        let lin = &self.lin;
+        for r in 0..nx {
+            for c in 0..nz {
+                let v = lin.tangent[(r, c)] + h / 6.0 * lin.sum[(r, c)];
+                if c < nx {
+                    self.phi[(r, c)] = v;
+                } else {
+                    self.gamma[(r, c - nx)] = v;
+                }
             }
         }
         Ok(())
@@ -337,7 +480,7 @@ impl Pass {
 
     /// Takes the measured sample `s = samples[k]` (predicted state `self.x`): its 3 n whitened
     /// residual rows; then, with `step`, steps the prediction and its sensitivity to
-    /// `samples[k + 1]`.
+    /// `samples[k + 1]` (a step that fails leaves the sample untaken).
     pub fn take(
         &mut self,
         m: &mut OutputModel,
@@ -349,7 +492,14 @@ impl Pass {
         let s = &samples[k];
         let (n, nx, nz) = (m.n_dof(), m.nx(), m.nz());
         let mut qdd = [0.0; MAX_DOF];
-        m.output_jacobian(&self.x, &s.tau, theta, &mut qdd)?;
+        let stepping = step && k + 1 < samples.len();
+        let mut next = self.x;
+        if stepping {
+            let seg = m.force_segment(samples, k);
+            m.step_with_output(&self.x, &seg, &s.tau, theta, &mut next, &mut qdd)?;
+        } else {
+            m.output_jacobian(&self.x, &s.tau, theta, &mut qdd)?;
+        }
         let noise = *m.noise();
         for i in 0..nx {
             let (meas, sd) = if i < n {
@@ -377,10 +527,8 @@ impl Pass {
             self.info.add_row(&self.row, r);
         }
         self.taken += 1;
-        if step && k + 1 < samples.len() {
-            let seg = m.force_segment(samples, k);
-            let x = self.x;
-            m.step(&x, &seg, theta, &mut self.x, true)?;
+        if stepping {
+            self.x = next;
             self.sens.advance(m);
         }
         Ok(())
