@@ -29,6 +29,9 @@ pub enum DynamicsError {
     NonFinite,
 }
 
+/// The base position's coordinates `x`, `y` (the first of the state).
+const BASE_POSITION: usize = 2;
+
 /// Samples whose forces the interpolation between two samples runs through.
 pub const FORCE_NODES: usize = 4;
 
@@ -305,8 +308,10 @@ impl ForwardDynamics {
     /// The acceleration `qddot` at `x` and its state Jacobian `a = d qddot / dx`: along the
     /// motion `Y(q, qdot, qddot) theta = Q` (eq. 26), so `a = -M^-1 d(Y theta)/dx` at fixed
     /// `qddot` (implicit function), here by central differences of the inverse dynamics with the
-    /// step `steps[i]` on coordinate `i`: no mass matrix nor solve per difference. M's factor
-    /// stays for [`ForwardDynamics::solve_mass`].
+    /// step `steps[i]` on coordinate `i`: no mass matrix nor solve per difference. The chain
+    /// floats free (no gravity, the forces given), so the motion does not depend on where the
+    /// base is: the base position's columns are exact zeros. M's factor stays for
+    /// [`ForwardDynamics::solve_mass`].
     pub fn acceleration_state_jacobian(
         &mut self,
         x: &StateVec,
@@ -322,7 +327,11 @@ impl ForwardDynamics {
         self.sample.dq[..n].copy_from_slice(&x[n..2 * n]);
         self.sample.ddq[..n].copy_from_slice(&qdd[..n]);
         let (mut fp, mut fm) = ([0.0; MAX_DOF], [0.0; MAX_DOF]);
-        for (i, &h) in steps.iter().enumerate().take(2 * n) {
+        for r in 0..n {
+            a[(r, 0)] = 0.0;
+            a[(r, 1)] = 0.0;
+        }
+        for (i, &h) in steps.iter().enumerate().take(2 * n).skip(BASE_POSITION) {
             let at = x[i];
             self.set_coordinate(i, at + h);
             self.regressor

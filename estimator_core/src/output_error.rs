@@ -61,10 +61,9 @@ struct Linearisation {
     offsets: bool,
     a: SMatrix<f64, MAX_DOF, MAX_STATE>,
     b: SMatrix<f64, MAX_DOF, MAX_PARAMS>,
-    /// the tangent of the state at the step's start, stage state, stage derivative, sum
+    /// the tangent of the state at the step's start, at the stage, the stages' weighted sum
     tangent: SMatrix<f64, MAX_STATE, MAX_Z>,
     stage: SMatrix<f64, MAX_STATE, MAX_Z>,
-    slope: SMatrix<f64, MAX_STATE, MAX_Z>,
     sum: SMatrix<f64, MAX_STATE, MAX_Z>,
 }
 
@@ -94,7 +93,6 @@ impl OutputModel {
                 b: SMatrix::zeros(),
                 tangent: SMatrix::zeros(),
                 stage: SMatrix::zeros(),
-                slope: SMatrix::zeros(),
                 sum: SMatrix::zeros(),
             },
         };
@@ -326,26 +324,27 @@ impl OutputModel {
                 }
             }
             let lin = &mut self.lin;
-            // K = [[0, I], [A]] T + [0 | [0; B]]
+            // column by column (each depends on its own): K = [[0, I], [A]] T + [0 | [0; B]],
+            // the sum of the step and the next stage's tangent
             for c in 0..nz {
-                for r in 0..n {
-                    lin.slope[(r, c)] = lin.stage[(n + r, c)];
-                }
-                for r in 0..n {
-                    let mut v = if c >= nx { lin.b[(r, c - nx)] } else { 0.0 };
-                    for i in 0..nx {
-                        v += lin.a[(r, i)] * lin.stage[(i, c)];
+                let mut kc = [0.0; MAX_STATE];
+                let t = lin.stage.column(c);
+                kc[..n].copy_from_slice(&t.as_slice()[n..nx]);
+                let acc = &mut kc[n..nx];
+                if c >= nx {
+                    for (r, o) in acc.iter_mut().enumerate() {
+                        *o = lin.b[(r, c - nx)];
                     }
-                    lin.slope[(n + r, c)] = v;
                 }
-            }
-            // the stage's derivative k = [qdot; qddot] and the sums of the step
-            let mut k = [0.0; MAX_STATE];
-            k[..n].copy_from_slice(&xs[n..2 * n]);
-            k[n..nx].copy_from_slice(&qdd[..n]);
-            for c in 0..nz {
-                for r in 0..nx {
-                    let kv = lin.slope[(r, c)];
+                for i in 0..nx {
+                    let ti = t[i];
+                    if ti != 0.0 {
+                        for (o, &air) in acc.iter_mut().zip(lin.a.column(i).iter()) {
+                            *o += air * ti;
+                        }
+                    }
+                }
+                for (r, &kv) in kc.iter().enumerate().take(nx) {
                     lin.sum[(r, c)] = if s == 0 {
                         kv
                     } else {
@@ -354,6 +353,10 @@ impl OutputModel {
                     lin.stage[(r, c)] = lin.tangent[(r, c)] + ahead * kv;
                 }
             }
+            // the stage's derivative k = [qdot; qddot] and the sums of the step
+            let mut k = [0.0; MAX_STATE];
+            k[..n].copy_from_slice(&xs[n..2 * n]);
+            k[n..nx].copy_from_slice(&qdd[..n]);
             for i in 0..nx {
                 k_sum[i] = if s == 0 {
                     k[i]
@@ -418,13 +421,23 @@ impl Sensitivity {
     /// `S <- Phi S + [0 | Gamma]` with the model's last step Jacobian.
     pub fn advance(&mut self, m: &OutputModel) {
         let (nx, nz) = (m.nx(), m.nz());
-        for r in 0..nx {
-            for c in 0..nz {
-                let mut v = if c >= nx { m.gamma[(r, c - nx)] } else { 0.0 };
-                for i in 0..nx {
-                    v += m.phi[(r, i)] * self.s[(i, c)];
+        for c in 0..nz {
+            let mut v = [0.0; MAX_STATE];
+            if c >= nx {
+                for (r, o) in v.iter_mut().enumerate().take(nx) {
+                    *o = m.gamma[(r, c - nx)];
                 }
-                self.work[(r, c)] = v;
+            }
+            for i in 0..nx {
+                let sic = self.s[(i, c)];
+                if sic != 0.0 {
+                    for (o, &p) in v[..nx].iter_mut().zip(m.phi.column(i).iter()) {
+                        *o += p * sic;
+                    }
+                }
+            }
+            for (r, &vr) in v.iter().enumerate().take(nx) {
+                self.work[(r, c)] = vr;
             }
         }
         for r in 0..nx {

@@ -28,9 +28,6 @@ use crate::barycentric;
 use nalgebra::SMatrix;
 use shared_types::{BodyParam, MAX_BODIES, MAX_PARAMS};
 
-/// Central-difference step of one coordinate (log: relative 1e-6; offset: 1 um).
-pub const Z_STEP: f64 = 1e-6;
-
 /// One body with unknowns: its index and the slot in z of its (m, izz, h_x, h_y) unknowns.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 struct BodySlots {

@@ -10,8 +10,11 @@ mod baselines;
 use estimator_core::barycentric;
 use estimator_core::dynamics::{ForceSegment, StateVec, MAX_STATE};
 use estimator_core::output_error::{measured_state, OutputModel};
-use estimator_core::parameterisation::Z_STEP;
 use shared_types::{BodyParam, NoiseConfig, ParamId, Sample, MAX_DOF, MAX_PARAMS};
+
+/// The replaced central differences' step on a chart coordinate (log: relative 1e-6; offset:
+/// 1 um).
+const Z_STEP: f64 = 1e-6;
 
 fn noise() -> NoiseConfig {
     NoiseConfig {
@@ -302,6 +305,36 @@ fn the_tangent_step_is_the_rk4_step_and_its_first_stage_the_output_jacobian() {
                 model.step(&x, &seg, &theta, &mut next, true).unwrap();
                 assert_eq!((phi, gamma), (model.phi, model.gamma));
                 assert_eq!(next.map(f64::to_bits), plain.map(f64::to_bits));
+            }
+        }
+    }
+}
+
+/// Physics behind the zero base-position columns of the state Jacobians: the chain floats
+/// free, so shifting the base by metres leaves the accelerations unchanged (to rounding).
+#[test]
+fn the_accelerations_do_not_depend_on_where_the_base_is() {
+    for links in [1, 4, 8] {
+        for com in [false, true] {
+            let Case {
+                mut model,
+                theta,
+                samples,
+            } = case(links, com, None);
+            for s in samples.iter().step_by(53) {
+                let x = measured_state(s);
+                let (mut at, mut shifted) = ([0.0; MAX_DOF], [0.0; MAX_DOF]);
+                model.accelerations(&x, &s.tau, &theta, &mut at).unwrap();
+                let mut xs = x;
+                xs[0] += 7.5;
+                xs[1] -= 12.25;
+                model
+                    .accelerations(&xs, &s.tau, &theta, &mut shifted)
+                    .unwrap();
+                let scale = at.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+                for (p, q) in at.iter().zip(&shifted) {
+                    assert!((p - q).abs() < 1e-12 * scale, "{links} links: {p} vs {q}");
+                }
             }
         }
     }
