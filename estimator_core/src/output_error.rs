@@ -328,8 +328,8 @@ impl OutputModel {
             // the sum of the step and the next stage's tangent
             for c in 0..nz {
                 let mut kc = [0.0; MAX_STATE];
-                let t = lin.stage.column(c);
-                kc[..n].copy_from_slice(&t.as_slice()[n..nx]);
+                let t = &lin.stage.as_slice()[c * MAX_STATE..c * MAX_STATE + nx];
+                kc[..n].copy_from_slice(&t[n..nx]);
                 let acc = &mut kc[n..nx];
                 if c >= nx {
                     for (r, o) in acc.iter_mut().enumerate() {
@@ -339,7 +339,8 @@ impl OutputModel {
                 for i in 0..nx {
                     let ti = t[i];
                     if ti != 0.0 {
-                        for (o, &air) in acc.iter_mut().zip(lin.a.column(i).iter()) {
+                        let a_i = &lin.a.as_slice()[i * MAX_DOF..i * MAX_DOF + n];
+                        for (o, &air) in acc.iter_mut().zip(a_i) {
                             *o += air * ti;
                         }
                     }
@@ -431,7 +432,8 @@ impl Sensitivity {
             for i in 0..nx {
                 let sic = self.s[(i, c)];
                 if sic != 0.0 {
-                    for (o, &p) in v[..nx].iter_mut().zip(m.phi.column(i).iter()) {
+                    let phi_i = &m.phi.as_slice()[i * MAX_STATE..i * MAX_STATE + nx];
+                    for (o, &p) in v[..nx].iter_mut().zip(phi_i) {
                         *o += p * sic;
                     }
                 }
