@@ -6,7 +6,7 @@
 //!   `Jv_k' p_k Jw_k + Jw_k' p_k' Jv_k`, `p_k = z x R_k h_k`,
 //! - Coriolis/centrifugal forces `h = Y(q, qdot, 0) theta`,
 //!
-//! and one RK4 step between two samples with the logged forces interpolated ([`ForceSegment`]).
+//! and RK4 steps between two samples with the logged forces interpolated ([`ForceSegment`]).
 //! Tested against `sensor_sim`'s recursive Newton-Euler (an independent formulation) and
 //! by energy: the work of the forces equals the change of kinetic energy.
 
@@ -258,9 +258,7 @@ impl ForwardDynamics {
         Ok(())
     }
 
-    /// One classical RK4 step from sample `seg.t0` to `seg.t1` (the motion is slow against
-    /// the sample rate: a 10 ms step is exact to ~1e-12 here; the forces' interpolation is the
-    /// model error that matters).
+    /// One classical RK4 step from sample `seg.t0` to `seg.t1`.
     pub fn rk4_step(
         &mut self,
         x: &StateVec,
@@ -269,6 +267,27 @@ impl ForwardDynamics {
         out: &mut StateVec,
     ) -> Result<(), DynamicsError> {
         self.rk4(x, seg.t0, seg.t1 - seg.t0, seg, theta, out)
+    }
+
+    /// `substeps` (>= 1) equal classical RK4 steps from sample `seg.t0` to `seg.t1`, the forces
+    /// of `seg` at every stage's time.
+    pub fn rk4_substeps(
+        &mut self,
+        x: &StateVec,
+        seg: &ForceSegment,
+        theta: &[f64],
+        substeps: usize,
+        out: &mut StateVec,
+    ) -> Result<(), DynamicsError> {
+        let substeps = substeps.max(1);
+        let h = (seg.t1 - seg.t0) / substeps as f64;
+        let mut xs = *x;
+        for i in 0..substeps {
+            let t = seg.t0 + i as f64 * h;
+            self.rk4(&xs, t, h, seg, theta, out)?;
+            xs = *out;
+        }
+        Ok(())
     }
 
     fn rk4(

@@ -5,10 +5,15 @@
 //! measurement noise and the unknown parameters in the coordinates of `parameterisation` (ln m,
 //! ln izz about the CoM, the CoM's offset in metres: every z a physically consistent body).
 //!
+//! The state from one sample to the next: `N` classical RK4 sub-steps, `N` chosen per sample
+//! from an embedded error estimate (one step against two half steps) so that the local error
+//! is below [`STEP_TOL`], at most [`MAX_SUBSTEPS`] (a tick's work stays bounded); one step
+//! where the motion is smooth, up to 8 where the light links snap after a heavy capture.
+//!
 //! Sensitivities `S_k = dx_k / dz` by the forward sensitivity recursion through the integrator,
 //! `S_(k+1) = Phi_k S_k + [0 | Gamma_k]`, with the one-step Jacobians `Phi_k = dx_(k+1)/dx_k`,
-//! `Gamma_k = dx_(k+1)/d z_theta` by central differences of the RK4 step (checked in the tests
-//! against differences of whole simulated trajectories). [`Pass`] takes one sample after the
+//! `Gamma_k = dx_(k+1)/d z_theta` by central differences of the same `N` sub-steps (checked in
+//! the tests against differences of whole simulated trajectories). [`Pass`] takes one sample after the
 //! other into a square-root information accumulator (`sqrt_info`): the Gauss-Newton step of a
 //! fit, the Fisher information of the bound (`crb`).
 
@@ -21,6 +26,14 @@ use shared_types::{Geometry, NoiseConfig, Sample, MAX_DOF, MAX_PARAMS};
 
 /// Difference step on a state coordinate, in units of its measurement noise (at least 1e-9).
 const STATE_STEP: f64 = 1e-3;
+
+/// Local integration error from one sample to the next that the sub-steps aim for, on every
+/// state coordinate (rad, m, rad/s, m/s): over a 3 s window of coherent errors that is ~1e-10,
+/// two orders below the floors of `noise_floor`.
+pub const STEP_TOL: f64 = 1e-12;
+/// Most RK4 sub-steps per sample (the work of a sample's Jacobian is at most this many times
+/// that of one step).
+pub const MAX_SUBSTEPS: usize = 8;
 
 /// The model of the measurements: dynamics, which parameters are unknown, noise, input timing;
 /// and the one-step and output Jacobians at the last linearisation.
@@ -44,6 +57,9 @@ pub struct OutputModel {
     /// `d qddot_k / d z_theta`
     pub b: SMatrix<f64, MAX_DOF, MAX_PARAMS>,
     theta_work: [f64; MAX_PARAMS],
+    /// samples stepped and RK4 sub-steps taken for them (nominal trajectories only)
+    steps: u64,
+    substeps: u64,
 }
 
 impl OutputModel {
@@ -66,6 +82,8 @@ impl OutputModel {
             a: SMatrix::zeros(),
             b: SMatrix::zeros(),
             theta_work: [0.0; MAX_PARAMS],
+            steps: 0,
+            substeps: 0,
         };
         m.set_unknown(unknown);
         m
@@ -198,7 +216,47 @@ impl OutputModel {
         Ok(())
     }
 
-    /// One step `x -> next` over `seg` and, with `jacobian`, `phi` and `gamma` there.
+    /// Samples stepped and the RK4 sub-steps taken for them (the nominal trajectories; a
+    /// Jacobian costs `2 (nx + p)` times its sample's sub-steps more).
+    pub fn substep_counts(&self) -> (u64, u64) {
+        (self.steps, self.substeps)
+    }
+
+    /// The sub-step count from `x` over `seg` for a local error below [`STEP_TOL`] (at most
+    /// [`MAX_SUBSTEPS`]) and the state it gives in `next`. Richardson: one step's error is
+    /// 16/15 of its difference to two half steps; `N` sub-steps have `1 / N^4` of it.
+    fn substepped(
+        &mut self,
+        x: &StateVec,
+        seg: &ForceSegment,
+        theta: &[f64],
+        next: &mut StateVec,
+    ) -> Result<usize, DynamicsError> {
+        let mut one = [0.0; MAX_STATE];
+        self.dynamics.rk4_substeps(x, seg, theta, 1, &mut one)?;
+        self.dynamics.rk4_substeps(x, seg, theta, 2, next)?;
+        let err = (0..self.nx())
+            .map(|i| (next[i] - one[i]).abs())
+            .fold(0.0f64, f64::max)
+            * (16.0 / 15.0);
+        if !err.is_finite() {
+            return Err(DynamicsError::NonFinite);
+        }
+        let count = if err <= STEP_TOL {
+            1
+        } else {
+            ((err / STEP_TOL).powf(0.25).ceil() as usize).clamp(2, MAX_SUBSTEPS)
+        };
+        match count {
+            1 => *next = one,
+            2 => {}
+            _ => self.dynamics.rk4_substeps(x, seg, theta, count, next)?,
+        }
+        Ok(count)
+    }
+
+    /// One sample's step `x -> next` over `seg` and, with `jacobian`, `phi` and `gamma` there
+    /// (central differences of the same sub-steps).
     pub fn step(
         &mut self,
         x: &StateVec,
@@ -207,7 +265,9 @@ impl OutputModel {
         next: &mut StateVec,
         jacobian: bool,
     ) -> Result<(), DynamicsError> {
-        self.dynamics.rk4_step(x, seg, theta, next)?;
+        let count = self.substepped(x, seg, theta, next)?;
+        self.steps += 1;
+        self.substeps += count as u64;
         if !jacobian {
             return Ok(());
         }
@@ -218,8 +278,10 @@ impl OutputModel {
             let (mut xp, mut xm) = (*x, *x);
             xp[i] += h;
             xm[i] -= h;
-            self.dynamics.rk4_step(&xp, seg, theta, &mut fp)?;
-            self.dynamics.rk4_step(&xm, seg, theta, &mut fm)?;
+            self.dynamics
+                .rk4_substeps(&xp, seg, theta, count, &mut fp)?;
+            self.dynamics
+                .rk4_substeps(&xm, seg, theta, count, &mut fm)?;
             for r in 0..nx {
                 self.phi[(r, i)] = (fp[r] - fm[r]) / (2.0 * h);
             }
@@ -228,9 +290,9 @@ impl OutputModel {
         for j in 0..self.p() {
             let mut tw = self.theta_work;
             self.perturbed(theta, j, 1.0, &mut tw);
-            self.dynamics.rk4_step(x, seg, &tw, &mut fp)?;
+            self.dynamics.rk4_substeps(x, seg, &tw, count, &mut fp)?;
             self.perturbed(theta, j, -1.0, &mut tw);
-            self.dynamics.rk4_step(x, seg, &tw, &mut fm)?;
+            self.dynamics.rk4_substeps(x, seg, &tw, count, &mut fm)?;
             for r in 0..nx {
                 self.gamma[(r, j)] = (fp[r] - fm[r]) / (2.0 * Z_STEP);
             }

@@ -124,6 +124,69 @@ fn noise_free_log_is_reproduced_by_the_model_from_its_first_state() {
     );
 }
 
+/// Where the light links snap after the heavy capture (`noise_resolver_0.01`, 9-13 s,
+/// |qddot| up to 1.5 rad/s^2) the sub-steps keep the prediction from the true state at the
+/// true parameters within the simulator's (1 ms RK4) samples far below the noise floors, where
+/// one RK4 step per sample is off by 1e-6 rad/s; on smooth motion (the two-link case) they
+/// take about one step per sample.
+#[test]
+fn substeps_keep_the_model_below_the_noise_floors_where_the_links_snap() {
+    use estimator_core::noise_floor::{DDQ_FLOOR, DQ_FLOOR, Q_FLOOR};
+    use estimator_core::output_error::MAX_SUBSTEPS;
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../deploy/scenarios/noise_resolver_0.01.toml");
+    let sc = Scenario::load(&path).unwrap();
+    let samples: Vec<Sample> = quiet_samples(&sc)[900..1300].to_vec();
+    let mut theta = [0.0; MAX_PARAMS];
+    sc.robot.theta(&mut theta);
+    let mut m = OutputModel::new(&sc.robot.geometry(), &[], &noise(), None);
+    let n = m.n_dof();
+    let x0 = measured_state(&samples[0]);
+    let xs = simulate(&mut m, &samples, &x0, &theta);
+    let (mut one, mut worst) = (x0, [0.0f64; 4]);
+    for (k, s) in samples.iter().enumerate() {
+        let mut qdd = [0.0; MAX_DOF];
+        m.accelerations(&xs[k], &s.tau, &theta, &mut qdd).unwrap();
+        for i in 0..n {
+            worst[0] = worst[0].max((xs[k][i] - s.q[i]).abs());
+            worst[1] = worst[1].max((xs[k][n + i] - s.dq[i]).abs());
+            worst[2] = worst[2].max((qdd[i] - s.ddq[i]).abs());
+            worst[3] = worst[3].max((one[n + i] - s.dq[i]).abs());
+        }
+        if k + 1 < samples.len() {
+            let seg = m.force_segment(&samples, k);
+            let mut next = [0.0; MAX_STATE];
+            m.dynamics.rk4_step(&one, &seg, &theta, &mut next).unwrap();
+            one = next;
+        }
+    }
+    assert!(
+        worst[0] < 0.1 * Q_FLOOR && worst[1] < 0.1 * DQ_FLOOR && worst[2] < DDQ_FLOOR,
+        "q off by {:e}, dq by {:e}, ddq by {:e}",
+        worst[0],
+        worst[1],
+        worst[2]
+    );
+    assert!(
+        worst[3] > 1e3 * worst[1],
+        "one step per sample: dq off by {:e}",
+        worst[3]
+    );
+    let (steps, substeps) = m.substep_counts();
+    assert_eq!(steps, samples.len() as u64 - 1);
+    assert!(substeps > steps && substeps <= MAX_SUBSTEPS as u64 * steps);
+    let sc = scenario();
+    let samples = quiet_samples(&sc);
+    let mut m = OutputModel::new(&sc.robot.geometry(), &[], &noise(), None);
+    sc.robot.theta(&mut theta);
+    simulate(&mut m, &samples, &measured_state(&samples[0]), &theta);
+    let (steps, substeps) = m.substep_counts();
+    assert!(
+        (substeps as f64) < 1.2 * steps as f64,
+        "smooth motion: about one step per sample ({substeps} sub-steps for {steps} samples)"
+    );
+}
+
 #[test]
 fn sensitivities_equal_differences_of_whole_trajectories() {
     let sc = scenario();
