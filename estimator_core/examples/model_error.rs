@@ -1,10 +1,13 @@
 //! The output-error model's own error on noise-free data: per channel, the largest difference
-//! between the measured samples and the model's prediction (one RK4 step per sample, the
-//! forces interpolated) from the true state at a window's start, at the true parameters, over
-//! windows of the given length. What `noise_floor` floors a declared noise level at.
+//! between the measured samples and the model's prediction (`OutputModel::step`: RK4 sub-steps
+//! chosen per sample, the forces interpolated) from the true state at a window's start, at the
+//! true parameters, over windows of the given length; and the mean sub-steps per sample. What
+//! `noise_floor` floors a declared noise level at.
 //!
-//! `cargo run --release -p estimator_core --example model_error -- [--window N] scenario.toml..`
-//! (with `MODEL_ERROR_TRACE` set: the worst error every 0.5 s on stderr)
+//! `cargo run --release -p estimator_core --example model_error -- [--window N] [--substeps N]
+//! scenario.toml..` (`--substeps N`: N fixed sub-steps per sample instead of the model's
+//! choice, 1 = the model before the sub-steps; with `MODEL_ERROR_TRACE` set: the worst error
+//! every 0.5 s on stderr)
 
 #[path = "../tests/common/monte_carlo.rs"]
 mod monte_carlo;
@@ -24,11 +27,19 @@ fn main() {
         }
         None => 300,
     };
+    let fixed: usize = match args.iter().position(|a| a == "--substeps") {
+        Some(i) => {
+            let v = args.remove(i + 1).parse().expect("--substeps N");
+            args.remove(i);
+            v
+        }
+        None => 0,
+    };
     println!("largest (RMS) difference, model prediction - noise-free sample");
     println!(
-        "| scenario | window (samples) | q (rad, m) | dq (rad/s, m/s) | ddq (rad/s^2, m/s^2) |"
+        "| scenario | window (samples) | q (rad, m) | dq (rad/s, m/s) | ddq (rad/s^2, m/s^2) | sub-steps |"
     );
-    println!("|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|");
     for path in &args {
         let sc = Scenario::load(Path::new(path)).unwrap_or_else(|e| panic!("{e}"));
         let truth = monte_carlo::truth_run(&sc);
@@ -41,6 +52,7 @@ fn main() {
         };
         let mut worst = [0.0f64; 3];
         let (mut sum2, mut count) = ([0.0f64; 3], 0usize);
+        let (mut steps, mut substeps) = (0u64, 0u64);
         let mut start = 0;
         while start + 2 < truth.len() {
             let end = (start + window).min(truth.len());
@@ -87,14 +99,28 @@ fn main() {
                 if k + 1 < samples.len() {
                     let seg = m.force_segment(&samples, k);
                     let mut next = [0.0; estimator_core::dynamics::MAX_STATE];
-                    m.step(&x, &seg, &theta, &mut next, false).unwrap();
+                    if fixed > 0 {
+                        m.dynamics
+                            .rk4_substeps(&x, &seg, &theta, fixed, &mut next)
+                            .unwrap();
+                    } else {
+                        m.step(&x, &seg, &theta, &mut next, false).unwrap();
+                    }
                     x = next;
                 }
             }
+            let (a, b) = m.substep_counts();
+            steps += a;
+            substeps += b;
             start += window;
         }
+        let mean = if fixed > 0 {
+            fixed as f64
+        } else {
+            substeps as f64 / steps.max(1) as f64
+        };
         println!(
-            "| {} | {window} | {:.1e} ({:.1e}) | {:.1e} ({:.1e}) | {:.1e} ({:.1e}) |",
+            "| {} | {window} | {:.1e} ({:.1e}) | {:.1e} ({:.1e}) | {:.1e} ({:.1e}) | {:.2} |",
             Path::new(path).file_stem().unwrap().to_string_lossy(),
             worst[0],
             (sum2[0] / count.max(1) as f64).sqrt(),
@@ -102,6 +128,7 @@ fn main() {
             (sum2[1] / count.max(1) as f64).sqrt(),
             worst[2],
             (sum2[2] / count.max(1) as f64).sqrt(),
+            mean,
         );
     }
 }

@@ -1,30 +1,32 @@
 //! The floor of a declared sensor noise for the output-error model (`trajectory`, `crb`).
 //!
-//! The output-error model predicts every sample by the model's own integrator (one RK4 step per
-//! sample, the logged forces interpolated between the rows, `dynamics`), so it cannot match a
-//! measurement closer than its integration error, however exact the sensor. A channel declared
+//! The output-error model predicts every sample by the model's own integrator (RK4 sub-steps
+//! per sample, the logged forces interpolated between the rows, `output_error`), so it cannot
+//! match a measurement closer than its own error, however exact the sensor. A channel declared
 //! (nearly) noise-free (the paper's one-sensor noise studies declare the others 1e-9) would
 //! weigh that model error as information: the fit is ill-conditioned and chases it, and the
 //! bound is degenerate (it treats the channel as exact). The level used for each channel is
-//! therefore at least the model's integration error on it: [`Q_FLOOR`], [`DQ_FLOOR`],
-//! [`DDQ_FLOOR`]. Measured by `examples/model_error.rs` (docs/RESULTS.md): the difference
-//! between the noise-free samples of every shipped scenario and the model's prediction from
-//! the true state at the true parameters, over 3 s windows. It is 1e-13-1e-9 on smooth motion
-//! and largest where the light links snap after a heavy capture (|qddot| up to 1.5 rad/s^2):
-//! RMS over such a run 2.4e-8 rad, 9.9e-8 rad/s, 7.4e-7 rad/s^2 (peaks 2.4e-7, 1.2e-6,
-//! 1.8e-5). The floors are those RMS values rounded up: far below any sensor of the paper
-//! (0.01 deg = 1.7e-4 rad, 0.001 deg/s = 1.7e-5 rad/s, 10 ug ~ 1e-4) and at the 1e-6 rad/s^2
-//! of the best accelerometer the project's goals name.
+//! therefore at least the model's error on it: [`Q_FLOOR`], [`DQ_FLOOR`], [`DDQ_FLOOR`].
+//! Measured by `examples/model_error.rs` (docs/RESULTS.md): the difference between the
+//! noise-free samples of every shipped scenario and the model's prediction from the true state
+//! at the true parameters, over 3 s windows. With the sub-steps (`output_error::STEP_TOL`) the
+//! integration error is below 4e-11 rad, 2e-10 rad/s, 3e-9 rad/s^2 everywhere, also where the
+//! light links snap after a heavy capture (|qddot| up to 1.5 rad/s^2; one step per sample was
+//! off by up to 2.4e-7, 1.2e-6, 1.8e-5 there). The largest RMS left is the zero-order hold of
+//! `noise_md_10_unknowns`'s forces against their interpolation (8.2e-9 rad, 6.6e-9 rad/s,
+//! 5.3e-9 rad/s^2; sub-steps do not change it); the floors are those rounded up: far below any
+//! sensor of the paper (0.01 deg = 1.7e-4 rad, 0.001 deg/s = 1.7e-5 rad/s, 10 ug ~ 1e-4) and
+//! 100x below the 1e-6 rad/s^2 of the best accelerometer the project's goals name.
 //! The RLS family reads the declared levels as they are.
 
 use shared_types::NoiseConfig;
 
 /// Floor of the position / angle noise (m, rad).
-pub const Q_FLOOR: f64 = 3.0e-8;
+pub const Q_FLOOR: f64 = 1.0e-8;
 /// Floor of the rate noise (m/s, rad/s).
-pub const DQ_FLOOR: f64 = 1.0e-7;
+pub const DQ_FLOOR: f64 = 1.0e-8;
 /// Floor of the acceleration noise (m/s^2, rad/s^2).
-pub const DDQ_FLOOR: f64 = 1.0e-6;
+pub const DDQ_FLOOR: f64 = 1.0e-8;
 
 /// A declared level raised to the floor.
 #[derive(Debug, Clone, Copy, PartialEq)]
