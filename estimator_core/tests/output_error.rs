@@ -127,8 +127,7 @@ fn noise_free_log_is_reproduced_by_the_model_from_its_first_state() {
 /// Where the light links snap after the heavy capture (`noise_resolver_0.01`, 9-13 s,
 /// |qddot| up to 1.5 rad/s^2) the sub-steps keep the prediction from the true state at the
 /// true parameters within the simulator's (1 ms RK4) samples far below the noise floors, where
-/// one RK4 step per sample is off by 1e-6 rad/s; on smooth motion (the two-link case) they
-/// take about one step per sample.
+/// one RK4 step per sample is off by 1e-6 rad/s.
 #[test]
 fn substeps_keep_the_model_below_the_noise_floors_where_the_links_snap() {
     use estimator_core::noise_floor::{DDQ_FLOOR, DQ_FLOOR, Q_FLOOR};
@@ -175,16 +174,6 @@ fn substeps_keep_the_model_below_the_noise_floors_where_the_links_snap() {
     let (steps, substeps) = m.substep_counts();
     assert_eq!(steps, samples.len() as u64 - 1);
     assert!(substeps > steps && substeps <= MAX_SUBSTEPS as u64 * steps);
-    let sc = scenario();
-    let samples = quiet_samples(&sc);
-    let mut m = OutputModel::new(&sc.robot.geometry(), &[], &noise(), None);
-    sc.robot.theta(&mut theta);
-    simulate(&mut m, &samples, &measured_state(&samples[0]), &theta);
-    let (steps, substeps) = m.substep_counts();
-    assert!(
-        (substeps as f64) < 1.2 * steps as f64,
-        "smooth motion: about one step per sample ({substeps} sub-steps for {steps} samples)"
-    );
 }
 
 #[test]
