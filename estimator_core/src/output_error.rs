@@ -5,9 +5,14 @@
 //! measurement noise and the unknown parameters in the coordinates of `parameterisation` (ln m,
 //! ln izz about the CoM, the CoM's offset in metres: every z a physically consistent body).
 //!
+//! The state from one sample to the next: `N` classical RK4 sub-steps, `N` chosen per sample
+//! from an embedded error estimate (one step against two half steps) so that the local error
+//! is below [`STEP_TOL`], at most [`MAX_SUBSTEPS`] (a tick's work stays bounded); one step
+//! where the motion is smooth, up to 8 where the light links snap after a heavy capture.
+//!
 //! Sensitivities `S_k = dx_k / dz` by the forward sensitivity recursion through the integrator,
 //! `S_(k+1) = Phi_k S_k + [0 | Gamma_k]`, with the one-step Jacobians `Phi_k = dx_(k+1)/dx_k`,
-//! `Gamma_k = dx_(k+1)/d z_theta` of the RK4 step by its tangent (variational) RK4: at every
+//! `Gamma_k = dx_(k+1)/d z_theta` of the `N` RK4 sub-steps by their tangent (variational) RK4: at every
 //! stage the acceleration's Jacobians, its state columns `-M^-1 d(Y theta)/dx` by central
 //! differences of the inverse dynamics and its parameter columns `-M^-1 Y dtheta/dz` exactly
 //! (eq. 26 is linear in theta), chained through the stages; the output Jacobian is the first
@@ -25,6 +30,14 @@ use shared_types::{Geometry, NoiseConfig, Sample, MAX_DOF, MAX_PARAMS};
 
 /// Difference step on a state coordinate, in units of its measurement noise (at least 1e-9).
 const STATE_STEP: f64 = 1e-3;
+
+/// Local integration error from one sample to the next that the sub-steps aim for, on every
+/// state coordinate (rad, m, rad/s, m/s): over a 3 s window of coherent errors that is ~1e-10,
+/// two orders below the floors of `noise_floor`.
+pub const STEP_TOL: f64 = 1e-12;
+/// Most RK4 sub-steps per sample (the work of a sample's Jacobian is at most this many times
+/// that of one step).
+pub const MAX_SUBSTEPS: usize = 8;
 
 /// The model of the measurements: dynamics, which parameters are unknown, noise, input timing;
 /// and the one-step and output Jacobians at the last linearisation.
@@ -49,6 +62,9 @@ pub struct OutputModel {
     pub b: SMatrix<f64, MAX_DOF, MAX_PARAMS>,
     /// the workspace of the linearisations ([`OutputModel::linearise`])
     lin: Linearisation,
+    /// samples stepped and RK4 sub-steps taken for them (nominal trajectories only)
+    steps: u64,
+    substeps: u64,
 }
 
 /// The acceleration's Jacobians at one point (a stage of the RK4 or a sample), and the tangent
@@ -95,6 +111,8 @@ impl OutputModel {
                 stage: SMatrix::zeros(),
                 sum: SMatrix::zeros(),
             },
+            steps: 0,
+            substeps: 0,
         };
         m.set_unknown(unknown);
         m
@@ -242,7 +260,49 @@ impl OutputModel {
         Ok(())
     }
 
-    /// One step `x -> next` over `seg` and, with `jacobian`, `phi` and `gamma` there.
+    /// Samples stepped and the RK4 sub-steps taken for them (the nominal trajectories; a
+    /// sample's tangent costs its sub-steps' count times one RK4 step's).
+    pub fn substep_counts(&self) -> (u64, u64) {
+        (self.steps, self.substeps)
+    }
+
+    /// The sub-step count from `x` over `seg` for a local error below [`STEP_TOL`] (at most
+    /// [`MAX_SUBSTEPS`]) and the state it gives in `next`. Richardson: one step's error is
+    /// 16/15 of its difference to two half steps; `N` sub-steps have `1 / N^4` of it.
+    fn substepped(
+        &mut self,
+        x: &StateVec,
+        seg: &ForceSegment,
+        theta: &[f64],
+        next: &mut StateVec,
+    ) -> Result<usize, DynamicsError> {
+        let mut one = [0.0; MAX_STATE];
+        self.dynamics.rk4_substeps(x, seg, theta, 1, &mut one)?;
+        self.dynamics.rk4_substeps(x, seg, theta, 2, next)?;
+        let err = (0..self.nx())
+            .map(|i| (next[i] - one[i]).abs())
+            .fold(0.0f64, f64::max)
+            * (16.0 / 15.0);
+        if !err.is_finite() {
+            return Err(DynamicsError::NonFinite);
+        }
+        let count = if err <= STEP_TOL {
+            1
+        } else {
+            ((err / STEP_TOL).powf(0.25).ceil() as usize).clamp(2, MAX_SUBSTEPS)
+        };
+        match count {
+            1 => *next = one,
+            2 => {}
+            _ => self.dynamics.rk4_substeps(x, seg, theta, count, next)?,
+        }
+        self.steps += 1;
+        self.substeps += count as u64;
+        Ok(count)
+    }
+
+    /// One sample's step `x -> next` over `seg` (its sub-steps, [`STEP_TOL`]) and, with
+    /// `jacobian`, `phi` and `gamma` there (the tangent of the same sub-steps).
     pub fn step(
         &mut self,
         x: &StateVec,
@@ -251,10 +311,11 @@ impl OutputModel {
         next: &mut StateVec,
         jacobian: bool,
     ) -> Result<(), DynamicsError> {
+        let count = self.substepped(x, seg, theta, next)?;
         if !jacobian {
-            return self.dynamics.rk4_step(x, seg, theta, next);
+            return Ok(());
         }
-        self.tangent_rk4_step(x, seg, theta, next, None)
+        self.tangent_rk4_substeps(x, seg, theta, count, next, None)
     }
 
     /// [`OutputModel::step`] with `phi`, `gamma`, and the output Jacobian `a`, `b` and the
@@ -269,43 +330,45 @@ impl OutputModel {
         next: &mut StateVec,
         qdd: &mut [f64; MAX_DOF],
     ) -> Result<(), DynamicsError> {
+        let count = self.substepped(x, seg, theta, next)?;
         let n = self.n_dof();
         let mut first = [0.0; MAX_DOF];
         seg.at(seg.t0, n, &mut first);
         if first[..n] == tau[..n] {
-            self.tangent_rk4_step(x, seg, theta, next, Some(qdd))
+            self.tangent_rk4_substeps(x, seg, theta, count, next, Some(qdd))
         } else {
             self.output_jacobian(x, tau, theta, qdd)?;
-            self.tangent_rk4_step(x, seg, theta, next, None)
+            self.tangent_rk4_substeps(x, seg, theta, count, next, None)
         }
     }
 
-    /// The classical RK4 step of `ForwardDynamics::rk4_step` (the same state, the same bits)
-    /// with its tangent `[Phi | Gamma] = d next / d(x, z_theta)`: every stage's derivative
-    /// `k_s = f(x_s)` has the tangent `K_s = [[0, I], [A_s]] T_s + [0 | [0; B_s]]` at the stage's
-    /// state tangent `T_s` (`T_1 = [I | 0]`, `T_2 = T_1 + h/2 K_1`, ...), and `T_next = T_1 +
-    /// h/6 (K_1 + 2 K_2 + 2 K_3 + K_4)`: the chain rule through the step, exact up to the
-    /// central differences of `A_s`. With `output`, the first stage's `A`, `B` and acceleration
-    /// become the output Jacobian `a`, `b` (the caller checked the stage's forces).
-    fn tangent_rk4_step(
+    /// `count` classical RK4 sub-steps of `ForwardDynamics::rk4_substeps` (the same state, the
+    /// same bits) with their tangent `[Phi | Gamma] = d next / d(x, z_theta)`: in each
+    /// sub-step every stage's derivative `k_s = f(x_s)` has the tangent `K_s = [[0, I], [A_s]]
+    /// T_s + [0 | [0; B_s]]` at the stage's state tangent `T_s` (`T_1` the tangent at the
+    /// sub-step's start, `[I | 0]` at the sample's; `T_2 = T_1 + h/2 K_1`, ...), and `T_next =
+    /// T_1 + h/6 (K_1 + 2 K_2 + 2 K_3 + K_4)`: the chain rule through the sub-steps, exact up to
+    /// the central differences of `A_s`. With `output`, the first stage's `A`, `B` and
+    /// acceleration become the output Jacobian `a`, `b` (the caller checked the stage's forces).
+    fn tangent_rk4_substeps(
         &mut self,
         x: &StateVec,
         seg: &ForceSegment,
         theta: &[f64],
+        count: usize,
         next: &mut StateVec,
         mut output: Option<&mut [f64; MAX_DOF]>,
     ) -> Result<(), DynamicsError> {
         let (n, nx, nz) = (self.n_dof(), self.nx(), self.nz());
-        let (t, h) = (seg.t0, seg.t1 - seg.t0);
+        let count = count.max(1);
+        let h = (seg.t1 - seg.t0) / count as f64;
         let mut tau = [0.0; MAX_DOF];
         let mut qdd = [0.0; MAX_DOF];
-        let mut xs = *x;
-        let mut k_sum = [0.0; MAX_STATE];
+        let mut x0 = *x;
         self.lin.tangent.fill(0.0);
         for i in 0..nx {
             self.lin.tangent[(i, i)] = 1.0;
         }
-        self.lin.stage.copy_from(&self.lin.tangent);
         // (time offset, weight in the sum, step to the next stage's state)
         let stages = [
             (0.0, 1.0, 0.5 * h),
@@ -313,68 +376,80 @@ impl OutputModel {
             (0.5 * h, 2.0, h),
             (h, 1.0, 0.0),
         ];
-        for (s, &(dt, weight, ahead)) in stages.iter().enumerate() {
-            seg.at(t + dt, n, &mut tau);
-            self.linearise(&xs, &tau, theta, &mut qdd)?;
-            if s == 0 {
-                if let Some(out) = output.take() {
-                    *out = qdd;
-                    self.a.copy_from(&self.lin.a);
-                    self.b.copy_from(&self.lin.b);
-                }
-            }
-            let lin = &mut self.lin;
-            // column by column (each depends on its own): K = [[0, I], [A]] T + [0 | [0; B]],
-            // the sum of the step and the next stage's tangent
-            for c in 0..nz {
-                let mut kc = [0.0; MAX_STATE];
-                let t = &lin.stage.as_slice()[c * MAX_STATE..c * MAX_STATE + nx];
-                kc[..n].copy_from_slice(&t[n..nx]);
-                let acc = &mut kc[n..nx];
-                if c >= nx {
-                    for (r, o) in acc.iter_mut().enumerate() {
-                        *o = lin.b[(r, c - nx)];
+        for sub in 0..count {
+            let t = seg.t0 + sub as f64 * h;
+            let mut xs = x0;
+            let mut k_sum = [0.0; MAX_STATE];
+            self.lin.stage.copy_from(&self.lin.tangent);
+            for (s, &(dt, weight, ahead)) in stages.iter().enumerate() {
+                seg.at(t + dt, n, &mut tau);
+                self.linearise(&xs, &tau, theta, &mut qdd)?;
+                if s == 0 {
+                    if let Some(out) = output.take() {
+                        *out = qdd;
+                        self.a.copy_from(&self.lin.a);
+                        self.b.copy_from(&self.lin.b);
                     }
                 }
-                for i in 0..nx {
-                    let ti = t[i];
-                    if ti != 0.0 {
-                        let a_i = &lin.a.as_slice()[i * MAX_DOF..i * MAX_DOF + n];
-                        for (o, &air) in acc.iter_mut().zip(a_i) {
-                            *o += air * ti;
+                let lin = &mut self.lin;
+                // column by column (each depends on its own): K = [[0, I], [A]] T + [0 | [0; B]],
+                // the sum of the sub-step and the next stage's tangent
+                for c in 0..nz {
+                    let mut kc = [0.0; MAX_STATE];
+                    let t = &lin.stage.as_slice()[c * MAX_STATE..c * MAX_STATE + nx];
+                    kc[..n].copy_from_slice(&t[n..nx]);
+                    let acc = &mut kc[n..nx];
+                    if c >= nx {
+                        for (r, o) in acc.iter_mut().enumerate() {
+                            *o = lin.b[(r, c - nx)];
                         }
                     }
+                    for i in 0..nx {
+                        let ti = t[i];
+                        if ti != 0.0 {
+                            let a_i = &lin.a.as_slice()[i * MAX_DOF..i * MAX_DOF + n];
+                            for (o, &air) in acc.iter_mut().zip(a_i) {
+                                *o += air * ti;
+                            }
+                        }
+                    }
+                    for (r, &kv) in kc.iter().enumerate().take(nx) {
+                        lin.sum[(r, c)] = if s == 0 {
+                            kv
+                        } else {
+                            lin.sum[(r, c)] + weight * kv
+                        };
+                        lin.stage[(r, c)] = lin.tangent[(r, c)] + ahead * kv;
+                    }
                 }
-                for (r, &kv) in kc.iter().enumerate().take(nx) {
-                    lin.sum[(r, c)] = if s == 0 {
-                        kv
+                // the stage's derivative k = [qdot; qddot] and the sums of the sub-step
+                let mut k = [0.0; MAX_STATE];
+                k[..n].copy_from_slice(&xs[n..2 * n]);
+                k[n..nx].copy_from_slice(&qdd[..n]);
+                for i in 0..nx {
+                    k_sum[i] = if s == 0 {
+                        k[i]
                     } else {
-                        lin.sum[(r, c)] + weight * kv
+                        k_sum[i] + weight * k[i]
                     };
-                    lin.stage[(r, c)] = lin.tangent[(r, c)] + ahead * kv;
+                    xs[i] = x0[i] + ahead * k[i];
                 }
             }
-            // the stage's derivative k = [qdot; qddot] and the sums of the step
-            let mut k = [0.0; MAX_STATE];
-            k[..n].copy_from_slice(&xs[n..2 * n]);
-            k[n..nx].copy_from_slice(&qdd[..n]);
             for i in 0..nx {
-                k_sum[i] = if s == 0 {
-                    k[i]
-                } else {
-                    k_sum[i] + weight * k[i]
-                };
-                xs[i] = x[i] + ahead * k[i];
+                x0[i] += h / 6.0 * k_sum[i];
+            }
+            let lin = &mut self.lin;
+            for c in 0..nz {
+                for r in 0..nx {
+                    lin.tangent[(r, c)] += h / 6.0 * lin.sum[(r, c)];
+                }
             }
         }
-        *next = *x;
-        for i in 0..nx {
-            next[i] = x[i] + h / 6.0 * k_sum[i];
-        }
+        *next = x0;
         let lin = &self.lin;
         for r in 0..nx {
             for c in 0..nz {
-                let v = lin.tangent[(r, c)] + h / 6.0 * lin.sum[(r, c)];
+                let v = lin.tangent[(r, c)];
                 if c < nx {
                     self.phi[(r, c)] = v;
                 } else {
