@@ -63,13 +63,14 @@ fn differenced<const R: usize>(
     }
 }
 
-/// `[Phi | Gamma]` of the RK4 step by differences, a vector per column.
+/// `[Phi | Gamma]` of `substeps` RK4 sub-steps by differences, a vector per column.
 fn step_jacobian(
     how: Differences,
     m: &mut OutputModel,
     x: &StateVec,
     seg: &ForceSegment,
     theta: &[f64; MAX_PARAMS],
+    substeps: usize,
 ) -> Vec<[f64; MAX_STATE]> {
     let mut cols = Vec::new();
     for i in 0..m.nx() {
@@ -77,7 +78,9 @@ fn step_jacobian(
         cols.push(differenced(how, step, |h| {
             let (mut xh, mut out) = (*x, [0.0; MAX_STATE]);
             xh[i] += h;
-            m.dynamics.rk4_step(&xh, seg, theta, &mut out).unwrap();
+            m.dynamics
+                .rk4_substeps(&xh, seg, theta, substeps, &mut out)
+                .unwrap();
             out
         }));
     }
@@ -85,7 +88,9 @@ fn step_jacobian(
         cols.push(differenced(how, Z_STEP, |h| {
             let mut out = [0.0; MAX_STATE];
             let th = moved(m, theta, j, h);
-            m.dynamics.rk4_step(x, seg, &th, &mut out).unwrap();
+            m.dynamics
+                .rk4_substeps(x, seg, &th, substeps, &mut out)
+                .unwrap();
             out
         }));
     }
@@ -220,10 +225,30 @@ fn step_and_output_jacobians_equal_reference_differences() {
                 let x = measured_state(&samples[k]);
                 let tau = samples[k].tau;
                 let seg = model.force_segment(&samples, k);
-                let want = step_jacobian(Differences::Reference, &mut model, &x, &seg, &theta);
+                // the sub-steps the model takes there (`output_error::STEP_TOL`)
+                let before = model.substep_counts().1;
+                model
+                    .step(&x, &seg, &theta, &mut [0.0; MAX_STATE], false)
+                    .unwrap();
+                let substeps = (model.substep_counts().1 - before) as usize;
+                let want = step_jacobian(
+                    Differences::Reference,
+                    &mut model,
+                    &x,
+                    &seg,
+                    &theta,
+                    substeps,
+                );
                 let want_out =
                     output_jacobian(Differences::Reference, &mut model, &x, &tau, &theta);
-                let old = step_jacobian(Differences::Replaced, &mut model, &x, &seg, &theta);
+                let old = step_jacobian(
+                    Differences::Replaced,
+                    &mut model,
+                    &x,
+                    &seg,
+                    &theta,
+                    substeps,
+                );
                 let old_out = output_jacobian(Differences::Replaced, &mut model, &x, &tau, &theta);
                 let (mut next, mut qdd) = ([0.0; MAX_STATE], [0.0; MAX_DOF]);
                 model
@@ -271,7 +296,7 @@ fn step_and_output_jacobians_equal_reference_differences() {
     }
 }
 
-/// The tangent step moves the state as the plain RK4 step does, to the bit; its first stage is
+/// The tangent step moves the state as the plain (sub-stepped) RK4 step does, to the bit; its first stage is
 /// the output Jacobian (without a force delay), and with a delay the output Jacobian is the one
 /// at the sample's own forces.
 #[test]
