@@ -16,12 +16,16 @@
 //!   so the CoM as an unknown needs no projection; with the CoM known, logs of m and izz.
 //! - Bootstrap: the window grows from the first samples (a growing-horizon fit from the
 //!   guesses, with a trust region) up to [`BOOT_SAMPLES`]; once the fit
-//!   matches the noise (health below [`HEALTH_OK`]) it slides at [`WINDOW_SAMPLES`].
+//!   matches the noise (health below [`HEALTH_OK`]) over at least [`WINDOW_SAMPLES`] it
+//!   slides at [`WINDOW_SAMPLES`] (a match on fewer samples is no convergence: the window still
+//!   grows and the health of the longer passes would restart it).
 //! - Sliding: the samples leaving the window are marginalised into the arrival cost at the
 //!   pass's linearisation, carried to the new start state by the sensitivity (a change of
-//!   variables: the model has no process noise), and the whole arrival cost is forgotten by
-//!   the model's forgetting factor lambda per sample that leaves (its square root R scaled by
-//!   `lambda^(dropped / 2)`, the information weighed as RLS weighs it, eq. 33): with
+//!   variables: the model has no process noise), kept affine in the barycentric parameters
+//!   (re-linearised through the chart at each pass's estimate, `Arrival`), and the whole
+//!   arrival cost is forgotten by the model's forgetting factor lambda per sample that leaves
+//!   (its square root R scaled by `lambda^(dropped / 2)`, the information weighed as RLS
+//!   weighs it, eq. 33): with
 //!   `lambda < 1` parameters that change (a fuel burn) are tracked and the weak start prior
 //!   fades; `lambda = 1` keeps every sample (parameters constant, the bound's assumption).
 //! - Bounded work: a pass takes [`SAMPLES_PER_TICK`] samples per tick; every buffer is sized in
@@ -85,12 +89,28 @@ pub const HEALTH_BAD: f64 = 4.0;
 /// from the start values (the guesses or the capture's restart values).
 pub const HEALTH_DIVERGED: f64 = 1000.0;
 
-/// The square-root arrival cost `||R (z - z_a) - d||^2` over `z = [x_start / sigma; ln theta_u]`.
+/// The square-root arrival cost `||R [(x_s - x_a) / sigma; g(z_theta)] - d||^2`. Before the
+/// first slide (the start prior only) `g = z_theta - z_a`, in the chart's coordinates (a prior
+/// on ln m, ln izz: guesses 170x off after a capture are half its sigma away; affine in theta,
+/// 17 sigmas). Once samples are marginalised, `g = J_a^-1 (theta_u - theta_a)`: affine in the
+/// barycentric parameters (the regressor is linear in them, eq. 31), in the units of z at the
+/// marginalisation's linearisation `theta_a` (`J_a = dtheta_u / dz` there), and each pass
+/// linearises it through the chart at its own estimate. Kept affine in z instead, the
+/// information of samples marginalised at an early estimate lies along the chart's directions
+/// there (ln m, ln izz scale with the estimate): at the later estimates a direction the data
+/// hardly inform (link1's mass against its izz, correlated -0.998) then takes up information
+/// of the well-informed one and its sigma is too small (docs/RESULTS.md, issue 10).
 #[derive(Debug, Clone)]
 struct Arrival {
     info: SqrtInfo,
-    /// its linearisation point `z_a`
+    /// its linearisation point `z_a` (the state part `x_a / sigma`)
     z: [f64; MAX_Z],
+    /// samples are marginalised: the parameter part is affine in theta (`theta_a`, `jinv`)
+    in_theta: bool,
+    /// every parameter at the marginalisation's linearisation
+    theta: [f64; MAX_PARAMS],
+    /// `J_a^-1` (slot order, identity beyond `p`)
+    jinv: SlotMatrix,
 }
 
 /// The moving-horizon estimator; see the module documentation.
@@ -163,6 +183,9 @@ impl TrajectoryEstimator {
             arrival: Arrival {
                 info: SqrtInfo::new(model.nz()),
                 z: [0.0; MAX_Z],
+                in_theta: false,
+                theta: *theta,
+                jinv: SlotMatrix::identity(),
             },
             pass: Pass::new(),
             active: false,
@@ -276,6 +299,7 @@ impl TrajectoryEstimator {
         let (nx, nz) = (self.model.nx(), self.model.nz());
         self.arrival.info.reset(nz);
         self.arrival.z = [0.0; MAX_Z];
+        self.arrival.in_theta = false;
         for i in 0..nx {
             self.arrival.z[i] = self.x_start[i] / self.model.x_scale(i);
         }
@@ -472,19 +496,47 @@ impl TrajectoryEstimator {
         for i in 0..nx {
             zlin[i] = self.pass_x[i] / self.model.x_scale(i);
         }
-        let mut zt = [0.0; MAX_PARAMS];
-        self.model.chart().to_z(&self.pass_theta, &mut zt);
-        zlin[nx..nz].copy_from_slice(&zt[..nz - nx]);
+        // the parameter part g at the pass's estimate and G = dg / dz there
+        let p = nz - nx;
+        let (mut g, mut big_g) = ([0.0; MAX_PARAMS], SlotMatrix::identity());
+        if self.arrival.in_theta {
+            let mut jlin = SlotMatrix::zeros();
+            self.model.chart().jacobian(&self.pass_theta, &mut jlin);
+            big_g = self.arrival.jinv * jlin;
+            for (k, gk) in g.iter_mut().enumerate().take(p) {
+                *gk = (0..p)
+                    .map(|j| {
+                        let c = self.model.unknown()[j];
+                        self.arrival.jinv[(k, j)] * (self.pass_theta[c] - self.arrival.theta[c])
+                    })
+                    .sum();
+            }
+        } else {
+            let mut zt = [0.0; MAX_PARAMS];
+            self.model.chart().to_z(&self.pass_theta, &mut zt);
+            for k in 0..p {
+                g[k] = zt[k] - self.arrival.z[nx + k];
+            }
+        }
         let mut row = [0.0; MAX_Z];
         for i in 0..nz {
-            let mut rhs = self.arrival.info.d(i);
-            for j in 0..nz {
-                row[j] = if j >= i {
+            let r = |j: usize| {
+                if j >= i {
                     self.arrival.info.r(i, j)
                 } else {
                     0.0
-                };
+                }
+            };
+            let mut rhs = self.arrival.info.d(i);
+            for j in 0..nx {
+                row[j] = r(j);
                 rhs -= row[j] * (zlin[j] - self.arrival.z[j]);
+            }
+            for k in 0..p {
+                rhs -= r(nx + k) * g[k];
+            }
+            for c in 0..p {
+                row[nx + c] = (0..p).map(|k| r(nx + k) * big_g[(k, c)]).sum();
             }
             self.pass.info.add_row(&row, rhs);
         }
@@ -559,7 +611,7 @@ impl TrajectoryEstimator {
         }
         self.model.chart().to_theta(&zt, &mut self.theta);
         self.update_covariance();
-        if health < HEALTH_OK && shrink == 1.0 {
+        if health < HEALTH_OK && shrink == 1.0 && self.pass_len >= WINDOW_SAMPLES {
             self.converged = true;
             self.bad_passes = 0;
         } else if self.converged && health > HEALTH_BAD {
@@ -658,6 +710,20 @@ impl TrajectoryEstimator {
         let mut zt = [0.0; MAX_PARAMS];
         self.model.chart().to_z(&self.pass_theta, &mut zt);
         self.arrival.z[nx..nz].copy_from_slice(&zt[..nz - nx]);
+        // from now on affine in theta about the pass's linearisation (`Arrival`)
+        let mut jacobian = SlotMatrix::zeros();
+        self.model.chart().jacobian(&self.pass_theta, &mut jacobian);
+        for j in self.model.p()..MAX_PARAMS {
+            jacobian[(j, j)] = 1.0;
+        }
+        if let Some(jinv) = jacobian.try_inverse() {
+            self.arrival.jinv = jinv;
+            self.arrival.theta = self.pass_theta;
+            self.arrival.in_theta = true;
+        } else {
+            // (a diffeomorphism: never singular) keep the arrival affine in z
+            self.arrival.in_theta = false;
+        }
         // the new start state at the updated estimates (linearised)
         for r in 0..nx {
             let dx: f64 = (0..nz).map(|c| self.snap_s[(r, c)] * self.dz[c]).sum();
