@@ -2,8 +2,9 @@
 //! `deploy/scenarios/trajectory_paper_60s.toml` (10 unknowns, link1's mass and izz correlated
 //! -0.998) one noise draw over the whole 60 s: the moving horizon's own sigma of link1's pair
 //! is not below the Cramer-Rao bound of all the samples (a fit of the same samples cannot know
-//! more than the bound). With the arrival cost affine in the chart's ln m, ln izz (before the
-//! fix) it was 0.77x the bound on average over 20 draws; with it affine in theta, 1.02x
+//! more than the bound; 3 % for the linearisation at the estimate, not the truth). With the
+//! arrival cost affine in the chart's ln m, ln izz (before the fix) it was 0.94x the bound on
+//! this draw (0.77x on average over 20 draws); with it affine in theta, 1.01x (1.02x)
 //! (docs/RESULTS.md, "Why link1's sigma was too small").
 
 mod common;
@@ -40,6 +41,6 @@ fn link1s_sigma_is_not_below_the_bound_at_the_end_of_the_paper_run() {
         }
         let ratio = est.sigmas()[i] / last.output_error[i];
         println!("{name}: sigma / bound {ratio:.3}");
-        assert!(ratio > 0.92, "{name}: sigma / bound = {ratio}");
+        assert!(ratio > 0.97, "{name}: sigma / bound = {ratio}");
     }
 }
