@@ -9,19 +9,14 @@
 //!   the samples better starts the fit (guesses 170x off after a capture are far outside any
 //!   Gauss-Newton basin; the equation error has none). An unknown mass or izz the solution
 //!   gets non-physical (<= 0: those few noisy samples leave it undetermined) keeps its start
-//!   value, scanned by the trajectory cost over factors e^-6..e^6 (`scan_kept`).
+//!   value.
 //! - Parameters: the fit moves the unknowns in the coordinates of `parameterisation` (ln m,
 //!   ln izz about the CoM, the CoM's offset from the reference point in metres): every iterate
 //!   is a physically consistent body (m > 0, izz > 0, `m izz_r - |h|^2 > 0`), by construction,
 //!   so the CoM as an unknown needs no projection; with the CoM known, logs of m and izz.
 //! - Bootstrap: the window grows from the first samples (a growing-horizon fit from the
-//!   guesses) up to [`BOOT_SAMPLES`]; once the fit matches the noise (health below
-//!   [`HEALTH_OK`]) it slides at [`WINDOW_SAMPLES`]. Its steps are held to a trust region
-//!   that adapts to the fit's own quality (Levenberg-Marquardt style): each step is checked
-//!   by the next pass on the samples that gave it (the cost's fall against the fall its
-//!   linearisation predicted); a step that did not lower the cost is undone, the radius
-//!   shrinks after a poor prediction and grows (up to [`MAX_TRUST_RADIUS`]) after a good one
-//!   at its boundary.
+//!   guesses, with a trust region) up to [`BOOT_SAMPLES`]; once the fit
+//!   matches the noise (health below [`HEALTH_OK`]) it slides at [`WINDOW_SAMPLES`].
 //! - Sliding: the samples leaving the window are marginalised into the arrival cost at the
 //!   pass's linearisation, carried to the new start state by the sensitivity (a change of
 //!   variables: the model has no process noise), and the whole arrival cost is forgotten by
@@ -41,11 +36,7 @@
 //!   model matches); above [`HEALTH_BAD`] for two passes after convergence, the fit restarts
 //!   from the current estimates with no arrival information.
 //! - Divergence: before convergence, a pass whose chi^2 / N exceeds [`HEALTH_DIVERGED`] and
-//!   grew [`DIVERGED_GROWTH`]-fold, or undone steps that shrank the trust radius below
-//!   [`MIN_TRUST_RADIUS`] there, restart the bootstrap from the start values on the last
-//!   samples. (Any growth was the test before: a fit on its way grows chi^2 / N a little as
-//!   its window lengthens, and that sent draws 4 and 19 of `capture_heavy_noise` back to the
-//!   restart values 3 times and once.)
+//!   grew restarts the bootstrap from the start values on the last samples.
 //! - Capture: the unknown set switches (restart values and CoM applied by `phases`) and the
 //!   fit restarts from the captured sample.
 
@@ -83,31 +74,16 @@ pub const PRIOR_LOG_SIGMA: f64 = 10.0;
 /// times weaker than the start prior: its pull, on the previous estimate only, is negligible
 /// next to any data.
 pub const FLOOR_LOG_SIGMA: f64 = 1.0e3;
-/// The start's scan of an unknown the equation error leaves non-physical: `START_SCAN` steps
-/// of `START_SCAN_STEP` in its log either way (e^6: 400x).
-pub const START_SCAN: i32 = 6;
-pub const START_SCAN_STEP: f64 = 1.0;
-/// Largest step of a parameter coordinate per Gauss-Newton iteration at a start and once
-/// converged (trust region: a factor e^0.5 on m or izz, 0.5 m on a CoM).
+/// Largest step of a parameter coordinate per Gauss-Newton iteration (trust region: a factor
+/// e^0.5 on m or izz, 0.5 m on a CoM).
 pub const MAX_LOG_STEP: f64 = 0.5;
-/// Largest trust radius of the bootstrap (a factor e^2 on m or izz, 2 m on a CoM): the radius
-/// doubles after a step at its boundary whose cost fell as the linearisation predicted.
-pub const MAX_TRUST_RADIUS: f64 = 2.0;
-/// Smallest trust radius of the bootstrap; below it, with chi^2 / N above
-/// [`HEALTH_DIVERGED`], the bootstrap diverges and restarts from the start values.
-pub const MIN_TRUST_RADIUS: f64 = MAX_LOG_STEP / 64.0;
 /// chi^2 / N below this: the model matches the data (the fit has converged).
 pub const HEALTH_OK: f64 = 2.0;
 /// chi^2 / N above this after convergence (two passes running): the model stopped matching.
 pub const HEALTH_BAD: f64 = 4.0;
-/// chi^2 / N above this before convergence while the steps keep failing (the trust radius
-/// below [`MIN_TRUST_RADIUS`]): the bootstrap diverges; it restarts from the start values (the
-/// guesses or the capture's restart values).
+/// chi^2 / N above this and growing before convergence: the bootstrap diverges; it restarts
+/// from the start values (the guesses or the capture's restart values).
 pub const HEALTH_DIVERGED: f64 = 1000.0;
-/// Growth of chi^2 / N from one bootstrap pass to the next (above [`HEALTH_DIVERGED`]) that
-/// marks a run-away: a fit on its way grows it by a few tens of percent as its window
-/// lengthens by a sixth, a fit running away by orders of magnitude.
-pub const DIVERGED_GROWTH: f64 = 10.0;
 
 /// The square-root arrival cost `||R (z - z_a) - d||^2` over `z = [x_start / sigma; ln theta_u]`.
 #[derive(Debug, Clone)]
@@ -115,31 +91,6 @@ struct Arrival {
     info: SqrtInfo,
     /// its linearisation point `z_a`
     z: [f64; MAX_Z],
-}
-
-/// A bootstrap step awaiting its check: the cost at the point it left and the cost the
-/// linearisation predicted at its end, over the samples of the pass that took it.
-#[derive(Debug, Clone, Copy)]
-struct Trial {
-    /// samples of the pass that took the step
-    len: usize,
-    /// arrival + data cost at the point left
-    cost: f64,
-    /// the linearised cost at the step's end
-    predicted: f64,
-    /// the step was cut to the trust radius
-    at_boundary: bool,
-    /// the point left
-    theta: [f64; MAX_PARAMS],
-    x: [f64; MAX_STATE],
-}
-
-/// What a tick's work on the pass did.
-enum Progress {
-    Working,
-    Done,
-    /// the pass's point failed its check: it went back to the previous one
-    Rejected,
 }
 
 /// The moving-horizon estimator; see the module documentation.
@@ -182,12 +133,6 @@ pub struct TrajectoryEstimator {
     ls: SqrtInfo,
     /// forgetting factor per sample of the arrival cost (`[estimator] forgetting`)
     forgetting: f64,
-    /// the bootstrap's trust radius (parameter coordinates)
-    radius: f64,
-    /// the last bootstrap step, checked once the pass at its end has taken `Trial::len` samples
-    trial: Option<Trial>,
-    /// the arrival cost at the pass's linearisation point
-    pass_arrival_cost: f64,
 }
 
 /// What one tick did.
@@ -241,9 +186,6 @@ impl TrajectoryEstimator {
             regressor: Regressor::new(),
             ls: SqrtInfo::new(0),
             forgetting: 1.0,
-            radius: MAX_LOG_STEP,
-            trial: None,
-            pass_arrival_cost: 0.0,
             model,
         }
     }
@@ -315,8 +257,6 @@ impl TrajectoryEstimator {
         self.bad_passes = 0;
         self.health = None;
         self.sigmas = [f64::INFINITY; MAX_PARAMS];
-        self.radius = MAX_LOG_STEP;
-        self.trial = None;
     }
 
     /// Restarts from `theta` (a checkpoint's estimates) with an empty window.
@@ -380,12 +320,11 @@ impl TrajectoryEstimator {
         }
         if self.active {
             match self.work() {
-                Ok(Progress::Done) => {
+                Ok(true) => {
                     tick.pass_done = true;
                     tick.restarted |= self.finish_pass();
                 }
-                Ok(Progress::Working) => {}
-                Ok(Progress::Rejected) => tick.restarted |= self.diverged(),
+                Ok(false) => {}
                 Err(_) => {
                     // the simulation failed at the iterate
                     self.restart_recent();
@@ -409,8 +348,6 @@ impl TrajectoryEstimator {
         self.bad_passes = 0;
         self.fresh = true;
         self.restarts += 1;
-        self.radius = MAX_LOG_STEP;
-        self.trial = None;
         if let Some(first) = self.window.first() {
             self.x_start = measured_state(first);
         }
@@ -453,13 +390,10 @@ impl TrajectoryEstimator {
         // (the noise in the regressor): it keeps its start value, the others take the solution
         // (a first moment is signed)
         let mut candidate = self.theta;
-        let mut kept = [false; MAX_PARAMS];
         let chart = self.model.chart();
         for (j, &c) in self.model.unknown().iter().enumerate() {
             if solution[j].is_finite() && (solution[j] > 0.0 || chart.is_offset(j)) {
                 candidate[c] = solution[j];
-            } else {
-                kept[j] = true;
             }
         }
         let mut zt = [0.0; MAX_PARAMS];
@@ -467,53 +401,12 @@ impl TrajectoryEstimator {
             // not a consistent body (noise, weak excitation): no start for the fit
             return;
         }
-        self.scan_kept(&kept, &mut candidate);
         let current = self.theta;
         if !self.start_consistent()
             || self.trajectory_cost(&candidate) < self.trajectory_cost(&current)
         {
             self.theta = candidate;
             self.reset_arrival();
-        }
-    }
-
-    /// The unknowns the equation error left non-physical (kept at their start values) scanned
-    /// by the trajectory's own cost over the window: each one's value times
-    /// `e^(k START_SCAN_STEP)`, `|k| <= START_SCAN`; the best change of them all is taken, then
-    /// the best of the others', until none lowers the cost. After a capture the restarted
-    /// debris mass is one of them (170x off, its equation-error value negative); the
-    /// Gauss-Newton steps from 170x off moved the base's barely informed izz by 1e3-1e5x
-    /// while the mass walked in. Bounded work: at most `2 START_SCAN n (n + 1) / 2`
-    /// simulations of the window for n such unknowns.
-    fn scan_kept(&mut self, kept: &[bool; MAX_PARAMS], candidate: &mut [f64; MAX_PARAMS]) {
-        let mut zt = [0.0; MAX_PARAMS];
-        let mut left = *kept;
-        for j in 0..self.model.p() {
-            left[j] &= !self.model.chart().is_offset(j);
-        }
-        let mut cost = self.trajectory_cost(candidate);
-        loop {
-            let mut best: Option<(f64, usize, f64)> = None;
-            for j in (0..self.model.p()).filter(|&j| left[j]) {
-                let c = self.model.unknown()[j];
-                let start = candidate[c];
-                for k in (-START_SCAN..=START_SCAN).filter(|&k| k != 0) {
-                    candidate[c] = start * (f64::from(k) * START_SCAN_STEP).exp();
-                    if self.model.chart().to_z(candidate, &mut zt) {
-                        let trial = self.trajectory_cost(candidate);
-                        if trial < best.map_or(cost, |b| b.0) {
-                            best = Some((trial, j, candidate[c]));
-                        }
-                    }
-                }
-                candidate[c] = start;
-            }
-            let Some((trial, j, value)) = best else {
-                return;
-            };
-            candidate[self.model.unknown()[j]] = value;
-            left[j] = false;
-            cost = trial;
         }
     }
 
@@ -583,7 +476,6 @@ impl TrajectoryEstimator {
         self.model.chart().to_z(&self.pass_theta, &mut zt);
         zlin[nx..nz].copy_from_slice(&zt[..nz - nx]);
         let mut row = [0.0; MAX_Z];
-        self.pass_arrival_cost = 0.0;
         for i in 0..nz {
             let mut rhs = self.arrival.info.d(i);
             for j in 0..nz {
@@ -594,15 +486,13 @@ impl TrajectoryEstimator {
                 };
                 rhs -= row[j] * (zlin[j] - self.arrival.z[j]);
             }
-            self.pass_arrival_cost += rhs * rhs;
             self.pass.info.add_row(&row, rhs);
         }
         self.active = true;
     }
 
-    /// Up to [`SAMPLES_PER_TICK`] samples of the pass, checking the last bootstrap step once
-    /// the pass has taken the samples of the pass that took it.
-    fn work(&mut self) -> Result<Progress, DynamicsError> {
+    /// Up to [`SAMPLES_PER_TICK`] samples of the pass; true when the pass is complete.
+    fn work(&mut self) -> Result<bool, DynamicsError> {
         for _ in 0..SAMPLES_PER_TICK {
             let k = self.pass.taken;
             let window = &self.window[..self.pass_len];
@@ -622,58 +512,11 @@ impl TrajectoryEstimator {
                     }
                 }
             }
-            if self
-                .trial
-                .is_some_and(|t| self.pass.taken == t.len.min(self.pass_len))
-                && !self.check_trial()
-            {
-                return Ok(Progress::Rejected);
-            }
             if self.pass.taken == self.pass_len {
-                return Ok(Progress::Done);
+                return Ok(true);
             }
         }
-        Ok(Progress::Working)
-    }
-
-    /// The trust region's check of the last bootstrap step (Levenberg-Marquardt style, Nocedal
-    /// & Wright alg. 4.1): its gain ratio, the cost's fall over the same samples (arrival +
-    /// data, the pass that took it and this one's first samples) against the fall its
-    /// linearisation predicted. A step whose cost did not fall is undone (the point it left
-    /// back in use, the pass ends, the radius quartered); a poor ratio (< 1/4) quarters the
-    /// radius; a good one (> 3/4) at the boundary doubles it. Without the check the radius
-    /// stays at [`MAX_LOG_STEP`]: a start 170x off walked e^0.5 per pass. False: undone.
-    fn check_trial(&mut self) -> bool {
-        let Some(t) = self.trial.take() else {
-            return true;
-        };
-        let cost = self.pass_arrival_cost + self.pass.cost;
-        let ratio = (t.cost - cost) / (t.cost - t.predicted);
-        if !(cost < t.cost) {
-            self.theta = t.theta;
-            self.x_start = t.x;
-            self.radius *= 0.25;
-            self.active = false;
-            return false;
-        }
-        if ratio < 0.25 {
-            self.radius = (0.25 * self.radius).max(MIN_TRUST_RADIUS);
-        } else if ratio > 0.75 && t.at_boundary {
-            self.radius = (2.0 * self.radius).min(MAX_TRUST_RADIUS);
-        }
-        true
-    }
-
-    /// After an undone step: the bootstrap diverges when its radius has fallen below
-    /// [`MIN_TRUST_RADIUS`] far from the data (chi^2 / N above [`HEALTH_DIVERGED`]); it starts
-    /// over from the start values. True when it restarted.
-    fn diverged(&mut self) -> bool {
-        if self.radius < MIN_TRUST_RADIUS && self.health.is_some_and(|h| h > HEALTH_DIVERGED) {
-            self.theta = self.theta_start;
-            self.restart_recent();
-            return true;
-        }
-        false
+        Ok(false)
     }
 
     /// The Gauss-Newton step, the health, the slide; true when the fit restarted.
@@ -685,7 +528,7 @@ impl TrajectoryEstimator {
         let health = self.pass.cost / rows;
         let before = self.health.unwrap_or(f64::INFINITY);
         self.health = Some(health);
-        if !self.converged && health > HEALTH_DIVERGED && health > DIVERGED_GROWTH * before {
+        if !self.converged && health > HEALTH_DIVERGED && health > before {
             // the bootstrap runs away from the data: start over from the start values
             self.theta = self.theta_start;
             self.restart_recent();
@@ -695,32 +538,17 @@ impl TrajectoryEstimator {
             self.restart_recent();
             return true;
         }
-        let radius = if self.converged {
-            MAX_LOG_STEP
-        } else {
-            self.radius
-        };
         let biggest = self.dz[nx..nx + p]
             .iter()
             .fold(0.0f64, |a, v| a.max(v.abs()));
-        let shrink = if biggest > radius {
-            radius / biggest
+        let shrink = if biggest > MAX_LOG_STEP {
+            MAX_LOG_STEP / biggest
         } else {
             1.0
         };
         for v in &mut self.dz[..nx + p] {
             *v *= shrink;
         }
-        // the bootstrap's step is checked on these samples by the next pass (a slide moves
-        // the window's start: no check)
-        self.trial = (!self.converged && self.pass_drop == 0).then(|| Trial {
-            len: self.pass_len,
-            cost: self.pass_arrival_cost + self.pass.cost,
-            predicted: self.predicted_cost(),
-            at_boundary: shrink < 1.0,
-            theta: self.pass_theta,
-            x: self.pass_x,
-        });
         for i in 0..nx {
             self.x_start[i] = self.pass_x[i] + self.dz[i] * self.model.x_scale(i);
         }
@@ -745,8 +573,6 @@ impl TrajectoryEstimator {
                 self.reset_arrival();
                 self.fresh = true;
                 self.restarts += 1;
-                self.radius = MAX_LOG_STEP;
-                self.trial = None;
                 return true;
             }
         }
@@ -754,20 +580,6 @@ impl TrajectoryEstimator {
             self.slide();
         }
         false
-    }
-
-    /// The pass's cost as its linearisation predicts it at the step `dz`:
-    /// `||R dz - d||^2 + chi2`.
-    fn predicted_cost(&self) -> f64 {
-        let nz = self.model.nz();
-        let info = &self.pass.info;
-        (0..nz)
-            .map(|i| {
-                let r: f64 = (i..nz).map(|j| info.r(i, j) * self.dz[j]).sum();
-                (r - info.d(i)).powi(2)
-            })
-            .sum::<f64>()
-            + info.chi2()
     }
 
     /// The covariance of the unknowns in theta units from the pass's information (marginal over
