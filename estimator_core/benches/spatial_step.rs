@@ -13,6 +13,11 @@
 //!
 //! Prints the median and the 10/90 % quantiles of per-step times over batches.
 //!
+//! Then `method = "trajectory"` (`spatial::trajectory`, the paper's noise levels, end body's
+//! ten parameters unknown) next to the RLS on one continuous 30 s stream through the capture
+//! at 20 s (the window needs a continuous trajectory: no cycling): every tick timed on its
+//! own, p50 / p99 / max and the CPU share at 100 Hz (mean / 10 ms).
+//!
 //! `cargo bench -p estimator_core --bench spatial_step`
 
 use estimator_core::spatial::{SpatialEstimator, SpatialGeometry, SpatialRegressor, SpatialRls};
@@ -165,4 +170,41 @@ fn main() {
         dm10 / ours10,
         dm80 / ours80
     );
+
+    let stream: Vec<SpatialSample> = SpatialSimulator::new(&sc)
+        .take(3000)
+        .map(|o| o.sample)
+        .collect();
+    let mut trajectory_model = noisy_model.clone();
+    trajectory_model.estimator.method = shared_types::EstimationMethod::Trajectory;
+    println!(
+        "per tick over one {} s stream through the capture (10 unknowns):",
+        stream.len() / 100
+    );
+    for (name, m) in [
+        ("rls", model),
+        ("rls + noise", &noisy_model),
+        ("trajectory", &trajectory_model),
+    ] {
+        let mut est = SpatialEstimator::new(m).unwrap();
+        let mut ticks: Vec<f64> = stream
+            .iter()
+            .map(|s| {
+                let t = Instant::now();
+                black_box(est.step(s).unwrap());
+                t.elapsed().as_secs_f64() * 1e6
+            })
+            .collect();
+        let mean = ticks.iter().sum::<f64>() / ticks.len() as f64;
+        ticks.sort_by(f64::total_cmp);
+        let q = |f: f64| ticks[((ticks.len() - 1) as f64 * f) as usize];
+        println!(
+            "  {name:<12} p50 {:9.1} us  p99 {:9.1} us  max {:9.1} us  mean {mean:9.1} us  \
+             CPU at 100 Hz {:6.2} %",
+            q(0.5),
+            q(0.99),
+            ticks[ticks.len() - 1],
+            mean / 1e4 * 100.0
+        );
+    }
 }

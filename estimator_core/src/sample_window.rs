@@ -4,28 +4,34 @@
 //! window by allocating on the tick path, and the fit, which bounds the window by its
 //! capacity, restarted each time the window reached the next power of two (from 64 samples on:
 //! every 15 samples), never fitting more than 64 samples.
+//!
+//! Generic over the sample type: [`SampleWindow`] holds planar samples, the spatial trajectory
+//! fit (`spatial::trajectory`) a `SampleWindowN<SpatialSample>`.
 
 use shared_types::Sample;
 use std::ops::{Deref, DerefMut};
 
 /// A sample buffer whose clone has the same capacity.
 #[derive(Debug, PartialEq)]
-pub struct SampleWindow(Vec<Sample>);
+pub struct SampleWindowN<T: Copy>(Vec<T>);
 
-impl SampleWindow {
-    pub fn with_capacity(capacity: usize) -> SampleWindow {
-        SampleWindow(Vec::with_capacity(capacity))
+/// The planar trajectory fit's window.
+pub type SampleWindow = SampleWindowN<Sample>;
+
+impl<T: Copy> SampleWindowN<T> {
+    pub fn with_capacity(capacity: usize) -> SampleWindowN<T> {
+        SampleWindowN(Vec::with_capacity(capacity))
     }
 }
 
-impl Clone for SampleWindow {
-    fn clone(&self) -> SampleWindow {
+impl<T: Copy> Clone for SampleWindowN<T> {
+    fn clone(&self) -> SampleWindowN<T> {
         let mut v = Vec::with_capacity(self.0.capacity());
         v.extend_from_slice(&self.0);
-        SampleWindow(v)
+        SampleWindowN(v)
     }
 
-    fn clone_from(&mut self, source: &SampleWindow) {
+    fn clone_from(&mut self, source: &SampleWindowN<T>) {
         self.0.clear();
         self.0
             .reserve_exact(source.0.capacity().saturating_sub(self.0.capacity()));
@@ -33,23 +39,23 @@ impl Clone for SampleWindow {
     }
 }
 
-impl Deref for SampleWindow {
-    type Target = Vec<Sample>;
+impl<T: Copy> Deref for SampleWindowN<T> {
+    type Target = Vec<T>;
 
-    fn deref(&self) -> &Vec<Sample> {
+    fn deref(&self) -> &Vec<T> {
         &self.0
     }
 }
 
-impl DerefMut for SampleWindow {
-    fn deref_mut(&mut self) -> &mut Vec<Sample> {
+impl<T: Copy> DerefMut for SampleWindowN<T> {
+    fn deref_mut(&mut self) -> &mut Vec<T> {
         &mut self.0
     }
 }
 
-impl<'a> IntoIterator for &'a SampleWindow {
-    type Item = &'a Sample;
-    type IntoIter = std::slice::Iter<'a, Sample>;
+impl<'a, T: Copy> IntoIterator for &'a SampleWindowN<T> {
+    type Item = &'a T;
+    type IntoIter = std::slice::Iter<'a, T>;
 
     fn into_iter(self) -> Self::IntoIter {
         self.0.iter()

@@ -199,3 +199,41 @@ fn a_planar_model_against_a_spatial_scenario_is_refused_before_anything_runs() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("planar") && err.contains("spatial"), "{err}");
 }
+
+#[test]
+fn a_spatial_trajectory_run_in_lockstep_equals_offline() {
+    // `method = "trajectory"` with the paper's noise levels in `[estimator.noise]`, the small
+    // scenario cut to 4.5 s (the capture at 4 s): the flight process runs the same core
+    let dir = scratch("spatialtraj");
+    let short = system_tests::scenario_with_duration("spatial/small", 4.5, &dir);
+    let text = std::fs::read_to_string(&short).unwrap().replacen(
+        "\n[estimator]\n",
+        "\n[estimator]\nmethod = \"trajectory\"\n",
+        1,
+    )
+        + "\n[estimator.noise]\nq = 1.745e-4\ndq = 5.236e-5\nddq = 1.0e-4\nattitude = 1.745e-4\n";
+    std::fs::write(&short, text).unwrap();
+    let out = dir.join("run");
+    run_ok(
+        launcher(&out, &prefix("spatialtraj"))
+            .arg("--scenario")
+            .arg(&short),
+    );
+    assert!(
+        read(&out.join("model.toml")).contains("method = \"trajectory\""),
+        "the prior model runs the trajectory estimator"
+    );
+    let est = read(&out.join("estimates.csv"));
+    let off = offline(
+        &out.join("model.toml"),
+        &out.join("samples.csv"),
+        &dir.join("offline.csv"),
+    );
+    assert_eq!(est, off, "lockstep estimates differ from estimator offline");
+    assert_eq!(est.lines().count(), 452);
+    let rec = read_run_record(&out.join("run_record.postcard"));
+    assert!(
+        rec.rows.iter().any(|r| r.health.is_finite()),
+        "the fit's chi^2 / N is published"
+    );
+}

@@ -91,7 +91,8 @@ impl FlightCore for SpatialEstimator {
         e.value[..n].copy_from_slice(self.estimates());
         e.sigma[..n].copy_from_slice(self.sigmas());
         e.residual_norm = report.innovation_norm;
-        e.health = f64::NAN;
+        // `method = "trajectory"`: chi^2 / N of its last pass
+        e.health = self.health().unwrap_or(f64::NAN);
         e.flags = if report.captured {
             estimate_flags::CAPTURED_NOW
         } else {

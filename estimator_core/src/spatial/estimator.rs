@@ -24,6 +24,7 @@ use super::identifiability::{null_directions, stacked_regressor};
 use super::kinematics::SpatialGeometry;
 use super::noise::SpatialEquationNoise;
 use super::regressor::SpatialRegressor;
+use super::trajectory::SpatialTrajectory;
 use crate::noise::{BiasCompensationN, UnknownColumns};
 use crate::rls::RlsN;
 use nalgebra::SMatrix;
@@ -31,6 +32,7 @@ use shared_types::spatial::{
     parallel_axis, SpatialModelFile, SpatialParam, SpatialParamId, SpatialRobot, SpatialSample,
     SPATIAL_MAX_DOF, SPATIAL_MAX_PARAMS,
 };
+use shared_types::EstimationMethod;
 
 /// The RLS of spatial robots: up to 80 unknowns, 13 equations per sample.
 pub type SpatialRls = RlsN<SPATIAL_MAX_PARAMS, SPATIAL_MAX_DOF>;
@@ -372,6 +374,9 @@ pub struct SpatialEstimator {
     /// the barycentric parameters in use (`A z + b`)
     theta: [f64; SPATIAL_MAX_PARAMS],
     noise: Option<Box<NoiseWeighting>>,
+    /// `method = "trajectory"`: the moving-horizon fit ([`super::trajectory`]) publishes the
+    /// estimates; the RLS above runs alongside unweighted, as its equation-error start
+    trajectory: Option<Box<SpatialTrajectory>>,
     reported_ids: Vec<SpatialParamId>,
     estimates: Vec<f64>,
     sigmas: Vec<f64>,
@@ -404,18 +409,43 @@ impl SpatialEstimator {
             }
         };
         let n = e.estimate.len();
-        let noise = e.noise.as_ref().map(|cfg| {
-            let mut theta_prior = [0.0; SPATIAL_MAX_PARAMS];
-            map.theta(&z0, &mut theta_prior);
-            Box::new(NoiseWeighting {
-                equations: SpatialEquationNoise::new(cfg),
-                compensation: SpatialBiasCompensation::new(&z0[..n], e.p0),
-                theta_prior,
-                // sized here: the capture only overwrites it
-                held_map: post_map.as_ref().map(|_| Box::new(map.clone())),
-                y_held: Box::new(UnknownMatrix::zeros()),
-            })
-        });
+        let trajectory = match (e.method, &e.noise) {
+            (EstimationMethod::Trajectory, Some(cfg)) => {
+                let post = e.post_capture.as_ref().map(|pc| {
+                    let mut r = reported;
+                    for (id, v) in &pc.initial {
+                        r[id.index()] = *v;
+                    }
+                    (pc.estimate.as_slice(), r)
+                });
+                Some(Box::new(SpatialTrajectory::new(
+                    &SpatialGeometry::new(robot),
+                    &e.estimate,
+                    &reported,
+                    post.as_ref().map(|(u, r)| (*u, &r[..])),
+                    cfg,
+                    e.forgetting,
+                )))
+            }
+            _ => None,
+        };
+        // the trajectory fit weighs by the noise itself: its RLS runs unweighted (cheap)
+        let noise = e
+            .noise
+            .as_ref()
+            .filter(|_| trajectory.is_none())
+            .map(|cfg| {
+                let mut theta_prior = [0.0; SPATIAL_MAX_PARAMS];
+                map.theta(&z0, &mut theta_prior);
+                Box::new(NoiseWeighting {
+                    equations: SpatialEquationNoise::new(cfg),
+                    compensation: SpatialBiasCompensation::new(&z0[..n], e.p0),
+                    theta_prior,
+                    // sized here: the capture only overwrites it
+                    held_map: post_map.as_ref().map(|_| Box::new(map.clone())),
+                    y_held: Box::new(UnknownMatrix::zeros()),
+                })
+            });
         let reported_ids = e.reported_params();
         let mut est = SpatialEstimator {
             model: model.clone(),
@@ -430,6 +460,7 @@ impl SpatialEstimator {
             post_capture: false,
             theta: [0.0; SPATIAL_MAX_PARAMS],
             noise,
+            trajectory,
             estimates: vec![0.0; reported_ids.len()],
             sigmas: vec![0.0; reported_ids.len()],
             reported_ids,
@@ -513,7 +544,14 @@ impl SpatialEstimator {
         }
         let mut captured = false;
         if s.gripper && !self.post_capture && self.post_map.is_some() {
+            if let Some(t) = &self.trajectory {
+                // the values held through the capture are the fit's
+                self.reported = *t.reported();
+            }
             self.begin_post_capture();
+            if let Some(t) = &mut self.trajectory {
+                t.capture(&self.reported);
+            }
             captured = true;
         }
         self.regressor.build(&self.geometry, s);
@@ -569,6 +607,13 @@ impl SpatialEstimator {
             bc.solve(&self.rls);
         }
         self.publish();
+        if let Some(t) = self.trajectory.as_deref_mut() {
+            t.step(s, &self.reported);
+            for (i, id) in self.reported_ids.iter().enumerate() {
+                self.estimates[i] = t.reported()[id.index()];
+                self.sigmas[i] = t.sigma(*id);
+            }
+        }
         Ok(SpatialStepReport {
             innovation_norm: update.innovation_norm,
             captured,
@@ -637,7 +682,19 @@ impl SpatialEstimator {
     }
     /// Every parameter's value in use, reported form, `10 k + offset`.
     pub fn all_values(&self) -> &[f64] {
-        &self.reported[..10 * self.model.robot.n_bodies()]
+        let values = match &self.trajectory {
+            Some(t) => t.reported(),
+            None => &self.reported,
+        };
+        &values[..10 * self.model.robot.n_bodies()]
+    }
+    /// With `method = "trajectory"`: the moving-horizon fit.
+    pub fn trajectory(&self) -> Option<&SpatialTrajectory> {
+        self.trajectory.as_deref()
+    }
+    /// With `method = "trajectory"`: chi^2 / N of its last pass against `[estimator.noise]`.
+    pub fn health(&self) -> Option<f64> {
+        self.trajectory.as_ref().and_then(|t| t.health())
     }
 }
 

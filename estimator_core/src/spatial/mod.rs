@@ -15,6 +15,8 @@
 //! - [`offline`]: `estimator offline` on a spatial model and log.
 //! - [`noise`]: `[estimator.noise]` on the 3-D regressor (the planar noise weighting and bias
 //!   compensation, generic over the regressor's shape).
+//! - [`trajectory`]: `method = "trajectory"`: the moving-horizon output-error estimator on
+//!   the output-error model, the unknowns in a chart where every iterate is a physical body.
 //! - [`identifiability`]: the parameter combinations no motion identifies (stacked-regressor
 //!   SVD, joint by joint as in the Recursive Parameter Nullspace Algorithm).
 
@@ -27,6 +29,7 @@ pub mod noise;
 pub mod offline;
 pub mod output_error;
 pub mod regressor;
+pub mod trajectory;
 
 pub use estimator::{SpatialEstimator, SpatialEstimatorError, SpatialRls};
 pub use kinematics::{SpatialGeometry, SpatialKinematics};

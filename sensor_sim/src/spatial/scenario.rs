@@ -133,6 +133,9 @@ pub struct RawSpatialScenarioEstimator {
     pub forgetting: f64,
     #[serde(default)]
     pub prior: BTreeMap<String, f64>,
+    /// the prior model's `[estimator] method` (absent: rls)
+    #[serde(default)]
+    pub method: Option<shared_types::EstimationMethod>,
     pub noise: Option<NoiseConfig>,
     pub post_capture: Option<RawSpatialPostCapture>,
 }
@@ -455,7 +458,7 @@ fn prior_model(
             estimate: e.estimate.clone(),
             p0: e.p0,
             forgetting: e.forgetting,
-            method: None,
+            method: e.method,
             noise: e.noise,
             post_capture: e.post_capture.clone(),
         },

@@ -369,6 +369,8 @@ pub struct SpatialEstimatorConfig {
     pub estimate: Vec<SpatialParamId>,
     pub p0: f64,
     pub forgetting: f64,
+    /// `rls` (the default) or `trajectory` (the moving-horizon output-error fit)
+    pub method: EstimationMethod,
     pub noise: Option<NoiseConfig>,
     pub post_capture: Option<SpatialPostCapture>,
 }
@@ -438,13 +440,13 @@ impl SpatialModelFile {
                 e.forgetting
             ));
         }
-        if let Some(m) = e.method {
-            if m != EstimationMethod::Rls {
-                return Err(format!(
-                    "estimator.method = \"{}\": spatial models are estimated by \"rls\" only",
-                    m.name()
-                ));
-            }
+        let method = e.method.unwrap_or(EstimationMethod::Rls);
+        if method == EstimationMethod::Trajectory && e.noise.is_none() {
+            return Err(
+                "estimator.method = \"trajectory\" needs [estimator.noise]: the fit \
+                        weighs every measured coordinate by its noise"
+                    .to_string(),
+            );
         }
         if let Some(n) = &e.noise {
             let att = n.attitude.map(|a| ("attitude", a));
@@ -490,6 +492,7 @@ impl SpatialModelFile {
                 estimate,
                 p0: e.p0,
                 forgetting: e.forgetting,
+                method,
                 noise: e.noise,
                 post_capture,
             },
@@ -522,7 +525,8 @@ impl SpatialModelFile {
                 estimate: self.estimator.estimate.iter().map(name).collect(),
                 p0: self.estimator.p0,
                 forgetting: self.estimator.forgetting,
-                method: None,
+                method: (self.estimator.method != EstimationMethod::Rls)
+                    .then_some(self.estimator.method),
                 noise: self.estimator.noise,
                 post_capture: self.estimator.post_capture.as_ref().map(|pc| {
                     RawSpatialPostCapture {
