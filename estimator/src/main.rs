@@ -56,7 +56,7 @@ enum Command {
     },
     /// Run as the flight process: subscribe to the sensor services, publish estimates (a
     /// planar or a spatial model, INTERFACE.md; spatial: RLS with the capture phases, sigmas
-    /// NaN, no --checkpoint yet).
+    /// from the RLS or the noise, checkpoints as planar).
     Run(RunArgs),
     /// Spatial models: print the parameter combinations no motion identifies (three per
     /// revolute joint) and whether each phase's unknowns are identifiable.
@@ -223,7 +223,8 @@ fn drive<C: estimator::runtime::FlightCore>(
                 "estimator: {} ticks processed, {} incomplete, {} duplicates, {} gaps, {} invalid, \
                  {} rejected, {} deadline misses, {} out of order, {} stale, {} layout mismatch, \
                  {} non-physical, {} not excited, {} covariance resets, {} beyond the horizon, \
-                 {} gripper glitches, {} checkpoints ({} failed, {} skipped: writer busy); {} budget \
+                 {} gripper glitches, {} checkpoints ({} failed, {} skipped: writer busy, {} set aside: \
+                 defective); {} budget \
                  misses, {} late ticks ({} late arrivals, {} late completions), longest tick {:.1} us{}",
                 c.complete,
                 c.incomplete,
@@ -243,6 +244,7 @@ fn drive<C: estimator::runtime::FlightCore>(
                 s.checkpoints.written,
                 s.checkpoints.failures,
                 s.checkpoints.skipped,
+                s.checkpoints_set_aside,
                 s.timing.budget_misses,
                 s.timing.late_ticks,
                 s.timing.late_arrivals,

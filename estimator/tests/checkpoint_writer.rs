@@ -1,6 +1,8 @@
 //! The flight loop's checkpoints go through a writer thread: a failed write is counted and the
 //! loop goes on; a busy writer makes the loop skip a checkpoint (counted), never wait; what is
-//! written is the state of the tick it was taken at, and loads back.
+//! written is the state of the tick it was taken at, and loads back. At start-up a defective
+//! checkpoint is moved aside (never deleted, never over an earlier one), a checkpoint of another
+//! model or robot kind refused; a spatial estimator is checkpointed through the same writer.
 
 #[path = "../../estimator_core/tests/common/mod.rs"]
 mod common;
@@ -43,7 +45,9 @@ fn checkpoints_are_written_by_the_writer_and_load_back() {
             skipped: 0
         }
     );
-    let (restored, at) = Checkpointer::load(&opts, &model).unwrap().unwrap();
+    let loaded = Checkpointer::load(&opts, &model).unwrap();
+    assert_eq!(loaded.set_aside, None);
+    let (restored, at) = loaded.resumed.unwrap();
     assert_eq!(at.tick, 99);
     assert_eq!(restored.estimates(), est.estimates());
     assert!(!dir.path().join("estimator.ckpt.tmp").exists());
@@ -81,7 +85,12 @@ fn a_failing_write_is_counted_logged_once_and_the_loop_goes_on() {
     }
     assert_eq!(c.counters().written, 2);
     assert_eq!(
-        Checkpointer::load(&opts, &model).unwrap().unwrap().1.tick,
+        Checkpointer::load(&opts, &model)
+            .unwrap()
+            .resumed
+            .unwrap()
+            .1
+            .tick,
         59
     );
 }
@@ -125,4 +134,134 @@ fn a_busy_writer_makes_the_loop_skip_not_wait() {
     assert_eq!(k.failures + k.written, handed, "{k:?}");
     drop(c);
     reader.join().unwrap();
+}
+
+/// Every kind of defect: garbage, a flipped bit, a truncation, an older layout version (re-sealed
+/// with a valid CRC). Each is moved to the next free `.corrupt-<n>` with its bytes, the error
+/// names the file and the defect, and the estimator starts fresh; nothing is left at the path.
+#[test]
+fn defective_checkpoints_are_moved_aside_to_the_next_free_name() {
+    let (model, est) = estimator_after(30);
+    let dir = tempfile::tempdir().unwrap();
+    let opts = CheckpointOptions {
+        path: dir.path().join("estimator.ckpt"),
+        every: 1,
+    };
+    let mut c = Checkpointer::new(&opts, &model).unwrap();
+    assert!(c.tick(&est, 29, 0.29));
+    c.flush();
+    drop(c);
+    let good = std::fs::read(&opts.path).unwrap();
+    let mut flipped = good.clone();
+    flipped[good.len() / 2] ^= 0x10;
+    let mut older = good[..good.len() - 4].to_vec();
+    older[0] = 6; // the version varint
+    let crc = crc32fast::hash(&older);
+    older.extend_from_slice(&crc.to_le_bytes());
+    let cases: [(&[u8], &str); 4] = [
+        (b"not a checkpoint", "corrupted: CRC-32"),
+        (&flipped, "corrupted: CRC-32"),
+        (&good[..good.len() - 9], "corrupted: CRC-32"),
+        (&older, "layout version 6, this build reads version 7"),
+    ];
+    for (n, (bytes, defect)) in cases.iter().enumerate() {
+        std::fs::write(&opts.path, bytes).unwrap();
+        let loaded = Checkpointer::load(&opts, &model).unwrap();
+        assert!(loaded.resumed.is_none());
+        let aside = loaded.set_aside.unwrap();
+        let to = dir.path().join(format!("estimator.ckpt.corrupt-{}", n + 1));
+        assert_eq!(aside.to, to);
+        assert_eq!(aside.from, opts.path);
+        assert!(
+            aside
+                .defect
+                .starts_with(&format!("checkpoint {}: {defect}", opts.path.display())),
+            "{}",
+            aside.defect
+        );
+        assert_eq!(&std::fs::read(&to).unwrap()[..], *bytes);
+        assert!(!opts.path.exists());
+    }
+    // the earlier ones are untouched
+    assert_eq!(
+        std::fs::read(dir.path().join("estimator.ckpt.corrupt-1")).unwrap(),
+        b"not a checkpoint"
+    );
+}
+
+/// A valid checkpoint of another model, or of the other robot kind, is an operator's mistake:
+/// refused naming the file, and left where it is.
+#[test]
+fn a_checkpoint_of_another_model_or_robot_kind_is_refused_and_left_in_place() {
+    let (model, est) = estimator_after(30);
+    let dir = tempfile::tempdir().unwrap();
+    let opts = CheckpointOptions {
+        path: dir.path().join("estimator.ckpt"),
+        every: 1,
+    };
+    let mut c = Checkpointer::new(&opts, &model).unwrap();
+    assert!(c.tick(&est, 29, 0.29));
+    c.flush();
+    drop(c);
+    let bytes = std::fs::read(&opts.path).unwrap();
+    let mut other = model.clone();
+    other.estimator.forgetting = 0.98;
+    let err = Checkpointer::load(&opts, &other).unwrap_err().to_string();
+    assert!(
+        err.starts_with(&format!(
+            "checkpoint {}: written for another model",
+            opts.path.display()
+        )),
+        "{err}"
+    );
+    let spatial = spatial_model();
+    let err = Checkpointer::load(&opts, &spatial).unwrap_err().to_string();
+    assert!(
+        err.contains("written by the planar robot estimator, but this model is a spatial robot"),
+        "{err}"
+    );
+    assert_eq!(std::fs::read(&opts.path).unwrap(), bytes);
+    assert!(!dir.path().join("estimator.ckpt.corrupt-1").exists());
+}
+
+/// The spatial estimator through the same writer (its larger buffer): written, loaded back.
+#[test]
+fn a_spatial_estimator_is_checkpointed_and_loads_back() {
+    let model = spatial_model();
+    let mut est = estimator_core::spatial::SpatialEstimator::new(&model).unwrap();
+    let sc = sensor_sim::spatial::SpatialScenario::load(&small_scenario()).unwrap();
+    for o in sensor_sim::spatial::SpatialSimulator::new(&sc).take(60) {
+        est.step(&o.sample).unwrap();
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let opts = CheckpointOptions {
+        path: dir.path().join("estimator.ckpt"),
+        every: 1,
+    };
+    let mut c = Checkpointer::new(&opts, &model).unwrap();
+    assert!(c.tick(&est, 59, 0.59));
+    c.flush();
+    assert_eq!(c.counters().written, 1);
+    let (restored, at) = Checkpointer::load(&opts, &model).unwrap().resumed.unwrap();
+    assert_eq!(at.tick, 59);
+    assert_eq!(restored.estimates(), est.estimates());
+    assert_eq!(restored.sigmas(), est.sigmas());
+    // and a planar model refuses it
+    let err = Checkpointer::load(&opts, &common::model())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("written by the spatial robot estimator"),
+        "{err}"
+    );
+}
+
+fn small_scenario() -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../deploy/scenarios/spatial/small.toml")
+}
+
+fn spatial_model() -> shared_types::spatial::SpatialModelFile {
+    sensor_sim::spatial::SpatialScenario::load(&small_scenario())
+        .unwrap()
+        .prior_model
 }

@@ -3,10 +3,13 @@
 //! written atomically (write to a temporary file, `fdatasync`, rename, then `fsync` of the
 //! directory so the rename itself survives a power loss).
 //!
-//! Version 5 layout: the postcard payload, then the CRC-32 (IEEE, little-endian) of the payload.
-//! Loading checks, in order: the length, the CRC (a flipped bit anywhere is refused), the
-//! version, the model fingerprint, that nothing follows the payload, the sizes against the
-//! model, every float finite, D > 0 (the U-D factors of P) and the residual weight >= 0. The
+//! Layout (version 5 on): the postcard payload, then the CRC-32 (IEEE, little-endian) of the
+//! payload. The payload starts with the version, the robot kind (version 7 on: a planar
+//! [`Estimator`]'s or a spatial one's, `crate::spatial::checkpoint`) and the model
+//! fingerprint. Loading checks, in order: the length, the CRC (a flipped bit anywhere is
+//! refused), the version, the robot kind, the model fingerprint, that nothing follows the
+//! payload, the sizes against the model, every float finite, D > 0 (the U-D factors of P) and
+//! the residual weight >= 0. The
 //! CRC comes from `crc32fast` (a small, widely used crate, already in the tree through the
 //! image encoder; allocation-free) rather than a hand-written table: one less thing to test.
 //!
@@ -20,8 +23,9 @@ use serde::{Deserialize, Serialize};
 use shared_types::{ModelFile, MAX_PARAMS};
 use std::path::Path;
 
-/// Bump when the checkpoint layout changes.
-pub const CHECKPOINT_VERSION: u32 = 6;
+/// Bump when the checkpoint layout changes (7: the robot kind after the version; spatial
+/// checkpoints).
+pub const CHECKPOINT_VERSION: u32 = 7;
 /// A buffer this large holds the checkpoint of the largest robot (U: 18 x 18, prefilter
 /// states: 2 x 11 x 19 values, or the noise weighting's 4 x 18 x 18 + 3 x 18 + 2 at most;
 /// 8 bytes each in postcard: 13 KB with U), plus the 4-byte CRC.
@@ -31,16 +35,149 @@ pub const CRC_LEN: usize = 4;
 
 /// FNV-1a over the canonical TOML form of the model: stable across builds and platforms.
 pub fn model_fingerprint(model: &ModelFile) -> u64 {
-    model.to_toml().bytes().fold(0xcbf29ce484222325u64, |h, b| {
+    toml_fingerprint(&model.to_toml())
+}
+
+/// FNV-1a of a model's canonical TOML text (planar or spatial).
+pub fn toml_fingerprint(toml: &str) -> u64 {
+    toml.bytes().fold(0xcbf29ce484222325u64, |h, b| {
         (h ^ u64::from(b)).wrapping_mul(0x100000001b3)
     })
 }
 
+/// The robot kind whose estimator a checkpoint holds (the byte after the version).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RobotKind {
+    Planar = 0,
+    Spatial = 1,
+}
+
+impl RobotKind {
+    fn from_byte(b: u8) -> Option<RobotKind> {
+        match b {
+            0 => Some(RobotKind::Planar),
+            1 => Some(RobotKind::Spatial),
+            _ => None,
+        }
+    }
+}
+
+impl std::fmt::Display for RobotKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            RobotKind::Planar => "planar",
+            RobotKind::Spatial => "spatial",
+        })
+    }
+}
+
+/// An estimator whose state can be checkpointed: the flight loop's checkpoint writer takes any.
+pub trait EncodeCheckpoint {
+    /// Serializes the state after the sample of `tick` (time `t`) into `buf`, sealed with its
+    /// CRC; returns the bytes used. Never allocates.
+    fn encode_checkpoint<'b>(
+        &self,
+        fingerprint: u64,
+        tick: u64,
+        t: f64,
+        buf: &'b mut [u8],
+    ) -> Result<&'b mut [u8], CheckpointError>;
+}
+
+impl EncodeCheckpoint for Estimator {
+    fn encode_checkpoint<'b>(
+        &self,
+        fingerprint: u64,
+        tick: u64,
+        t: f64,
+        buf: &'b mut [u8],
+    ) -> Result<&'b mut [u8], CheckpointError> {
+        Estimator::encode_checkpoint(self, fingerprint, tick, t, buf)
+    }
+}
+
+/// Serializes `c` into `buf` and appends its CRC-32; returns the sealed bytes.
+pub(crate) fn seal<'b, T: Serialize>(
+    c: &T,
+    buf: &'b mut [u8],
+) -> Result<&'b mut [u8], CheckpointError> {
+    let room = buf.len().saturating_sub(CRC_LEN);
+    let n = postcard::to_slice(c, &mut buf[..room])
+        .map_err(CheckpointError::Encode)?
+        .len();
+    let crc = crc32fast::hash(&buf[..n]);
+    buf[n..n + CRC_LEN].copy_from_slice(&crc.to_le_bytes());
+    Ok(&mut buf[..n + CRC_LEN])
+}
+
+/// The first fields of every checkpoint payload.
+#[derive(Deserialize)]
+struct Header {
+    /// checked before the header is decoded (an older version's fields differ)
+    _version: u32,
+    kind: u8,
+    model_fingerprint: u64,
+}
+
+/// Checks the length, the CRC, the version, the robot kind and the model fingerprint; returns
+/// the payload (without the CRC).
+pub(crate) fn open(bytes: &[u8], kind: RobotKind, expected: u64) -> Result<&[u8], CheckpointError> {
+    let Some(len) = bytes.len().checked_sub(CRC_LEN) else {
+        return Err(CheckpointError::Truncated { len: bytes.len() });
+    };
+    let (payload, tail) = bytes.split_at(len);
+    let stored = u32::from_le_bytes([tail[0], tail[1], tail[2], tail[3]]);
+    let computed = crc32fast::hash(payload);
+    if stored != computed {
+        // an older layout (no CRC) is told as such, not as corruption
+        if let Ok((found, _)) = postcard::take_from_bytes::<u32>(bytes) {
+            if found < 5 {
+                return Err(CheckpointError::Version { found });
+            }
+        }
+        return Err(CheckpointError::Corrupt {
+            len,
+            stored,
+            computed,
+        });
+    }
+    // an older version's fields differ from the version on: tell it before decoding them
+    let (version, _) =
+        postcard::take_from_bytes::<u32>(payload).map_err(CheckpointError::Decode)?;
+    if version != CHECKPOINT_VERSION {
+        return Err(CheckpointError::Version { found: version });
+    }
+    let (h, _): (Header, _) =
+        postcard::take_from_bytes(payload).map_err(CheckpointError::Decode)?;
+    match RobotKind::from_byte(h.kind) {
+        None => {
+            return Err(CheckpointError::Inconsistent(format!(
+                "robot kind {} (0 = planar, 1 = spatial)",
+                h.kind
+            )))
+        }
+        Some(found) if found != kind => {
+            return Err(CheckpointError::WrongKind {
+                found,
+                expected: kind,
+            })
+        }
+        Some(_) => {}
+    }
+    if h.model_fingerprint != expected {
+        return Err(CheckpointError::WrongModel {
+            found: h.model_fingerprint,
+            expected,
+        });
+    }
+    Ok(payload)
+}
+
 /// The leading n x n block of a fixed-size matrix, serialized column by column without copying.
-struct Block<'a> {
-    p: &'a [f64],
-    stride: usize,
-    n: usize,
+pub(crate) struct Block<'a> {
+    pub(crate) p: &'a [f64],
+    pub(crate) stride: usize,
+    pub(crate) n: usize,
 }
 
 impl Serialize for Block<'_> {
@@ -56,7 +193,14 @@ impl Serialize for Block<'_> {
 }
 
 /// Any sequence of f64 serialized without collecting it first.
-struct Values<I>(std::cell::RefCell<Option<I>>, usize);
+pub(crate) struct Values<I>(std::cell::RefCell<Option<I>>, usize);
+
+impl<I> Values<I> {
+    /// The `len` values `it` yields.
+    pub(crate) fn new(it: I, len: usize) -> Self {
+        Values(std::cell::RefCell::new(Some(it)), len)
+    }
+}
 
 impl<I: Iterator<Item = f64>> Serialize for Values<I> {
     fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
@@ -74,6 +218,7 @@ impl<I: Iterator<Item = f64>> Serialize for Values<I> {
 #[serde(bound(serialize = ""))]
 struct CheckpointRef<'a, I: Iterator<Item = f64>, J: Iterator<Item = f64>> {
     version: u32,
+    kind: u8,
     model_fingerprint: u64,
     tick: u64,
     t: f64,
@@ -98,6 +243,8 @@ struct CheckpointRef<'a, I: Iterator<Item = f64>, J: Iterator<Item = f64>> {
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 pub struct Checkpoint {
     pub version: u32,
+    /// [`RobotKind`] as a byte
+    pub kind: u8,
     pub model_fingerprint: u64,
     /// the tick of the last sample taken in
     pub tick: u64,
@@ -145,6 +292,14 @@ pub enum CheckpointError {
     Version { found: u32 },
     #[error("written for another model (fingerprint {found:016x}, this model {expected:016x})")]
     WrongModel { found: u64, expected: u64 },
+    #[error(
+        "written by the {found} robot estimator, but this model is a {expected} robot \
+         (kind = \"{expected}\"): a checkpoint of another robot kind is never restored"
+    )]
+    WrongKind {
+        found: RobotKind,
+        expected: RobotKind,
+    },
     #[error("{field}[{index}] = {value}: {rule}")]
     BadValue {
         field: &'static str,
@@ -159,6 +314,28 @@ pub enum CheckpointError {
 }
 
 impl CheckpointError {
+    /// A defect of the checkpoint file itself (corrupted, truncated, another layout version,
+    /// values that cannot be a state), as opposed to a checkpoint of another model or robot
+    /// kind (an operator's mistake) or a file that cannot be read at all.
+    pub fn is_defect(&self) -> bool {
+        match self {
+            CheckpointError::InFile { source, .. } => source.is_defect(),
+            CheckpointError::Truncated { .. }
+            | CheckpointError::Corrupt { .. }
+            | CheckpointError::Decode(_)
+            | CheckpointError::Trailing(_)
+            | CheckpointError::Version { .. }
+            | CheckpointError::BadValue { .. }
+            | CheckpointError::BadTick(_)
+            | CheckpointError::Inconsistent(_) => true,
+            CheckpointError::Encode(_)
+            | CheckpointError::Read { .. }
+            | CheckpointError::Write { .. }
+            | CheckpointError::WrongModel { .. }
+            | CheckpointError::WrongKind { .. } => false,
+        }
+    }
+
     /// This error, found in the file `path`.
     pub fn in_file(self, path: &Path) -> CheckpointError {
         match self {
@@ -255,6 +432,7 @@ impl Estimator {
             .flat_map(|bc| bc.state());
         let c = CheckpointRef {
             version: CHECKPOINT_VERSION,
+            kind: RobotKind::Planar as u8,
             model_fingerprint: fingerprint,
             tick,
             t,
@@ -274,16 +452,10 @@ impl Estimator {
             residual_variance: rls.residual_variance,
             weight: rls.weight,
             prefilter_primed: primed,
-            prefilter: Values(std::cell::RefCell::new(Some(filter_values)), filter_len),
-            noise: Values(std::cell::RefCell::new(Some(noise_values)), noise_len),
+            prefilter: Values::new(filter_values, filter_len),
+            noise: Values::new(noise_values, noise_len),
         };
-        let room = buf.len().saturating_sub(CRC_LEN);
-        let n = postcard::to_slice(&c, &mut buf[..room])
-            .map_err(CheckpointError::Encode)?
-            .len();
-        let crc = crc32fast::hash(&buf[..n]);
-        buf[n..n + CRC_LEN].copy_from_slice(&crc.to_le_bytes());
-        Ok(&mut buf[..n + CRC_LEN])
+        seal(&c, buf)
     }
 
     /// Rebuilds an estimator for `model` from checkpoint bytes.
@@ -291,39 +463,11 @@ impl Estimator {
         model: &ModelFile,
         bytes: &[u8],
     ) -> Result<(Estimator, Checkpoint), CheckpointError> {
-        let Some(len) = bytes.len().checked_sub(CRC_LEN) else {
-            return Err(CheckpointError::Truncated { len: bytes.len() });
-        };
-        let (payload, tail) = bytes.split_at(len);
-        let stored = u32::from_le_bytes([tail[0], tail[1], tail[2], tail[3]]);
-        let computed = crc32fast::hash(payload);
-        if stored != computed {
-            // an older layout (no CRC) is told as such, not as corruption
-            if let Ok((found, _)) = postcard::take_from_bytes::<u32>(bytes) {
-                if found < CHECKPOINT_VERSION {
-                    return Err(CheckpointError::Version { found });
-                }
-            }
-            return Err(CheckpointError::Corrupt {
-                len,
-                stored,
-                computed,
-            });
-        }
+        let payload = open(bytes, RobotKind::Planar, model_fingerprint(model))?;
         let (c, rest): (Checkpoint, _) =
             postcard::take_from_bytes(payload).map_err(CheckpointError::Decode)?;
-        if c.version != CHECKPOINT_VERSION {
-            return Err(CheckpointError::Version { found: c.version });
-        }
         if !rest.is_empty() {
             return Err(CheckpointError::Trailing(rest.len()));
-        }
-        let expected = model_fingerprint(model);
-        if c.model_fingerprint != expected {
-            return Err(CheckpointError::WrongModel {
-                found: c.model_fingerprint,
-                expected,
-            });
         }
         let n_params = model.robot.n_params();
         let s = &c.state;

@@ -326,7 +326,7 @@ impl Monitor {
         if !self.tty {
             let _ = write!(
                 s,
-                "tick {} t={:.2}s {} health={:.2} rate={:.0}/s gaps={} incomplete={} dup={} invalid={} stale={} ooo={} silent={:#04x} flags={} nonphys={} covreset={} compute p50={:.1}us p99={:.1}us max={:.1}us e2e p50={:.1}us p99={:.1}us budget_misses={} late={} sim_overruns={} sim_skipped={}",
+                "tick {} t={:.2}s {} health={:.2} rate={:.0}/s gaps={} incomplete={} dup={} invalid={} stale={} ooo={} silent={:#04x} flags={} nonphys={} covreset={} compute p50={:.1}us p99={:.1}us max={:.1}us e2e p50={:.1}us p99={:.1}us budget_misses={} late={} sim_overruns={} sim_skipped={} ckpt_set_aside={}",
                 last.tick, last.t, phase, last.health, self.rate, self.summary.totals.monitor_gaps + est.gaps,
                 est.incomplete, est.duplicates, est.invalid, est.stale, est.out_of_order,
                 est.silent_sensors, FlagText(last.flags), self.summary.totals.non_physical_rows,
@@ -335,6 +335,7 @@ impl Monitor {
                 q(self.hops.hop(3), 0.5), q(self.hops.hop(3), 0.99),
                 est.budget_misses, est.late_ticks,
                 self.sim_status.map_or(0, |s| s.overruns), self.sim_status.map_or(0, |s| s.skipped),
+                est.checkpoints_set_aside,
             );
             for (j, name) in self.summary.names.iter().enumerate() {
                 let err = last
@@ -386,9 +387,9 @@ impl Monitor {
         );
         let _ = writeln!(
             s,
-            "beyond horizon {}  gripper glitches {}   checkpoints: {} written  {} failed  {} skipped (writer busy)",
+            "beyond horizon {}  gripper glitches {}   checkpoints: {} written  {} failed  {} skipped (writer busy)  {} set aside (defective)",
             est.beyond_horizon, est.gripper_glitches, est.checkpoints_written, est.checkpoint_failures,
-            est.checkpoints_skipped
+            est.checkpoints_skipped, est.checkpoints_set_aside
         );
         let _ = writeln!(
             s,

@@ -23,7 +23,7 @@ use iceoryx2::prelude::ZeroCopySend;
 /// Version of every layout in this module. Bump on any change to a payload or the header.
 /// 6: sized for spatial robots too (a robot-kind field in every sensor message and in the
 /// info and truth, base arrays of 7 coordinates / 6 rates, 80 parameters).
-pub const LAYOUT_VERSION: u32 = 6;
+pub const LAYOUT_VERSION: u32 = 7;
 
 const fn max(a: usize, b: usize) -> usize {
     if a > b {
@@ -909,6 +909,9 @@ pub struct Status {
     pub checkpoints_skipped: u64,
     /// Estimator: gripper-bit changes that did not hold for the debounce count (ignored).
     pub gripper_glitches: u64,
+    /// Estimator: a defective checkpoint (corrupted, another layout version) found at start-up,
+    /// moved aside to `<name>.corrupt-<n>`; this instance started from the model's priors.
+    pub checkpoints_set_aside: u64,
     /// Free text: the reason of a failure, or a note.
     pub message: Name,
 }
@@ -947,6 +950,7 @@ impl Status {
             checkpoint_failures: 0,
             checkpoints_skipped: 0,
             gripper_glitches: 0,
+            checkpoints_set_aside: 0,
             message: Name::EMPTY,
         }
     }

@@ -267,3 +267,52 @@ pub fn bin_dir_with_sensor_sim(dir: &Path, body: &str) -> PathBuf {
 pub fn iceoryx2_files(prefix: &str) -> Vec<PathBuf> {
     robot_ipc::cleanup::files_of_prefix(&config(prefix))
 }
+
+/// The estimator's status ring under prefix `p` (a node of its own, kept with the reader).
+pub fn status_reader(
+    p: &str,
+) -> (
+    robot_ipc::Node<robot_ipc::ipc::Service>,
+    robot_ipc::RingReader<shared_types::messages::Status>,
+) {
+    let ipc = robot_ipc::IpcSettings {
+        prefix: p.to_string(),
+        config_file: None,
+    };
+    let node = robot_ipc::create_node(
+        &ipc.config().unwrap(),
+        shared_types::messages::ProcessKind::GroundMonitor,
+    )
+    .unwrap();
+    let r = robot_ipc::RingReader::<shared_types::messages::Status>::open(
+        &node,
+        shared_types::services::ESTIMATOR_STATUS_SERVICE,
+        1,
+        Duration::from_secs(20),
+    )
+    .unwrap();
+    (node, r)
+}
+
+/// The latest estimator status once it satisfies `f` (polled, at most 20 s).
+pub fn wait_status(
+    r: &mut robot_ipc::RingReader<shared_types::messages::Status>,
+    what: &str,
+    f: impl Fn(&shared_types::messages::Status) -> bool,
+) -> shared_types::messages::Status {
+    let until = Instant::now() + Duration::from_secs(20);
+    let mut last = None;
+    loop {
+        if let Some((_, s)) = r.latest() {
+            last = Some(s);
+        }
+        if let Some(s) = last.filter(|s| f(s)) {
+            return s;
+        }
+        assert!(
+            Instant::now() < until,
+            "status never showed {what}: {last:?}"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}

@@ -5,8 +5,8 @@
 //! of three SIGKILLed processes cleaned before the next run under the same prefix, a resumed
 //! estimator whose source cannot resend, and messages older than the maximum age.
 
-use robot_ipc::{create_node, IpcSettings, Qos, Receiver, RingReader};
-use shared_types::messages::{ProcessKind, Resolver, Sensor, Status};
+use robot_ipc::{create_node, IpcSettings, Qos, Receiver};
+use shared_types::messages::{ProcessKind, Resolver, Sensor};
 use shared_types::services as names;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -14,7 +14,7 @@ use std::time::{Duration, Instant};
 use system_tests::{
     bin, config, estimator_run, log_with_rows, offline, prefix, read, read_run_record,
     scenario_with_duration, scratch, sensor_sim_replay, sensor_sim_run, signal, simulate,
-    spawn_logged, spawn_plain_monitor, wait_all_ok, wait_for,
+    spawn_logged, spawn_plain_monitor, status_reader, wait_all_ok, wait_for, wait_status,
 };
 
 /// `case2_postcapture_medium` cut to `seconds`, simulated into `dir/sim`: (model, samples).
@@ -142,40 +142,6 @@ fn a_killed_estimator_is_restarted_in_realtime_and_the_gap_is_listed() {
     eprintln!("realtime restart: {missing} ticks missing at the monitor\n{summary}");
     if missing > 0 {
         assert!(summary.contains("missing ticks"), "{summary}");
-    }
-}
-
-fn status_reader(p: &str) -> (robot_ipc::Node<robot_ipc::ipc::Service>, RingReader<Status>) {
-    let ipc = IpcSettings {
-        prefix: p.to_string(),
-        config_file: None,
-    };
-    let node = create_node(&ipc.config().unwrap(), ProcessKind::GroundMonitor).unwrap();
-    let r = RingReader::<Status>::open(
-        &node,
-        names::ESTIMATOR_STATUS_SERVICE,
-        1,
-        Duration::from_secs(20),
-    )
-    .unwrap();
-    (node, r)
-}
-
-fn wait_status(r: &mut RingReader<Status>, what: &str, f: impl Fn(&Status) -> bool) -> Status {
-    let until = Instant::now() + Duration::from_secs(20);
-    let mut last = None;
-    loop {
-        if let Some((_, s)) = r.latest() {
-            last = Some(s);
-        }
-        if let Some(s) = last.filter(|s| f(s)) {
-            return s;
-        }
-        assert!(
-            Instant::now() < until,
-            "status never showed {what}: {last:?}"
-        );
-        std::thread::sleep(Duration::from_millis(10));
     }
 }
 

@@ -87,12 +87,13 @@ fn a_spatial_scenario_in_lockstep_equals_offline_and_carries_the_3d_truth() {
         .collect();
     assert!(offline_sigmas.iter().flatten().all(|s| s.is_finite()));
 
-    // the record: every row with the truth of its parameters, the capture at 4 s
+    // the record: every row with the truth of its parameters, the capture at the third
+    // closed sample (the gripper closes at 4 s; gripper_debounce_samples = 3)
     let rec = read_run_record(&out.join("run_record.postcard"));
     assert_eq!(rec.rows.len(), 801);
     let totals = rec.totals.as_ref().expect("an end frame");
     let tc = totals.capture_t.expect("a capture");
-    assert!((tc - 4.0).abs() < 1e-9, "capture at {tc}");
+    assert!((tc - 4.02).abs() < 1e-9, "capture at {tc}");
     let (tnames, _) = system_tests::last_row(&sim.join("truth.csv"));
     let truth_rows: Vec<Vec<f64>> = read(&sim.join("truth.csv"))
         .lines()

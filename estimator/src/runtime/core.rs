@@ -31,8 +31,7 @@ pub trait FlightCore {
     fn phase(&self) -> WirePhase;
     /// Gripper-bit changes shorter than the debounce count so far.
     fn gripper_glitches(&self) -> u64;
-    /// Hands the state after `tick` to the checkpoint writer when due (cores without a
-    /// checkpoint never get a [`Checkpointer`]: the loop refuses `--checkpoint` for them).
+    /// Hands the state after `tick` to the checkpoint writer when due.
     fn checkpoint(&self, c: &mut Checkpointer, tick: u64, t: f64);
 }
 
@@ -75,8 +74,8 @@ impl FlightCore for Estimator {
 
 /// The spatial RLS with the capture phases (`estimator_core::spatial`): the same step as
 /// `estimator offline` on a spatial model, so lockstep output is byte-identical to it. Sigmas:
-/// the unknowns' covariance mapped to the reported form (`estimator offline --sigmas`); no
-/// debounce of the gripper bit (the first closed sample captures, as offline) and no checkpoint.
+/// the unknowns' covariance mapped to the reported form (`estimator offline --sigmas`); the
+/// gripper bit debounced and the state checkpointed as for planar robots.
 impl FlightCore for SpatialEstimator {
     type Sample = SpatialSample;
     type Error = SpatialEstimatorError;
@@ -92,11 +91,13 @@ impl FlightCore for SpatialEstimator {
         e.sigma[..n].copy_from_slice(self.sigmas());
         e.residual_norm = report.innovation_norm;
         e.health = f64::NAN;
-        e.flags = if report.captured {
-            estimate_flags::CAPTURED_NOW
-        } else {
-            0
-        };
+        e.flags = 0;
+        if report.captured {
+            e.flags |= estimate_flags::CAPTURED_NOW;
+        }
+        if report.gripper_pending {
+            e.flags |= estimate_flags::GRIPPER_PENDING;
+        }
         e.set_not_excited_mask(0);
         Ok(CoreStep::default())
     }
@@ -110,8 +111,10 @@ impl FlightCore for SpatialEstimator {
     }
 
     fn gripper_glitches(&self) -> u64 {
-        0
+        SpatialEstimator::gripper_glitches(self)
     }
 
-    fn checkpoint(&self, _: &mut Checkpointer, _: u64, _: f64) {}
+    fn checkpoint(&self, c: &mut Checkpointer, tick: u64, t: f64) {
+        c.tick(self, tick, t);
+    }
 }

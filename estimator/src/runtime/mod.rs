@@ -14,7 +14,10 @@ pub mod core;
 mod persist;
 pub mod timing;
 pub use self::core::{CoreStep, FlightCore};
-pub use persist::{CheckpointCounters, CheckpointOptions, Checkpointer, Resume};
+pub use persist::{
+    move_aside, CheckpointCounters, CheckpointModel, CheckpointOptions, Checkpointer, Loaded,
+    Resume, SetAside,
+};
 
 use crate::assembler::{AssembledSample, Assembler, AssemblerCounters, SensorMsg};
 use estimator_core::checkpoint::CheckpointError;
@@ -81,11 +84,6 @@ pub enum RunError {
         path: PathBuf,
         source: SpatialEstimatorError,
     },
-    #[error(
-        "checkpoint {path}: a spatial estimator cannot be checkpointed yet (model file {model}): \
-         run it without --checkpoint"
-    )]
-    SpatialCheckpoint { path: PathBuf, model: PathBuf },
     #[error(transparent)]
     Config(#[from] ConfigError),
     #[error(transparent)]
@@ -129,6 +127,8 @@ pub struct RunSummary {
     pub checkpoint_failure: Option<String>,
     /// Gripper-bit runs shorter than the debounce count (ignored).
     pub gripper_glitches: u64,
+    /// A defective checkpoint found at start-up and moved aside (0 or 1 per instance).
+    pub checkpoints_set_aside: u64,
 }
 
 struct Sensors {
@@ -230,21 +230,11 @@ impl Runtime {
     /// Loads the (planar) model, creates the core and every port. All allocation happens here.
     pub fn new(opts: RunOptions) -> Result<Runtime, RunError> {
         let model = ModelFile::load(&opts.model)?;
-        let mut estimator = Estimator::new(&model).map_err(|source| RunError::Estimator {
+        let estimator = Estimator::new(&model).map_err(|source| RunError::Estimator {
             path: opts.model.clone(),
             source,
         })?;
-        let mut resumed = None;
-        let checkpointer = match &opts.reliability.checkpoint {
-            None => None,
-            Some(c) => {
-                if let Some((est, at)) = Checkpointer::load(c, &model)? {
-                    estimator = est;
-                    resumed = Some(at);
-                }
-                Some(Checkpointer::new(c, &model).map_err(RunError::CheckpointWriter)?)
-            }
-        };
+        let (estimator, start) = Start::checkpointed(&opts, &model, estimator)?;
         let robot = &model.robot;
         let info = EstimatorInfo::new(
             &robot.name,
@@ -252,26 +242,55 @@ impl Runtime {
             estimator.reported_params(),
             |p| robot.param_name(p).to_string(),
         );
-        Runtime::with_core(opts, estimator, info, resumed, checkpointer)
+        Runtime::with_core(opts, estimator, info, start)
+    }
+}
+
+/// How an instance starts: resumed from a checkpoint or not, a defective checkpoint set
+/// aside, and the checkpoint writer.
+struct Start {
+    resumed: Option<Resume>,
+    set_aside: u64,
+    checkpointer: Option<Checkpointer>,
+}
+
+impl Start {
+    /// With `--checkpoint`: the estimator of the checkpoint found (else `fresh`, the priors'),
+    /// and the writer.
+    fn checkpointed<M: CheckpointModel>(
+        opts: &RunOptions,
+        model: &M,
+        fresh: M::Core,
+    ) -> Result<(M::Core, Start), RunError> {
+        let Some(c) = &opts.reliability.checkpoint else {
+            let start = Start {
+                resumed: None,
+                set_aside: 0,
+                checkpointer: None,
+            };
+            return Ok((fresh, start));
+        };
+        let loaded = Checkpointer::load(c, model)?;
+        let start = Start {
+            resumed: loaded.resumed.as_ref().map(|(_, at)| *at),
+            set_aside: u64::from(loaded.set_aside.is_some()),
+            checkpointer: Some(Checkpointer::new(c, model).map_err(RunError::CheckpointWriter)?),
+        };
+        Ok((loaded.resumed.map_or(fresh, |(est, _)| est), start))
     }
 }
 
 impl Runtime<SpatialEstimator> {
     /// Loads a spatial model (`kind = "spatial"`), creates the spatial core and every port.
-    /// All allocation happens here. `--checkpoint` is refused (no spatial checkpoint yet).
+    /// All allocation happens here; `--checkpoint` as for planar robots.
     pub fn new_spatial(opts: RunOptions) -> Result<Runtime<SpatialEstimator>, RunError> {
         let model = shared_types::spatial::SpatialModelFile::load(&opts.model)?;
-        if let Some(c) = &opts.reliability.checkpoint {
-            return Err(RunError::SpatialCheckpoint {
-                path: c.path.clone(),
-                model: opts.model.clone(),
-            });
-        }
         let estimator =
             SpatialEstimator::new(&model).map_err(|source| RunError::SpatialEstimator {
                 path: opts.model.clone(),
                 source,
             })?;
+        let (estimator, start) = Start::checkpointed(&opts, &model, estimator)?;
         let robot = &model.robot;
         let info = EstimatorInfo::new_spatial(
             &robot.name,
@@ -279,7 +298,7 @@ impl Runtime<SpatialEstimator> {
             estimator.reported_params(),
             |p| robot.param_name(p).to_string(),
         );
-        Runtime::with_core(opts, estimator, info, None, None)
+        Runtime::with_core(opts, estimator, info, start)
     }
 }
 
@@ -289,9 +308,13 @@ impl<C: FlightCore> Runtime<C> {
         opts: RunOptions,
         estimator: C,
         info: EstimatorInfo,
-        resumed: Option<Resume>,
-        checkpointer: Option<Checkpointer>,
+        start: Start,
     ) -> Result<Runtime<C>, RunError> {
+        let Start {
+            resumed,
+            set_aside,
+            checkpointer,
+        } = start;
         let config = opts.ipc.config()?;
         let node = create_node(&config, ProcessKind::Estimator)?;
         let sensors = Sensors {
@@ -346,6 +369,7 @@ impl<C: FlightCore> Runtime<C> {
         estimates.n_params = info.n_params;
         let mut assembler = Assembler::with_samples(info.n_links as usize);
         let mut status = Status::new(ProcessKind::Estimator);
+        status.checkpoints_set_aside = set_aside;
         if let Some(r) = resumed {
             assembler.resume_after(r.tick, r.t);
             status.resumed = 1;
@@ -597,6 +621,7 @@ impl<C: FlightCore> Runtime<C> {
                 .as_ref()
                 .and_then(Checkpointer::first_failure),
             gripper_glitches: self.estimator.gripper_glitches(),
+            checkpoints_set_aside: self.status.checkpoints_set_aside,
         })
     }
 

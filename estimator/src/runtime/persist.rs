@@ -9,9 +9,21 @@
 //! process killed at any instant leaves the previous or the new checkpoint, never a torn one.
 //! A failed write (full disk, I/O error) is counted, logged once by the writer, and the loop
 //! goes on: a checkpoint is not worth stopping the estimation for.
+//!
+//! At start-up, a checkpoint that is defective (corrupted, truncated, another layout version,
+//! values no estimator can hold) is moved aside to `<name>.corrupt-<n>` (the first free n,
+//! never overwriting an earlier one), logged with the file and the defect, counted
+//! (`checkpoints_set_aside` in the status) and the estimator starts from the model's priors;
+//! a checkpoint of another model or robot kind is an operator's mistake and still refused.
+//! Planar and spatial estimators are checkpointed alike ([`CheckpointModel`]).
 
-use estimator_core::checkpoint::{self, model_fingerprint, CheckpointError, CHECKPOINT_CAPACITY};
+use estimator_core::checkpoint::{
+    self, model_fingerprint, CheckpointError, EncodeCheckpoint, CHECKPOINT_CAPACITY,
+};
 use estimator_core::phases::Estimator;
+use estimator_core::spatial::checkpoint::{spatial_model_fingerprint, SPATIAL_CHECKPOINT_CAPACITY};
+use estimator_core::spatial::SpatialEstimator;
+use shared_types::spatial::SpatialModelFile;
 use shared_types::ModelFile;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -57,6 +69,101 @@ struct Shared {
     first_failure: Mutex<Option<String>>,
 }
 
+/// A model whose estimator the flight loop checkpoints: the planar [`ModelFile`]
+/// ([`Estimator`]) or the [`SpatialModelFile`] ([`SpatialEstimator`]).
+pub trait CheckpointModel {
+    type Core: EncodeCheckpoint;
+    /// Bytes of the largest checkpoint of such an estimator.
+    const CAPACITY: usize;
+    /// The fingerprint binding a checkpoint to this model.
+    fn fingerprint(&self) -> u64;
+    /// The estimator restored from checkpoint bytes, and where it resumes.
+    fn restore(&self, bytes: &[u8]) -> Result<(Self::Core, Resume), CheckpointError>;
+}
+
+impl CheckpointModel for ModelFile {
+    type Core = Estimator;
+    const CAPACITY: usize = CHECKPOINT_CAPACITY;
+    fn fingerprint(&self) -> u64 {
+        model_fingerprint(self)
+    }
+    fn restore(&self, bytes: &[u8]) -> Result<(Estimator, Resume), CheckpointError> {
+        let (est, c) = Estimator::from_checkpoint(self, bytes)?;
+        Ok((
+            est,
+            Resume {
+                tick: c.tick,
+                t: c.t,
+            },
+        ))
+    }
+}
+
+impl CheckpointModel for SpatialModelFile {
+    type Core = SpatialEstimator;
+    const CAPACITY: usize = SPATIAL_CHECKPOINT_CAPACITY;
+    fn fingerprint(&self) -> u64 {
+        spatial_model_fingerprint(self)
+    }
+    fn restore(&self, bytes: &[u8]) -> Result<(SpatialEstimator, Resume), CheckpointError> {
+        let (est, c) = SpatialEstimator::from_checkpoint(self, bytes)?;
+        Ok((
+            est,
+            Resume {
+                tick: c.tick,
+                t: c.t,
+            },
+        ))
+    }
+}
+
+/// A defective checkpoint found at start-up and moved aside.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct SetAside {
+    /// where it was (the `--checkpoint` path)
+    pub from: PathBuf,
+    /// where it is now
+    pub to: PathBuf,
+    /// the defect, naming the file
+    pub defect: String,
+}
+
+/// What start-up found at the checkpoint path.
+#[derive(Debug)]
+pub struct Loaded<E> {
+    /// the estimator restored from a valid checkpoint
+    pub resumed: Option<(E, Resume)>,
+    /// a defective checkpoint moved aside (the estimator starts from the priors)
+    pub set_aside: Option<SetAside>,
+}
+
+/// Moves `path` to `<path>.corrupt-<n>` for the first n not taken (a hard link, which never
+/// replaces an existing file, then the unlink of the old name; the directory synced).
+pub fn move_aside(path: &Path) -> std::io::Result<PathBuf> {
+    for n in 1..=10_000u32 {
+        let mut to = path.as_os_str().to_owned();
+        to.push(format!(".corrupt-{n}"));
+        let to = PathBuf::from(to);
+        match std::fs::hard_link(path, &to) {
+            Ok(()) => {
+                std::fs::remove_file(path)?;
+                let dir = match path.parent() {
+                    Some(d) if !d.as_os_str().is_empty() => d,
+                    _ => Path::new("."),
+                };
+                std::fs::File::open(dir)?.sync_all()?;
+                return Ok(to);
+            }
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => continue,
+            Err(e) => return Err(e),
+        }
+    }
+    Err(std::io::Error::new(
+        std::io::ErrorKind::AlreadyExists,
+        "10000 checkpoints already set aside beside it",
+    ))
+}
+
 /// Checkpoint writer of one run: the loop side, and the writer thread it feeds.
 pub struct Checkpointer {
     path: PathBuf,
@@ -79,14 +186,17 @@ pub struct Resume {
 }
 
 impl Checkpointer {
-    /// Prepares both buffers and starts the writer thread.
-    pub fn new(opts: &CheckpointOptions, model: &ModelFile) -> std::io::Result<Checkpointer> {
+    /// Prepares both buffers (sized for the model's estimator) and starts the writer thread.
+    pub fn new<M: CheckpointModel>(
+        opts: &CheckpointOptions,
+        model: &M,
+    ) -> std::io::Result<Checkpointer> {
         let mut tmp = opts.path.as_os_str().to_owned();
         tmp.push(".tmp");
         let tmp = PathBuf::from(tmp);
         let shared = Arc::new(Shared {
             slot: Mutex::new(Slot {
-                buf: vec![0u8; CHECKPOINT_CAPACITY].into_boxed_slice(),
+                buf: vec![0u8; M::CAPACITY].into_boxed_slice(),
                 len: 0,
                 full: false,
                 busy: false,
@@ -101,13 +211,13 @@ impl Checkpointer {
             let (shared, path) = (Arc::clone(&shared), opts.path.clone());
             std::thread::Builder::new()
                 .name("checkpoint-writer".into())
-                .spawn(move || write_loop(&shared, &tmp, &path))?
+                .spawn(move || write_loop(&shared, &tmp, &path, M::CAPACITY))?
         };
         Ok(Checkpointer {
             path: opts.path.clone(),
             every: opts.every.max(1),
-            fingerprint: model_fingerprint(model),
-            buf: vec![0u8; CHECKPOINT_CAPACITY].into_boxed_slice(),
+            fingerprint: model.fingerprint(),
+            buf: vec![0u8; M::CAPACITY].into_boxed_slice(),
             since: 0,
             skipped: 0,
             shared,
@@ -116,29 +226,48 @@ impl Checkpointer {
     }
 
     /// If an earlier instance left a checkpoint for this model, the estimator rebuilt from it.
-    pub fn load(
+    /// A defective one is moved aside and logged (the estimator then starts from the priors);
+    /// one of another model or robot kind, or one that cannot be read, is an error.
+    pub fn load<M: CheckpointModel>(
         opts: &CheckpointOptions,
-        model: &ModelFile,
-    ) -> Result<Option<(Estimator, Resume)>, CheckpointError> {
+        model: &M,
+    ) -> Result<Loaded<M::Core>, CheckpointError> {
+        let mut loaded = Loaded {
+            resumed: None,
+            set_aside: None,
+        };
         if !opts.path.is_file() {
-            return Ok(None);
+            return Ok(loaded);
         }
         let bytes = checkpoint::read(&opts.path)?;
-        let (est, c) =
-            Estimator::from_checkpoint(model, &bytes).map_err(|e| e.in_file(&opts.path))?;
-        Ok(Some((
-            est,
-            Resume {
-                tick: c.tick,
-                t: c.t,
-            },
-        )))
+        match model.restore(&bytes) {
+            Ok(r) => loaded.resumed = Some(r),
+            Err(e) if e.is_defect() => {
+                let defect = e.in_file(&opts.path).to_string();
+                let to = move_aside(&opts.path).map_err(|source| CheckpointError::Write {
+                    path: opts.path.clone(),
+                    source,
+                })?;
+                eprintln!(
+                    "estimator: error: {defect}; moved aside to {} (kept as evidence), starting \
+                     from the model's priors (status checkpoints_set_aside)",
+                    to.display()
+                );
+                loaded.set_aside = Some(SetAside {
+                    from: opts.path.clone(),
+                    to,
+                    defect,
+                });
+            }
+            Err(e) => return Err(e.in_file(&opts.path)),
+        }
+        Ok(loaded)
     }
 
     /// Counts one processed tick; every `every` ticks encodes the state after `tick` and hands
     /// it to the writer. Never waits, never allocates. Returns whether it was handed over
     /// (false: not due, or skipped because the writer is busy).
-    pub fn tick(&mut self, est: &Estimator, tick: u64, t: f64) -> bool {
+    pub fn tick(&mut self, est: &impl EncodeCheckpoint, tick: u64, t: f64) -> bool {
         self.since += 1;
         if self.since < self.every {
             return false;
@@ -220,8 +349,8 @@ fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
 }
 
 /// The writer thread: takes the slot's buffer, writes it durably, counts the outcome.
-fn write_loop(shared: &Shared, tmp: &Path, path: &Path) {
-    let mut own = vec![0u8; CHECKPOINT_CAPACITY].into_boxed_slice();
+fn write_loop(shared: &Shared, tmp: &Path, path: &Path, capacity: usize) {
+    let mut own = vec![0u8; capacity].into_boxed_slice();
     loop {
         let len = {
             let mut slot = lock(&shared.slot);

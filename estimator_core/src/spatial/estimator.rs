@@ -70,6 +70,9 @@ pub struct SpatialStepReport {
     pub innovation_norm: f64,
     /// true on the sample where the post-capture phase began
     pub captured: bool,
+    /// The gripper bit is set but has not held for `gripper_debounce_samples` yet: the sample
+    /// was not taken in (estimates unchanged), as for planar robots.
+    pub gripper_pending: bool,
 }
 
 /// The unknowns of one phase: per unknown the barycentric columns it enters and how.
@@ -354,6 +357,17 @@ struct NoiseWeighting {
     y_held: Box<UnknownMatrix>,
 }
 
+/// A borrowed view of the spatial estimator's state for checkpoints.
+pub(crate) struct SpatialStateRef<'a> {
+    pub post_capture: bool,
+    pub gripper_run: u32,
+    pub gripper_glitches: u64,
+    pub reported: &'a [f64],
+    pub rls: crate::rls::RlsState<'a>,
+    /// with `[estimator.noise]`: the phase's prior theta and the bias compensation
+    pub noise: Option<(&'a [f64], &'a SpatialBiasCompensation)>,
+}
+
 /// The spatial estimator: pre-capture, then (on the first sample with the gripper closed)
 /// post-capture with the unknowns of `[estimator.post_capture]`.
 #[derive(Debug, Clone)]
@@ -369,6 +383,12 @@ pub struct SpatialEstimator {
     reported: [f64; SPATIAL_MAX_PARAMS],
     post_map: Option<Box<UnknownMap>>,
     post_capture: bool,
+    /// `gripper_debounce_samples`: closed samples in a row that make the capture
+    debounce: u32,
+    /// closed samples in a row so far (pre-capture)
+    gripper_run: u32,
+    /// runs of closed samples shorter than `debounce` (ignored)
+    gripper_glitches: u64,
     /// the barycentric parameters in use (`A z + b`)
     theta: [f64; SPATIAL_MAX_PARAMS],
     noise: Option<Box<NoiseWeighting>>,
@@ -428,6 +448,9 @@ impl SpatialEstimator {
             reported,
             post_map,
             post_capture: false,
+            debounce: e.gripper_debounce_samples.max(1),
+            gripper_run: 0,
+            gripper_glitches: 0,
             theta: [0.0; SPATIAL_MAX_PARAMS],
             noise,
             estimates: vec![0.0; reported_ids.len()],
@@ -512,9 +535,27 @@ impl SpatialEstimator {
             return Err(bad("quaternion norm", norm));
         }
         let mut captured = false;
-        if s.gripper && !self.post_capture && self.post_map.is_some() {
-            self.begin_post_capture();
-            captured = true;
+        // as for planar robots (`crate::phases`): the capture is the sample at which the bit
+        // has been set for `debounce` samples in a row; the samples before it are not taken in,
+        // a shorter run is a glitch (counted). Without a post-capture phase the bit is ignored.
+        if !self.post_capture && self.post_map.is_some() {
+            if s.gripper {
+                let run = self.gripper_run.saturating_add(1);
+                if run < self.debounce {
+                    self.gripper_run = run;
+                    return Ok(SpatialStepReport {
+                        innovation_norm: 0.0,
+                        captured: false,
+                        gripper_pending: true,
+                    });
+                }
+                self.gripper_run = 0;
+                self.begin_post_capture();
+                captured = true;
+            } else if self.gripper_run > 0 {
+                self.gripper_run = 0;
+                self.gripper_glitches += 1;
+            }
         }
         self.regressor.build(&self.geometry, s);
         let (rows, cols) = (self.regressor.n_dof(), self.regressor.n_params());
@@ -572,6 +613,7 @@ impl SpatialEstimator {
         Ok(SpatialStepReport {
             innovation_norm: update.innovation_norm,
             captured,
+            gripper_pending: false,
         })
     }
 
@@ -631,6 +673,64 @@ impl SpatialEstimator {
     }
     pub fn is_post_capture(&self) -> bool {
         self.post_capture
+    }
+    /// Pre-capture runs of the gripper bit shorter than `gripper_debounce_samples`: ignored.
+    pub fn gripper_glitches(&self) -> u64 {
+        self.gripper_glitches
+    }
+    /// Closed gripper samples in a row so far, before the capture (checkpointed).
+    pub fn gripper_run(&self) -> u32 {
+        self.gripper_run
+    }
+    /// The state a checkpoint carries (`super::checkpoint`).
+    pub(crate) fn checkpoint_parts(&self) -> SpatialStateRef<'_> {
+        let n_values = 10 * self.model.robot.n_bodies();
+        SpatialStateRef {
+            post_capture: self.post_capture,
+            gripper_run: self.gripper_run,
+            gripper_glitches: self.gripper_glitches,
+            reported: &self.reported[..n_values],
+            rls: self.rls.state(),
+            noise: self
+                .noise
+                .as_deref()
+                .map(|w| (&w.theta_prior[..n_values], &w.compensation)),
+        }
+    }
+    /// Puts a saved state in place (validated by the caller against this model, fresh from
+    /// [`Self::new`]): the phase's map is rebuilt from the values in use (its coefficients are
+    /// the known parameters', which the saved values hold as they were).
+    pub(crate) fn restore_state(&mut self, s: &super::checkpoint::SpatialEstimatorState) {
+        self.reported[..s.reported.len()].copy_from_slice(&s.reported);
+        self.post_capture = s.post_capture;
+        self.gripper_run = s.gripper_run;
+        self.gripper_glitches = s.gripper_glitches;
+        if s.post_capture {
+            if let Some(pc) = &self.model.estimator.post_capture {
+                let n_bodies = self.model.robot.n_bodies();
+                // the pre-capture map (`held_map` keeps its copy from `new`) gives way
+                *self.map = UnknownMap::new(&self.reported, &pc.estimate, n_bodies).0;
+            }
+        }
+        self.rls.restore(
+            &s.rls_theta,
+            &s.rls_u,
+            &s.rls_d,
+            s.residual_variance,
+            s.weight,
+        );
+        let n = s.rls_theta.len();
+        self.rls
+            .restore_prior(self.geometry.n_dof(), &[1.0; SPATIAL_MAX_PARAMS][..n]);
+        if let Some(w) = self.noise.as_deref_mut() {
+            w.theta_prior[..s.theta_prior.len()].copy_from_slice(&s.theta_prior);
+            w.compensation.restore(n, &s.noise);
+        }
+        self.publish();
+    }
+    /// Unknowns in the current phase.
+    pub(crate) fn n_unknown(&self) -> usize {
+        self.map.n
     }
     pub fn model(&self) -> &SpatialModelFile {
         &self.model

@@ -13,11 +13,13 @@
 //! - [`estimator`]: RLS on the unknowns (reported names, linear map to the barycentric
 //!   columns), capture phases, refusal of unidentifiable sets.
 //! - [`offline`]: `estimator offline` on a spatial model and log.
+//! - [`checkpoint`]: the estimator's checkpoint (as the planar one's, with the robot kind).
 //! - [`noise`]: `[estimator.noise]` on the 3-D regressor (the planar noise weighting and bias
 //!   compensation, generic over the regressor's shape).
 //! - [`identifiability`]: the parameter combinations no motion identifies (stacked-regressor
 //!   SVD, joint by joint as in the Recursive Parameter Nullspace Algorithm).
 
+pub mod checkpoint;
 pub mod crb;
 pub mod dynamics;
 pub mod estimator;

@@ -102,6 +102,15 @@ pub fn run_spatial(
             input.display()
         ));
     }
+    if est.gripper_glitches() > 0 {
+        summary.warnings.push(format!(
+            "sample log {}: the gripper bit was set for fewer than gripper_debounce_samples = {} \
+             samples in a row {} time(s) before the capture: ignored as glitches",
+            input.display(),
+            m.estimator.gripper_debounce_samples,
+            est.gripper_glitches()
+        ));
+    }
     if summary.samples == 0 {
         return Err(SpatialOfflineError::Empty {
             path: input.to_path_buf(),

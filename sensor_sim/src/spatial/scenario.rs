@@ -455,6 +455,7 @@ fn prior_model(
             estimate: e.estimate.clone(),
             p0: e.p0,
             forgetting: e.forgetting,
+            gripper_debounce_samples: None,
             method: None,
             noise: e.noise,
             post_capture: e.post_capture.clone(),

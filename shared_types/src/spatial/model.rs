@@ -9,8 +9,8 @@ use super::params::{
 };
 use super::{SPATIAL_BASE_COORDS, SPATIAL_BASE_DOF, SPATIAL_MAX_BODIES, SPATIAL_MAX_LINKS};
 use crate::model::{
-    EstimationMethod, ModelError, NoiseConfig, MAX_ABS_IZZ, MAX_ABS_LENGTH, MAX_ABS_MASS,
-    MAX_NOISE_SD, MAX_P0,
+    EstimationMethod, ModelError, NoiseConfig, DEFAULT_GRIPPER_DEBOUNCE, MAX_ABS_IZZ,
+    MAX_ABS_LENGTH, MAX_ABS_MASS, MAX_GRIPPER_DEBOUNCE, MAX_NOISE_SD, MAX_P0,
 };
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -339,6 +339,8 @@ pub struct RawSpatialEstimator {
     pub p0: f64,
     pub forgetting: f64,
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gripper_debounce_samples: Option<u32>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub method: Option<EstimationMethod>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub noise: Option<NoiseConfig>,
@@ -369,6 +371,9 @@ pub struct SpatialEstimatorConfig {
     pub estimate: Vec<SpatialParamId>,
     pub p0: f64,
     pub forgetting: f64,
+    /// `gripper_debounce_samples` (as for planar robots): closed samples in a row that make
+    /// the capture (default [`crate::model::DEFAULT_GRIPPER_DEBOUNCE`])
+    pub gripper_debounce_samples: u32,
     pub noise: Option<NoiseConfig>,
     pub post_capture: Option<SpatialPostCapture>,
 }
@@ -459,6 +464,15 @@ impl SpatialModelFile {
                 }
             }
         }
+        let gripper_debounce_samples = e
+            .gripper_debounce_samples
+            .unwrap_or(DEFAULT_GRIPPER_DEBOUNCE);
+        if !(1..=MAX_GRIPPER_DEBOUNCE).contains(&gripper_debounce_samples) {
+            return Err(format!(
+                "estimator.gripper_debounce_samples = {gripper_debounce_samples}: must be in \
+                 1..={MAX_GRIPPER_DEBOUNCE} (samples the gripper bit must hold)"
+            ));
+        }
         let post_capture = match &e.post_capture {
             None => None,
             Some(pc) => {
@@ -490,6 +504,7 @@ impl SpatialModelFile {
                 estimate,
                 p0: e.p0,
                 forgetting: e.forgetting,
+                gripper_debounce_samples,
                 noise: e.noise,
                 post_capture,
             },
@@ -522,6 +537,9 @@ impl SpatialModelFile {
                 estimate: self.estimator.estimate.iter().map(name).collect(),
                 p0: self.estimator.p0,
                 forgetting: self.estimator.forgetting,
+                gripper_debounce_samples: (self.estimator.gripper_debounce_samples
+                    != DEFAULT_GRIPPER_DEBOUNCE)
+                    .then_some(self.estimator.gripper_debounce_samples),
                 method: None,
                 noise: self.estimator.noise,
                 post_capture: self.estimator.post_capture.as_ref().map(|pc| {
