@@ -327,7 +327,8 @@ fn realtime_estimator_loop_allocates_nothing_either() {
 
 /// The spatial flight loop (the small spatial scenario stretched to 30 s: 3 001 ticks, capture
 /// at 4 s) through the real services in lockstep, with poisoned, duplicate and out-of-order
-/// messages: nothing allocated after [`WARM_UP`], the capture included.
+/// messages and checkpoints every 100 ticks: nothing allocated after [`WARM_UP`], the capture
+/// and the checkpoints included.
 #[test]
 fn spatial_estimator_loop_allocates_nothing_through_iceoryx2() {
     use sensor_sim::publisher::spatial_truth;
@@ -349,7 +350,13 @@ fn spatial_estimator_loop_allocates_nothing_through_iceoryx2() {
         ipc: ipc.clone(),
         sensor_deadline: Duration::from_millis(500),
         status_every: 100,
-        reliability: ReliabilityOptions::default(),
+        reliability: ReliabilityOptions {
+            checkpoint: Some(CheckpointOptions {
+                path: dir.join("estimator.ckpt"),
+                every: 100,
+            }),
+            ..Default::default()
+        },
     })
     .unwrap();
     assert_eq!(runtime.info().n_params, 10);
@@ -404,5 +411,9 @@ fn spatial_estimator_loop_allocates_nothing_through_iceoryx2() {
     assert_eq!((k.duplicates, k.out_of_order, k.gaps), (12, 12, 0));
     assert_eq!(summary.rejected, 0);
     assert!(counted_ticks >= 2_700, "{counted_ticks}");
+    // one checkpoint per 100 processed ticks: written, or skipped while the writer was busy
+    let c = summary.checkpoints;
+    assert_eq!((c.written + c.skipped, c.failures), (29, 0), "{c:?}");
+    assert_eq!(summary.gripper_glitches, 0);
     assert_eq!(allocations, 0, "the spatial estimator loop allocated");
 }
