@@ -500,6 +500,12 @@ impl SpatialTrajectory {
             std::mem::swap(&mut self.phase, post);
             self.post = None;
         }
+        self.restart_from(reported);
+    }
+
+    /// The fit starts over from `reported` (every parameter) at the next sample, in the phase
+    /// it is in (a restored checkpoint: the window is not saved).
+    pub fn restart_from(&mut self, reported: &[f64]) {
         let len = reported.len().min(SPATIAL_MAX_PARAMS);
         self.reported[..len].copy_from_slice(&reported[..len]);
         self.start = self.reported;
