@@ -533,6 +533,16 @@ impl SpatialEstimator {
         }
     }
 
+    /// With `method = "trajectory"`: the fit's estimates and sigmas are the published ones.
+    fn publish_trajectory(&mut self) {
+        if let Some(t) = self.trajectory.as_deref() {
+            for (i, id) in self.reported_ids.iter().enumerate() {
+                self.estimates[i] = t.reported()[id.index()];
+                self.sigmas[i] = t.sigma(*id);
+            }
+        }
+    }
+
     /// Takes in one sample (paper eq. 31, one RLS update); never allocates.
     pub fn step(&mut self, s: &SpatialSample) -> Result<SpatialStepReport, SpatialEstimatorError> {
         let n = self.geometry.n_links;
@@ -650,11 +660,8 @@ impl SpatialEstimator {
         self.publish();
         if let Some(t) = self.trajectory.as_deref_mut() {
             t.step(s, &self.reported);
-            for (i, id) in self.reported_ids.iter().enumerate() {
-                self.estimates[i] = t.reported()[id.index()];
-                self.sigmas[i] = t.sigma(*id);
-            }
         }
+        self.publish_trajectory();
         Ok(SpatialStepReport {
             innovation_norm: update.innovation_norm,
             captured,
@@ -782,6 +789,7 @@ impl SpatialEstimator {
             }
         }
         self.publish();
+        self.publish_trajectory();
     }
     /// Unknowns in the current phase.
     pub(crate) fn n_unknown(&self) -> usize {
