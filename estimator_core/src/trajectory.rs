@@ -16,7 +16,9 @@
 //!   so the CoM as an unknown needs no projection; with the CoM known, logs of m and izz.
 //! - Bootstrap: the window grows from the first samples (a growing-horizon fit from the
 //!   guesses, with a trust region) up to [`BOOT_SAMPLES`]; once the fit
-//!   matches the noise (health below [`HEALTH_OK`]) it slides at [`WINDOW_SAMPLES`].
+//!   matches the noise (health below [`HEALTH_OK`]) and every unknown is known within
+//!   [`SLIDE_LOG_SIGMA`] it slides at [`WINDOW_SAMPLES`] (the first marginalisation is
+//!   linearised near the solution, not at an estimate that merely matches the noise).
 //! - Sliding: the samples leaving the window are marginalised into the arrival cost at the
 //!   pass's linearisation, carried to the new start state by the sensitivity (a change of
 //!   variables: the model has no process noise), and the whole arrival cost is forgotten by
@@ -79,6 +81,13 @@ pub const FLOOR_LOG_SIGMA: f64 = 1.0e3;
 pub const MAX_LOG_STEP: f64 = 0.5;
 /// chi^2 / N below this: the model matches the data (the fit has converged).
 pub const HEALTH_OK: f64 = 2.0;
+/// The window starts to slide (its first samples marginalised into the arrival cost) only once
+/// every unknown's 1-sigma in its coordinate (ln m, ln izz: relative; a CoM offset: m) is below
+/// this, or at [`BOOT_SAMPLES`]: the arrival cost keeps its linearisation for good (lambda 1),
+/// and one taken at an estimate still 10-25 % off on a weakly determined parameter (link1.izz
+/// 2-7 s into `noise_md_10_unknowns`) held that parameter 10-30 of its sigmas off for the rest
+/// of the run (RMS 11x the bound at 60 s); within 2 % the linearisation is good.
+pub const SLIDE_LOG_SIGMA: f64 = 0.02;
 /// chi^2 / N above this after convergence (two passes running): the model stopped matching.
 pub const HEALTH_BAD: f64 = 4.0;
 /// chi^2 / N above this and growing before convergence: the bootstrap diverges; it restarts
@@ -121,6 +130,9 @@ pub struct TrajectoryEstimator {
     cov: SlotMatrix,
     health: Option<f64>,
     converged: bool,
+    /// every unknown's coordinate sigma has been below [`SLIDE_LOG_SIGMA`] since the last
+    /// start: the window may slide at [`WINDOW_SAMPLES`]
+    precise: bool,
     bad_passes: usize,
     passes: u64,
     restarts: u64,
@@ -177,6 +189,7 @@ impl TrajectoryEstimator {
             cov: SlotMatrix::zeros(),
             health: None,
             converged: false,
+            precise: false,
             bad_passes: 0,
             passes: 0,
             restarts: 0,
@@ -254,6 +267,7 @@ impl TrajectoryEstimator {
         self.active = false;
         self.fresh = true;
         self.converged = false;
+        self.precise = false;
         self.bad_passes = 0;
         self.health = None;
         self.sigmas = [f64::INFINITY; MAX_PARAMS];
@@ -345,6 +359,7 @@ impl TrajectoryEstimator {
         self.window.truncate(keep);
         self.active = false;
         self.converged = false;
+        self.precise = false;
         self.bad_passes = 0;
         self.fresh = true;
         self.restarts += 1;
@@ -456,7 +471,7 @@ impl TrajectoryEstimator {
 
     fn begin_pass(&mut self) {
         let len = self.window.len().min(BOOT_SAMPLES);
-        let target = if self.converged {
+        let target = if self.converged && self.precise {
             WINDOW_SAMPLES
         } else {
             BOOT_SAMPLES
@@ -568,6 +583,7 @@ impl TrajectoryEstimator {
                 // the model stopped matching the data: start the fit over from the current
                 // estimates, the window's information only
                 self.converged = false;
+                self.precise = false;
                 self.bad_passes = 0;
                 self.x_start = measured_state(&self.window[0]);
                 self.reset_arrival();
@@ -588,6 +604,8 @@ impl TrajectoryEstimator {
         let (nx, p) = (self.model.nx(), self.model.p());
         let (mut cov_z, mut jacobian) = (SlotMatrix::zeros(), SlotMatrix::zeros());
         if self.pass.info.trailing_covariance(nx, &mut cov_z) {
+            let widest = (0..p).fold(0.0f64, |w, j| w.max(cov_z[(j, j)]));
+            self.precise |= widest.sqrt() < SLIDE_LOG_SIGMA;
             let chart = self.model.chart();
             chart.covariance(&self.theta, &cov_z, &mut jacobian, &mut self.cov);
             for j in 0..p {
