@@ -83,8 +83,9 @@ pub const MAX_LOG_STEP: f64 = 0.5;
 pub const HEALTH_OK: f64 = 2.0;
 /// The window starts to slide (its first samples marginalised into the arrival cost) only once
 /// every unknown's 1-sigma in its coordinate (ln m, ln izz: relative; a CoM offset: m) is below
-/// this, or at [`BOOT_SAMPLES`]: the arrival cost keeps its linearisation for good (lambda 1),
-/// and one taken at an estimate still 10-25 % off on a weakly determined parameter (link1.izz
+/// this, or at [`BOOT_SAMPLES`] (with lambda 1; with forgetting as soon as the fit converges, the
+/// arrival cost fading): with lambda 1 the arrival cost keeps its linearisation for good, and one
+/// taken at an estimate still 10-25 % off on a weakly determined parameter (link1.izz
 /// 2-7 s into `noise_md_10_unknowns`) held that parameter 10-30 of its sigmas off for the rest
 /// of the run (RMS 11x the bound at 60 s); within 2 % the linearisation is good.
 pub const SLIDE_LOG_SIGMA: f64 = 0.02;
@@ -577,7 +578,9 @@ impl TrajectoryEstimator {
         if health < HEALTH_OK && shrink == 1.0 {
             self.converged = true;
             self.bad_passes = 0;
-        } else if self.converged && health > HEALTH_BAD {
+        } else if self.converged && (self.precise || self.pass_drop > 0) && health > HEALTH_BAD {
+            // (not while the window still grows towards precision: it has marginalised nothing
+            // a restart could discard)
             self.bad_passes += 1;
             if self.bad_passes >= 2 {
                 // the model stopped matching the data: start the fit over from the current
@@ -605,7 +608,9 @@ impl TrajectoryEstimator {
         let (mut cov_z, mut jacobian) = (SlotMatrix::zeros(), SlotMatrix::zeros());
         if self.pass.info.trailing_covariance(nx, &mut cov_z) {
             let widest = (0..p).fold(0.0f64, |w, j| w.max(cov_z[(j, j)]));
-            self.precise |= widest.sqrt() < SLIDE_LOG_SIGMA;
+            // with forgetting the arrival cost fades, an early linearisation with it: slide
+            // as soon as converged (a fuel burn is tracked by the 3 s window)
+            self.precise |= self.forgetting < 1.0 || widest.sqrt() < SLIDE_LOG_SIGMA;
             let chart = self.model.chart();
             chart.covariance(&self.theta, &cov_z, &mut jacobian, &mut self.cov);
             for j in 0..p {
