@@ -16,9 +16,11 @@
 //!   so the CoM as an unknown needs no projection; with the CoM known, logs of m and izz.
 //! - Bootstrap: the window grows from the first samples (a growing-horizon fit from the
 //!   guesses, with a trust region) up to [`BOOT_SAMPLES`]; once the fit
-//!   matches the noise (health below [`HEALTH_OK`]) over at least [`WINDOW_SAMPLES`] it
-//!   slides at [`WINDOW_SAMPLES`] (a match on fewer samples is no convergence: the window still
-//!   grows and the health of the longer passes would restart it).
+//!   matches the noise (health below [`HEALTH_OK`]) over at least [`WINDOW_SAMPLES`] and, with
+//!   lambda 1, every unknown is known within [`SLIDE_LOG_SIGMA`], it slides at
+//!   [`WINDOW_SAMPLES`] (a match on fewer samples is no convergence: the window still grows and
+//!   the health of the longer passes would restart it; the first marginalisation is linearised
+//!   near the solution, not at an estimate that merely matches the noise).
 //! - Sliding: the samples leaving the window are marginalised into the arrival cost at the
 //!   pass's linearisation, carried to the new start state by the sensitivity (a change of
 //!   variables: the model has no process noise), kept affine in the barycentric parameters
@@ -83,6 +85,14 @@ pub const FLOOR_LOG_SIGMA: f64 = 1.0e3;
 pub const MAX_LOG_STEP: f64 = 0.5;
 /// chi^2 / N below this: the model matches the data (the fit has converged).
 pub const HEALTH_OK: f64 = 2.0;
+/// The window starts to slide (its first samples marginalised into the arrival cost) only once
+/// every unknown's 1-sigma in its coordinate (ln m, ln izz: relative; a CoM offset: m) is below
+/// this, or at [`BOOT_SAMPLES`] (with lambda 1; with forgetting as soon as the fit converges, the
+/// arrival cost fading): with lambda 1 the arrival cost keeps its linearisation for good, and one
+/// taken at an estimate still 10-25 % off on a weakly determined parameter (link1.izz
+/// 2-7 s into `noise_md_10_unknowns`) held that parameter 10-30 of its sigmas off for the rest
+/// of the run (RMS 11x the bound at 60 s); within 2 % the linearisation is good.
+pub const SLIDE_LOG_SIGMA: f64 = 0.02;
 /// chi^2 / N above this after convergence (two passes running): the model stopped matching.
 pub const HEALTH_BAD: f64 = 4.0;
 /// chi^2 / N above this and growing before convergence: the bootstrap diverges; it restarts
@@ -141,6 +151,9 @@ pub struct TrajectoryEstimator {
     cov: SlotMatrix,
     health: Option<f64>,
     converged: bool,
+    /// every unknown's coordinate sigma has been below [`SLIDE_LOG_SIGMA`] since the last
+    /// start: the window may slide at [`WINDOW_SAMPLES`]
+    precise: bool,
     bad_passes: usize,
     passes: u64,
     restarts: u64,
@@ -200,6 +213,7 @@ impl TrajectoryEstimator {
             cov: SlotMatrix::zeros(),
             health: None,
             converged: false,
+            precise: false,
             bad_passes: 0,
             passes: 0,
             restarts: 0,
@@ -277,6 +291,7 @@ impl TrajectoryEstimator {
         self.active = false;
         self.fresh = true;
         self.converged = false;
+        self.precise = false;
         self.bad_passes = 0;
         self.health = None;
         self.sigmas = [f64::INFINITY; MAX_PARAMS];
@@ -369,6 +384,7 @@ impl TrajectoryEstimator {
         self.window.truncate(keep);
         self.active = false;
         self.converged = false;
+        self.precise = false;
         self.bad_passes = 0;
         self.fresh = true;
         self.restarts += 1;
@@ -480,7 +496,7 @@ impl TrajectoryEstimator {
 
     fn begin_pass(&mut self) {
         let len = self.window.len().min(BOOT_SAMPLES);
-        let target = if self.converged {
+        let target = if self.converged && self.precise {
             WINDOW_SAMPLES
         } else {
             BOOT_SAMPLES
@@ -614,12 +630,15 @@ impl TrajectoryEstimator {
         if health < HEALTH_OK && shrink == 1.0 && self.pass_len >= WINDOW_SAMPLES {
             self.converged = true;
             self.bad_passes = 0;
-        } else if self.converged && health > HEALTH_BAD {
+        } else if self.converged && (self.precise || self.pass_drop > 0) && health > HEALTH_BAD {
+            // (not while the window still grows towards precision: it has marginalised nothing
+            // a restart could discard)
             self.bad_passes += 1;
             if self.bad_passes >= 2 {
                 // the model stopped matching the data: start the fit over from the current
                 // estimates, the window's information only
                 self.converged = false;
+                self.precise = false;
                 self.bad_passes = 0;
                 self.x_start = measured_state(&self.window[0]);
                 self.reset_arrival();
@@ -640,6 +659,10 @@ impl TrajectoryEstimator {
         let (nx, p) = (self.model.nx(), self.model.p());
         let (mut cov_z, mut jacobian) = (SlotMatrix::zeros(), SlotMatrix::zeros());
         if self.pass.info.trailing_covariance(nx, &mut cov_z) {
+            let widest = (0..p).fold(0.0f64, |w, j| w.max(cov_z[(j, j)]));
+            // with forgetting the arrival cost fades, an early linearisation with it: slide
+            // as soon as converged (a fuel burn is tracked by the 3 s window)
+            self.precise |= self.forgetting < 1.0 || widest.sqrt() < SLIDE_LOG_SIGMA;
             let chart = self.model.chart();
             chart.covariance(&self.theta, &cov_z, &mut jacobian, &mut self.cov);
             for j in 0..p {
