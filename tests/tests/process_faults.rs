@@ -5,8 +5,8 @@
 //! of three SIGKILLed processes cleaned before the next run under the same prefix, a resumed
 //! estimator whose source cannot resend, and messages older than the maximum age.
 
-use robot_ipc::{create_node, IpcSettings, Qos, Receiver};
-use shared_types::messages::{ProcessKind, Resolver, Sensor};
+use robot_ipc::{Qos, Receiver};
+use shared_types::messages::{Resolver, Sensor};
 use shared_types::services as names;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
