@@ -19,40 +19,19 @@ use estimator_core::spatial::output_error::{
     difference, fit, measured_state, retract, SpatialOutputModel, SpatialPass, SPATIAL_MAX_ERR,
 };
 use estimator_core::spatial::SpatialGeometry;
-use sensor_sim::spatial::{SpatialScenario, SpatialSimulator};
+use sensor_sim::spatial::SpatialScenario;
 use shared_types::spatial::{SpatialModelFile, SpatialParamId, SpatialSample};
-use shared_types::NoiseConfig;
-use std::path::Path;
 
-/// The paper's resolver / tachometer / accelerometer levels, the attitude as the resolvers.
-const NOISE: NoiseConfig = NoiseConfig {
-    q: 1.745e-4,
-    dq: 5.236e-5,
-    ddq: 1.0e-4,
-    attitude: Some(1.745e-4),
-};
-
-fn scenario() -> SpatialScenario {
-    let path = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../deploy/scenarios/spatial/small.toml"
-    );
-    SpatialScenario::load(Path::new(path)).unwrap()
-}
-
-/// The noise-free samples and the true reported parameters at each.
-fn simulated(sc: &SpatialScenario) -> (Vec<SpatialSample>, Vec<Vec<f64>>) {
-    SpatialSimulator::new(sc)
-        .map(|o| (o.sample, o.params))
-        .unzip()
-}
+#[path = "spatial_common/mod.rs"]
+mod spatial_common;
+use spatial_common::{simulated, small_scenario, PAPER_NOISE};
 
 /// The model file of the bound: the true robot, the scenario's unknowns, the noise, and the
 /// post-capture truth (end link + payload) as the post-capture values.
 fn truth_model(sc: &SpatialScenario, end_params: &[f64]) -> SpatialModelFile {
     let mut m = sc.prior_model.clone();
     m.robot = sc.robot.clone();
-    m.estimator.noise = Some(NOISE);
+    m.estimator.noise = Some(PAPER_NOISE);
     if let Some(pc) = &mut m.estimator.post_capture {
         pc.initial = pc
             .estimate
@@ -117,13 +96,13 @@ fn retraction_and_difference_are_inverse() {
 
 #[test]
 fn sensitivities_match_differences_of_whole_trajectories() {
-    let sc = scenario();
+    let sc = small_scenario();
     let (all, params) = simulated(&sc);
     let samples = &all[..101];
     let reported = &params[0];
     let unknown = sc.prior_model.estimator.estimate.clone();
     let geometry = SpatialGeometry::new(&sc.robot);
-    let mut m = SpatialOutputModel::new(&geometry, &unknown, reported, &NOISE);
+    let mut m = SpatialOutputModel::new(&geometry, &unknown, reported, &PAPER_NOISE);
     let (n, nx, nz) = (m.n_links(), m.nx(), m.nz());
     let x0 = measured_state(&samples[0]);
     let mut pass = SpatialPass::new(&m);
@@ -165,7 +144,7 @@ fn sensitivities_match_differences_of_whole_trajectories() {
     assert!(worst < 1e-4, "worst relative sensitivity error {worst:.2e}");
 }
 
-/// Noisy measurements of the model's own trajectory from `x0` (noise: `NOISE`).
+/// Noisy measurements of the model's own trajectory from `x0` (noise: `PAPER_NOISE`).
 fn noisy_log(
     m: &mut SpatialOutputModel,
     truth: &[SpatialStateVec],
@@ -187,7 +166,7 @@ fn noisy_log(
         noisy.q[..nc].copy_from_slice(&y[..nc]);
         noisy.dq[..nd].copy_from_slice(&y[nc..nc + nd]);
         for i in 0..nd {
-            noisy.ddq[i] = udot[i] + rng.next() * NOISE.ddq;
+            noisy.ddq[i] = udot[i] + rng.next() * PAPER_NOISE.ddq;
         }
         noisy.gripper = false;
         out.push(noisy);
@@ -198,13 +177,13 @@ fn noisy_log(
 #[test]
 fn ml_fit_over_noise_draws_reaches_the_bound() {
     const DRAWS: u64 = 30;
-    let sc = scenario();
+    let sc = small_scenario();
     let (all, params) = simulated(&sc);
     let template = &all[..151];
     let reported = params[0].clone();
     let unknown: Vec<SpatialParamId> = sc.prior_model.estimator.estimate.clone();
     let geometry = SpatialGeometry::new(&sc.robot);
-    let mut m = SpatialOutputModel::new(&geometry, &unknown, &reported, &NOISE);
+    let mut m = SpatialOutputModel::new(&geometry, &unknown, &reported, &PAPER_NOISE);
     let x0 = measured_state(&template[0]);
     let truth = m.simulate(&x0, template, &reported).unwrap();
     // the bound on the noise-free log of the same trajectory
@@ -273,7 +252,7 @@ fn ml_fit_over_noise_draws_reaches_the_bound() {
 
 #[test]
 fn bound_of_the_small_scenario_at_the_papers_noise() {
-    let sc = scenario();
+    let sc = small_scenario();
     let (samples, params) = simulated(&sc);
     let model = truth_model(&sc, params.last().unwrap());
     let table = crb::bound(&model, &samples, 1.0).unwrap();
@@ -303,7 +282,7 @@ fn bound_of_the_small_scenario_at_the_papers_noise() {
 #[test]
 fn bound_refuses_what_it_cannot_compute() {
     use estimator_core::crb::CrbError;
-    let sc = scenario();
+    let sc = small_scenario();
     let (samples, params) = simulated(&sc);
     let mut model = truth_model(&sc, params.last().unwrap());
     assert_eq!(crb::bound(&model, &[], 1.0).unwrap_err(), CrbError::Empty);

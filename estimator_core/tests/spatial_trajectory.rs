@@ -22,11 +22,11 @@ use estimator_core::spatial::dynamics::SpatialStateVec;
 use estimator_core::spatial::output_error::{retract, SpatialOutputModel, SPATIAL_MAX_ERR};
 use estimator_core::spatial::trajectory::{Chart, ParamMatrix};
 use estimator_core::spatial::{SpatialEstimator, SpatialGeometry};
-use sensor_sim::spatial::{SpatialScenario, SpatialSimulator};
+use sensor_sim::spatial::SpatialScenario;
 use shared_types::spatial::{
     SpatialModelFile, SpatialParam, SpatialParamId, SpatialSample, SPATIAL_MAX_PARAMS,
 };
-use shared_types::{EstimationMethod, NoiseConfig};
+use shared_types::EstimationMethod;
 use std::cell::Cell;
 use std::path::Path;
 
@@ -34,32 +34,14 @@ use std::path::Path;
 mod counting_alloc;
 use counting_alloc::{ALLOCATIONS, COUNTING};
 
-/// The paper's resolver / tachometer / accelerometer levels, the attitude as the resolvers.
-const NOISE: NoiseConfig = NoiseConfig {
-    q: 1.745e-4,
-    dq: 5.236e-5,
-    ddq: 1.0e-4,
-    attitude: Some(1.745e-4),
-};
-
-fn scenario() -> SpatialScenario {
-    let path = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../deploy/scenarios/spatial/small.toml"
-    );
-    SpatialScenario::load(Path::new(path)).unwrap()
-}
-
-fn simulated(sc: &SpatialScenario) -> (Vec<SpatialSample>, Vec<Vec<f64>>) {
-    SpatialSimulator::new(sc)
-        .map(|o| (o.sample, o.params))
-        .unzip()
-}
+#[path = "spatial_common/mod.rs"]
+mod spatial_common;
+use spatial_common::{simulated, small_scenario, PAPER_NOISE};
 
 fn trajectory_model(sc: &SpatialScenario) -> SpatialModelFile {
     let mut m = sc.prior_model.clone();
     m.estimator.method = EstimationMethod::Trajectory;
-    m.estimator.noise = Some(NOISE);
+    m.estimator.noise = Some(PAPER_NOISE);
     m
 }
 
@@ -83,7 +65,7 @@ impl Normal {
 
 /// The log of the estimator's own model along the template's forces: the pre-capture truth
 /// up to the template's capture sample, from there (the same state) the post-capture truth;
-/// with `rng` every channel noisy at `NOISE`.
+/// with `rng` every channel noisy at `PAPER_NOISE`.
 fn model_log(
     sc: &SpatialScenario,
     template: &[SpatialSample],
@@ -91,7 +73,7 @@ fn model_log(
     mut rng: Option<&mut Normal>,
 ) -> Vec<SpatialSample> {
     let geometry = SpatialGeometry::new(&sc.robot);
-    let mut m = SpatialOutputModel::new(&geometry, &[], &params[0], &NOISE);
+    let mut m = SpatialOutputModel::new(&geometry, &[], &params[0], &PAPER_NOISE);
     let (n, nd, nc) = (m.n_links(), m.n_dof(), 7 + m.n_links());
     let capture = template.iter().position(|s| s.gripper);
     let mut x: SpatialStateVec =
@@ -113,7 +95,7 @@ fn model_log(
             }
             y = retract(&x, &dx, n);
             for v in udot.iter_mut().take(nd) {
-                *v += rng.next() * NOISE.ddq;
+                *v += rng.next() * PAPER_NOISE.ddq;
             }
         }
         sample.q[..nc].copy_from_slice(&y[..nc]);
@@ -213,7 +195,7 @@ fn the_chart_round_trips_its_jacobian_matches_differences_and_every_point_is_phy
 
 #[test]
 fn noise_free_model_log_through_the_capture_ends_exact() {
-    let sc = scenario();
+    let sc = small_scenario();
     let (template, params) = simulated(&sc);
     let log = model_log(&sc, &template, &params, None);
     let capture = log.iter().position(|s| s.gripper).unwrap();
@@ -255,7 +237,7 @@ fn noise_free_model_log_through_the_capture_ends_exact() {
 
 #[test]
 fn simulator_log_error_against_the_own_sigma() {
-    let sc = scenario();
+    let sc = small_scenario();
     let (samples, params) = simulated(&sc);
     let mut est = SpatialEstimator::new(&trajectory_model(&sc)).unwrap();
     for s in &samples {
@@ -285,7 +267,7 @@ fn simulator_log_error_against_the_own_sigma() {
 fn noisy_model_log_reaches_the_bound_with_honest_sigmas() {
     const DRAWS: u64 = 10;
     const SAMPLES: usize = 400;
-    let sc = scenario();
+    let sc = small_scenario();
     let (all, params) = simulated(&sc);
     // the pre-capture robot all along (the simulator's forces, no capture)
     let template: Vec<SpatialSample> = all[..SAMPLES]
@@ -300,7 +282,7 @@ fn noisy_model_log_reaches_the_bound_with_honest_sigmas() {
     let clean = model_log(&sc, template, &params, None);
     let mut truth_model = sc.prior_model.clone();
     truth_model.robot = sc.robot.clone();
-    truth_model.estimator.noise = Some(NOISE);
+    truth_model.estimator.noise = Some(PAPER_NOISE);
     truth_model.estimator.post_capture = None;
     let table = crb::bound(&truth_model, &clean, 100.0).unwrap();
     let bound = &table.rows.last().unwrap().output_error;
@@ -351,7 +333,7 @@ fn noisy_model_log_reaches_the_bound_with_honest_sigmas() {
 
 #[test]
 fn the_trajectory_tick_allocates_nothing_through_the_capture() {
-    let sc = scenario();
+    let sc = small_scenario();
     let (samples, _) = simulated(&sc);
     let mut est = SpatialEstimator::new(&trajectory_model(&sc)).unwrap();
     let mut poisoned = samples[10];
@@ -375,7 +357,7 @@ fn the_trajectory_tick_allocates_nothing_through_the_capture() {
 
 #[test]
 fn trajectory_without_noise_is_refused_as_for_planar_models() {
-    let sc = scenario();
+    let sc = small_scenario();
     let mut m = sc.prior_model.clone();
     m.estimator.method = EstimationMethod::Trajectory;
     let text = m.to_toml();
@@ -387,7 +369,7 @@ fn trajectory_without_noise_is_refused_as_for_planar_models() {
         err.contains("estimator.method = \"trajectory\" needs [estimator.noise]"),
         "{err}"
     );
-    m.estimator.noise = Some(NOISE);
+    m.estimator.noise = Some(PAPER_NOISE);
     let back = SpatialModelFile::parse(&m.to_toml(), Path::new("m.toml")).unwrap();
     assert_eq!(back.estimator.method, EstimationMethod::Trajectory);
 }

@@ -2,7 +2,34 @@
 
 #![allow(dead_code)]
 
+use sensor_sim::spatial::{SpatialScenario, SpatialSimulator};
 use shared_types::spatial::{SpatialBody, SpatialRobot, SpatialSample};
+use shared_types::NoiseConfig;
+use std::path::Path;
+
+/// The paper's resolver / tachometer / accelerometer levels, the attitude as the resolvers.
+pub const PAPER_NOISE: NoiseConfig = NoiseConfig {
+    q: 1.745e-4,
+    dq: 5.236e-5,
+    ddq: 1.0e-4,
+    attitude: Some(1.745e-4),
+};
+
+/// `deploy/scenarios/spatial/small.toml`.
+pub fn small_scenario() -> SpatialScenario {
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../deploy/scenarios/spatial/small.toml"
+    );
+    SpatialScenario::load(Path::new(path)).unwrap()
+}
+
+/// The noise-free samples and the true reported parameters at each.
+pub fn simulated(sc: &SpatialScenario) -> (Vec<SpatialSample>, Vec<Vec<f64>>) {
+    SpatialSimulator::new(sc)
+        .map(|o| (o.sample, o.params))
+        .unzip()
+}
 
 pub struct Rng(pub u64);
 
