@@ -36,31 +36,13 @@ use counting_alloc::{ALLOCATIONS, COUNTING};
 
 #[path = "spatial_common/mod.rs"]
 mod spatial_common;
-use spatial_common::{simulated, small_scenario, PAPER_NOISE};
+use spatial_common::{simulated, small_scenario, Normal, PAPER_NOISE};
 
 fn trajectory_model(sc: &SpatialScenario) -> SpatialModelFile {
     let mut m = sc.prior_model.clone();
     m.estimator.method = EstimationMethod::Trajectory;
     m.estimator.noise = Some(PAPER_NOISE);
     m
-}
-
-/// A seeded standard normal (splitmix64 and Box-Muller).
-struct Normal(u64);
-
-impl Normal {
-    fn uniform(&mut self) -> f64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^= z >> 31;
-        ((z >> 11) as f64 + 0.5) / (1u64 << 53) as f64
-    }
-    fn next(&mut self) -> f64 {
-        let (a, b) = (self.uniform(), self.uniform());
-        (-2.0 * a.ln()).sqrt() * (std::f64::consts::TAU * b).cos()
-    }
 }
 
 /// The log of the estimator's own model along the template's forces: the pre-capture truth

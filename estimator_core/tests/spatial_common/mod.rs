@@ -15,6 +15,24 @@ pub const PAPER_NOISE: NoiseConfig = NoiseConfig {
     attitude: Some(1.745e-4),
 };
 
+/// A seeded standard normal (splitmix64 and Box-Muller).
+pub struct Normal(pub u64);
+
+impl Normal {
+    pub fn uniform(&mut self) -> f64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^= z >> 31;
+        ((z >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+    }
+    pub fn next(&mut self) -> f64 {
+        let (a, b) = (self.uniform(), self.uniform());
+        (-2.0 * a.ln()).sqrt() * (std::f64::consts::TAU * b).cos()
+    }
+}
+
 /// `deploy/scenarios/spatial/small.toml`.
 pub fn small_scenario() -> SpatialScenario {
     let path = concat!(
