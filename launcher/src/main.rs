@@ -103,9 +103,9 @@ struct Cli {
     /// default: the estimator's, 50)
     #[arg(long, value_name = "TICKS", value_parser = clap::value_parser!(u64).range(1..))]
     checkpoint_every: Option<u64>,
-    /// restart a failed or killed estimator (resuming from its checkpoint) at most this often
-    /// (at most 3: each instance writes its outputs in one of the rings' generations; a
-    /// spatial estimator, without a checkpoint yet, is not restarted)
+    /// restart a failed or killed estimator (planar or spatial, resuming from its checkpoint)
+    /// at most this often (at most 3: each instance writes its outputs in one of the rings'
+    /// generations)
     #[arg(long, default_value_t = MAX_ESTIMATOR_RESTARTS,
           value_parser = clap::value_parser!(u32).range(0..=i64::from(MAX_ESTIMATOR_RESTARTS)))]
     max_restarts: u32,
@@ -275,11 +275,9 @@ fn plan(cli: &Cli, checked: &Checked, out: &Path) -> Plan {
         out.join("model.toml").into(),
         os("--period-us"),
         checked.period_us().to_string().into(),
+        os("--checkpoint"),
+        out.join("estimator.ckpt").into(),
     ];
-    // the spatial estimator has no checkpoint yet (and so is not restarted)
-    if !checked.model.is_spatial() {
-        estimator.extend([os("--checkpoint"), out.join("estimator.ckpt").into()]);
-    }
     if let Some(n) = cli.checkpoint_every {
         estimator.extend([os("--checkpoint-every"), n.to_string().into()]);
     }
@@ -324,12 +322,6 @@ fn launch(cli: Cli) -> Result<(), LaunchError> {
         (None, Some(r)) => source::replay(r, cli.model.as_deref())?,
         (None, None) => unreachable!("clap requires one of --scenario / --replay"),
     };
-    if checked.model.is_spatial() && cli.checkpoint_every.is_some() {
-        return Err(LaunchError::Failed(format!(
-            "--checkpoint-every: the spatial estimator has no checkpoint yet (model {})",
-            checked.model_origin.display()
-        )));
-    }
     for name in PROCESSES {
         if !bin_dir.join(name).is_file() {
             return Err(LaunchError::MissingBinary { name, dir: bin_dir });
@@ -524,7 +516,6 @@ impl Run<'_> {
                     Ok(Some(s))
                         if !s.success()
                             && p.name == "estimator"
-                            && !self.checked.model.is_spatial()
                             && (self.record.estimator_restart_ms.len() as u32)
                                 < self.cli.max_restarts
                             && !robot_ipc::signals::termination_requested() =>
@@ -768,6 +759,25 @@ mod tests {
         );
         assert_eq!(s(&plan.monitor), "--output-dir /r --plain");
         assert!(!s(&plan.sensor_sim).contains("--rt-priority"));
+    }
+
+    /// A spatial estimator checkpoints like a planar one (and so can be restarted): the plan
+    /// gives it the run's checkpoint file and `--checkpoint-every`.
+    #[test]
+    fn a_spatial_estimator_gets_the_checkpoint_options() {
+        let sc =
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("../deploy/scenarios/spatial/small.toml");
+        let checked = source::scenario(&sc, None).unwrap();
+        assert!(checked.model.is_spatial());
+        let cli =
+            Cli::try_parse_from(["deploy/run", "--scenario", "x", "--checkpoint-every", "20"])
+                .unwrap();
+        let plan = plan(&cli, &checked, Path::new("/r"));
+        assert!(
+            s(&plan.estimator).contains("--checkpoint /r/estimator.ckpt --checkpoint-every 20"),
+            "{}",
+            s(&plan.estimator)
+        );
     }
 
     /// The real-time options reach every process, each its own CPU.

@@ -258,8 +258,7 @@ impl SamplePublisher {
             ),
             monitor_dropped: false,
             prev_tachometer: None,
-            // a spatial estimator has no checkpoint to resume from: nothing to resend
-            resend: crate::resend::ResendBuffer::new(if spatial { 0 } else { n_links }),
+            resend: crate::resend::ResendBuffer::new(),
             opts,
             _node: node,
         })
@@ -435,7 +434,6 @@ impl SamplePublisher {
             m
         });
         self.send_tick(tick, sample.t, f, truth.as_ref())?;
-        self.resend.keep(tick, sample);
         if let (Some(SamplesLog::Planar(log)), Some(path)) = (&mut self.log, &self.opts.samples_out)
         {
             log.write(sample).map_err(|source| PublishError::Write {
@@ -473,6 +471,7 @@ impl SamplePublisher {
 
     /// The messages of one tick: truth first (it is in the monitor's queue before the
     /// estimate of this tick can be), the sensors (faults applied), the tick-complete event.
+    /// The clean messages are kept for a resend ([`crate::resend`]).
     fn send_tick(
         &mut self,
         tick: u64,
@@ -480,6 +479,7 @@ impl SamplePublisher {
         mut f: messages::SensorFrame,
         truth: Option<&messages::Truth>,
     ) -> Result<(), PublishError> {
+        self.resend.keep(tick, t, &f);
         self.opts.faults.apply(tick, &mut f);
         if let Some(m) = truth {
             self.truth.send(tick, t, m)?;
@@ -521,14 +521,15 @@ impl SamplePublisher {
         self.actuator.update_connections()?;
         // acknowledgements now come from the new instance
         self.acker.est = from.checked_sub(1);
-        let (mut sent, mut gone) = (0u64, 0u64);
-        for tick in from..=last {
-            let Some(sample) = self.resend.get(tick).copied() else {
+        let range = crate::resend::ResendBuffer::range(from, last);
+        let (mut sent, mut gone) = (0u64, range.gone());
+        for tick in range.ticks() {
+            let Some(r) = self.resend.get(tick).copied() else {
+                // never published (a realtime tick skipped) or overwritten
                 gone += 1;
                 continue;
             };
-            let f = messages::split_sample(&sample);
-            self.send_sensors(tick, sample.t, &f)?;
+            self.send_sensors(tick, r.t, &r.frame)?;
             self.tick_done.complete()?;
             sent += 1;
             // never more than the window ahead of the resumed estimator (its buffers hold
