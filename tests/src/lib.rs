@@ -9,6 +9,11 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output};
 use std::time::{Duration, Instant};
 
+/// The cap of every wait on a condition or a process in these tests: generous (a loaded 2-core
+/// machine running debug binaries must never reach it), so only a hang fails a test, with a
+/// message naming what never happened.
+pub const WAIT_CAP: Duration = Duration::from_secs(300);
+
 /// The workspace root.
 pub fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -288,19 +293,19 @@ pub fn status_reader(
         &node,
         shared_types::services::ESTIMATOR_STATUS_SERVICE,
         1,
-        Duration::from_secs(20),
+        WAIT_CAP,
     )
     .unwrap();
     (node, r)
 }
 
-/// The latest estimator status once it satisfies `f` (polled, at most 20 s).
+/// The latest estimator status once it satisfies `f` (polled, at most [`WAIT_CAP`]).
 pub fn wait_status(
     r: &mut robot_ipc::RingReader<shared_types::messages::Status>,
     what: &str,
     f: impl Fn(&shared_types::messages::Status) -> bool,
 ) -> shared_types::messages::Status {
-    let until = Instant::now() + Duration::from_secs(20);
+    let until = Instant::now() + WAIT_CAP;
     let mut last = None;
     loop {
         if let Some((_, s)) = r.latest() {
@@ -311,7 +316,7 @@ pub fn wait_status(
         }
         assert!(
             Instant::now() < until,
-            "status never showed {what}: {last:?}"
+            "status never showed {what} within {WAIT_CAP:?}: {last:?}"
         );
         std::thread::sleep(Duration::from_millis(10));
     }

@@ -75,7 +75,7 @@ fn a_killed_spatial_estimator_resumes_from_its_checkpoint_to_the_uninterrupted_e
             (&mut second_est, "estimator 2"),
             (&mut monitor, "monitor"),
         ],
-        Duration::from_secs(120),
+        system_tests::WAIT_CAP,
     );
     let elog = read(&dir.join("estimator2.log"));
     assert!(
@@ -158,7 +158,7 @@ fn a_corrupted_checkpoint_is_moved_aside_counted_and_the_estimator_starts_from_t
             (&mut est, "estimator"),
             (&mut monitor, "monitor"),
         ],
-        Duration::from_secs(120),
+        system_tests::WAIT_CAP,
     );
     let elog = read(&dir.join("estimator.log"));
     let moved = dir.join("estimator.ckpt.corrupt-2");

@@ -45,7 +45,7 @@ fn run(tag: &str, mode: &str) -> (String, String, String) {
             (&mut estimator, "estimator"),
             (&mut monitor, "ground_monitor"),
         ],
-        Duration::from_secs(60),
+        system_tests::WAIT_CAP,
     );
     (
         read(&dir.join("estimator.log")),

@@ -45,7 +45,7 @@ fn lockstep_replay(dir: &Path, tag: &str, model: &Path, samples: &Path, sim_args
             (&mut estimator, "estimator"),
             (&mut monitor, "ground_monitor"),
         ],
-        Duration::from_secs(120),
+        system_tests::WAIT_CAP,
     );
 }
 

@@ -93,7 +93,7 @@ fn two_runs_of_one_scenario_started_together_get_a_directory_each() {
         })
         .collect();
     for (i, c) in children.iter_mut().enumerate() {
-        let s = wait_for(c, "launcher", Duration::from_secs(120));
+        let s = wait_for(c, "launcher", system_tests::WAIT_CAP);
         let err = read(&dir.join(format!("launcher{i}.err")));
         assert!(s.success(), "launcher {i}: {s}\n{err}");
     }
@@ -361,7 +361,7 @@ fn start_realtime(dir: &Path, cmd: &mut Command) -> Child {
         .args(["--mode", "realtime"])
         .spawn()
         .unwrap();
-    wait_for_text(&console, "tick ", Duration::from_secs(60));
+    wait_for_text(&console, "tick ", system_tests::WAIT_CAP);
     child
 }
 
@@ -374,7 +374,7 @@ fn sighup_to_the_launcher_stops_the_run_cleanly_and_leaves_nothing() {
     let console = std::fs::File::create(dir.join("console")).unwrap();
     let mut child = start_realtime(&dir, launcher(&p).stdout(console).stderr(Stdio::null()));
     signal(&child, libc::SIGHUP);
-    let s = wait_for(&mut child, "launcher after SIGHUP", Duration::from_secs(30));
+    let s = wait_for(&mut child, "launcher after SIGHUP", system_tests::WAIT_CAP);
     assert_eq!(s.code(), Some(129), "{s}");
     let out = dir.join("run");
     let r = record(&out);
@@ -459,7 +459,7 @@ fn closing_the_terminal_stops_the_run_cleanly_and_leaves_nothing() {
     let mut master = master;
     let mut seen = Vec::new();
     let mut buf = [0u8; 4096];
-    let until = Instant::now() + Duration::from_secs(60);
+    let until = Instant::now() + system_tests::WAIT_CAP;
     while !String::from_utf8_lossy(&seen).contains("tick ") {
         assert!(Instant::now() < until, "no estimates on the terminal");
         match master.read(&mut buf) {
@@ -478,7 +478,7 @@ fn closing_the_terminal_stops_the_run_cleanly_and_leaves_nothing() {
     let s = wait_for(
         &mut child,
         "launcher after the hangup",
-        Duration::from_secs(30),
+        system_tests::WAIT_CAP,
     );
     assert_eq!(s.code(), Some(129), "{s}");
     let out = dir.join("run");

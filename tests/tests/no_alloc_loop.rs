@@ -112,7 +112,7 @@ fn monitor(
         // connect a little before the loop waits for it, so it usually need not
         wait_until(connect_tick(k) - 100);
         let node = create_node(&cfg, ProcessKind::GroundMonitor).unwrap();
-        let open = Duration::from_secs(10);
+        let open = system_tests::WAIT_CAP;
         let mut est = RingReader::<Estimates>::open(
             &node,
             names::ESTIMATES_SERVICE,
@@ -206,7 +206,7 @@ fn run_counted(tag: &str, seconds: f64, mode: Mode, rate_hz: f64) -> Counted {
             overrun_policy: OverrunPolicy::CatchUp,
             ack_monitor: false,
             samples_out: None,
-            startup_timeout: Duration::from_secs(30),
+            startup_timeout: system_tests::WAIT_CAP,
             // one tick in 100 carries a poisoned value: refusing it must not allocate either
             faults: FaultPlan {
                 poison_every: Some(100),
@@ -369,7 +369,7 @@ fn spatial_estimator_loop_allocates_nothing_through_iceoryx2() {
             overrun_policy: OverrunPolicy::CatchUp,
             ack_monitor: false,
             samples_out: None,
-            startup_timeout: Duration::from_secs(30),
+            startup_timeout: system_tests::WAIT_CAP,
             faults: FaultPlan {
                 poison_every: Some(100),
                 repeat_every: Some(250),

@@ -27,9 +27,9 @@ fn simulated(dir: &Path, seconds: f64) -> (PathBuf, PathBuf) {
     (sim.join("model.toml"), sim.join("samples.csv"))
 }
 
-/// Pid of the launcher's child process named `name` (from /proc), waiting up to 60 s.
+/// Pid of the launcher's child process named `name` (from /proc), waiting up to `WAIT_CAP`.
 fn child_pid(parent: u32, name: &str) -> i32 {
-    let until = Instant::now() + Duration::from_secs(60);
+    let until = Instant::now() + system_tests::WAIT_CAP;
     loop {
         let children = std::fs::read_dir(format!("/proc/{parent}/task"))
             .into_iter()
@@ -53,10 +53,16 @@ fn child_pid(parent: u32, name: &str) -> i32 {
 }
 
 fn launcher(out: &Path, p: &str, sc: &Path, mode: &str) -> Child {
+    launcher_with(out, p, sc, mode, &[])
+}
+
+fn launcher_with(out: &Path, p: &str, sc: &Path, mode: &str, extra: &[&str]) -> Child {
     Command::new(bin("launcher"))
         .arg("--out")
         .arg(out)
-        .args(["--iox-prefix", p, "--plain", "--mode", mode, "--scenario"])
+        .args(["--iox-prefix", p, "--plain", "--mode", mode])
+        .args(extra)
+        .arg("--scenario")
         .arg(sc)
         .stdin(Stdio::null())
         .stdout(Stdio::null())
@@ -68,7 +74,7 @@ fn launcher(out: &Path, p: &str, sc: &Path, mode: &str) -> Child {
 /// Kills the estimator once it has written `ckpt` and `extra` more has passed.
 fn kill_estimator_after_checkpoint(launcher: &Child, ckpt: &Path, extra: Duration) {
     let pid = child_pid(launcher.id(), "estimator");
-    let until = Instant::now() + Duration::from_secs(60);
+    let until = Instant::now() + system_tests::WAIT_CAP;
     while !ckpt.is_file() {
         assert!(Instant::now() < until, "no checkpoint written");
         std::thread::sleep(Duration::from_millis(5));
@@ -85,7 +91,7 @@ fn restarted_run(tag: &str, mode: &str, duration: f64, extra: Duration) -> (Path
     let p = prefix(tag);
     let mut l = launcher(&out, &p, &sc, mode);
     kill_estimator_after_checkpoint(&l, &out.join("estimator.ckpt"), extra);
-    let s = wait_for(&mut l, "launcher", Duration::from_secs(300));
+    let s = wait_for(&mut l, "launcher", system_tests::WAIT_CAP);
     let mut err = String::new();
     use std::io::Read;
     l.stderr.take().unwrap().read_to_string(&mut err).unwrap();
@@ -145,6 +151,96 @@ fn a_killed_estimator_is_restarted_in_realtime_and_the_gap_is_listed() {
     }
 }
 
+/// The number after `before` in `text` (up to the next character that is not a digit).
+fn number_after(text: &str, before: &str) -> u64 {
+    text.split(before)
+        .nth(1)
+        .map(|r| {
+            r.chars()
+                .take_while(char::is_ascii_digit)
+                .collect::<String>()
+        })
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no number after {before:?} in:\n{text}"))
+}
+
+/// A spatial run (the small spatial scenario stretched to 60 s: 6 001 ticks, capture at 4 s,
+/// RLS) in lockstep under the launcher, checkpointing every 50 ticks; the estimator SIGKILLed
+/// after its first checkpoint. The launcher restarts it, it resumes from its checkpoint of
+/// tick C, the simulator sends ticks C+1 ..= its last published again (all still retained),
+/// and the run ends with estimates byte-identical to `estimator offline` on the whole log (the
+/// uninterrupted run): the resumed instance processed exactly the ticks after C, none lost,
+/// none twice.
+#[test]
+fn a_killed_spatial_estimator_is_restarted_and_resumes_losslessly_in_lockstep() {
+    let dir = scratch("rs_sp");
+    let text = read(&system_tests::scenario("spatial/small"));
+    assert!(text.contains("duration = 8.0"), "{text}");
+    let sc = dir.join("small_60s.toml");
+    std::fs::write(&sc, text.replace("duration = 8.0", "duration = 60.0")).unwrap();
+    let out = dir.join("run");
+    let p = prefix("rs_sp");
+    let mut l = launcher_with(
+        &out,
+        &p,
+        &sc,
+        "lockstep",
+        &["--no-figures", "--checkpoint-every", "50"],
+    );
+    kill_estimator_after_checkpoint(&l, &out.join("estimator.ckpt"), Duration::from_millis(200));
+    let s = wait_for(&mut l, "launcher", Duration::from_secs(1800));
+    let mut err = String::new();
+    use std::io::Read;
+    l.stderr.take().unwrap().read_to_string(&mut err).unwrap();
+    assert!(s.success(), "launcher: {s}\n{err}");
+    let launch = read(&out.join("launch.toml"));
+    assert!(launch.contains("estimator_restarts = 1"), "{launch}");
+    assert!(launch.contains("services_left = []"), "{launch}");
+
+    let elog = read(&out.join("estimator.log"));
+    let c = number_after(&elog, "resumed from checkpoint at tick ");
+    assert!((c + 1) % 50 == 0 && c < 6000, "checkpoint tick {c}\n{elog}");
+    // the second instance's end line (the log is appended): the ticks after C, each once
+    let end = elog
+        .rsplit("estimator: ")
+        .find(|l| l.contains(" ticks processed, "))
+        .unwrap_or_else(|| panic!("no end line:\n{elog}"));
+    assert!(
+        end.starts_with(&format!("{} ticks processed, 0 incomplete, ", 6000 - c)),
+        "{end}"
+    );
+    assert!(end.contains(" 0 gaps, 0 invalid"), "{end}");
+    // the simulator's resend: from C + 1, everything still retained
+    let slog = read(&out.join("sensor_sim.log"));
+    let resend = format!(
+        "estimator restarted, resumed after tick {c}: sent ticks {}..=",
+        c + 1
+    );
+    let last = number_after(&slog, &resend);
+    assert!(
+        slog.contains(&format!(
+            "{resend}{last} again ({} sent, 0 no longer retained)",
+            last - c
+        )),
+        "{slog}"
+    );
+
+    let off = offline(
+        &out.join("model.toml"),
+        &out.join("samples.csv"),
+        &out.join("offline.csv"),
+    );
+    let live = read(&out.join("estimates.csv"));
+    assert_eq!(live.lines().count(), 6_002);
+    assert!(live == off, "estimates differ from offline after a restart");
+    let summary = read(&out.join("summary.txt"));
+    assert!(
+        summary.contains("estimator resumed from a checkpoint at ticks"),
+        "{summary}"
+    );
+    assert!(summary.contains(" 0 missing (monitor)"), "{summary}");
+}
+
 #[test]
 fn a_killed_sensor_sim_is_reported_silent_and_a_replay_of_the_remainder_resumes() {
     let dir = scratch("simkill");
@@ -190,7 +286,7 @@ fn a_killed_sensor_sim_is_reported_silent_and_a_replay_of_the_remainder_resumes(
             (&mut estimator, "estimator"),
             (&mut monitor, "monitor"),
         ],
-        Duration::from_secs(60),
+        system_tests::WAIT_CAP,
     );
     // nothing lost: ticks 0..=k from the first simulator, k+1.. from the second
     let elog = read(&dir.join("estimator.log"));
@@ -244,7 +340,7 @@ fn a_monitor_stopped_for_10_s_does_not_affect_the_estimator() {
             (&mut estimator, "estimator"),
             (&mut monitor, "monitor"),
         ],
-        Duration::from_secs(60),
+        system_tests::WAIT_CAP,
     );
     let elog = read(&dir.join("estimator.log"));
     assert!(
@@ -316,7 +412,7 @@ fn stale_resources_of_three_killed_processes_are_cleaned_before_the_next_run() {
     assert!(!robot_ipc::cleanup::list_services(&cfg).unwrap().is_empty());
     let out = dir.join("run");
     let mut l = launcher(&out, &p, &short, "lockstep");
-    let s = wait_for(&mut l, "launcher", Duration::from_secs(120));
+    let s = wait_for(&mut l, "launcher", system_tests::WAIT_CAP);
     assert!(s.success(), "{s}");
     let launch = read(&out.join("launch.toml"));
     assert!(
@@ -382,7 +478,7 @@ fn a_resumed_estimator_without_a_resend_takes_the_stream_after_waiting() {
             (&mut second_est, "estimator 2"),
             (&mut monitor, "monitor"),
         ],
-        Duration::from_secs(60),
+        system_tests::WAIT_CAP,
     );
     let elog = read(&dir.join("estimator2.log"));
     let resumed: u64 = elog
@@ -447,7 +543,7 @@ fn a_resumed_estimator_without_a_resend_takes_the_stream_after_waiting() {
 
 /// Waits until process `pid` is stopped (state `T` in /proc): a SIGSTOP has taken effect.
 fn wait_stopped(pid: u32) {
-    let until = Instant::now() + Duration::from_secs(30);
+    let until = Instant::now() + system_tests::WAIT_CAP;
     loop {
         let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
         let state = stat
@@ -506,7 +602,7 @@ fn messages_older_than_the_maximum_age_are_refused_as_stale() {
     signal(&estimator, libc::SIGSTOP);
     wait_stopped(estimator.id());
     // the estimator may have read messages of ticks up to a + 1 before it stopped
-    let until = Instant::now() + Duration::from_secs(30);
+    let until = Instant::now() + system_tests::WAIT_CAP;
     while seen.is_none() {
         latest_tick(&resolver, &mut seen);
         assert!(Instant::now() < until, "no resolver message seen");
@@ -542,7 +638,7 @@ fn messages_older_than_the_maximum_age_are_refused_as_stale() {
             (&mut estimator, "estimator"),
             (&mut monitor, "monitor"),
         ],
-        Duration::from_secs(60),
+        system_tests::WAIT_CAP,
     );
     let elog = read(&dir.join("estimator.log"));
     let stale: u64 = elog

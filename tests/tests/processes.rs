@@ -54,7 +54,7 @@ fn lockstep_capture_runs_are_byte_identical_and_equal_offline() {
         })
         .collect();
     for c in &mut children {
-        let s = wait_for(c, "lockstep run", Duration::from_secs(300));
+        let s = wait_for(c, "lockstep run", system_tests::WAIT_CAP);
         assert!(s.success(), "launcher failed: {s}");
     }
     for out in &outs {
@@ -199,10 +199,10 @@ fn spawn_three(
     [monitor, estimator, sim]
 }
 
-/// Waits (up to 120 s) until the run record a running monitor streams to `path` holds at
+/// Waits (up to `WAIT_CAP`) until the run record a running monitor streams to `path` holds at
 /// least `rows` rows (it is flushed every 250 ms).
 fn wait_for_record_rows(path: &Path, rows: usize) {
-    let until = std::time::Instant::now() + Duration::from_secs(120);
+    let until = std::time::Instant::now() + system_tests::WAIT_CAP;
     loop {
         let n = std::fs::File::open(path)
             .ok()
@@ -250,9 +250,9 @@ fn monitor_killed(
     std::thread::sleep(Duration::from_millis(300));
     signal(&monitor, libc::SIGKILL);
     let _ = monitor.wait();
-    let s = wait_for(&mut simp, "sensor_sim", Duration::from_secs(120));
+    let s = wait_for(&mut simp, "sensor_sim", system_tests::WAIT_CAP);
     assert!(s.success(), "sensor_sim: {s}");
-    let s = wait_for(&mut estimator, "estimator", Duration::from_secs(60));
+    let s = wait_for(&mut estimator, "estimator", system_tests::WAIT_CAP);
     assert!(s.success(), "estimator: {s}");
     let log = read(&dir.join("estimator.log"));
     assert!(
@@ -318,7 +318,7 @@ fn ctrl_c_stops_every_process_and_leaves_no_services() {
     // interrupted once the monitor has recorded more than 50 estimates (0.5 s of the 60 s run)
     wait_for_record_rows(&out.join("run_record.postcard"), 51);
     signal(&child, libc::SIGINT);
-    let status = wait_for(&mut child, "launcher after SIGINT", Duration::from_secs(20));
+    let status = wait_for(&mut child, "launcher after SIGINT", system_tests::WAIT_CAP);
     assert_eq!(status.code(), Some(130), "{status}");
     let launch = read(&out.join("launch.toml"));
     assert!(launch.contains("interrupted = true"), "{launch}");

@@ -63,12 +63,12 @@ fn silent_actuator(tag: &str, tick_wake: bool) {
             &node,
             names::ESTIMATOR_STATUS_SERVICE,
             1,
-            Duration::from_secs(60),
+            system_tests::WAIT_CAP,
         )
         .unwrap();
         let wait_for =
             |est_status: &mut RingReader<Status>, what: &str, f: &dyn Fn(&Status) -> bool| {
-                let until = Instant::now() + Duration::from_secs(60);
+                let until = Instant::now() + system_tests::WAIT_CAP;
                 loop {
                     if let Some((_, s)) = est_status.latest() {
                         if f(&s) {
