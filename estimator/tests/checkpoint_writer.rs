@@ -224,36 +224,89 @@ fn a_checkpoint_of_another_model_or_robot_kind_is_refused_and_left_in_place() {
     assert!(!dir.path().join("estimator.ckpt.corrupt-1").exists());
 }
 
-/// The spatial estimator through the same writer (its larger buffer): written, loaded back.
+/// The spatial estimator through the same writer (its larger buffer), as the flight process
+/// resumes it: written by the loop's writer at tick 299 and loaded back at start-up by
+/// `Checkpointer::load` for each method (RLS, noise-weighted RLS, `method = "trajectory"`);
+/// the resumed estimator then takes in the samples after the checkpoint, as a resend gives
+/// them. The RLS ones continue bit for bit (every estimate and sigma to the end, after the
+/// capture at sample 402); the trajectory fit restarts from the saved estimates in the saved
+/// phase (its window is not saved) and ends within 3 of its own sigmas of the uninterrupted
+/// fit. A planar model refuses the checkpoint.
 #[test]
-fn a_spatial_estimator_is_checkpointed_and_loads_back() {
-    let model = spatial_model();
-    let mut est = estimator_core::spatial::SpatialEstimator::new(&model).unwrap();
+fn a_spatial_estimator_is_checkpointed_and_resumes_for_every_method() {
+    use shared_types::EstimationMethod;
     let sc = sensor_sim::spatial::SpatialScenario::load(&small_scenario()).unwrap();
-    for o in sensor_sim::spatial::SpatialSimulator::new(&sc).take(60) {
-        est.step(&o.sample).unwrap();
-    }
-    let dir = tempfile::tempdir().unwrap();
-    let opts = CheckpointOptions {
-        path: dir.path().join("estimator.ckpt"),
-        every: 1,
+    let samples: Vec<_> = sensor_sim::spatial::SpatialSimulator::new(&sc)
+        .map(|o| o.sample)
+        .collect();
+    let noise = shared_types::NoiseConfig {
+        q: 1e-4,
+        dq: 1e-4,
+        ddq: 1e-4,
+        attitude: Some(2e-4),
     };
-    let mut c = Checkpointer::new(&opts, &model).unwrap();
-    assert!(c.tick(&est, 59, 0.59));
-    c.flush();
-    assert_eq!(c.counters().written, 1);
-    let (restored, at) = Checkpointer::load(&opts, &model).unwrap().resumed.unwrap();
-    assert_eq!(at.tick, 59);
-    assert_eq!(restored.estimates(), est.estimates());
-    assert_eq!(restored.sigmas(), est.sigmas());
-    // and a planar model refuses it
-    let err = Checkpointer::load(&opts, &common::model())
-        .unwrap_err()
-        .to_string();
-    assert!(
-        err.contains("written by the spatial robot estimator"),
-        "{err}"
-    );
+    let cut = 300;
+    for (method, with_noise) in [
+        (EstimationMethod::Rls, false),
+        (EstimationMethod::Rls, true),
+        (EstimationMethod::Trajectory, true),
+    ] {
+        let mut model = spatial_model();
+        model.estimator.method = method;
+        model.estimator.noise = with_noise.then_some(noise);
+        let what = format!("{method:?}, noise {with_noise}");
+        let mut est = estimator_core::spatial::SpatialEstimator::new(&model).unwrap();
+        for s in &samples[..cut] {
+            est.step(s).unwrap();
+        }
+        let dir = tempfile::tempdir().unwrap();
+        let opts = CheckpointOptions {
+            path: dir.path().join("estimator.ckpt"),
+            every: 1,
+        };
+        let mut c = Checkpointer::new(&opts, &model).unwrap();
+        let tick = cut as u64 - 1;
+        assert!(c.tick(&est, tick, samples[cut - 1].t));
+        c.flush();
+        assert_eq!(c.counters().written, 1, "{what}");
+        let loaded = Checkpointer::load(&opts, &model).unwrap();
+        assert_eq!(loaded.set_aside, None, "{what}");
+        let (mut restored, at) = loaded.resumed.unwrap();
+        assert_eq!((at.tick, at.t), (tick, samples[cut - 1].t), "{what}");
+        assert_eq!(restored.estimates(), est.estimates(), "{what}");
+        assert_eq!(restored.is_post_capture(), est.is_post_capture(), "{what}");
+        for s in &samples[cut..] {
+            est.step(s).unwrap();
+            restored.step(s).unwrap();
+            if method == EstimationMethod::Rls {
+                assert_eq!(restored.estimates(), est.estimates(), "{what}");
+                assert_eq!(restored.sigmas(), est.sigmas(), "{what}");
+            }
+        }
+        assert!(
+            restored.is_post_capture() && est.is_post_capture(),
+            "{what}"
+        );
+        for ((a, b), sd) in est
+            .estimates()
+            .iter()
+            .zip(restored.estimates())
+            .zip(restored.sigmas())
+        {
+            assert!(
+                sd.is_finite() && (a - b).abs() <= 3.0 * sd,
+                "{what}: uninterrupted {a}, resumed {b}, resumed sigma {sd}"
+            );
+        }
+        // and a planar model refuses it
+        let err = Checkpointer::load(&opts, &common::model())
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("written by the spatial robot estimator"),
+            "{err}"
+        );
+    }
 }
 
 fn small_scenario() -> std::path::PathBuf {
