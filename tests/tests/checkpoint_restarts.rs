@@ -5,7 +5,6 @@
 //! model is still refused.
 
 use shared_types::messages::{estimate_flags, ProcessState};
-use std::time::Duration;
 use system_tests::{
     estimator_run, offline, prefix, read, read_run_record, scenario, scenario_with_duration,
     scratch, sensor_sim_replay, signal, simulate, spawn_logged, spawn_plain_monitor, status_reader,

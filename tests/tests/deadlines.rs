@@ -5,7 +5,6 @@
 //! overrun (a wake-up is never exactly on its due time). The counting itself is unit-tested
 //! against a simulated clock (`estimator::runtime::timing`, `sensor_sim::schedule`).
 
-use std::time::Duration;
 use system_tests::{
     estimator_run, prefix, read, scenario_with_duration, scratch, sensor_sim_run, simulate,
     spawn_logged, spawn_plain_monitor, wait_all_ok,

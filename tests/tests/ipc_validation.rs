@@ -7,7 +7,6 @@
 //! beyond the model's `[estimator.sensor_range]`: refused by the core, flagged and counted.
 
 use std::path::{Path, PathBuf};
-use std::time::Duration;
 use system_tests::{
     estimator_run, log_with_rows, offline, prefix, read, read_run_record, scenario, scratch,
     sensor_sim_replay, simulate, spawn_logged, spawn_plain_monitor, wait_all_ok,
