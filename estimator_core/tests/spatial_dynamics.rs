@@ -1,8 +1,9 @@
 //! The spatial forward dynamics of the estimator (mass matrix as the kinetic energy's Hessian,
 //! bias forces from the regressor) against physics: the simulator's recursive Newton-Euler
 //! about the CoMs (an independent formulation) at random states of random chains, the same
-//! trajectory under the same forces, and the work of the forces against the change of kinetic
-//! energy.
+//! trajectory under the same forces, the inverse dynamics (`Y theta` from the body wrenches)
+//! at the simulator's accelerations giving back the forces, and the work of the forces against
+//! the change of kinetic energy.
 
 mod spatial_common;
 
@@ -63,6 +64,20 @@ fn accelerations_match_the_simulators_newton_euler() {
                     "n = {n} dof {i}: {} vs Newton-Euler {}",
                     got[i],
                     expected[i]
+                );
+            }
+            // the inverse dynamics at the Newton-Euler accelerations gives back the forces
+            let mut back = [0.0; 13];
+            let mut du = [0.0; 13];
+            du[..6 + n].copy_from_slice(&expected[..6 + n]);
+            fd.inverse_dynamics(&x, &du, &theta_of(&robot), &mut back);
+            let big = tau.iter().map(|v| v.abs()).fold(1.0, f64::max);
+            for i in 0..6 + n {
+                assert!(
+                    (back[i] - tau[i]).abs() < 1e-9 * big,
+                    "n = {n} dof {i}: inverse dynamics {} vs force {}",
+                    back[i],
+                    tau[i]
                 );
             }
             // the mass matrix is the simulator's too (its kinetic energy)

@@ -14,10 +14,10 @@
 //! energy: the work of the forces equals the change of kinetic energy.
 
 use super::kinematics::{SpatialGeometry, SpatialKinematics};
-use super::regressor::SpatialRegressor;
+use super::regressor::{SpatialRegressor, SpatialRegressorMatrix};
 use crate::dynamics::DynamicsError;
 use glam::DVec3;
-use nalgebra::{SMatrix, SVector};
+use nalgebra::{Cholesky, Const, SMatrix, SVector};
 use shared_types::spatial::{SpatialSample, SPATIAL_MAX_COORDS, SPATIAL_MAX_DOF};
 
 /// Largest state `x = [q; u]` of a spatial chain.
@@ -28,6 +28,8 @@ pub type SpatialStateVec = [f64; SPATIAL_MAX_STATE];
 pub type SpatialRates = [f64; SPATIAL_MAX_DOF];
 
 type MassMatrix = SMatrix<f64, SPATIAL_MAX_DOF, SPATIAL_MAX_DOF>;
+/// A column of generalized forces or accelerations for the mass matrix's solves.
+pub type RatesColumn = SVector<f64, SPATIAL_MAX_DOF>;
 
 /// Forward-dynamics workspace (model: the geometry; data: the regressor and mass matrix).
 #[derive(Debug, Clone)]
@@ -36,6 +38,11 @@ pub struct SpatialForwardDynamics {
     regressor: Box<SpatialRegressor>,
     sample: SpatialSample,
     mass: MassMatrix,
+    /// the Cholesky factor of the last [`SpatialForwardDynamics::accelerations`]'s mass matrix
+    /// (identity beyond n_dof)
+    factor: Option<Cholesky<f64, Const<SPATIAL_MAX_DOF>>>,
+    /// the inverse dynamics' own kinematics (the regressor's are left as they are)
+    inverse: SpatialKinematics,
 }
 
 impl SpatialForwardDynamics {
@@ -45,6 +52,8 @@ impl SpatialForwardDynamics {
             regressor: Box::new(SpatialRegressor::new()),
             sample: SpatialSample::zeroed(geometry.n_links),
             mass: MassMatrix::zeros(),
+            factor: None,
+            inverse: SpatialKinematics::new(),
         }
     }
 
@@ -133,6 +142,7 @@ impl SpatialForwardDynamics {
                 m[(i, j)] = self.mass[(i, j)];
             }
         }
+        self.factor = None;
         let ch = m.cholesky().ok_or(DynamicsError::NotPositiveDefinite)?;
         let du = ch.solve(&rhs);
         for i in 0..nd {
@@ -141,7 +151,70 @@ impl SpatialForwardDynamics {
             }
             out[i] = du[i];
         }
+        self.factor = Some(ch);
         Ok(())
+    }
+
+    /// `col <- M^-1 col` with the mass matrix of the last successful
+    /// [`SpatialForwardDynamics::accelerations`] (unchanged before any).
+    pub fn solve_mass(&self, col: &mut RatesColumn) {
+        if let Some(ch) = &self.factor {
+            ch.solve_mut(col);
+        }
+    }
+
+    /// The forces of the motion `Y(q, u, du) theta = M du + b` (paper eq. 26, the inverse
+    /// dynamics) at the state `x` (the sample's rates) with the accelerations `du`: the
+    /// regressor's body wrenches contracted with each body's ten parameters first
+    /// (`f = m a + alpha x h + w x (w x h)`, `n = I_O alpha + w x (I_O w) + h x a`, body axes),
+    /// then `tau = sum_k Jv_k' R_k f + Jw_k' R_k n`; no regressor matrix.
+    pub fn inverse_dynamics(
+        &mut self,
+        x: &[f64],
+        du: &[f64],
+        theta: &[f64],
+        out: &mut SpatialRates,
+    ) {
+        let (nc, nd) = (self.n_coords(), self.n_dof());
+        self.sample.n_links = self.geometry.n_links;
+        self.sample.q[..nc].copy_from_slice(&x[..nc]);
+        self.sample.dq[..nd].copy_from_slice(&x[nc..nc + nd]);
+        self.sample.ddq[..nd].copy_from_slice(&du[..nd]);
+        self.inverse.update(&self.geometry, &self.sample);
+        let kin = &self.inverse;
+        *out = [0.0; SPATIAL_MAX_DOF];
+        for k in 0..self.geometry.n_bodies() {
+            let p = &theta[10 * k..10 * k + 10];
+            let (m, h) = (p[0], DVec3::new(p[1], p[2], p[3]));
+            let io = glam::DMat3::from_cols(
+                DVec3::new(p[4], p[7], p[8]),
+                DVec3::new(p[7], p[5], p[9]),
+                DVec3::new(p[8], p[9], p[6]),
+            );
+            let (r, rt) = (kin.rot[k], kin.rot[k].transpose());
+            let (a, w, alpha) = (rt * kin.accel[k], rt * kin.omega[k], rt * kin.alpha[k]);
+            let f = r * (m * a + alpha.cross(h) + w.cross(w.cross(h)));
+            let n = r * (io * alpha + w.cross(io * w) + h.cross(a));
+            for (dof, o) in out
+                .iter_mut()
+                .enumerate()
+                .take(SpatialKinematics::n_dof_of(k))
+            {
+                let (jv, jw) = kin.jacobian_column(k, dof);
+                *o += jv.dot(f) + jw.dot(n);
+            }
+        }
+    }
+
+    /// The regressor `Y(q, u, du)` at the state `x` with the accelerations `du` (paper eq. 26).
+    pub fn regressor_at(&mut self, x: &[f64], du: &[f64]) -> &SpatialRegressorMatrix {
+        let (nc, nd) = (self.n_coords(), self.n_dof());
+        self.sample.n_links = self.geometry.n_links;
+        self.sample.q[..nc].copy_from_slice(&x[..nc]);
+        self.sample.dq[..nd].copy_from_slice(&x[nc..nc + nd]);
+        self.sample.ddq[..nd].copy_from_slice(&du[..nd]);
+        self.regressor.build(&self.geometry, &self.sample);
+        &self.regressor.y
     }
 
     /// Kinetic energy `1/2 u' M u` at the state.
@@ -158,14 +231,9 @@ impl SpatialForwardDynamics {
             .sum::<f64>()
     }
 
-    /// `dx/dt` at the state under the forces `force`.
-    fn derivative(
-        &mut self,
-        x: &SpatialStateVec,
-        theta: &[f64],
-        force: &SpatialRates,
-        dx: &mut SpatialStateVec,
-    ) -> Result<(), DynamicsError> {
+    /// The coordinates' rates of `dx/dt` at the state (leading `n_coords` entries): `v`,
+    /// `dquat = 1/2 quat (0, w)`, the joint rates.
+    pub fn kinematic_rates(&self, x: &SpatialStateVec, dx: &mut SpatialStateVec) {
         let (nc, nd) = (self.n_coords(), self.n_dof());
         let u = &x[nc..nc + nd];
         dx[..3].copy_from_slice(&u[..3]);
@@ -176,10 +244,36 @@ impl SpatialForwardDynamics {
         dx[3] = -0.5 * qv.dot(w);
         dx[4..7].copy_from_slice(&dv.to_array());
         dx[7..nc].copy_from_slice(&u[6..nd]);
+    }
+
+    /// `dx/dt` at the state under the forces `force`.
+    fn derivative(
+        &mut self,
+        x: &SpatialStateVec,
+        theta: &[f64],
+        force: &SpatialRates,
+        dx: &mut SpatialStateVec,
+    ) -> Result<(), DynamicsError> {
+        let (nc, nd) = (self.n_coords(), self.n_dof());
+        self.kinematic_rates(x, dx);
         let mut du = [0.0; SPATIAL_MAX_DOF];
         self.accelerations(x, theta, force, &mut du)?;
         dx[nc..nc + nd].copy_from_slice(&du[..nd]);
         Ok(())
+    }
+
+    /// The end of an RK4 step: the quaternion normalised, every entry checked finite.
+    pub fn normalised(&self, mut out: SpatialStateVec) -> Result<SpatialStateVec, DynamicsError> {
+        let n = self.n_coords() + self.n_dof();
+        let norm = out[3..7].iter().map(|v| v * v).sum::<f64>().sqrt();
+        for v in &mut out[3..7] {
+            *v /= norm;
+        }
+        if out[..n].iter().all(|v| v.is_finite()) {
+            Ok(out)
+        } else {
+            Err(DynamicsError::NonFinite)
+        }
     }
 
     /// One classical RK4 step of length `h` from `t`, the forces `force(t, out)` (leading
@@ -212,14 +306,6 @@ impl SpatialForwardDynamics {
         for i in 0..n {
             out[i] += h / 6.0 * (k[0][i] + 2.0 * k[1][i] + 2.0 * k[2][i] + k[3][i]);
         }
-        let norm = out[3..7].iter().map(|v| v * v).sum::<f64>().sqrt();
-        for v in &mut out[3..7] {
-            *v /= norm;
-        }
-        if out[..n].iter().all(|v| v.is_finite()) {
-            Ok(out)
-        } else {
-            Err(DynamicsError::NonFinite)
-        }
+        self.normalised(out)
     }
 }

@@ -749,7 +749,13 @@ impl SpatialTrajectory {
         let window = &self.window[..self.pass_len];
         let s = &window[k];
         let mut udot = [0.0; SPATIAL_MAX_DOF];
-        m.output_jacobian(&self.pass_x_pred, &s.tau, &self.pass_reported, &mut udot)?;
+        let stepping = k + 1 < window.len();
+        let next = if stepping {
+            m.step_with_output(&self.pass_x_pred, window, k, &self.pass_reported, &mut udot)?
+        } else {
+            m.output_jacobian(&self.pass_x_pred, &s.tau, &self.pass_reported, &mut udot)?;
+            self.pass_x_pred
+        };
         let mut res = [0.0; SPATIAL_MAX_ERR];
         difference(&measured_state(s), &self.pass_x_pred, n, &mut res);
         let mut row = [0.0; SPATIAL_MAX_Z];
@@ -780,9 +786,8 @@ impl SpatialTrajectory {
             self.cost += r * r;
             self.info.add_row(&row, r);
         }
-        if k + 1 < window.len() {
-            let x = self.pass_x_pred;
-            self.pass_x_pred = m.step(&x, window, k, &self.pass_reported, true)?;
+        if stepping {
+            self.pass_x_pred = next;
             for r in 0..nx {
                 for c in 0..nz {
                     let mut v = 0.0;
