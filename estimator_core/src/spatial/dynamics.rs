@@ -164,10 +164,8 @@ impl SpatialForwardDynamics {
     }
 
     /// The forces of the motion `Y(q, u, du) theta = M du + b` (paper eq. 26, the inverse
-    /// dynamics) at the state `x` (the sample's rates) with the accelerations `du`: the
-    /// regressor's body wrenches contracted with each body's ten parameters first
-    /// (`f = m a + alpha x h + w x (w x h)`, `n = I_O alpha + w x (I_O w) + h x a`, body axes),
-    /// then `tau = sum_k Jv_k' R_k f + Jw_k' R_k n`; no regressor matrix.
+    /// dynamics) at the state `x` with the accelerations `du`
+    /// ([`SpatialForwardDynamics::inverse_dynamics_at_pose`] at `x`'s poses).
     pub fn inverse_dynamics(
         &mut self,
         x: &[f64],
@@ -175,15 +173,36 @@ impl SpatialForwardDynamics {
         theta: &[f64],
         out: &mut SpatialRates,
     ) {
+        self.set_pose(x);
+        self.inverse_dynamics_at_pose(x, du, theta, out);
+    }
+
+    /// The poses of the coordinates of `x` for [`SpatialForwardDynamics::inverse_dynamics_at_pose`].
+    pub fn set_pose(&mut self, x: &[f64]) {
+        self.inverse.update_pose(&self.geometry, x);
+    }
+
+    /// The inverse dynamics at the poses of the last [`SpatialForwardDynamics::set_pose`] with
+    /// the rates of `x` and the accelerations `du`: the regressor's body wrenches contracted
+    /// with each body's ten parameters (`f = m a + alpha x h + w x (w x h)`, `n = I_O alpha +
+    /// w x (I_O w) + h x a`, body axes, `n` about the body's origin), summed from the tip
+    /// inwards (`F_k = f_k + F_(k+1)`, `N_k = n_k + N_(k+1) + lever_(k+1) x F_(k+1)`): joint k's
+    /// force `z_k . N_k`, the base's `F_0` and `R_0' N_0` (`tau = sum_k Jv_k' f_k + Jw_k' n_k`
+    /// without the Jacobians); no regressor matrix.
+    pub fn inverse_dynamics_at_pose(
+        &mut self,
+        x: &[f64],
+        du: &[f64],
+        theta: &[f64],
+        out: &mut SpatialRates,
+    ) {
         let (nc, nd) = (self.n_coords(), self.n_dof());
-        self.sample.n_links = self.geometry.n_links;
-        self.sample.q[..nc].copy_from_slice(&x[..nc]);
-        self.sample.dq[..nd].copy_from_slice(&x[nc..nc + nd]);
-        self.sample.ddq[..nd].copy_from_slice(&du[..nd]);
-        self.inverse.update(&self.geometry, &self.sample);
+        self.inverse
+            .update_rates(&self.geometry, &x[nc..nc + nd], &du[..nd]);
         let kin = &self.inverse;
         *out = [0.0; SPATIAL_MAX_DOF];
-        for k in 0..self.geometry.n_bodies() {
+        let (mut fsum, mut nsum) = (DVec3::ZERO, DVec3::ZERO);
+        for k in (0..self.geometry.n_bodies()).rev() {
             let p = &theta[10 * k..10 * k + 10];
             let (m, h) = (p[0], DVec3::new(p[1], p[2], p[3]));
             let io = glam::DMat3::from_cols(
@@ -195,15 +214,18 @@ impl SpatialForwardDynamics {
             let (a, w, alpha) = (rt * kin.accel[k], rt * kin.omega[k], rt * kin.alpha[k]);
             let f = r * (m * a + alpha.cross(h) + w.cross(w.cross(h)));
             let n = r * (io * alpha + w.cross(io * w) + h.cross(a));
-            for (dof, o) in out
-                .iter_mut()
-                .enumerate()
-                .take(SpatialKinematics::n_dof_of(k))
-            {
-                let (jv, jw) = kin.jacobian_column(k, dof);
-                *o += jv.dot(f) + jw.dot(n);
+            if k + 1 < self.geometry.n_bodies() {
+                nsum += kin.lever[k + 1].cross(fsum);
+            }
+            fsum += f;
+            nsum += n;
+            if k >= 1 {
+                out[5 + k] = kin.axis[k].dot(nsum);
             }
         }
+        let base = kin.rot[0].transpose() * nsum;
+        out[..3].copy_from_slice(&fsum.to_array());
+        out[3..6].copy_from_slice(&base.to_array());
     }
 
     /// The regressor `Y(q, u, du)` at the state `x` with the accelerations `du` (paper eq. 26).

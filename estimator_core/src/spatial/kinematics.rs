@@ -54,6 +54,8 @@ pub struct SpatialKinematics {
     pub alpha: [DVec3; SPATIAL_MAX_BODIES],
     /// acceleration of each body's origin
     pub accel: [DVec3; SPATIAL_MAX_BODIES],
+    /// body k's origin from its parent's (`R_{k-1} joint_pos_k`; zero for the base)
+    pub lever: [DVec3; SPATIAL_MAX_BODIES],
     n_links: usize,
 }
 
@@ -77,29 +79,47 @@ impl SpatialKinematics {
             omega: [DVec3::ZERO; SPATIAL_MAX_BODIES],
             alpha: [DVec3::ZERO; SPATIAL_MAX_BODIES],
             accel: [DVec3::ZERO; SPATIAL_MAX_BODIES],
+            lever: [DVec3::ZERO; SPATIAL_MAX_BODIES],
             n_links: 0,
         }
     }
 
     /// Poses, velocities and accelerations of every body for the sample (forward recursion).
     pub fn update(&mut self, g: &SpatialGeometry, s: &SpatialSample) {
+        self.update_pose(g, &s.q);
+        self.update_rates(g, &s.dq, &s.ddq);
+    }
+
+    /// The poses of every body at the coordinates `q` (the rates left as they are).
+    pub fn update_pose(&mut self, g: &SpatialGeometry, q: &[f64]) {
         self.n_links = g.n_links;
-        let v3 = |a: &[f64], i: usize| DVec3::new(a[i], a[i + 1], a[i + 2]);
-        let r0 = DMat3::from_quat(base_attitude(&s.q));
+        let r0 = DMat3::from_quat(base_attitude(q));
         self.rot[0] = r0;
-        self.origin[0] = v3(&s.q, 0);
+        self.origin[0] = DVec3::new(q[0], q[1], q[2]);
         self.axis[0] = DVec3::ZERO;
-        self.omega[0] = r0 * v3(&s.dq, 3);
-        self.alpha[0] = r0 * v3(&s.ddq, 3);
-        self.accel[0] = v3(&s.ddq, 0);
+        self.lever[0] = DVec3::ZERO;
         for k in 1..g.n_bodies() {
-            let (rp, wp, ap) = (self.rot[k - 1], self.omega[k - 1], self.alpha[k - 1]);
+            let rp = self.rot[k - 1];
             let r = rp * g.joint_pos[k];
-            let z = rp * g.joint_axis[k];
-            let (qk, dqk, ddqk) = (s.q[6 + k], s.dq[5 + k], s.ddq[5 + k]);
-            self.rot[k] = rp * DMat3::from_axis_angle(g.joint_axis[k], qk);
+            self.rot[k] = rp * DMat3::from_axis_angle(g.joint_axis[k], q[6 + k]);
             self.origin[k] = self.origin[k - 1] + r;
-            self.axis[k] = z;
+            self.axis[k] = rp * g.joint_axis[k];
+            self.lever[k] = r;
+        }
+    }
+
+    /// The velocities and accelerations of every body for the rates `dq` and accelerations
+    /// `ddq` at the poses of the last [`Self::update_pose`].
+    pub fn update_rates(&mut self, g: &SpatialGeometry, dq: &[f64], ddq: &[f64]) {
+        let v3 = |a: &[f64], i: usize| DVec3::new(a[i], a[i + 1], a[i + 2]);
+        let r0 = self.rot[0];
+        self.omega[0] = r0 * v3(dq, 3);
+        self.alpha[0] = r0 * v3(ddq, 3);
+        self.accel[0] = v3(ddq, 0);
+        for k in 1..g.n_bodies() {
+            let (wp, ap) = (self.omega[k - 1], self.alpha[k - 1]);
+            let (r, z) = (self.lever[k], self.axis[k]);
+            let (dqk, ddqk) = (dq[5 + k], ddq[5 + k]);
             self.omega[k] = wp + z * dqk;
             self.alpha[k] = ap + z * ddqk + wp.cross(z) * dqk;
             self.accel[k] = self.accel[k - 1] + ap.cross(r) + wp.cross(wp.cross(r));

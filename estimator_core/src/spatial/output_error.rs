@@ -379,8 +379,19 @@ impl SpatialOutputModel {
             dx[i] = -h;
             let xm = retract(x, &dx, n);
             dx[i] = 0.0;
-            self.dynamics.inverse_dynamics(&xp, udot, theta, &mut fp);
-            self.dynamics.inverse_dynamics(&xm, udot, theta, &mut fm);
+            if i < nd {
+                self.dynamics.inverse_dynamics(&xp, udot, theta, &mut fp);
+                self.dynamics.inverse_dynamics(&xm, udot, theta, &mut fm);
+            } else {
+                // the rates' columns at x's poses
+                if i == nd + 3 {
+                    self.dynamics.set_pose(x);
+                }
+                self.dynamics
+                    .inverse_dynamics_at_pose(&xp, udot, theta, &mut fp);
+                self.dynamics
+                    .inverse_dynamics_at_pose(&xm, udot, theta, &mut fm);
+            }
             let mut col = RatesColumn::zeros();
             for r in 0..nd {
                 col[r] = (fm[r] - fp[r]) / (2.0 * h);
