@@ -768,19 +768,15 @@ impl SpatialTrajectory {
             self.cost += r * r;
             self.info.add_row(&row, r);
         }
+        // the accelerations' rows A S + [0 | B T] and the next S = Phi S + [0 | Gamma T], column
+        // by column (axpys on the Jacobians' columns; no allocation)
         let sd = m.noise().ddq;
+        let mut acc = [0.0; SPATIAL_MAX_DOF * SPATIAL_MAX_Z];
+        let (a, b) = (m.a.as_slice(), m.b.as_slice());
+        product(&mut acc, nd, a, b, &self.sens, &self.t, nd, nx, p);
         for i in 0..nd {
             for c in 0..nz {
-                let mut a = 0.0;
-                for j in 0..nx {
-                    a += m.a[(i, j)] * self.sens[(j, c)];
-                }
-                if c >= nx {
-                    for q in 0..p {
-                        a += m.b[(i, q)] * self.t[(q, c - nx)];
-                    }
-                }
-                row[c] = a / sd;
+                row[c] = acc[c * nd + i] / sd;
             }
             let r = (s.ddq[i] - udot[i]) / sd;
             self.cost += r * r;
@@ -788,20 +784,19 @@ impl SpatialTrajectory {
         }
         if stepping {
             self.pass_x_pred = next;
-            for r in 0..nx {
-                for c in 0..nz {
-                    let mut v = 0.0;
-                    for j in 0..nx {
-                        v += m.phi[(r, j)] * self.sens[(j, c)];
-                    }
-                    if c >= nx {
-                        for q in 0..p {
-                            v += m.gamma[(r, q)] * self.t[(q, c - nx)];
-                        }
-                    }
-                    self.work[(r, c)] = v;
-                }
-            }
+            let (phi, gamma) = (m.phi.as_slice(), m.gamma.as_slice());
+            let work = self.work.as_mut_slice();
+            product(
+                work,
+                SPATIAL_MAX_ERR,
+                phi,
+                gamma,
+                &self.sens,
+                &self.t,
+                nx,
+                nx,
+                p,
+            );
             std::mem::swap(&mut self.sens, &mut self.work);
         }
         self.taken = k + 1;
@@ -1012,5 +1007,43 @@ impl SpatialTrajectory {
         self.window.copy_within(d.., 0);
         let len = self.window.len() - d;
         self.window.truncate(len);
+    }
+}
+
+/// Column `c` of `J S + [0 | G T]` into `out[c * stride..]` for the `nx + p` columns of `S`:
+/// `J` (`rows x nx`) and `G` (`rows x p`) column-major slices, `T` the chart's `p x p`.
+#[allow(clippy::too_many_arguments)]
+fn product(
+    out: &mut [f64],
+    stride: usize,
+    j: &[f64],
+    g: &[f64],
+    sens: &SensMatrix,
+    t: &ParamMatrix,
+    rows: usize,
+    nx: usize,
+    p: usize,
+) {
+    for c in 0..nx + p {
+        let o = &mut out[c * stride..c * stride + rows];
+        o.fill(0.0);
+        let sc = &sens.as_slice()[c * SPATIAL_MAX_ERR..c * SPATIAL_MAX_ERR + nx];
+        for (i, &sv) in sc.iter().enumerate() {
+            if sv != 0.0 {
+                for (v, &jv) in o.iter_mut().zip(&j[i * rows..i * rows + rows]) {
+                    *v += jv * sv;
+                }
+            }
+        }
+        if c >= nx {
+            for q in 0..p {
+                let tq = t[(q, c - nx)];
+                if tq != 0.0 {
+                    for (v, &gv) in o.iter_mut().zip(&g[q * rows..q * rows + rows]) {
+                        *v += gv * tq;
+                    }
+                }
+            }
+        }
     }
 }
