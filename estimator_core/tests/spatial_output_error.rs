@@ -2,7 +2,7 @@
 //! `spatial::crb`) on the small spatial scenario (`deploy/scenarios/spatial/small.toml`):
 //! - the error-state retraction and difference are inverse to each other, either quaternion
 //!   sign;
-//! - the propagated sensitivities `S_k` (one-step central differences chained) equal central
+//! - the propagated sensitivities `S_k` (the tangent RK4 steps chained) equal central
 //!   differences of whole simulated trajectories, for every start-state and parameter column;
 //! - the bound is the covariance a maximum-likelihood fit reaches: over 30 noise draws at the
 //!   paper's levels (the data simulated by the model itself, so model error is not part of the

@@ -8,7 +8,8 @@
 //! - [`dynamics`]: forward dynamics from the parameters (mass matrix = the kinetic energy's
 //!   Hessian, bias forces from the regressor), RK4 with quaternion normalisation.
 //! - [`output_error`]: the output-error model (measured channels, noise, one-step and output
-//!   sensitivities through the RK4 step, a 3-vector attitude perturbation) and its batch fit.
+//!   sensitivities by the tangent of the RK4 step, a 3-vector attitude perturbation) and its
+//!   batch fit.
 //! - [`crb`]: the Cramer-Rao bound of that model (`estimator crb` on a spatial model).
 //! - [`estimator`]: RLS on the unknowns (reported names, linear map to the barycentric
 //!   columns), capture phases, refusal of unidentifiable sets.

@@ -25,11 +25,11 @@
 //! the error coordinates of the normalised result. The output Jacobians `A`, `B` at a sample
 //! are the step's first stage's. The tests check them against central differences of the RK4
 //! step and of the forward dynamics, and the propagated `S_(k+1) = Phi_k S_k + [0 | Gamma_k]`
-//! against central differences of whole simulated trajectories. [`SpatialPass`] takes the
-//! whitened residual rows of one sample after the
-//! other into a square-root information accumulator ([`crate::sqrt_info::SqrtInfoN`], the
-//! planar code at the spatial size): the Gauss-Newton step of a fit ([`fit`]), the Fisher
-//! information of the bound ([`super::crb`]).
+//! against central differences of whole simulated trajectories
+//! (`tests/spatial_tangent_jacobian.rs`, `tests/spatial_output_error.rs`). [`SpatialPass`] takes
+//! the whitened residual rows of one sample after the other into a square-root information
+//! accumulator ([`crate::sqrt_info::SqrtInfoN`], the planar code at the spatial size): the
+//! Gauss-Newton step of a fit ([`fit`]), the Fisher information of the bound ([`super::crb`]).
 
 use super::dynamics::{
     RatesColumn, SpatialForwardDynamics, SpatialRates, SpatialStateVec, SPATIAL_MAX_STATE,

@@ -53,8 +53,10 @@ use shared_types::spatial::{
 };
 use shared_types::NoiseConfig;
 
-/// Samples of work per tick (each: `2 (2 n_dof + p)` RK4 steps and `2 (2 n_dof + p)` forward
-/// dynamics for the central differences, `3 n_dof` QR rows). As the planar fit's: with 2 per
+/// Samples of work per tick (each: the tangent RK4 step of `super::output_error`, 4 forward
+/// dynamics and `4 (4 n_dof - 12)` inverse dynamics, whose first stage is the output
+/// Jacobian, and `3 n_dof` QR rows: 1.2 ms per tick on the 7-joint arm, BENCHMARKS.md). The
+/// same for every model size: the accuracy depends on it. As the planar fit's: with 2 per
 /// tick a pass over the 3-s window took 1.5 s, the estimates lagged the data and over 10 noise
 /// draws of `small` (4 s) their RMS error was 1.6-2.7x the bound (ANEES 13); with 6,
 /// 0.88-1.45x (ANEES 1.03, `tests/spatial_trajectory.rs`).
