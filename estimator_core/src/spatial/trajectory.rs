@@ -53,8 +53,10 @@ use shared_types::spatial::{
 };
 use shared_types::NoiseConfig;
 
-/// Samples of work per tick (each: `2 (2 n_dof + p)` RK4 steps and `2 (2 n_dof + p)` forward
-/// dynamics for the central differences, `3 n_dof` QR rows). As the planar fit's: with 2 per
+/// Samples of work per tick (each: the tangent RK4 step of `super::output_error`, 4 forward
+/// dynamics and `4 (4 n_dof - 12)` inverse dynamics, whose first stage is the output
+/// Jacobian, and `3 n_dof` QR rows: 1.2 ms per tick on the 7-joint arm, BENCHMARKS.md). The
+/// same for every model size: the accuracy depends on it. As the planar fit's: with 2 per
 /// tick a pass over the 3-s window took 1.5 s, the estimates lagged the data and over 10 noise
 /// draws of `small` (4 s) their RMS error was 1.6-2.7x the bound (ANEES 13); with 6,
 /// 0.88-1.45x (ANEES 1.03, `tests/spatial_trajectory.rs`).
@@ -749,7 +751,13 @@ impl SpatialTrajectory {
         let window = &self.window[..self.pass_len];
         let s = &window[k];
         let mut udot = [0.0; SPATIAL_MAX_DOF];
-        m.output_jacobian(&self.pass_x_pred, &s.tau, &self.pass_reported, &mut udot)?;
+        let stepping = k + 1 < window.len();
+        let next = if stepping {
+            m.step_with_output(&self.pass_x_pred, window, k, &self.pass_reported, &mut udot)?
+        } else {
+            m.output_jacobian(&self.pass_x_pred, &s.tau, &self.pass_reported, &mut udot)?;
+            self.pass_x_pred
+        };
         let mut res = [0.0; SPATIAL_MAX_ERR];
         difference(&measured_state(s), &self.pass_x_pred, n, &mut res);
         let mut row = [0.0; SPATIAL_MAX_Z];
@@ -762,41 +770,35 @@ impl SpatialTrajectory {
             self.cost += r * r;
             self.info.add_row(&row, r);
         }
+        // the accelerations' rows A S + [0 | B T] and the next S = Phi S + [0 | Gamma T], column
+        // by column (axpys on the Jacobians' columns; no allocation)
         let sd = m.noise().ddq;
+        let mut acc = [0.0; SPATIAL_MAX_DOF * SPATIAL_MAX_Z];
+        let (a, b) = (m.a.as_slice(), m.b.as_slice());
+        product(&mut acc, nd, a, b, &self.sens, &self.t, nd, nx, p);
         for i in 0..nd {
             for c in 0..nz {
-                let mut a = 0.0;
-                for j in 0..nx {
-                    a += m.a[(i, j)] * self.sens[(j, c)];
-                }
-                if c >= nx {
-                    for q in 0..p {
-                        a += m.b[(i, q)] * self.t[(q, c - nx)];
-                    }
-                }
-                row[c] = a / sd;
+                row[c] = acc[c * nd + i] / sd;
             }
             let r = (s.ddq[i] - udot[i]) / sd;
             self.cost += r * r;
             self.info.add_row(&row, r);
         }
-        if k + 1 < window.len() {
-            let x = self.pass_x_pred;
-            self.pass_x_pred = m.step(&x, window, k, &self.pass_reported, true)?;
-            for r in 0..nx {
-                for c in 0..nz {
-                    let mut v = 0.0;
-                    for j in 0..nx {
-                        v += m.phi[(r, j)] * self.sens[(j, c)];
-                    }
-                    if c >= nx {
-                        for q in 0..p {
-                            v += m.gamma[(r, q)] * self.t[(q, c - nx)];
-                        }
-                    }
-                    self.work[(r, c)] = v;
-                }
-            }
+        if stepping {
+            self.pass_x_pred = next;
+            let (phi, gamma) = (m.phi.as_slice(), m.gamma.as_slice());
+            let work = self.work.as_mut_slice();
+            product(
+                work,
+                SPATIAL_MAX_ERR,
+                phi,
+                gamma,
+                &self.sens,
+                &self.t,
+                nx,
+                nx,
+                p,
+            );
             std::mem::swap(&mut self.sens, &mut self.work);
         }
         self.taken = k + 1;
@@ -1007,5 +1009,43 @@ impl SpatialTrajectory {
         self.window.copy_within(d.., 0);
         let len = self.window.len() - d;
         self.window.truncate(len);
+    }
+}
+
+/// Column `c` of `J S + [0 | G T]` into `out[c * stride..]` for the `nx + p` columns of `S`:
+/// `J` (`rows x nx`) and `G` (`rows x p`) column-major slices, `T` the chart's `p x p`.
+#[allow(clippy::too_many_arguments)]
+fn product(
+    out: &mut [f64],
+    stride: usize,
+    j: &[f64],
+    g: &[f64],
+    sens: &SensMatrix,
+    t: &ParamMatrix,
+    rows: usize,
+    nx: usize,
+    p: usize,
+) {
+    for c in 0..nx + p {
+        let o = &mut out[c * stride..c * stride + rows];
+        o.fill(0.0);
+        let sc = &sens.as_slice()[c * SPATIAL_MAX_ERR..c * SPATIAL_MAX_ERR + nx];
+        for (i, &sv) in sc.iter().enumerate() {
+            if sv != 0.0 {
+                for (v, &jv) in o.iter_mut().zip(&j[i * rows..i * rows + rows]) {
+                    *v += jv * sv;
+                }
+            }
+        }
+        if c >= nx {
+            for q in 0..p {
+                let tq = t[(q, c - nx)];
+                if tq != 0.0 {
+                    for (v, &gv) in o.iter_mut().zip(&g[q * rows..q * rows + rows]) {
+                        *v += gv * tq;
+                    }
+                }
+            }
+        }
     }
 }
