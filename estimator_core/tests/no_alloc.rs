@@ -7,10 +7,6 @@ mod common;
 
 use estimator_core::Estimator;
 use shared_types::ModelFile;
-#[path = "common/counting_alloc.rs"]
-mod counting_alloc;
-use counting_alloc::{ALLOCATIONS, COUNTING};
-use std::cell::Cell;
 
 #[test]
 fn estimator_step_allocates_nothing_over_thousands_of_samples() {
@@ -83,8 +79,8 @@ fn allocates_nothing(model: &ModelFile) {
     let fingerprint = estimator_core::checkpoint::model_fingerprint(model);
     let mut checkpoint = vec![0u8; estimator_core::checkpoint::CHECKPOINT_CAPACITY];
 
-    let before = ALLOCATIONS.with(Cell::get);
-    COUNTING.with(|c| c.set(true));
+    let before = counting_alloc::allocations();
+    counting_alloc::start_counting();
     let mut captures = 0;
     let mut rejected = 0;
     let mut checkpoint_bytes = 0;
@@ -99,8 +95,8 @@ fn allocates_nothing(model: &ModelFile) {
                 .len();
         }
     }
-    COUNTING.with(|c| c.set(false));
-    let allocations = ALLOCATIONS.with(Cell::get) - before;
+    counting_alloc::stop_counting();
+    let allocations = counting_alloc::allocations() - before;
 
     assert_eq!(allocations, 0, "allocations in the per-sample path");
     assert_eq!(captures, 1);
@@ -113,10 +109,10 @@ fn allocates_nothing(model: &ModelFile) {
 /// zero counts above are measured, not vacuous.
 #[test]
 fn the_counting_allocator_sees_an_allocation() {
-    ALLOCATIONS.with(|a| a.set(0));
-    COUNTING.with(|c| c.set(true));
+    counting_alloc::take_allocations();
+    counting_alloc::start_counting();
     let v = std::hint::black_box(vec![1u8; 64]);
-    COUNTING.with(|c| c.set(false));
+    counting_alloc::stop_counting();
     drop(v);
-    assert!(ALLOCATIONS.with(Cell::get) >= 1);
+    assert!(counting_alloc::allocations() >= 1);
 }

@@ -13,8 +13,7 @@
 //!   the estimator's own sigma (printed);
 //! - noise at the paper's levels on the model's own trajectory: over 10 draws the RMS error of
 //!   every parameter against the Cramer-Rao bound (`spatial::crb`) and the ANEES of the
-//!   estimator's own covariance in [0.5, 2];
-//! - the tick allocates nothing (counted on the test's thread, through the capture);
+//!   estimator's own covariance in [0.5, 2] (the tick allocates nothing: `spatial_no_alloc`);
 //! - `method = "trajectory"` without `[estimator.noise]` is refused with the planar message.
 
 use estimator_core::spatial::crb;
@@ -27,12 +26,7 @@ use shared_types::spatial::{
     SpatialModelFile, SpatialParam, SpatialParamId, SpatialSample, SPATIAL_MAX_PARAMS,
 };
 use shared_types::EstimationMethod;
-use std::cell::Cell;
 use std::path::Path;
-
-#[path = "common/counting_alloc.rs"]
-mod counting_alloc;
-use counting_alloc::{ALLOCATIONS, COUNTING};
 
 #[path = "spatial_common/mod.rs"]
 mod spatial_common;
@@ -311,30 +305,6 @@ fn noisy_model_log_reaches_the_bound_with_honest_sigmas() {
     println!("ANEES {nees:.2}");
     assert!((0.5..=2.0).contains(&nees), "ANEES {nees:.2}");
     assert!(bad.is_empty(), "{bad:?}");
-}
-
-#[test]
-fn the_trajectory_tick_allocates_nothing_through_the_capture() {
-    let sc = small_scenario();
-    let (samples, _) = simulated(&sc);
-    let mut est = SpatialEstimator::new(&trajectory_model(&sc)).unwrap();
-    let mut poisoned = samples[10];
-    poisoned.ddq[3] = f64::NAN;
-    let before = ALLOCATIONS.with(Cell::get);
-    COUNTING.with(|c| c.set(true));
-    let (mut captures, mut rejected) = (0, 0);
-    for s in &samples {
-        captures += usize::from(est.step(s).unwrap().captured);
-        rejected += usize::from(est.step(&poisoned).is_err());
-    }
-    COUNTING.with(|c| c.set(false));
-    let allocations = ALLOCATIONS.with(Cell::get) - before;
-    assert_eq!(allocations, 0, "allocations in the spatial trajectory tick");
-    assert_eq!(captures, 1);
-    assert_eq!(rejected, samples.len());
-    let t = est.trajectory().unwrap();
-    assert!(t.passes() > 5, "{} passes", t.passes());
-    assert!(est.sigmas().iter().all(|s| s.is_finite()));
 }
 
 #[test]

@@ -2,45 +2,7 @@
 
 use robot_ipc::{create_node, IpcSettings, Qos, Receiver, RingReader, RingWriter, Sender};
 use shared_types::messages::{Estimates, ProcessKind, Status};
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
 use std::time::Duration;
-
-struct Counting;
-thread_local! {
-    // per thread: only the test's own allocations count, not those of the test harness's
-    // main thread (it allocates when it first waits for the result, which a loaded machine
-    // may schedule after the counting has begun)
-    static ON: Cell<bool> = const { Cell::new(false) };
-    static ALLOCATIONS: Cell<u64> = const { Cell::new(0) };
-}
-
-fn count() {
-    if ON.with(Cell::get) {
-        ALLOCATIONS.with(|a| a.set(a.get() + 1));
-    }
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        count();
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
-        count();
-        unsafe { System.alloc_zeroed(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        count();
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
-#[global_allocator]
-static GLOBAL: Counting = Counting;
 
 #[test]
 fn ring_is_lossless_within_n_counts_losses_beyond_and_never_allocates() {
@@ -70,7 +32,7 @@ fn ring_is_lossless_within_n_counts_losses_beyond_and_never_allocates() {
     tx.send(0, 0.0, &st).unwrap();
     rx.receive().unwrap().unwrap();
 
-    ON.with(|c| c.set(true));
+    counting_alloc::start_counting();
     let mut got = Vec::with_capacity(0);
     let mut ticks = [0u64; 16];
     let mut n = 0;
@@ -97,12 +59,12 @@ fn ring_is_lossless_within_n_counts_losses_beyond_and_never_allocates() {
         later[m] = h.tick;
         m += 1;
     }
-    ON.with(|c| c.set(false));
+    counting_alloc::stop_counting();
     got.extend_from_slice(&ticks[..n]);
     assert_eq!(got, [1, 2, 3, 4, 5, 6]);
     assert_eq!(&later[..m], &(19..=26).collect::<Vec<u64>>()[..]);
     assert_eq!(r.lost(), 12);
-    assert_eq!(ALLOCATIONS.with(Cell::get), 0);
+    assert_eq!(counting_alloc::allocations(), 0);
 }
 
 /// With its wake-ups sent by a `NotifyThread`, a ring writer allocates nothing even while
@@ -138,12 +100,12 @@ fn a_deferred_ring_writer_allocates_nothing_while_readers_come_and_go() {
         let rnode = create_node(&cfg, ProcessKind::GroundMonitor).unwrap();
         let mut r =
             RingReader::<Estimates>::open(&rnode, "t/dring", 8, Duration::from_secs(1)).unwrap();
-        ON.with(|c| c.set(true));
+        counting_alloc::start_counting();
         for _ in 0..5 {
             tick += 1;
             w.write(tick, 0.0, &e).unwrap();
         }
-        ON.with(|c| c.set(false));
+        counting_alloc::stop_counting();
         assert!(notify.flush(Duration::from_secs(10)));
         let mut got = 0;
         while r.take_next().is_some() {
@@ -153,11 +115,11 @@ fn a_deferred_ring_writer_allocates_nothing_while_readers_come_and_go() {
         r.drain_events().unwrap();
         // ... and leaves
         drop((r, rnode));
-        ON.with(|c| c.set(true));
+        counting_alloc::start_counting();
         tick += 1;
         w.write(tick, 0.0, &e).unwrap();
-        ON.with(|c| c.set(false));
-        allocations += ALLOCATIONS.with(|a| a.replace(0));
+        counting_alloc::stop_counting();
+        allocations += counting_alloc::take_allocations();
     }
     assert_eq!(allocations, 0);
     assert_eq!(notify.failures(), 0);

@@ -16,56 +16,9 @@ use sensor_sim::schedule::OverrunPolicy;
 use sensor_sim::{Scenario, Simulator};
 use shared_types::messages::{Estimates, ProcessKind, Status};
 use shared_types::services as names;
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
-
-struct Counting;
-static TICK: AtomicU64 = AtomicU64::new(0);
-thread_local! {
-    // per thread: the two tests' loops run on threads of their own, at the same time
-    static COUNTING: Cell<bool> = const { Cell::new(false) };
-    static ALLOCATIONS: Cell<u64> = const { Cell::new(0) };
-}
-
-fn count() {
-    if COUNTING.with(Cell::get) {
-        let n = ALLOCATIONS.with(|a| a.replace(a.get() + 1));
-        // ALLOC_TRACE=1 prints where the first counted allocation happened
-        if n == 0 && std::env::var_os("ALLOC_TRACE").is_some() {
-            COUNTING.with(|c| c.set(false));
-            eprintln!(
-                "at tick {}: {}",
-                TICK.load(Ordering::SeqCst),
-                std::backtrace::Backtrace::force_capture()
-            );
-            COUNTING.with(|c| c.set(true));
-        }
-    }
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        count();
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
-        count();
-        unsafe { System.alloc_zeroed(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        count();
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
-#[global_allocator]
-static GLOBAL: Counting = Counting;
 
 /// Ticks after which counting starts: start-up includes connecting to every publisher, and
 /// iceoryx2 maps a publisher's data segment (allocating) on the first message received from
@@ -240,23 +193,23 @@ fn run_counted(tag: &str, seconds: f64, mode: Mode, rate_hz: f64) -> Counted {
     let mut counted_ticks = 0u64;
     let summary = runtime
         .run(|tick| {
-            TICK.store(tick, Ordering::SeqCst);
+            counting_alloc::note_tick(tick);
             progress.store(tick, Ordering::SeqCst);
             hold_for_monitor(tick, &phase);
             if tick == WARM_UP {
-                COUNTING.with(|c| c.set(true));
+                counting_alloc::start_counting();
             }
             if tick > WARM_UP {
                 counted_ticks += 1;
             }
         })
         .unwrap();
-    COUNTING.with(|c| c.set(false));
+    counting_alloc::stop_counting();
     done.store(true, Ordering::SeqCst);
     let published = publisher.join().unwrap();
     let monitor_received = monitor.join().unwrap();
 
-    let allocations = ALLOCATIONS.with(Cell::get);
+    let allocations = counting_alloc::allocations();
     eprintln!(
         "{tag}: {counted_ticks} ticks counted, {allocations} heap allocations in the estimator \
          loop; {:?}",
@@ -389,18 +342,18 @@ fn spatial_estimator_loop_allocates_nothing_through_iceoryx2() {
     let mut counted_ticks = 0u64;
     let summary = runtime
         .run(|tick| {
-            TICK.store(tick, Ordering::SeqCst);
+            counting_alloc::note_tick(tick);
             if tick == WARM_UP {
-                COUNTING.with(|c| c.set(true));
+                counting_alloc::start_counting();
             }
             if tick > WARM_UP {
                 counted_ticks += 1;
             }
         })
         .unwrap();
-    COUNTING.with(|c| c.set(false));
+    counting_alloc::stop_counting();
     let published = publisher.join().unwrap();
-    let allocations = ALLOCATIONS.with(Cell::get);
+    let allocations = counting_alloc::allocations();
     eprintln!(
         "{tag}: {counted_ticks} ticks counted, {allocations} heap allocations; {:?}",
         summary.counters
