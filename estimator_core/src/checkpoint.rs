@@ -121,7 +121,7 @@ struct Header {
 
 /// Checks the length, the CRC, the version, the robot kind and the model fingerprint; returns
 /// the payload (without the CRC).
-pub(crate) fn open(bytes: &[u8], kind: RobotKind, expected: u64) -> Result<&[u8], CheckpointError> {
+fn open(bytes: &[u8], kind: RobotKind, expected: u64) -> Result<&[u8], CheckpointError> {
     let Some(len) = bytes.len().checked_sub(CRC_LEN) else {
         return Err(CheckpointError::Truncated { len: bytes.len() });
     };
@@ -171,6 +171,62 @@ pub(crate) fn open(bytes: &[u8], kind: RobotKind, expected: u64) -> Result<&[u8]
         });
     }
     Ok(payload)
+}
+
+/// The checkpoint of a `kind` estimator in `bytes` ([`open`]ed: length, CRC, version, robot
+/// kind, model fingerprint), decoded, with nothing after it.
+pub(crate) fn decode<'de, C: Deserialize<'de>>(
+    bytes: &'de [u8],
+    kind: RobotKind,
+    expected: u64,
+) -> Result<C, CheckpointError> {
+    let payload = open(bytes, kind, expected)?;
+    let (c, rest): (C, _) = postcard::take_from_bytes(payload).map_err(CheckpointError::Decode)?;
+    if !rest.is_empty() {
+        return Err(CheckpointError::Trailing(rest.len()));
+    }
+    Ok(c)
+}
+
+/// The checks of every checkpoint's values: each value of the `finite` fields finite (in
+/// their order), the header's time `t` finite and its `tick` one a checkpoint can hold, the
+/// RLS's D (of P = U D U^T) > 0 and its residual statistics finite and >= 0.
+pub(crate) fn check_values(
+    finite: &[(&'static str, &[f64])],
+    (t, tick): (f64, u64),
+    rls_d: &[f64],
+    (residual_variance, weight): (f64, f64),
+) -> Result<(), CheckpointError> {
+    let bad = |field, index, value, rule| CheckpointError::BadValue {
+        field,
+        index,
+        value,
+        rule,
+    };
+    for &(field, values) in finite {
+        if let Some((i, &v)) = values.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+            return Err(bad(field, i, v, "must be finite"));
+        }
+    }
+    if !t.is_finite() {
+        return Err(bad("t", 0, t, "must be finite"));
+    }
+    if let Some((i, &v)) = rls_d
+        .iter()
+        .enumerate()
+        .find(|(_, v)| v.is_nan() || **v <= 0.0)
+    {
+        return Err(bad("rls_d", i, v, "D of P = U D U^T must be > 0"));
+    }
+    for (field, v) in [("residual_variance", residual_variance), ("weight", weight)] {
+        if !(v.is_finite() && v >= 0.0) {
+            return Err(bad(field, 0, v, "must be finite and >= 0"));
+        }
+    }
+    if tick == u64::MAX {
+        return Err(CheckpointError::BadTick(tick));
+    }
+    Ok(())
 }
 
 /// The leading n x n block of a fixed-size matrix, serialized column by column without copying.
@@ -350,56 +406,23 @@ impl CheckpointError {
     }
 }
 
-/// Every float of the state finite, D > 0, the residual statistics >= 0.
-fn check_values(c: &Checkpoint) -> Result<(), CheckpointError> {
+/// Every float of the state finite, D > 0, the residual statistics >= 0, a usable tick.
+fn check_planar_values(c: &Checkpoint) -> Result<(), CheckpointError> {
     let s = &c.state;
-    let bad = |field, index, value, rule| CheckpointError::BadValue {
-        field,
-        index,
-        value,
-        rule,
-    };
-    let finite: [(&'static str, &[f64]); 6] = [
-        ("theta", &s.theta),
-        ("rls_theta", &s.rls_theta),
-        ("rls_u", &s.rls_u),
-        ("rls_d", &s.rls_d),
-        ("prefilter", &s.prefilter),
-        ("noise", &s.noise),
-    ];
-    for (field, values) in finite {
-        if let Some((i, &v)) = values.iter().enumerate().find(|(_, v)| !v.is_finite()) {
-            return Err(bad(field, i, v, "must be finite"));
-        }
-    }
-    for (i, v) in s.com.iter().flatten().enumerate() {
-        if !v.is_finite() {
-            return Err(bad("com", i, *v, "must be finite"));
-        }
-    }
-    if !c.t.is_finite() {
-        return Err(bad("t", 0, c.t, "must be finite"));
-    }
-    if let Some((i, &v)) = s
-        .rls_d
-        .iter()
-        .enumerate()
-        .find(|(_, v)| v.is_nan() || **v <= 0.0)
-    {
-        return Err(bad("rls_d", i, v, "D of P = U D U^T must be > 0"));
-    }
-    for (field, v) in [
-        ("residual_variance", s.residual_variance),
-        ("weight", s.weight),
-    ] {
-        if !(v.is_finite() && v >= 0.0) {
-            return Err(bad(field, 0, v, "must be finite and >= 0"));
-        }
-    }
-    if c.tick == u64::MAX {
-        return Err(CheckpointError::BadTick(c.tick));
-    }
-    Ok(())
+    check_values(
+        &[
+            ("theta", &s.theta),
+            ("rls_theta", &s.rls_theta),
+            ("rls_u", &s.rls_u),
+            ("rls_d", &s.rls_d),
+            ("prefilter", &s.prefilter),
+            ("noise", &s.noise),
+            ("com", s.com.as_flattened()),
+        ],
+        (c.t, c.tick),
+        &s.rls_d,
+        (s.residual_variance, s.weight),
+    )
 }
 
 impl Estimator {
@@ -463,12 +486,7 @@ impl Estimator {
         model: &ModelFile,
         bytes: &[u8],
     ) -> Result<(Estimator, Checkpoint), CheckpointError> {
-        let payload = open(bytes, RobotKind::Planar, model_fingerprint(model))?;
-        let (c, rest): (Checkpoint, _) =
-            postcard::take_from_bytes(payload).map_err(CheckpointError::Decode)?;
-        if !rest.is_empty() {
-            return Err(CheckpointError::Trailing(rest.len()));
-        }
+        let c: Checkpoint = decode(bytes, RobotKind::Planar, model_fingerprint(model))?;
         let n_params = model.robot.n_params();
         let s = &c.state;
         let n = s.unknown.len();
@@ -501,7 +519,7 @@ impl Estimator {
                 n
             )));
         }
-        check_values(&c)?;
+        check_planar_values(&c)?;
         let mut est =
             Estimator::new(model).map_err(|e| CheckpointError::Inconsistent(e.to_string()))?;
         est.restore_state(&c.state);

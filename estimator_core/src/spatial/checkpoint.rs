@@ -11,8 +11,8 @@
 
 use super::estimator::{SpatialBiasCompensation, SpatialEstimator};
 use crate::checkpoint::{
-    open, seal, toml_fingerprint, Block, CheckpointError, EncodeCheckpoint, RobotKind, Values,
-    CHECKPOINT_VERSION, CRC_LEN,
+    check_values, decode, seal, toml_fingerprint, Block, CheckpointError, EncodeCheckpoint,
+    RobotKind, Values, CHECKPOINT_VERSION, CRC_LEN,
 };
 use serde::{Deserialize, Serialize};
 use shared_types::spatial::{SpatialModelFile, SPATIAL_MAX_PARAMS};
@@ -125,45 +125,21 @@ impl EncodeCheckpoint for SpatialEstimator {
 }
 
 /// Every float of the state finite, D > 0, the residual statistics >= 0, a usable tick.
-fn check_values(c: &SpatialCheckpoint) -> Result<(), CheckpointError> {
+fn check_spatial_values(c: &SpatialCheckpoint) -> Result<(), CheckpointError> {
     let s = &c.state;
-    let bad = |field, index, value, rule| CheckpointError::BadValue {
-        field,
-        index,
-        value,
-        rule,
-    };
-    let finite: [(&'static str, &[f64]); 6] = [
-        ("reported", &s.reported),
-        ("rls_theta", &s.rls_theta),
-        ("rls_u", &s.rls_u),
-        ("rls_d", &s.rls_d),
-        ("theta_prior", &s.theta_prior),
-        ("noise", &s.noise),
-    ];
-    for (field, values) in finite {
-        if let Some((i, &v)) = values.iter().enumerate().find(|(_, v)| !v.is_finite()) {
-            return Err(bad(field, i, v, "must be finite"));
-        }
-    }
-    if !c.t.is_finite() {
-        return Err(bad("t", 0, c.t, "must be finite"));
-    }
-    if let Some((i, &v)) = s.rls_d.iter().enumerate().find(|(_, v)| **v <= 0.0) {
-        return Err(bad("rls_d", i, v, "D of P = U D U^T must be > 0"));
-    }
-    for (field, v) in [
-        ("residual_variance", s.residual_variance),
-        ("weight", s.weight),
-    ] {
-        if !(v.is_finite() && v >= 0.0) {
-            return Err(bad(field, 0, v, "must be finite and >= 0"));
-        }
-    }
-    if c.tick == u64::MAX {
-        return Err(CheckpointError::BadTick(c.tick));
-    }
-    Ok(())
+    check_values(
+        &[
+            ("reported", &s.reported),
+            ("rls_theta", &s.rls_theta),
+            ("rls_u", &s.rls_u),
+            ("rls_d", &s.rls_d),
+            ("theta_prior", &s.theta_prior),
+            ("noise", &s.noise),
+        ],
+        (c.t, c.tick),
+        &s.rls_d,
+        (s.residual_variance, s.weight),
+    )
 }
 
 impl SpatialEstimator {
@@ -173,12 +149,8 @@ impl SpatialEstimator {
         model: &SpatialModelFile,
         bytes: &[u8],
     ) -> Result<(SpatialEstimator, SpatialCheckpoint), CheckpointError> {
-        let payload = open(bytes, RobotKind::Spatial, spatial_model_fingerprint(model))?;
-        let (c, rest): (SpatialCheckpoint, _) =
-            postcard::take_from_bytes(payload).map_err(CheckpointError::Decode)?;
-        if !rest.is_empty() {
-            return Err(CheckpointError::Trailing(rest.len()));
-        }
+        let c: SpatialCheckpoint =
+            decode(bytes, RobotKind::Spatial, spatial_model_fingerprint(model))?;
         let e = &model.estimator;
         let n_values = 10 * model.robot.n_bodies();
         let s = &c.state;
@@ -214,7 +186,7 @@ impl SpatialEstimator {
                 e.post_capture.as_ref().map_or(0, |pc| pc.estimate.len()),
             )));
         }
-        check_values(&c)?;
+        check_spatial_values(&c)?;
         let mut est = SpatialEstimator::new(model)
             .map_err(|e| CheckpointError::Inconsistent(e.to_string()))?;
         est.restore_state(&c.state);
