@@ -7,7 +7,8 @@
 #[path = "../../estimator_core/tests/common/mod.rs"]
 mod common;
 
-use estimator::runtime::{CheckpointCounters, CheckpointOptions, Checkpointer};
+use estimator::runtime::{CheckpointCounters, CheckpointModel, CheckpointOptions, Checkpointer};
+use estimator_core::checkpoint::EncodeCheckpoint;
 use estimator_core::Estimator;
 
 fn estimator_after(n: usize) -> (shared_types::ModelFile, Estimator) {
@@ -17,6 +18,26 @@ fn estimator_after(n: usize) -> (shared_types::ModelFile, Estimator) {
         est.step(s).unwrap();
     }
     (model, est)
+}
+
+/// One checkpoint of `est` (for `model`) after `tick` (time `t`), written by the writer to
+/// `estimator.ckpt` in a fresh directory.
+fn written_once<M: CheckpointModel>(
+    model: &M,
+    est: &impl EncodeCheckpoint,
+    tick: u64,
+    t: f64,
+) -> (tempfile::TempDir, CheckpointOptions) {
+    let dir = tempfile::tempdir().unwrap();
+    let opts = CheckpointOptions {
+        path: dir.path().join("estimator.ckpt"),
+        every: 1,
+    };
+    let mut c = Checkpointer::new(&opts, model).unwrap();
+    assert!(c.tick(est, tick, t));
+    c.flush();
+    assert_eq!(c.counters().written, 1);
+    (dir, opts)
 }
 
 #[test]
@@ -142,15 +163,7 @@ fn a_busy_writer_makes_the_loop_skip_not_wait() {
 #[test]
 fn defective_checkpoints_are_moved_aside_to_the_next_free_name() {
     let (model, est) = estimator_after(30);
-    let dir = tempfile::tempdir().unwrap();
-    let opts = CheckpointOptions {
-        path: dir.path().join("estimator.ckpt"),
-        every: 1,
-    };
-    let mut c = Checkpointer::new(&opts, &model).unwrap();
-    assert!(c.tick(&est, 29, 0.29));
-    c.flush();
-    drop(c);
+    let (dir, opts) = written_once(&model, &est, 29, 0.29);
     let good = std::fs::read(&opts.path).unwrap();
     let mut flipped = good.clone();
     flipped[good.len() / 2] ^= 0x10;
@@ -194,15 +207,7 @@ fn defective_checkpoints_are_moved_aside_to_the_next_free_name() {
 #[test]
 fn a_checkpoint_of_another_model_or_robot_kind_is_refused_and_left_in_place() {
     let (model, est) = estimator_after(30);
-    let dir = tempfile::tempdir().unwrap();
-    let opts = CheckpointOptions {
-        path: dir.path().join("estimator.ckpt"),
-        every: 1,
-    };
-    let mut c = Checkpointer::new(&opts, &model).unwrap();
-    assert!(c.tick(&est, 29, 0.29));
-    c.flush();
-    drop(c);
+    let (dir, opts) = written_once(&model, &est, 29, 0.29);
     let bytes = std::fs::read(&opts.path).unwrap();
     let mut other = model.clone();
     other.estimator.forgetting = 0.98;
@@ -233,15 +238,7 @@ fn a_spatial_estimator_is_checkpointed_and_loads_back() {
     for o in sensor_sim::spatial::SpatialSimulator::new(&sc).take(60) {
         est.step(&o.sample).unwrap();
     }
-    let dir = tempfile::tempdir().unwrap();
-    let opts = CheckpointOptions {
-        path: dir.path().join("estimator.ckpt"),
-        every: 1,
-    };
-    let mut c = Checkpointer::new(&opts, &model).unwrap();
-    assert!(c.tick(&est, 59, 0.59));
-    c.flush();
-    assert_eq!(c.counters().written, 1);
+    let (_dir, opts) = written_once(&model, &est, 59, 0.59);
     let (restored, at) = Checkpointer::load(&opts, &model).unwrap().resumed.unwrap();
     assert_eq!(at.tick, 59);
     assert_eq!(restored.estimates(), est.estimates());
