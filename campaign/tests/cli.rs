@@ -91,99 +91,60 @@ fn bad_options_are_refused_by_name() {
     let sc = common::write_scenario(d.path());
     let out = d.path().join("out");
     let (sc, out) = (sc.to_str().unwrap(), out.to_str().unwrap());
-    let b = || base(sc, out);
-    fails_with(
-        &with(b(), &["--methods", "rls,ekf"]),
-        &["unknown method \"ekf\""],
-    );
-    fails_with(
-        &with(b(), &["--methods", "rls,,rls+noise"]),
-        &["an empty entry"],
-    );
-    fails_with(&with(b(), &["--methods", "rls,rls"]), &["rls given twice"]);
-    fails_with(
-        &[
-            "run",
-            "--scenario",
-            sc,
-            "--seeds",
-            "0",
-            "--times",
-            "1",
-            "--output-dir",
-            out,
-        ],
-        &["--seeds"],
-    );
-    fails_with(
-        &[
-            "run",
-            "--scenario",
-            sc,
-            "--seeds",
+    // options added to the good `base` run
+    let extra: [(&[&str], &[&str]); 7] = [
+        (&["--methods", "rls,ekf"], &["unknown method \"ekf\""]),
+        (&["--methods", "rls,,rls+noise"], &["an empty entry"]),
+        (&["--methods", "rls,rls"], &["rls given twice"]),
+        (&["--jobs", "0"], &["--jobs 0"]),
+        (
+            &["--forgetting", "1.5"],
+            &["--forgetting 1.5: must be in (0, 1]"],
+        ),
+        (
+            &["--prefilter-hz", "80"],
+            &["--prefilter-hz 80: must be in (0, 50)"],
+        ),
+        (
+            &["--bound", "x.csv", "--compute-bound"],
+            &["cannot be used with"],
+        ),
+    ];
+    for (args, needles) in extra {
+        fails_with(&with(base(sc, out), args), needles);
+    }
+    // bad --seeds / --times (without --quiet)
+    let seeds_times: [(&str, &str, &[&str]); 5] = [
+        ("0", "1", &["--seeds"]),
+        ("2", "1,x", &["--times", "\"x\" is not a number"]),
+        (
             "2",
-            "--times",
-            "1,x",
-            "--output-dir",
-            out,
-        ],
-        &["--times", "\"x\" is not a number"],
-    );
-    fails_with(
-        &[
-            "run",
-            "--scenario",
-            sc,
-            "--seeds",
-            "2",
-            "--times",
             "1,5",
-            "--output-dir",
-            out,
-        ],
-        &["--times: 5 s: after the scenario's last sample (t = 2 s)"],
-    );
-    fails_with(
-        &[
-            "run",
-            "--scenario",
-            sc,
-            "--seeds",
+            &["--times: 5 s: after the scenario's last sample (t = 2 s)"],
+        ),
+        ("2", "-1", &["--times"]),
+        (
             "2",
-            "--times",
-            "-1",
-            "--output-dir",
-            out,
-        ],
-        &["--times"],
-    );
-    fails_with(
-        &[
-            "run",
-            "--scenario",
-            sc,
-            "--seeds",
-            "2",
-            "--times",
             "1,1.001",
-            "--output-dir",
-            out,
-        ],
-        &["1.001 s: the same sample as another time"],
-    );
-    fails_with(&with(b(), &["--jobs", "0"]), &["--jobs 0"]);
-    fails_with(
-        &with(b(), &["--forgetting", "1.5"]),
-        &["--forgetting 1.5: must be in (0, 1]"],
-    );
-    fails_with(
-        &with(b(), &["--prefilter-hz", "80"]),
-        &["--prefilter-hz 80: must be in (0, 50)"],
-    );
-    fails_with(
-        &with(b(), &["--bound", "x.csv", "--compute-bound"]),
-        &["cannot be used with"],
-    );
+            &["1.001 s: the same sample as another time"],
+        ),
+    ];
+    for (seeds, times, needles) in seeds_times {
+        fails_with(
+            &[
+                "run",
+                "--scenario",
+                sc,
+                "--seeds",
+                seeds,
+                "--times",
+                times,
+                "--output-dir",
+                out,
+            ],
+            needles,
+        );
+    }
 }
 
 #[test]
