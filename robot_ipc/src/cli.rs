@@ -54,6 +54,14 @@ pub fn vocabulary_problems(cmd: &clap::Command) -> Vec<String> {
     problems
 }
 
+/// For a binary's unit tests: `cmd` is a valid `clap` command ([`clap::Command::debug_assert`])
+/// and follows the vocabulary ([`vocabulary_problems`] finds nothing).
+pub fn assert_follows_vocabulary(cmd: clap::Command) {
+    cmd.clone().debug_assert();
+    let problems = vocabulary_problems(&cmd);
+    assert!(problems.is_empty(), "{problems:#?}");
+}
+
 fn check(cmd: &clap::Command, path: &str, problems: &mut Vec<String>) {
     for arg in cmd.get_arguments() {
         let id = arg.get_id().as_str();

@@ -327,9 +327,7 @@ mod tests {
 
     #[test]
     fn the_command_line_follows_the_vocabulary() {
-        super::Cli::command().debug_assert();
-        let problems = robot_ipc::cli::vocabulary_problems(&super::Cli::command());
-        assert!(problems.is_empty(), "{problems:#?}");
+        robot_ipc::cli::assert_follows_vocabulary(super::Cli::command());
     }
 
     #[test]

@@ -235,8 +235,6 @@ mod tests {
 
     #[test]
     fn the_command_line_follows_the_vocabulary() {
-        super::Args::command().debug_assert();
-        let problems = robot_ipc::cli::vocabulary_problems(&super::Args::command());
-        assert!(problems.is_empty(), "{problems:#?}");
+        robot_ipc::cli::assert_follows_vocabulary(super::Args::command());
     }
 }
