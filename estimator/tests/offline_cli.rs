@@ -39,6 +39,22 @@ fn offline_with(dir: &Path, input: &str, output: &str, extra: &[&str]) -> std::p
         .unwrap()
 }
 
+/// `estimator offline --sigmas s.csv` of `samples.csv` with `model.toml` in `dir` into
+/// `e.csv`, asserted to succeed (`what` names the run): the estimates, the sigmas and stderr.
+fn offline_with_sigmas(dir: &Path, what: &str) -> (EstimatesTable, EstimatesTable, String) {
+    let out = offline_with(
+        dir,
+        "samples.csv",
+        "e.csv",
+        &["--sigmas", dir.join("s.csv").to_str().unwrap()],
+    );
+    let err = stderr(&out);
+    assert!(out.status.success(), "{what}: {err}");
+    let estimates = EstimatesTable::load(&dir.join("e.csv")).unwrap();
+    let sigmas = EstimatesTable::load(&dir.join("s.csv")).unwrap();
+    (estimates, sigmas, err)
+}
+
 fn stderr(out: &std::process::Output) -> String {
     String::from_utf8_lossy(&out.stderr).into_owned()
 }
@@ -186,16 +202,8 @@ fn sigmas_csv_has_the_estimates_rows_with_each_sigma() {
         ),
     ] {
         std::fs::write(dir.path().join("model.toml"), &model).unwrap();
-        let out = offline_with(
-            dir.path(),
-            "samples.csv",
-            "e.csv",
-            &["--sigmas", dir.path().join("s.csv").to_str().unwrap()],
-        );
-        assert!(out.status.success(), "{name}: {}", stderr(&out));
-        assert!(stderr(&out).contains("sigmas -> "), "{}", stderr(&out));
-        let est = EstimatesTable::load(&dir.path().join("e.csv")).unwrap();
-        let sig = EstimatesTable::load(&dir.path().join("s.csv")).unwrap();
+        let (est, sig, err) = offline_with_sigmas(dir.path(), name);
+        assert!(err.contains("sigmas -> "), "{err}");
         assert_eq!((&sig.names, &sig.t), (&est.names, &est.t), "{name}");
         let held: Vec<usize> = ["link1.mass", "link1.izz", "link2.mass", "link2.izz"]
             .iter()
@@ -308,26 +316,9 @@ fn rest_pose() -> [f64; shared_types::MAX_DOF] {
 fn com_columns_hold_the_estimated_com() {
     let dir = tempfile::tempdir().unwrap();
     write_inputs(dir.path(), &common::samples(4000, Some(2000)));
-    let model = common::MODEL
-        .replace(
-            "estimate = [\"base.mass\", \"base.izz\", \"link3.mass\", \"link3.izz\"]",
-            "estimate = [\"base.mass\", \"base.izz\", \"link3.mass\", \"link3.izz\", \
-             \"link3.com_x\", \"link3.com_y\"]",
-        )
-        .replace(
-            "com = { \"link3\" = [0.9, 0.3] }",
-            "com = { \"link3\" = [0.4, -0.2] }",
-        );
+    let model = common::model_text_with_link3_com_unknown([0.4, -0.2]);
     std::fs::write(dir.path().join("model.toml"), &model).unwrap();
-    let out = offline_with(
-        dir.path(),
-        "samples.csv",
-        "e.csv",
-        &["--sigmas", dir.path().join("s.csv").to_str().unwrap()],
-    );
-    assert!(out.status.success(), "{}", stderr(&out));
-    let table = EstimatesTable::load(&dir.path().join("e.csv")).unwrap();
-    let sigmas = EstimatesTable::load(&dir.path().join("s.csv")).unwrap();
+    let (table, sigmas, _) = offline_with_sigmas(dir.path(), "CoM unknown");
     let col = |n: &str| table.names.iter().position(|c| c == n).unwrap();
     let (cx, cy) = (col("link3.com_x"), col("link3.com_y"));
     assert_eq!(&table.names[8..], ["link3.com_x", "link3.com_y"]);

@@ -40,27 +40,7 @@ fn forward_dynamics_about_points_off_the_com_equal_recursive_newton_euler() {
     let (robot, g, theta) = shifted();
     let mut fd = ForwardDynamics::new(&g);
     let n = g.n_dof();
-    for case in 0..20 {
-        let c = case as f64;
-        let (mut q, mut dq, mut tau) = ([0.0; MAX_DOF], [0.0; MAX_DOF], [0.0; MAX_DOF]);
-        for i in 0..n {
-            let f = (i + 1) as f64;
-            q[i] = (0.7 * c + 1.3 * f).sin() * 1.5;
-            dq[i] = (0.3 * c - 0.9 * f).cos() * 0.4;
-            tau[i] = (1.1 * c + 0.5 * f).sin() * 3.0;
-        }
-        let want = forward_dynamics(&robot, &q, &dq, &tau, 0.0).unwrap();
-        let mut got = [0.0; MAX_DOF];
-        fd.accelerations(&q, &dq, &tau, &theta, &mut got).unwrap();
-        for i in 0..n {
-            assert!(
-                (got[i] - want[i]).abs() < 1e-10 * (1.0 + want[i].abs()),
-                "case {case} qdd[{i}]: {} vs RNEA {}",
-                got[i],
-                want[i]
-            );
-        }
-    }
+    common::assert_accelerations_equal_rnea(&mut fd, &robot, &theta, 1e-10);
     // the first-moment terms matter: without them the accelerations are off
     let mut no_h = theta;
     for k in 0..g.n_bodies() {

@@ -13,17 +13,8 @@ use estimator_core::{Estimator, Phase};
 fn restored_estimator_continues_bit_identically_before_and_after_capture() {
     // with link3's CoM unknown after the capture: its RLS prior is scaled to the body's size
     // (not in the checkpoint, re-derived on restore)
-    let com = common::MODEL
-        .replace(
-            "estimate = [\"base.mass\", \"base.izz\", \"link3.mass\", \"link3.izz\"]",
-            "estimate = [\"base.mass\", \"base.izz\", \"link3.mass\", \"link3.izz\", \
-         \"link3.com_x\", \"link3.com_y\"]",
-        )
-        // a guess 0.6 m off, 1.53 m from the origin: L^2 = 2.34
-        .replace(
-            "com = { \"link3\" = [0.9, 0.3] }",
-            "com = { \"link3\" = [1.5, 0.3] }",
-        );
+    // a guess 0.6 m off, 1.53 m from the origin: L^2 = 2.34
+    let com = common::model_text_with_link3_com_unknown([1.5, 0.3]);
     assert!(com.contains("[1.5, 0.3]"));
     let com = shared_types::ModelFile::parse(&com, std::path::Path::new("com.toml")).unwrap();
     for model in [

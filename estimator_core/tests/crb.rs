@@ -29,12 +29,7 @@ fn bound_matches_the_spread_of_maximum_likelihood_fits() {
     assert_eq!(last.t, clean.last().unwrap().t);
     assert_eq!(table.rows.len(), 3, "rows at 1, 2 and 3 s");
 
-    let unknown: Vec<usize> = model
-        .estimator
-        .estimate
-        .iter()
-        .map(|id| id.index())
-        .collect();
+    let unknown = common::unknowns(&model);
     let mut theta = [0.0; MAX_PARAMS];
     model.robot.theta(&mut theta);
     let mut m = OutputModel::new(&model.robot.geometry(), &unknown, &noise, None);

@@ -8,7 +8,7 @@ mod common;
 use common::two_link::scenario;
 use estimator_core::dynamics::{ForwardDynamics, MAX_STATE};
 use estimator_core::output_error::{self, measured_state, OutputModel, Pass};
-use sensor_sim::dynamics::{forward_dynamics, Robot};
+use sensor_sim::dynamics::Robot;
 use sensor_sim::{Scenario, Simulator};
 use shared_types::{ModelFile, NoiseConfig, Sample, MAX_DOF, MAX_PARAMS};
 
@@ -43,28 +43,7 @@ fn forward_dynamics_equal_recursive_newton_euler() {
     let mut fd = ForwardDynamics::new(&sc.robot.geometry());
     let mut theta = [0.0; MAX_PARAMS];
     sc.robot.theta(&mut theta);
-    let n = sc.robot.n_dof();
-    for case in 0..20 {
-        let c = case as f64;
-        let (mut q, mut dq, mut tau) = ([0.0; MAX_DOF], [0.0; MAX_DOF], [0.0; MAX_DOF]);
-        for i in 0..n {
-            let f = (i + 1) as f64;
-            q[i] = (0.7 * c + 1.3 * f).sin() * 1.5;
-            dq[i] = (0.3 * c - 0.9 * f).cos() * 0.4;
-            tau[i] = (1.1 * c + 0.5 * f).sin() * 3.0;
-        }
-        let want = forward_dynamics(&robot, &q, &dq, &tau, 0.0).unwrap();
-        let mut got = [0.0; MAX_DOF];
-        fd.accelerations(&q, &dq, &tau, &theta, &mut got).unwrap();
-        for i in 0..n {
-            assert!(
-                (got[i] - want[i]).abs() < 1e-11 * (1.0 + want[i].abs()),
-                "case {case} qdd[{i}]: {} vs RNEA {}",
-                got[i],
-                want[i]
-            );
-        }
-    }
+    common::assert_accelerations_equal_rnea(&mut fd, &robot, &theta, 1e-11);
 }
 
 #[test]
@@ -230,12 +209,7 @@ fn batch_fit_recovers_the_parameters_from_wrong_guesses_on_noise_free_data() {
     let sc = scenario();
     let samples = quiet_samples(&sc);
     let model = truth_model(&sc);
-    let unknown: Vec<usize> = model
-        .estimator
-        .estimate
-        .iter()
-        .map(|id| id.index())
-        .collect();
+    let unknown = common::unknowns(&model);
     let mut m = OutputModel::new(&sc.robot.geometry(), &unknown, &noise(), None);
     let mut truth = [0.0; MAX_PARAMS];
     sc.robot.theta(&mut truth);

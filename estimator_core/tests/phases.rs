@@ -15,6 +15,17 @@ fn rel_err(est: &Estimator, truth: &[f64]) -> Vec<f64> {
         .collect()
 }
 
+/// After the capture link1's mass is held at its refined pre-capture value: reported with
+/// sigma 0.
+fn assert_link1_mass_held(est: &Estimator) {
+    let held = est
+        .reported_params()
+        .iter()
+        .position(|id| *id == ParamId::new(1, BodyParam::Mass))
+        .unwrap();
+    assert_eq!(est.sigmas()[held], 0.0);
+}
+
 #[test]
 fn converges_before_and_after_capture() {
     let samples = common::samples(6000, Some(3000));
@@ -44,12 +55,7 @@ fn converges_before_and_after_capture() {
         post.iter().all(|e| *e < 1e-11),
         "post-capture errors {post:?}"
     );
-    let held = est
-        .reported_params()
-        .iter()
-        .position(|id| *id == ParamId::new(1, BodyParam::Mass))
-        .unwrap();
-    assert_eq!(est.sigmas()[held], 0.0);
+    assert_link1_mass_held(&est);
 }
 
 /// F[tau] = F[Y] theta: the prefilter keeps noise-free data exact, through a capture.
@@ -99,12 +105,7 @@ fn noise_weighting_stays_within_its_sigma_on_exact_data_through_a_capture() {
         est.step(s).unwrap();
     }
     within(&est, &common::truth(true));
-    let held = est
-        .reported_params()
-        .iter()
-        .position(|id| *id == ParamId::new(1, BodyParam::Mass))
-        .unwrap();
-    assert_eq!(est.sigmas()[held], 0.0);
+    assert_link1_mass_held(&est);
 }
 
 #[test]
@@ -271,16 +272,7 @@ fn ten_minute_zero_excitation_hold_neither_winds_up_nor_moves_estimates() {
 /// terms, with sigmas mapped from the first moments.
 #[test]
 fn an_unknown_com_after_capture_converges_from_a_wrong_guess() {
-    let text = common::MODEL
-        .replace(
-            "estimate = [\"base.mass\", \"base.izz\", \"link3.mass\", \"link3.izz\"]",
-            "estimate = [\"base.mass\", \"base.izz\", \"link3.mass\", \"link3.izz\", \
-             \"link3.com_x\", \"link3.com_y\"]",
-        )
-        .replace(
-            "com = { \"link3\" = [0.9, 0.3] }",
-            "com = { \"link3\" = [0.5, 0.0] }",
-        );
+    let text = common::model_text_with_link3_com_unknown([0.5, 0.0]);
     let model = shared_types::ModelFile::parse(&text, std::path::Path::new("com.toml")).unwrap();
     let samples = common::samples(6000, Some(3000));
     let mut est = Estimator::new(&model).unwrap();

@@ -7,8 +7,8 @@
 mod common;
 
 use common::monte_carlo::{consistency, truth_run};
+use common::PAPER_NOISE;
 use sensor_sim::Scenario;
-use shared_types::NoiseConfig;
 use std::path::PathBuf;
 
 fn scenario(name: &str) -> Scenario {
@@ -18,14 +18,6 @@ fn scenario(name: &str) -> Scenario {
     Scenario::load(&path).unwrap()
 }
 
-/// `../shared/NOISE.md`: 0.01 deg, 0.003 deg/s, 1e-4 on every coordinate.
-const NOISE: NoiseConfig = NoiseConfig {
-    q: 1.745e-4,
-    dq: 5.236e-5,
-    ddq: 1.0e-4,
-    attitude: None,
-};
-
 /// Post-capture, medium debris (4 unknowns, lambda 0.99, 10 s), 24 draws: ANEES per parameter
 /// at 5 s and at the end. The spread of an ANEES over 24 draws is about sqrt(2 / 24) = 0.3,
 /// so the band [0.5, 2] is what an honest sigma passes and a 2x wrong one fails.
@@ -34,10 +26,10 @@ fn noise_weighted_sigma_is_consistent_over_noise_draws() {
     let sc = scenario("case2_postcapture_medium");
     let truth = truth_run(&sc);
     let mut model = sc.prior_model();
-    model.estimator.noise = Some(NOISE);
-    let weighted = consistency(&model, &truth, &NOISE, 1..=24, &[5.0, 10.0]);
+    model.estimator.noise = Some(PAPER_NOISE);
+    let weighted = consistency(&model, &truth, &PAPER_NOISE, 1..=24, &[5.0, 10.0]);
     model.estimator.noise = None;
-    let plain = consistency(&model, &truth, &NOISE, 1..=24, &[10.0]);
+    let plain = consistency(&model, &truth, &PAPER_NOISE, 1..=24, &[10.0]);
     for (k, t) in weighted.times.iter().enumerate() {
         assert_eq!(
             weighted.compensated[k], 1.0,
@@ -89,8 +81,8 @@ fn mapped_sigmas_with_the_com_unknown_are_consistent_over_noise_draws() {
         shared_types::ParamId::new(link4, shared_types::BodyParam::ComX),
         shared_types::ParamId::new(link4, shared_types::BodyParam::ComY),
     ]);
-    model.estimator.noise = Some(NOISE);
-    let weighted = consistency(&model, &truth, &NOISE, 1..=24, &[5.0, 10.0]);
+    model.estimator.noise = Some(PAPER_NOISE);
+    let weighted = consistency(&model, &truth, &PAPER_NOISE, 1..=24, &[5.0, 10.0]);
     for (k, t) in weighted.times.iter().enumerate() {
         for p in &weighted.stats[k] {
             let anees = p.anees();

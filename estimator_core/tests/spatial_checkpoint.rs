@@ -3,24 +3,21 @@
 //! `[estimator.noise]`, in the middle of a run of the gripper bit); a checkpoint of the other
 //! robot kind, another model or corrupted bytes is refused; a bouncing gripper gives one capture.
 
+mod spatial_common;
+
 use estimator_core::checkpoint::{self, model_fingerprint, CheckpointError, CHECKPOINT_CAPACITY};
 use estimator_core::spatial::checkpoint::{spatial_model_fingerprint, SPATIAL_CHECKPOINT_CAPACITY};
 use estimator_core::spatial::SpatialEstimator;
 use estimator_core::Estimator;
-use sensor_sim::spatial::{SpatialScenario, SpatialSimulator};
 use shared_types::spatial::{SpatialModelFile, SpatialSample};
 use std::path::Path;
 
 /// The small spatial scenario (2 joints, capture at 4 s = sample 400, 801 samples) and its
 /// prior model.
 fn small() -> (SpatialModelFile, Vec<SpatialSample>) {
-    let path = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../deploy/scenarios/spatial/small.toml"
-    );
-    let sc = SpatialScenario::load(Path::new(path)).unwrap();
-    let samples: Vec<_> = SpatialSimulator::new(&sc).map(|o| o.sample).collect();
-    (sc.prior_model.clone(), samples)
+    let sc = spatial_common::small_scenario();
+    let (samples, _) = spatial_common::simulated(&sc);
+    (sc.prior_model, samples)
 }
 
 fn with_noise(mut model: SpatialModelFile) -> SpatialModelFile {

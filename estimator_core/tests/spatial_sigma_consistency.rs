@@ -6,20 +6,13 @@
 //! estimate after it (its uncertainty carried into the post-capture sigmas). Figures in
 //! docs/RESULTS.md (`--nocapture` prints them).
 
+mod spatial_common;
+
 use estimator_core::spatial::SpatialEstimator;
 use sensor_sim::spatial::scenario::SpatialNoise;
-use sensor_sim::spatial::{SpatialScenario, SpatialSimulator};
-use shared_types::NoiseConfig;
-use std::path::Path;
+use sensor_sim::spatial::SpatialSimulator;
+use spatial_common::PAPER_NOISE;
 
-/// The paper's resolver / tachometer / accelerometer levels (rad, rad/s, rad/s^2 and the SI
-/// units of the base's position, velocity, acceleration), the attitude as the resolvers.
-const NOISE: NoiseConfig = NoiseConfig {
-    q: 1.745e-4,
-    dq: 5.236e-5,
-    ddq: 1.0e-4,
-    attitude: Some(1.745e-4),
-};
 const DRAWS: u64 = 24;
 
 #[test]
@@ -36,14 +29,10 @@ fn held_parameters_uncertainty_enters_the_post_capture_sigmas() {
 /// Runs the small scenario over the draws with `also` estimated before the capture (and held
 /// after it); asserts every ANEES in [0.5, 2].
 fn anees_over_draws(also: &[&str]) {
-    let path = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../deploy/scenarios/spatial/small.toml"
-    );
-    let base = SpatialScenario::load(Path::new(path)).unwrap();
+    let base = spatial_common::small_scenario();
     let tc = base.capture.unwrap().0;
     let mut model = base.prior_model.clone();
-    model.estimator.noise = Some(NOISE);
+    model.estimator.noise = Some(PAPER_NOISE);
     for name in also {
         let id = model.robot.parse_param(name).unwrap();
         model.estimator.estimate.push(id);
@@ -63,13 +52,13 @@ fn anees_over_draws(also: &[&str]) {
         let mut sc = base.clone();
         sc.noise = Some(SpatialNoise {
             seed,
-            position: NOISE.q,
-            attitude: NOISE.attitude.unwrap(),
-            joint: NOISE.q,
-            velocity: NOISE.dq,
-            rate: NOISE.dq,
-            accel: NOISE.ddq,
-            angular_accel: NOISE.ddq,
+            position: PAPER_NOISE.q,
+            attitude: PAPER_NOISE.attitude.unwrap(),
+            joint: PAPER_NOISE.q,
+            velocity: PAPER_NOISE.dq,
+            rate: PAPER_NOISE.dq,
+            accel: PAPER_NOISE.ddq,
+            angular_accel: PAPER_NOISE.ddq,
         });
         let mut est = SpatialEstimator::new(&model).unwrap();
         let mut last_pre: Option<(Vec<f64>, Vec<f64>, Vec<f64>)> = None;

@@ -7,9 +7,11 @@
 //! restart values (which took until 5 s after the capture, with 35 restarts). A clone of the
 //! estimator runs exactly as the original.
 
+mod common;
+
 use estimator_core::{Estimator, Phase};
 use sensor_sim::{Scenario, Simulator};
-use shared_types::{EstimationMethod, NoiseConfig};
+use shared_types::EstimationMethod;
 use std::path::Path;
 
 #[test]
@@ -22,12 +24,7 @@ fn the_fit_is_within_one_percent_four_seconds_after_a_heavy_capture() {
     sc.duration = 5.0;
     let mut model = sc.prior_model();
     model.estimator.method = EstimationMethod::Trajectory;
-    model.estimator.noise = Some(NoiseConfig {
-        q: 1.745e-4,
-        dq: 5.236e-5,
-        ddq: 1.0e-4,
-        attitude: None,
-    });
+    model.estimator.noise = Some(common::PAPER_NOISE);
     let mut est = Estimator::new(&model).unwrap();
     // a clone (as a campaign's draw takes) runs exactly as the original: its window keeps the
     // capacity sized in `new` (a derived clone had none, and the fit restarted whenever the

@@ -8,7 +8,7 @@ mod common;
 
 use estimator_core::Estimator;
 use sensor_sim::{Scenario, SimOutput, Simulator};
-use shared_types::{BodyParam, EstimationMethod, ModelFile, NoiseConfig, ParamId};
+use shared_types::{BodyParam, EstimationMethod, ModelFile, ParamId};
 use std::path::PathBuf;
 
 fn scenario(name: &str) -> Scenario {
@@ -24,12 +24,7 @@ fn scenario(name: &str) -> Scenario {
 pub fn com_unknown(sc: &Scenario) -> ModelFile {
     let mut model = common::link4_com_unknown(sc);
     model.estimator.method = EstimationMethod::Trajectory;
-    model.estimator.noise = Some(NoiseConfig {
-        q: 1.745e-4,
-        dq: 5.236e-5,
-        ddq: 1.0e-4,
-        attitude: None,
-    });
+    model.estimator.noise = Some(common::PAPER_NOISE);
     model
 }
 
@@ -183,12 +178,7 @@ fn inconsistent_start_values_are_replaced_by_the_equation_error_start() {
     let sc = scenario("case2_postcapture_medium");
     let model = com_unknown(&sc);
     let g = model.robot.geometry();
-    let unknown: Vec<usize> = model
-        .estimator
-        .estimate
-        .iter()
-        .map(|id| id.index())
-        .collect();
+    let unknown = common::unknowns(&model);
     let mut theta = [0.0; shared_types::MAX_PARAMS];
     model.robot.theta(&mut theta);
     let link4 = model.robot.body_index("link4").unwrap();

@@ -8,7 +8,7 @@ mod common;
 
 use estimator_core::Estimator;
 use sensor_sim::Scenario;
-use shared_types::{BodyParam, EstimationMethod, NoiseConfig, ParamId};
+use shared_types::{BodyParam, EstimationMethod, ParamId};
 
 /// Largest relative error of the unknowns at the last sample.
 fn final_error(forgetting: Option<f64>) -> f64 {
@@ -18,12 +18,7 @@ fn final_error(forgetting: Option<f64>) -> f64 {
     let truth = common::monte_carlo::truth_run(&sc);
     let mut model = sc.prior_model();
     model.estimator.method = EstimationMethod::Trajectory;
-    model.estimator.noise = Some(NoiseConfig {
-        q: 1.745e-4,
-        dq: 5.236e-5,
-        ddq: 1.0e-4,
-        attitude: None,
-    });
+    model.estimator.noise = Some(common::PAPER_NOISE);
     if let Some(l) = forgetting {
         model.estimator.forgetting = l;
     }

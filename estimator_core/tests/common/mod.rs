@@ -8,7 +8,7 @@ pub mod monte_carlo;
 pub mod two_link;
 
 use estimator_core::regressor::Regressor;
-use shared_types::{BodyParam, ModelFile, ParamId, Sample, BASE_DOF, MAX_PARAMS};
+use shared_types::{BodyParam, ModelFile, NoiseConfig, ParamId, Sample, BASE_DOF, MAX_PARAMS};
 use std::path::Path;
 
 pub const MODEL: &str = r#"
@@ -78,6 +78,44 @@ pub fn model_with_trajectory() -> ModelFile {
 /// `[estimator.noise]` at the levels of `../shared/NOISE.md` (0.01 deg, 0.003 deg/s, 1e-4).
 pub const NOISE: &str = "[estimator.noise]\nq = 1.745e-4\ndq = 5.236e-5\nddq = 1.0e-4\n";
 
+/// The levels of `../shared/NOISE.md` (0.01 deg, 0.003 deg/s, 1e-4 on every coordinate) as a
+/// planar robot's `[estimator.noise]` (no attitude).
+pub const PAPER_NOISE: NoiseConfig = NoiseConfig {
+    q: 1.745e-4,
+    dq: 5.236e-5,
+    ddq: 1.0e-4,
+    attitude: None,
+};
+
+/// [`MODEL`]'s text with link3's CoM also unknown after the capture, guessed at `guess` (m).
+pub fn model_text_with_link3_com_unknown(guess: [f64; 2]) -> String {
+    let text = MODEL
+        .replace(
+            "estimate = [\"base.mass\", \"base.izz\", \"link3.mass\", \"link3.izz\"]",
+            "estimate = [\"base.mass\", \"base.izz\", \"link3.mass\", \"link3.izz\", \
+             \"link3.com_x\", \"link3.com_y\"]",
+        )
+        .replace(
+            "com = { \"link3\" = [0.9, 0.3] }",
+            &format!("com = {{ \"link3\" = [{:?}, {:?}] }}", guess[0], guess[1]),
+        );
+    assert!(
+        text.contains("link3.com_x") && !text.contains("[0.9, 0.3]"),
+        "link3's CoM became an unknown with its guess"
+    );
+    text
+}
+
+/// The indices of the parameters `model` estimates before the capture.
+pub fn unknowns(model: &ModelFile) -> Vec<usize> {
+    model
+        .estimator
+        .estimate
+        .iter()
+        .map(|id| id.index())
+        .collect()
+}
+
 /// True parameters before and after capture (link3 becomes arm + payload).
 pub fn truth(captured: bool) -> [f64; MAX_PARAMS] {
     let mut t = [0.0; MAX_PARAMS];
@@ -120,6 +158,40 @@ pub fn samples(count: usize, capture_at: Option<usize>) -> Vec<Sample> {
             s
         })
         .collect()
+}
+
+/// Asserts that `fd`'s accelerations under `theta` equal the recursive Newton-Euler forward
+/// dynamics of `robot` (`sensor_sim::dynamics`, an independent formulation) to `tol` relative
+/// (of `1 + |qdd|`), in 20 states and forces spread over the joint space.
+pub fn assert_accelerations_equal_rnea(
+    fd: &mut estimator_core::dynamics::ForwardDynamics,
+    robot: &sensor_sim::dynamics::Robot,
+    theta: &[f64],
+    tol: f64,
+) {
+    use shared_types::MAX_DOF;
+    let n = fd.n_dof();
+    for case in 0..20 {
+        let c = case as f64;
+        let (mut q, mut dq, mut tau) = ([0.0; MAX_DOF], [0.0; MAX_DOF], [0.0; MAX_DOF]);
+        for i in 0..n {
+            let f = (i + 1) as f64;
+            q[i] = (0.7 * c + 1.3 * f).sin() * 1.5;
+            dq[i] = (0.3 * c - 0.9 * f).cos() * 0.4;
+            tau[i] = (1.1 * c + 0.5 * f).sin() * 3.0;
+        }
+        let want = sensor_sim::dynamics::forward_dynamics(robot, &q, &dq, &tau, 0.0).unwrap();
+        let mut got = [0.0; MAX_DOF];
+        fd.accelerations(&q, &dq, &tau, theta, &mut got).unwrap();
+        for i in 0..n {
+            assert!(
+                (got[i] - want[i]).abs() < tol * (1.0 + want[i].abs()),
+                "case {case} qdd[{i}]: {} vs RNEA {}",
+                got[i],
+                want[i]
+            );
+        }
+    }
 }
 
 /// Integrates 2 s (1000 RK4 steps of 2 ms) under the constant forces of `s0` from state `x`

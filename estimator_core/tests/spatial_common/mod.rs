@@ -7,7 +7,8 @@ use shared_types::spatial::{SpatialBody, SpatialRobot, SpatialSample};
 use shared_types::NoiseConfig;
 use std::path::Path;
 
-/// The paper's resolver / tachometer / accelerometer levels, the attitude as the resolvers.
+/// The paper's resolver / tachometer / accelerometer levels (rad, rad/s, rad/s^2 and the SI
+/// units of the base's position, velocity, acceleration), the attitude as the resolvers.
 pub const PAPER_NOISE: NoiseConfig = NoiseConfig {
     q: 1.745e-4,
     dq: 5.236e-5,
