@@ -14,6 +14,7 @@
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
+use std::sync::atomic::{AtomicU8, Ordering};
 
 /// The allocator: [`System`]'s, counting `alloc`, `alloc_zeroed` and `realloc` of the threads
 /// between [`start_counting`] and [`stop_counting`].
@@ -28,8 +29,18 @@ thread_local! {
     static TICK: Cell<Option<u64>> = const { Cell::new(None) };
 }
 
+/// Whether `ALLOC_TRACE` is set: read by the first [`start_counting`] (outside the allocator).
+static TRACE: AtomicU8 = AtomicU8::new(TRACE_UNREAD);
+const TRACE_UNREAD: u8 = 0;
+const TRACE_OFF: u8 = 1;
+const TRACE_ON: u8 = 2;
+
 /// Counts this thread's allocations from now on.
 pub fn start_counting() {
+    if TRACE.load(Ordering::Relaxed) == TRACE_UNREAD {
+        let on = std::env::var_os("ALLOC_TRACE").is_some();
+        TRACE.store(if on { TRACE_ON } else { TRACE_OFF }, Ordering::Relaxed);
+    }
     COUNTING.with(|c| c.set(true));
 }
 
@@ -58,24 +69,22 @@ fn count() {
         return;
     }
     let n = ALLOCATIONS.with(|a| a.replace(a.get() + 1));
-    if n == 0 {
+    if n == 0 && TRACE.load(Ordering::Relaxed) == TRACE_ON {
         // what the trace allocates is not counted
-        stop_counting();
-        if std::env::var_os("ALLOC_TRACE").is_some() {
-            let at = TICK
-                .with(Cell::get)
-                .map_or(String::new(), |t| format!(" at tick {t}"));
-            eprintln!(
-                "first counted allocation{at}: {}",
-                std::backtrace::Backtrace::force_capture()
-            );
-        }
-        start_counting();
+        COUNTING.with(|c| c.set(false));
+        let at = TICK
+            .with(Cell::get)
+            .map_or(String::new(), |t| format!(" at tick {t}"));
+        eprintln!(
+            "first counted allocation{at}:\n{}",
+            std::backtrace::Backtrace::force_capture()
+        );
+        COUNTING.with(|c| c.set(true));
     }
 }
 
 // SAFETY: every call is forwarded unchanged to `System`; counting touches only thread-locals
-// with const initializers (no allocation, no lazy initialization).
+// with const initializers and an atomic (no allocation, no lazy initialization, no lock).
 unsafe impl GlobalAlloc for CountingAlloc {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
         count();
@@ -110,7 +119,7 @@ mod tests {
         assert_eq!(allocations() - before, 2);
         let other = std::thread::spawn(|| {
             start_counting();
-            let _x = vec![1u8; 32];
+            let _x: Vec<u8> = std::hint::black_box(Vec::with_capacity(32));
             stop_counting();
             allocations()
         })
