@@ -5,41 +5,6 @@
 
 use sensor_sim::resend::{ResendBuffer, RESEND_DEPTH};
 use shared_types::messages::{robot_kind, split_spatial_sample, ProcessKind, SensorFrame, Status};
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-
-struct Counting;
-thread_local! {
-    static COUNTING: Cell<bool> = const { Cell::new(false) };
-    static ALLOCATIONS: Cell<u64> = const { Cell::new(0) };
-}
-
-fn count() {
-    if COUNTING.with(Cell::get) {
-        ALLOCATIONS.with(|a| a.set(a.get() + 1));
-    }
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        count();
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
-        count();
-        unsafe { System.alloc_zeroed(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        count();
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
-#[global_allocator]
-static GLOBAL: Counting = Counting;
 
 #[test]
 fn keeping_and_resending_ticks_allocates_nothing() {
@@ -55,7 +20,7 @@ fn keeping_and_resending_ticks_allocates_nothing() {
     let mut resumed = first;
     (resumed.instance, resumed.resumed, resumed.resume_tick) = (2, 1, 2_999);
 
-    COUNTING.with(|c| c.set(true));
+    counting_alloc::start_counting();
     let n = 2 * RESEND_DEPTH as u64;
     for tick in 0..n {
         let f = if tick % 3 == 0 { &planar } else { &spatial };
@@ -74,7 +39,7 @@ fn keeping_and_resending_ticks_allocates_nothing() {
             None => gone += 1,
         }
     }
-    COUNTING.with(|c| c.set(false));
+    counting_alloc::stop_counting();
 
     assert_eq!(none, None);
     assert_eq!(from, 3_000);
@@ -82,5 +47,9 @@ fn keeping_and_resending_ticks_allocates_nothing() {
         (sent, gone),
         (RESEND_DEPTH as u64, n - from - RESEND_DEPTH as u64)
     );
-    assert_eq!(ALLOCATIONS.with(Cell::get), 0, "the resend ring allocated");
+    assert_eq!(
+        counting_alloc::allocations(),
+        0,
+        "the resend ring allocated"
+    );
 }
