@@ -41,8 +41,29 @@
 //! - Health: chi^2 / N of the pass's whitened residuals against `[estimator.noise]` (1 when the
 //!   model matches); above [`HEALTH_BAD`] for two passes after convergence, the fit restarts
 //!   from the current estimates with no arrival information.
-//! - Divergence: before convergence, a pass whose chi^2 / N exceeds [`HEALTH_DIVERGED`] and
-//!   grew restarts the bootstrap from the start values on the last samples.
+//! - Divergence: judged before convergence on the SAME samples. Each pass walks its window
+//!   from the first sample, so it records its cost after the samples the last pass fitted (no
+//!   extra simulation): the cost of the new iterate on the data that gave the step, against
+//!   the last pass's cost there at the point the step left. With chi^2 / N above
+//!   [`HEALTH_DIVERGED`] (the fit is far from the data: nearly all the cost is model mismatch,
+//!   not noise), a step that raised that cost is undone and the trust region quartered (the
+//!   linearisation did not hold that far; below [`MIN_TRUST_RADIUS`] the bootstrap restarts),
+//!   and a step that left more than [`STALL_RATIO`] of it has stalled: the bootstrap restarts
+//!   from the start values on the last samples. Sound because a Gauss-Newton step inside the
+//!   basin of the data's solution removes most of a mismatch that large from the samples it
+//!   was computed from (a small-residual problem converges fast), so a step that cannot is
+//!   outside it; what the new samples add says nothing of the step. The test it replaces
+//!   (chi^2 / N above [`HEALTH_DIVERGED`] and above the last pass's, a pass over a window a
+//!   sixth longer) restarted fits that were on their way (the new samples fitted worse than
+//!   the old, as any not yet converged fit's do), and the first pass after every restart,
+//!   compared with the pass before the restart (`trajectory_paper_60s`: 37 restarts in 20
+//!   draws; now 20, each at link1.izz 26-130x above or 120-200x below its truth;
+//!   docs/RESULTS.md). The cost over the same
+//!   samples only falling (the step not undone), with no stall test, let the runaways from a
+//!   poor equation-error start through: they walk into a wrong basin, each step removing 2-5 %
+//!   of the cost of its samples while chi^2 / N doubles per pass (12 of 20 draws never
+//!   converged, 55-4486x the bound at 10 s).
+//!   A failed simulation at the iterate also restarts the bootstrap.
 //! - Capture: the unknown set switches (restart values and CoM applied by `phases`) and the
 //!   fit restarts from the captured sample.
 
@@ -80,9 +101,18 @@ pub const PRIOR_LOG_SIGMA: f64 = 10.0;
 /// times weaker than the start prior: its pull, on the previous estimate only, is negligible
 /// next to any data.
 pub const FLOOR_LOG_SIGMA: f64 = 1.0e3;
-/// Largest step of a parameter coordinate per Gauss-Newton iteration (trust region: a factor
-/// e^0.5 on m or izz, 0.5 m on a CoM).
+/// Largest step of a parameter coordinate per Gauss-Newton iteration (the trust region's
+/// radius, at most: a factor e^0.5 on m or izz, 0.5 m on a CoM).
 pub const MAX_LOG_STEP: f64 = 0.5;
+/// Smallest trust radius of the bootstrap: a step undone (its cost over the samples that gave
+/// it grew) quarters the radius, a step that lowered it doubles it up to [`MAX_LOG_STEP`];
+/// below this (the third undone step running) the bootstrap restarts from the start values.
+pub const MIN_TRUST_RADIUS: f64 = MAX_LOG_STEP / 16.0;
+/// A bootstrap step that leaves more than this fraction of the cost over the samples it was
+/// computed from, with chi^2 / N above [`HEALTH_DIVERGED`], has stalled away from the data
+/// (`trajectory_paper_60s`, 20 draws: the 26 such steps at estimates within 4x of the truth
+/// left at most 0.82 of it; the runaways from a poor start stall at 0.9-1.0).
+pub const STALL_RATIO: f64 = 0.9;
 /// chi^2 / N below this: the model matches the data (the fit has converged).
 pub const HEALTH_OK: f64 = 2.0;
 /// The window starts to slide (its first samples marginalised into the arrival cost) only once
@@ -95,8 +125,9 @@ pub const HEALTH_OK: f64 = 2.0;
 pub const SLIDE_LOG_SIGMA: f64 = 0.02;
 /// chi^2 / N above this after convergence (two passes running): the model stopped matching.
 pub const HEALTH_BAD: f64 = 4.0;
-/// chi^2 / N above this and growing before convergence: the bootstrap diverges; it restarts
-/// from the start values (the guesses or the capture's restart values).
+/// chi^2 / N above this before convergence: the fit is far from the data, and a step that
+/// raised (or hardly lowered) the cost over its own samples is undone (or the bootstrap
+/// restarts from the start values: the guesses or the capture's restart values).
 pub const HEALTH_DIVERGED: f64 = 1000.0;
 
 /// The square-root arrival cost `||R [(x_s - x_a) / sigma; g(z_theta)] - d||^2`. Before the
@@ -155,6 +186,15 @@ pub struct TrajectoryEstimator {
     /// start: the window may slide at [`WINDOW_SAMPLES`]
     precise: bool,
     bad_passes: usize,
+    /// the trust radius of the parameter coordinates (at most [`MAX_LOG_STEP`])
+    radius: f64,
+    /// the last pass's step, checked by this pass on the last pass's samples
+    last: Option<LastStep>,
+    /// this pass's data cost over its first `last.len` samples (the last pass's), recorded
+    /// as it takes them
+    same_cost: f64,
+    /// this pass's data cost over the samples it drops
+    drop_cost: f64,
     passes: u64,
     restarts: u64,
     dz: [f64; MAX_Z],
@@ -166,6 +206,19 @@ pub struct TrajectoryEstimator {
     ls: SqrtInfo,
     /// forgetting factor per sample of the arrival cost (`[estimator] forgetting`)
     forgetting: f64,
+}
+
+/// A pass's Gauss-Newton step awaiting its check by the next pass.
+#[derive(Debug, Clone, Copy)]
+struct LastStep {
+    /// the pass's samples still in the window (the first `len` of the next pass)
+    len: usize,
+    /// the pass's data cost over them, at its linearisation
+    cost: f64,
+    /// the pass's linearisation (the point the step left) and the state there at the next
+    /// pass's first sample
+    theta: [f64; MAX_PARAMS],
+    x: [f64; MAX_STATE],
 }
 
 /// What one tick did.
@@ -215,6 +268,10 @@ impl TrajectoryEstimator {
             converged: false,
             precise: false,
             bad_passes: 0,
+            radius: MAX_LOG_STEP,
+            last: None,
+            same_cost: 0.0,
+            drop_cost: 0.0,
             passes: 0,
             restarts: 0,
             dz: [0.0; MAX_Z],
@@ -312,6 +369,9 @@ impl TrajectoryEstimator {
     /// Weak prior at the current estimates, the state of `window[0]` measured.
     fn reset_arrival(&mut self) {
         let (nx, nz) = (self.model.nx(), self.model.nz());
+        // a new start: no step to check
+        self.last = None;
+        self.radius = MAX_LOG_STEP;
         self.arrival.info.reset(nz);
         self.arrival.z = [0.0; MAX_Z];
         self.arrival.in_theta = false;
@@ -571,7 +631,11 @@ impl TrajectoryEstimator {
                 k,
                 k + 1 < self.pass_len,
             )?;
+            if self.last.is_some_and(|l| l.len == self.pass.taken) {
+                self.same_cost = self.pass.cost;
+            }
             if self.pass_drop > 0 && self.pass.taken == self.pass_drop {
+                self.drop_cost = self.pass.cost;
                 self.snapshot.clone_from(&self.pass.info);
                 self.snap_x = self.pass.x;
                 for r in 0..self.model.nx() {
@@ -594,13 +658,27 @@ impl TrajectoryEstimator {
         let (nx, p) = (self.model.nx(), self.model.p());
         let rows = (3 * self.model.n_dof() * self.pass_len) as f64;
         let health = self.pass.cost / rows;
-        let before = self.health.unwrap_or(f64::INFINITY);
         self.health = Some(health);
-        if !self.converged && health > HEALTH_DIVERGED && health > before {
-            // the bootstrap runs away from the data: start over from the start values
-            self.theta = self.theta_start;
-            self.restart_recent();
-            return true;
+        if let Some(last) = self.last.take().filter(|_| !self.converged) {
+            if health > HEALTH_DIVERGED && self.same_cost > last.cost {
+                // the step raised the cost over the samples it was computed from: the
+                // linearisation does not hold that far; undo it and shrink the trust region
+                self.radius *= 0.25;
+                if self.radius < MIN_TRUST_RADIUS {
+                    return self.diverged();
+                }
+                if self.pass_drop == 0 {
+                    self.theta = last.theta;
+                    self.x_start = last.x;
+                    return false;
+                }
+            } else if health > HEALTH_DIVERGED && self.same_cost > STALL_RATIO * last.cost {
+                // the step hardly lowered a cost 1000x the noise's over its own samples: the
+                // iterate is in no basin of the data
+                return self.diverged();
+            } else if self.same_cost <= last.cost {
+                self.radius = (2.0 * self.radius).min(MAX_LOG_STEP);
+            }
         }
         if !self.pass.info.solve(&mut self.dz) {
             self.restart_recent();
@@ -609,8 +687,8 @@ impl TrajectoryEstimator {
         let biggest = self.dz[nx..nx + p]
             .iter()
             .fold(0.0f64, |a, v| a.max(v.abs()));
-        let shrink = if biggest > MAX_LOG_STEP {
-            MAX_LOG_STEP / biggest
+        let shrink = if biggest > self.radius {
+            self.radius / biggest
         } else {
             1.0
         };
@@ -647,10 +725,32 @@ impl TrajectoryEstimator {
                 return true;
             }
         }
+        self.last = Some(LastStep {
+            len: self.pass_len - self.pass_drop,
+            cost: self.pass.cost
+                - if self.pass_drop > 0 {
+                    self.drop_cost
+                } else {
+                    0.0
+                },
+            theta: self.pass_theta,
+            x: if self.pass_drop > 0 {
+                self.snap_x
+            } else {
+                self.pass_x
+            },
+        });
         if self.pass_drop > 0 {
             self.slide();
         }
         false
+    }
+
+    /// The bootstrap diverged: it starts over from the start values on the last samples.
+    fn diverged(&mut self) -> bool {
+        self.theta = self.theta_start;
+        self.restart_recent();
+        true
     }
 
     /// The covariance of the unknowns in theta units from the pass's information (marginal over
