@@ -58,12 +58,11 @@
 //!   the old, as any not yet converged fit's do), and the first pass after every restart,
 //!   compared with the pass before the restart (`trajectory_paper_60s`: 37 restarts in 20
 //!   draws; now 20, each at link1.izz 26-130x above or 120-200x below its truth;
-//!   docs/RESULTS.md). The cost over the same
-//!   samples only falling (the step not undone), with no stall test, let the runaways from a
-//!   poor equation-error start through: they walk into a wrong basin, each step removing 2-5 %
-//!   of the cost of its samples while chi^2 / N doubles per pass (12 of 20 draws never
-//!   converged, 55-4486x the bound at 10 s).
-//!   A failed simulation at the iterate also restarts the bootstrap.
+//!   docs/RESULTS.md). Undoing the steps that raised the cost over the same samples, with no
+//!   stall test, let the runaways from a poor equation-error start through: they walk into a
+//!   wrong basin, each step removing 2-5 % of the cost of its samples while chi^2 / N doubles
+//!   per pass (12 of 20 draws never converged, 55-4486x the bound at 10 s). A failed
+//!   simulation at the iterate also restarts the bootstrap.
 //! - Capture: the unknown set switches (restart values and CoM applied by `phases`) and the
 //!   fit restarts from the captured sample.
 
@@ -110,7 +109,7 @@ pub const MAX_LOG_STEP: f64 = 0.5;
 pub const MIN_TRUST_RADIUS: f64 = MAX_LOG_STEP / 16.0;
 /// A bootstrap step that leaves more than this fraction of the cost over the samples it was
 /// computed from, with chi^2 / N above [`HEALTH_DIVERGED`], has stalled away from the data
-/// (`trajectory_paper_60s`, 20 draws: the 26 such steps at estimates within 4x of the truth
+/// (traced on `trajectory_paper_60s`: the 26 such steps at estimates within 4x of the truth
 /// left at most 0.82 of it; the runaways from a poor start stall at 0.9-1.0).
 pub const STALL_RATIO: f64 = 0.9;
 /// chi^2 / N below this: the model matches the data (the fit has converged).
