@@ -454,32 +454,6 @@ impl TrajectoryEstimator {
                 best = Some((cost, candidate));
             }
         }
-        // unknown by unknown, the value of another source where it fits better (a solution
-        // that is good on one unknown and poor on another)
-        if let Some((mut cost, mut theta)) = best {
-            let unknown = self.unknown_copy();
-            for &c in &unknown[..p] {
-                for source in [Some(current), acceleration, momentum]
-                    .into_iter()
-                    .flatten()
-                {
-                    if source[c] == theta[c] {
-                        continue;
-                    }
-                    let mut trial = theta;
-                    trial[c] = source[c];
-                    let mut zt = [0.0; MAX_PARAMS];
-                    if !self.model.chart().to_z(&trial, &mut zt) {
-                        continue;
-                    }
-                    let trial_cost = self.trajectory_cost(&trial);
-                    if trial_cost < cost {
-                        (cost, theta) = (trial_cost, trial);
-                    }
-                }
-            }
-            best = Some((cost, theta));
-        }
         if let Some((_, theta)) = best {
             if theta != current {
                 self.theta = theta;
