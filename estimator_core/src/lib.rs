@@ -60,8 +60,6 @@
 //! - [`offline`]: a sample log in, an estimates CSV out.
 //! - [`spatial`]: 3-D robots (floating base with quaternion attitude, revolute joints with any
 //!   axis): kinematics, the modular regressor with ten parameters per body.
-//! - [`momentum`]: the momentum (integral) form of the Lagrange equations, no accelerations:
-//!   the trajectory fit's start.
 //! - [`dynamics`]: forward dynamics `M qddot + h = Q` from the parameters, one RK4 step.
 //! - [`output_error`]: the measured trajectory as the response to the logged forces, its
 //!   sensitivities, a Gauss-Newton pass and the batch maximum-likelihood fit.
@@ -79,7 +77,6 @@ pub mod crb_run;
 pub mod dynamics;
 pub mod identifiability;
 pub mod kinematics;
-pub mod momentum;
 pub mod noise;
 pub mod noise_floor;
 pub mod offline;

@@ -7,10 +7,9 @@
 //!   the current estimates after a restart) compete with the equation-error least-squares
 //!   solution of those samples (paper eq. 31, batch): the one whose simulated trajectory fits
 //!   the samples better starts the fit (guesses 170x off after a capture are far outside any
-//!   Gauss-Newton basin; the equation error has none); the equation error in its momentum form
-//!   (`momentum`: angles and rates, no accelerations) competes too. An unknown mass or izz a
-//!   solution gets non-physical (<= 0: those few noisy samples leave it undetermined) keeps
-//!   its start value.
+//!   Gauss-Newton basin; the equation error has none). An unknown mass or izz the solution
+//!   gets non-physical (<= 0: those few noisy samples leave it undetermined) keeps its start
+//!   value.
 //! - Parameters: the fit moves the unknowns in the coordinates of `parameterisation` (ln m,
 //!   ln izz about the CoM, the CoM's offset from the reference point in metres): every iterate
 //!   is a physically consistent body (m > 0, izz > 0, `m izz_r - |h|^2 > 0`), by construction,
@@ -68,7 +67,6 @@
 //!   fit restarts from the captured sample.
 
 use crate::dynamics::{DynamicsError, MAX_STATE};
-use crate::momentum::MomentumEquations;
 use crate::noise_floor;
 use crate::output_error::{measured_state, OutputModel, Pass};
 use crate::parameterisation::SlotMatrix;
@@ -204,8 +202,6 @@ pub struct TrajectoryEstimator {
     /// the start values of the phase (the guesses, or the capture's restart values)
     theta_start: [f64; MAX_PARAMS],
     regressor: Regressor,
-    /// the momentum-form equation error of the start
-    momentum: MomentumEquations,
     ls: SqrtInfo,
     /// forgetting factor per sample of the arrival cost (`[estimator] forgetting`)
     forgetting: f64,
@@ -281,7 +277,6 @@ impl TrajectoryEstimator {
             fresh: true,
             theta_start: *theta,
             regressor: Regressor::new(),
-            momentum: MomentumEquations::new(),
             ls: SqrtInfo::new(0),
             forgetting: 1.0,
             model,
@@ -464,9 +459,8 @@ impl TrajectoryEstimator {
         self.model.chart().to_z(&self.theta, &mut zt)
     }
 
-    /// The start values, the equation-error solution of the window in the acceleration form
-    /// (eq. 31) and in the momentum form (`momentum`: no accelerations), whichever simulated
-    /// trajectory fits the window best; the arrival prior is put around it.
+    /// The start values or the equation-error solution of the window, whichever simulated
+    /// trajectory fits the window better; the arrival prior is put around it.
     fn choose_start(&mut self) {
         let p = self.model.p();
         let geometry = *self.model.dynamics.geometry();
@@ -488,44 +482,12 @@ impl TrajectoryEstimator {
             }
         }
         let mut solution = [0.0; MAX_Z];
-        let acceleration = if self.ls.solve(&mut solution) {
-            self.candidate(&solution)
-        } else {
-            None
-        };
-        self.ls.reset(p);
-        self.momentum
-            .add_rows(&self.model, &self.window, &self.theta, &mut self.ls);
-        let momentum = if self.ls.solve(&mut solution) {
-            self.candidate(&solution)
-        } else {
-            None
-        };
-        let current = self.theta;
-        let mut best = if self.start_consistent() {
-            Some((self.trajectory_cost(&current), current))
-        } else {
-            None
-        };
-        for candidate in [acceleration, momentum].into_iter().flatten() {
-            let cost = self.trajectory_cost(&candidate);
-            if best.is_none_or(|(b, _)| cost < b) {
-                best = Some((cost, candidate));
-            }
+        if !self.ls.solve(&mut solution) {
+            return;
         }
-        if let Some((_, theta)) = best {
-            if theta != current {
-                self.theta = theta;
-                self.reset_arrival();
-            }
-        }
-    }
-
-    /// The values in use with an equation-error solution's unknowns, if a consistent body. An
-    /// unknown mass or izz the few samples leave undetermined may come out non-physical (the
-    /// noise): it keeps its value in use, the others take the solution (a first moment is
-    /// signed).
-    fn candidate(&self, solution: &[f64; MAX_Z]) -> Option<[f64; MAX_PARAMS]> {
+        // an unknown mass or izz the few samples leave undetermined may come out non-physical
+        // (the noise in the regressor): it keeps its start value, the others take the solution
+        // (a first moment is signed)
         let mut candidate = self.theta;
         let chart = self.model.chart();
         for (j, &c) in self.model.unknown().iter().enumerate() {
@@ -534,8 +496,17 @@ impl TrajectoryEstimator {
             }
         }
         let mut zt = [0.0; MAX_PARAMS];
-        // not a consistent body (noise, weak excitation): no start for the fit
-        chart.to_z(&candidate, &mut zt).then_some(candidate)
+        if !self.model.chart().to_z(&candidate, &mut zt) {
+            // not a consistent body (noise, weak excitation): no start for the fit
+            return;
+        }
+        let current = self.theta;
+        if !self.start_consistent()
+            || self.trajectory_cost(&candidate) < self.trajectory_cost(&current)
+        {
+            self.theta = candidate;
+            self.reset_arrival();
+        }
     }
 
     /// Whitened squared residuals of the window's samples against the trajectory simulated
