@@ -8,7 +8,10 @@
 //!   that reaches the end of the stream goes on with a fresh estimator from its start, outside
 //!   the timing);
 //! - then every tick of one whole stream timed on its own: p50 / p99 / max and the mean, and
-//!   the CPU share at 100 Hz, printed as the table of BENCHMARKS.md section 5.
+//!   the CPU share at 100 Hz, printed as the table of BENCHMARKS.md section 5; next to the wall
+//!   times the same percentiles of the thread's CPU time per tick (`CLOCK_THREAD_CPUTIME_ID`:
+//!   without the time other processes hold the core, so a loaded machine's tails are the
+//!   tick's own work, not preemption; 1 us resolution of the kernel's accounting aside).
 //!
 //! Figures for BENCHMARKS.md, not a test (timing depends on the machine's load).
 //!
@@ -108,20 +111,53 @@ fn bench_ticks(c: &mut Criterion) {
     g.finish();
 }
 
-/// Every tick of one whole stream timed: (p50, p99, max, mean) in us.
-fn distribution(model: &ModelFile, ticks: usize) -> (f64, f64, f64, f64) {
-    let stream = samples(model, ticks);
-    let mut est = Estimator::new(model).expect("bench model estimates");
-    let mut ns: Vec<u64> = Vec::with_capacity(ticks);
-    for s in &stream {
-        let t0 = Instant::now();
-        black_box(est.step(black_box(s)).expect("bench sample accepted"));
-        ns.push(t0.elapsed().as_nanos() as u64);
-    }
+#[repr(C)]
+struct Timespec {
+    tv_sec: i64,
+    tv_nsec: i64,
+}
+
+extern "C" {
+    fn clock_gettime(clock: i32, ts: *mut Timespec) -> i32;
+}
+
+/// Linux's `CLOCK_THREAD_CPUTIME_ID`.
+const CLOCK_THREAD_CPUTIME_ID: i32 = 3;
+
+/// CPU time of this thread, ns.
+fn thread_cpu_ns() -> u64 {
+    let mut ts = Timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: a valid pointer to a timespec the call fills (libc is linked by std)
+    let rc = unsafe { clock_gettime(CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    assert_eq!(rc, 0, "clock_gettime(CLOCK_THREAD_CPUTIME_ID)");
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
+/// (p50, p99, max, mean) in us of per-tick ns.
+fn percentiles(mut ns: Vec<u64>) -> [f64; 4] {
     let mean = ns.iter().sum::<u64>() as f64 / ns.len() as f64 / 1e3;
     ns.sort_unstable();
     let q = |f: f64| ns[((ns.len() - 1) as f64 * f).round() as usize] as f64 / 1e3;
-    (q(0.5), q(0.99), q(1.0), mean)
+    [q(0.5), q(0.99), q(1.0), mean]
+}
+
+/// Every tick of one whole stream timed: (p50, p99, max, mean) in us of the wall time and of
+/// the thread's CPU time.
+fn distribution(model: &ModelFile, ticks: usize) -> ([f64; 4], [f64; 4]) {
+    let stream = samples(model, ticks);
+    let mut est = Estimator::new(model).expect("bench model estimates");
+    let mut wall: Vec<u64> = Vec::with_capacity(ticks);
+    let mut cpu: Vec<u64> = Vec::with_capacity(ticks);
+    for s in &stream {
+        let (t0, c0) = (Instant::now(), thread_cpu_ns());
+        black_box(est.step(black_box(s)).expect("bench sample accepted"));
+        cpu.push(thread_cpu_ns() - c0);
+        wall.push(t0.elapsed().as_nanos() as u64);
+    }
+    (percentiles(wall), percentiles(cpu))
 }
 
 fn print_distribution() {
@@ -132,13 +168,13 @@ fn print_distribution() {
         ticks as f64 / 100.0
     );
     println!();
-    println!("| robot | method | p50 (us) | p99 (us) | max (us) | mean (us) | CPU at 100 Hz |");
-    println!("|---|---|---|---|---|---|---|");
+    println!("| robot | method | p50 (us) | p99 (us) | max (us) | mean (us) | CPU at 100 Hz | thread CPU p50 / p99 / max (us) |");
+    println!("|---|---|---|---|---|---|---|---|");
     for (links, method) in CASES {
         let m = model(links, method);
-        let (p50, p99, max, mean) = distribution(&m, ticks);
+        let ([p50, p99, max, mean], [c50, c99, cmax, _]) = distribution(&m, ticks);
         println!(
-            "| {links} links, {} unknowns | {} | {p50:.1} | {p99:.1} | {max:.1} | {mean:.1} | {:.2} % |",
+            "| {links} links, {} unknowns | {} | {p50:.1} | {p99:.1} | {max:.1} | {mean:.1} | {:.2} % | {c50:.0} / {c99:.0} / {cmax:.0} |",
             m.estimator.estimate.len(),
             method.name(),
             100.0 * mean / PERIOD_US
