@@ -29,8 +29,9 @@ pub enum DynamicsError {
     NonFinite,
 }
 
-/// The base position's coordinates `x`, `y` (the first of the state).
-const BASE_POSITION: usize = 2;
+/// The base position's coordinates `x`, `y` (the first of the state): the accelerations do
+/// not depend on them (their columns of the state Jacobian are exact zeros).
+pub const BASE_POSITION: usize = 2;
 
 /// Samples whose forces the interpolation between two samples runs through.
 pub const FORCE_NODES: usize = 4;
@@ -157,6 +158,31 @@ fn cholesky_substitute(l: &[[f64; MAX_DOF]; MAX_DOF], n: usize, b: &mut [f64; MA
 }
 
 /// Forward-dynamics workspace: the geometry in use and every buffer, sized once.
+/// Most sub-steps a [`StageRecord`] holds (the error estimate's two half steps).
+pub const RECORDED_SUBSTEPS: usize = 2;
+
+/// The stages of recorded RK4 sub-steps ([`ForwardDynamics::rk4_substeps_recorded`]): each
+/// stage's acceleration and the Cholesky factor of its mass matrix, in stage order.
+#[derive(Debug, Clone)]
+pub struct StageRecord {
+    /// sub-steps recorded (0: none)
+    pub substeps: usize,
+    stages: usize,
+    qdd: [[f64; MAX_DOF]; 4 * RECORDED_SUBSTEPS],
+    factor: [[[f64; MAX_DOF]; MAX_DOF]; 4 * RECORDED_SUBSTEPS],
+}
+
+impl Default for StageRecord {
+    fn default() -> Self {
+        StageRecord {
+            substeps: 0,
+            stages: 0,
+            qdd: [[0.0; MAX_DOF]; 4 * RECORDED_SUBSTEPS],
+            factor: [[[0.0; MAX_DOF]; MAX_DOF]; 4 * RECORDED_SUBSTEPS],
+        }
+    }
+}
+
 #[derive(Debug, Clone)]
 pub struct ForwardDynamics {
     geometry: Geometry,
@@ -323,6 +349,38 @@ impl ForwardDynamics {
     ) -> Result<(), DynamicsError> {
         let n = self.n_dof();
         self.accelerations(&x[..n], &x[n..2 * n], tau, theta, qdd)?;
+        self.state_jacobian_at(x, theta, steps, qdd, a);
+        Ok(())
+    }
+
+    /// [`ForwardDynamics::acceleration_state_jacobian`] at stage `stage` of the sub-steps in
+    /// `record` (its state `x`): the recorded acceleration and mass factor instead of the forward
+    /// dynamics again (the same bits: the same state, the same evaluation).
+    pub fn recorded_state_jacobian(
+        &mut self,
+        x: &StateVec,
+        theta: &[f64],
+        steps: &[f64],
+        record: &StageRecord,
+        stage: usize,
+        qdd: &mut [f64; MAX_DOF],
+        a: &mut SMatrix<f64, MAX_DOF, MAX_STATE>,
+    ) {
+        *qdd = record.qdd[stage];
+        self.mass_factor = record.factor[stage];
+        self.state_jacobian_at(x, theta, steps, qdd, a);
+    }
+
+    /// `a = -M^-1 d(Y theta)/dx` at `x` with its acceleration `qdd` (M's factor in place).
+    fn state_jacobian_at(
+        &mut self,
+        x: &StateVec,
+        theta: &[f64],
+        steps: &[f64],
+        qdd: &[f64; MAX_DOF],
+        a: &mut SMatrix<f64, MAX_DOF, MAX_STATE>,
+    ) {
+        let n = self.n_dof();
         self.sample.q[..n].copy_from_slice(&x[..n]);
         self.sample.dq[..n].copy_from_slice(&x[n..2 * n]);
         self.sample.ddq[..n].copy_from_slice(&qdd[..n]);
@@ -333,12 +391,25 @@ impl ForwardDynamics {
         }
         for (i, &h) in steps.iter().enumerate().take(2 * n).skip(BASE_POSITION) {
             let at = x[i];
-            self.set_coordinate(i, at + h);
-            self.regressor
-                .forces(&self.geometry, &self.sample, theta, &mut fp[..]);
-            self.set_coordinate(i, at - h);
-            self.regressor
-                .forces(&self.geometry, &self.sample, theta, &mut fm[..]);
+            for (call, (v, f)) in [(at + h, &mut fp), (at - h, &mut fm)]
+                .into_iter()
+                .enumerate()
+            {
+                self.set_coordinate(i, v);
+                // a rate moves no position: after the first rate's kinematics at `x`'s
+                // positions, those are kept
+                if i > n || (i == n && call == 1) {
+                    self.regressor.forces_same_positions(
+                        &self.geometry,
+                        &self.sample,
+                        theta,
+                        &mut f[..],
+                    );
+                } else {
+                    self.regressor
+                        .forces(&self.geometry, &self.sample, theta, &mut f[..]);
+                }
+            }
             self.set_coordinate(i, at);
             let mut col = [0.0; MAX_DOF];
             for r in 0..n {
@@ -349,7 +420,6 @@ impl ForwardDynamics {
                 a[(r, i)] = col[r];
             }
         }
-        Ok(())
     }
 
     /// State coordinate `i` (`[q; qdot]`) of the workspace's sample.
@@ -362,7 +432,8 @@ impl ForwardDynamics {
         }
     }
 
-    /// `dx/dt = [qdot; qddot]` at `t` with the forces of `seg`.
+    /// `dx/dt = [qdot; qddot]` at `t` with the forces of `seg`; with `record`, its acceleration
+    /// and mass factor into the next stage of the record.
     fn derivative(
         &mut self,
         x: &StateVec,
@@ -370,6 +441,7 @@ impl ForwardDynamics {
         seg: &ForceSegment,
         theta: &[f64],
         out: &mut StateVec,
+        record: &mut Option<&mut StageRecord>,
     ) -> Result<(), DynamicsError> {
         let n = self.n_dof();
         let mut tau = [0.0; MAX_DOF];
@@ -378,6 +450,11 @@ impl ForwardDynamics {
         self.accelerations(&x[..n], &x[n..2 * n], &tau, theta, &mut qdd)?;
         out[..n].copy_from_slice(&x[n..2 * n]);
         out[n..2 * n].copy_from_slice(&qdd[..n]);
+        if let Some(rec) = record {
+            rec.qdd[rec.stages] = qdd;
+            rec.factor[rec.stages] = self.mass_factor;
+            rec.stages += 1;
+        }
         Ok(())
     }
 
@@ -389,7 +466,7 @@ impl ForwardDynamics {
         theta: &[f64],
         out: &mut StateVec,
     ) -> Result<(), DynamicsError> {
-        self.rk4(x, seg.t0, seg.t1 - seg.t0, seg, theta, out)
+        self.rk4(x, seg.t0, seg.t1 - seg.t0, seg, theta, out, &mut None)
     }
 
     /// `substeps` (>= 1) equal classical RK4 steps from sample `seg.t0` to `seg.t1`, the forces
@@ -402,17 +479,54 @@ impl ForwardDynamics {
         substeps: usize,
         out: &mut StateVec,
     ) -> Result<(), DynamicsError> {
+        self.substeps(x, seg, theta, substeps, out, &mut None)
+    }
+
+    /// [`ForwardDynamics::rk4_substeps`] (the same bits) with every stage's acceleration and
+    /// mass factor in `record` (when `substeps` is at most [`RECORDED_SUBSTEPS`]; else nothing
+    /// recorded), so a tangent of the same sub-steps (`output_error`) need not evaluate the
+    /// forward dynamics again.
+    pub fn rk4_substeps_recorded(
+        &mut self,
+        x: &StateVec,
+        seg: &ForceSegment,
+        theta: &[f64],
+        substeps: usize,
+        out: &mut StateVec,
+        record: &mut StageRecord,
+    ) -> Result<(), DynamicsError> {
+        record.substeps = 0;
+        record.stages = 0;
+        let substeps = substeps.max(1);
+        if substeps > RECORDED_SUBSTEPS {
+            return self.substeps(x, seg, theta, substeps, out, &mut None);
+        }
+        self.substeps(x, seg, theta, substeps, out, &mut Some(&mut *record))?;
+        record.substeps = substeps;
+        Ok(())
+    }
+
+    fn substeps(
+        &mut self,
+        x: &StateVec,
+        seg: &ForceSegment,
+        theta: &[f64],
+        substeps: usize,
+        out: &mut StateVec,
+        record: &mut Option<&mut StageRecord>,
+    ) -> Result<(), DynamicsError> {
         let substeps = substeps.max(1);
         let h = (seg.t1 - seg.t0) / substeps as f64;
         let mut xs = *x;
         for i in 0..substeps {
             let t = seg.t0 + i as f64 * h;
-            self.rk4(&xs, t, h, seg, theta, out)?;
+            self.rk4(&xs, t, h, seg, theta, out, record)?;
             xs = *out;
         }
         Ok(())
     }
 
+    #[allow(clippy::too_many_arguments)]
     fn rk4(
         &mut self,
         x: &StateVec,
@@ -421,6 +535,7 @@ impl ForwardDynamics {
         seg: &ForceSegment,
         theta: &[f64],
         out: &mut StateVec,
+        record: &mut Option<&mut StageRecord>,
     ) -> Result<(), DynamicsError> {
         let m = 2 * self.n_dof();
         let (mut k1, mut k2, mut k3, mut k4) = (
@@ -430,19 +545,19 @@ impl ForwardDynamics {
             [0.0; MAX_STATE],
         );
         let mut xs = *x;
-        self.derivative(x, t, seg, theta, &mut k1)?;
+        self.derivative(x, t, seg, theta, &mut k1, record)?;
         for i in 0..m {
             xs[i] = x[i] + 0.5 * h * k1[i];
         }
-        self.derivative(&xs, t + 0.5 * h, seg, theta, &mut k2)?;
+        self.derivative(&xs, t + 0.5 * h, seg, theta, &mut k2, record)?;
         for i in 0..m {
             xs[i] = x[i] + 0.5 * h * k2[i];
         }
-        self.derivative(&xs, t + 0.5 * h, seg, theta, &mut k3)?;
+        self.derivative(&xs, t + 0.5 * h, seg, theta, &mut k3, record)?;
         for i in 0..m {
             xs[i] = x[i] + h * k3[i];
         }
-        self.derivative(&xs, t + h, seg, theta, &mut k4)?;
+        self.derivative(&xs, t + h, seg, theta, &mut k4, record)?;
         *out = *x;
         for i in 0..m {
             out[i] = x[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);

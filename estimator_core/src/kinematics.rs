@@ -82,6 +82,29 @@ impl KinematicsData {
         }
     }
 
+    /// [`KinematicsData::update`] for a sample at the positions `q` of the last update (only its
+    /// rates and accelerations differ): the angles, their cos and sin, the origins and CoMs are
+    /// kept, the rates and accelerations recomputed by the same expressions (the same bits as a
+    /// full update).
+    pub fn update_motion(&mut self, g: &Geometry, s: &Sample) {
+        let n = g.n_links;
+        let (mut w, mut al) = (s.dq[2], s.ddq[2]);
+        let mut origin_acc = [s.ddq[0], s.ddq[1]];
+        for k in 0..=n {
+            if k > 0 {
+                w += s.dq[BASE_DOF + k - 1];
+                al += s.ddq[BASE_DOF + k - 1];
+            }
+            let [cs, sn] = self.cos_sin[k];
+            self.omega[k] = w;
+            self.alpha[k] = al;
+            let rc = rotate(cs, sn, g.com[k]);
+            self.com_acc[k] = point_acc(origin_acc, al, w, rc);
+            let rj = rotate(cs, sn, g.joint[k]);
+            origin_acc = point_acc(origin_acc, al, w, rj);
+        }
+    }
+
     /// Column `dof` of the CoM Jacobian Jv_k (d com_k / d q_dof).
     #[inline]
     pub fn com_jacobian_column(&self, k: usize, dof: usize) -> [f64; 2] {

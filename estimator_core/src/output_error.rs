@@ -22,7 +22,10 @@
 //! fit, the Fisher information of the bound (`crb`).
 
 use crate::barycentric;
-use crate::dynamics::{DynamicsError, ForceSegment, ForwardDynamics, StateVec, MAX_STATE};
+use crate::dynamics::{
+    DynamicsError, ForceSegment, ForwardDynamics, StageRecord, StateVec, BASE_POSITION, MAX_STATE,
+    RECORDED_SUBSTEPS,
+};
 use crate::parameterisation::Chart;
 use crate::sqrt_info::{SqrtInfo, MAX_Z};
 use nalgebra::SMatrix;
@@ -62,6 +65,10 @@ pub struct OutputModel {
     pub b: SMatrix<f64, MAX_DOF, MAX_PARAMS>,
     /// the workspace of the linearisations ([`OutputModel::linearise`])
     lin: Linearisation,
+    /// the stages of the error estimate's one step and two half steps ([`OutputModel::substepped`]),
+    /// which the tangent of the same sub-steps takes instead of the forward dynamics again
+    one: StageRecord,
+    two: StageRecord,
     /// samples stepped and RK4 sub-steps taken for them (nominal trajectories only)
     steps: u64,
     substeps: u64,
@@ -77,10 +84,14 @@ struct Linearisation {
     offsets: bool,
     a: SMatrix<f64, MAX_DOF, MAX_STATE>,
     b: SMatrix<f64, MAX_DOF, MAX_PARAMS>,
-    /// the tangent of the state at the step's start, at the stage, the stages' weighted sum
+    /// the tangent of the state at the step's start (seeded `[I | 0]` for `[Phi | Gamma]`, or a
+    /// sensitivity `S_k` for `S_(k+1)`), at the stage, the stages' weighted sum
     tangent: SMatrix<f64, MAX_STATE, MAX_Z>,
     stage: SMatrix<f64, MAX_STATE, MAX_Z>,
     sum: SMatrix<f64, MAX_STATE, MAX_Z>,
+    /// the first stage's acceleration tangent `[A | B] T` (the output rows of a sample when its
+    /// forces are the first stage's: `d qddot_k / dz = A S_k + [0 | B]`)
+    output: SMatrix<f64, MAX_DOF, MAX_Z>,
 }
 
 impl OutputModel {
@@ -110,7 +121,10 @@ impl OutputModel {
                 tangent: SMatrix::zeros(),
                 stage: SMatrix::zeros(),
                 sum: SMatrix::zeros(),
+                output: SMatrix::zeros(),
             },
+            one: StageRecord::default(),
+            two: StageRecord::default(),
             steps: 0,
             substeps: 0,
         };
@@ -212,7 +226,7 @@ impl OutputModel {
         theta: &[f64],
         qdd: &mut [f64; MAX_DOF],
     ) -> Result<(), DynamicsError> {
-        self.linearise(x, tau, theta, qdd)?;
+        self.linearise(x, tau, theta, qdd, None)?;
         self.a.copy_from(&self.lin.a);
         self.b.copy_from(&self.lin.b);
         Ok(())
@@ -221,23 +235,40 @@ impl OutputModel {
     /// The acceleration at `x` (forces `tau`) and its Jacobians into `lin.a = d qddot / dx`
     /// (`ForwardDynamics::acceleration_state_jacobian`) and `lin.b = d qddot / d z_theta =
     /// -M^-1 Y(q, qdot, qddot) dtheta/dz` (eq. 26 is linear in theta: exact; the chart's
-    /// directions, `parameterisation`).
+    /// directions, `parameterisation`). With `recorded = (count, stage)`, `x` is that stage of
+    /// the error estimate's `count` sub-steps (1 or 2, [`OutputModel::substepped`]): its
+    /// acceleration and mass factor as recorded there (the same bits).
     fn linearise(
         &mut self,
         x: &StateVec,
         tau: &[f64],
         theta: &[f64],
         qdd: &mut [f64; MAX_DOF],
+        recorded: Option<(usize, usize)>,
     ) -> Result<(), DynamicsError> {
         let n = self.n_dof();
-        self.dynamics.acceleration_state_jacobian(
-            x,
-            tau,
-            theta,
-            &self.lin.steps,
-            qdd,
-            &mut self.lin.a,
-        )?;
+        match recorded {
+            Some((count, stage)) => {
+                let record = if count == 1 { &self.one } else { &self.two };
+                self.dynamics.recorded_state_jacobian(
+                    x,
+                    theta,
+                    &self.lin.steps,
+                    record,
+                    stage,
+                    qdd,
+                    &mut self.lin.a,
+                );
+            }
+            None => self.dynamics.acceleration_state_jacobian(
+                x,
+                tau,
+                theta,
+                &self.lin.steps,
+                qdd,
+                &mut self.lin.a,
+            )?,
+        }
         self.dynamics
             .build_regressor(&x[..n], &x[n..2 * n], &qdd[..], self.lin.offsets);
         let dynamics = &self.dynamics;
@@ -268,17 +299,27 @@ impl OutputModel {
 
     /// The sub-step count from `x` over `seg` for a local error below [`STEP_TOL`] (at most
     /// [`MAX_SUBSTEPS`]) and the state it gives in `next`. Richardson: one step's error is
-    /// 16/15 of its difference to two half steps; `N` sub-steps have `1 / N^4` of it.
+    /// 16/15 of its difference to two half steps; `N` sub-steps have `1 / N^4` of it. With
+    /// `tangent` (the caller steps the tangent of the same sub-steps next) the stages of the one
+    /// and two steps are recorded for it, and the state of more sub-steps is left to it (it steps
+    /// the same state: the same bits).
     fn substepped(
         &mut self,
         x: &StateVec,
         seg: &ForceSegment,
         theta: &[f64],
         next: &mut StateVec,
+        tangent: bool,
     ) -> Result<usize, DynamicsError> {
         let mut one = [0.0; MAX_STATE];
-        self.dynamics.rk4_substeps(x, seg, theta, 1, &mut one)?;
-        self.dynamics.rk4_substeps(x, seg, theta, 2, next)?;
+        if tangent {
+            let d = &mut self.dynamics;
+            d.rk4_substeps_recorded(x, seg, theta, 1, &mut one, &mut self.one)?;
+            d.rk4_substeps_recorded(x, seg, theta, 2, next, &mut self.two)?;
+        } else {
+            self.dynamics.rk4_substeps(x, seg, theta, 1, &mut one)?;
+            self.dynamics.rk4_substeps(x, seg, theta, 2, next)?;
+        }
         let err = (0..self.nx())
             .map(|i| (next[i] - one[i]).abs())
             .fold(0.0f64, f64::max)
@@ -294,7 +335,8 @@ impl OutputModel {
         match count {
             1 => *next = one,
             2 => {}
-            _ => self.dynamics.rk4_substeps(x, seg, theta, count, next)?,
+            _ if !tangent => self.dynamics.rk4_substeps(x, seg, theta, count, next)?,
+            _ => {}
         }
         self.steps += 1;
         self.substeps += count as u64;
@@ -311,11 +353,14 @@ impl OutputModel {
         next: &mut StateVec,
         jacobian: bool,
     ) -> Result<(), DynamicsError> {
-        let count = self.substepped(x, seg, theta, next)?;
+        let count = self.substepped(x, seg, theta, next, jacobian)?;
         if !jacobian {
             return Ok(());
         }
-        self.tangent_rk4_substeps(x, seg, theta, count, next, None)
+        self.seed_unit_tangent();
+        self.tangent_rk4_substeps(x, seg, theta, count, next, None)?;
+        self.store_step_jacobian();
+        Ok(())
     }
 
     /// [`OutputModel::step`] with `phi`, `gamma`, and the output Jacobian `a`, `b` and the
@@ -330,26 +375,91 @@ impl OutputModel {
         next: &mut StateVec,
         qdd: &mut [f64; MAX_DOF],
     ) -> Result<(), DynamicsError> {
-        let count = self.substepped(x, seg, theta, next)?;
+        self.seed_unit_tangent();
+        self.tangent_with_output(x, seg, tau, theta, next, qdd)?;
+        self.store_step_jacobian();
+        Ok(())
+    }
+
+    /// [`OutputModel::step_with_output`] stepping the sensitivity instead of forming the
+    /// one-step Jacobians: the tangent seeded with `S_k` ends at `S_(k+1) = Phi_k S_k + [0 |
+    /// Gamma_k]` (the chain rule through the same stages; [`Sensitivity::advance`] takes it), and
+    /// its first stage is `d qddot_k / dz = a S_k + [0 | b]`, the sample's output rows. True when
+    /// those rows are in the workspace (no force delay; else `a`, `b` are set on their own).
+    pub fn step_sensitivity(
+        &mut self,
+        x: &StateVec,
+        seg: &ForceSegment,
+        tau: &[f64],
+        theta: &[f64],
+        sens: &Sensitivity,
+        next: &mut StateVec,
+        qdd: &mut [f64; MAX_DOF],
+    ) -> Result<bool, DynamicsError> {
+        self.lin.tangent.copy_from(&sens.s);
+        self.tangent_with_output(x, seg, tau, theta, next, qdd)
+    }
+
+    /// The step and the tangent of its sub-steps from the seeded tangent, with the output
+    /// Jacobian: the first stage's when its forces are `tau` (then true), else its own.
+    fn tangent_with_output(
+        &mut self,
+        x: &StateVec,
+        seg: &ForceSegment,
+        tau: &[f64],
+        theta: &[f64],
+        next: &mut StateVec,
+        qdd: &mut [f64; MAX_DOF],
+    ) -> Result<bool, DynamicsError> {
+        let count = self.substepped(x, seg, theta, next, true)?;
         let n = self.n_dof();
         let mut first = [0.0; MAX_DOF];
         seg.at(seg.t0, n, &mut first);
         if first[..n] == tau[..n] {
-            self.tangent_rk4_substeps(x, seg, theta, count, next, Some(qdd))
+            self.tangent_rk4_substeps(x, seg, theta, count, next, Some(qdd))?;
+            Ok(true)
         } else {
             self.output_jacobian(x, tau, theta, qdd)?;
-            self.tangent_rk4_substeps(x, seg, theta, count, next, None)
+            self.tangent_rk4_substeps(x, seg, theta, count, next, None)?;
+            Ok(false)
+        }
+    }
+
+    /// The tangent at the sample `[I | 0]` (its sub-steps' end: `[Phi | Gamma]`).
+    fn seed_unit_tangent(&mut self) {
+        self.lin.tangent.fill(0.0);
+        for i in 0..self.nx() {
+            self.lin.tangent[(i, i)] = 1.0;
+        }
+    }
+
+    /// `phi`, `gamma` from the tangent of a step seeded `[I | 0]`.
+    fn store_step_jacobian(&mut self) {
+        let (nx, nz) = (self.nx(), self.nz());
+        let lin = &self.lin;
+        for r in 0..nx {
+            for c in 0..nz {
+                let v = lin.tangent[(r, c)];
+                if c < nx {
+                    self.phi[(r, c)] = v;
+                } else {
+                    self.gamma[(r, c - nx)] = v;
+                }
+            }
         }
     }
 
     /// `count` classical RK4 sub-steps of `ForwardDynamics::rk4_substeps` (the same state, the
-    /// same bits) with their tangent `[Phi | Gamma] = d next / d(x, z_theta)`: in each
-    /// sub-step every stage's derivative `k_s = f(x_s)` has the tangent `K_s = [[0, I], [A_s]]
-    /// T_s + [0 | [0; B_s]]` at the stage's state tangent `T_s` (`T_1` the tangent at the
-    /// sub-step's start, `[I | 0]` at the sample's; `T_2 = T_1 + h/2 K_1`, ...), and `T_next =
-    /// T_1 + h/6 (K_1 + 2 K_2 + 2 K_3 + K_4)`: the chain rule through the sub-steps, exact up to
-    /// the central differences of `A_s`. With `output`, the first stage's `A`, `B` and
-    /// acceleration become the output Jacobian `a`, `b` (the caller checked the stage's forces).
+    /// same bits) with their tangent: in each sub-step every stage's derivative `k_s = f(x_s)`
+    /// has the tangent `K_s = [[0, I], [A_s]] T_s + [0 | [0; B_s]]` at the stage's state tangent
+    /// `T_s` (`T_1` the tangent at the sub-step's start, the seeded `lin.tangent` at the sample's:
+    /// `[I | 0]` gives `[Phi | Gamma] = d next / d(x, z_theta)`, `S_k` gives `S_(k+1)`; `T_2 =
+    /// T_1 + h/2 K_1`, ...), and `T_next = T_1 + h/6 (K_1 + 2 K_2 + 2 K_3 + K_4)`: the chain rule
+    /// through the sub-steps, exact up to the central differences of `A_s`; the end's tangent
+    /// in `lin.tangent`. `A_s` has exact zero base-position columns (skipped). With `output`,
+    /// the first stage's `A`, `B` and acceleration become the output Jacobian `a`, `b` and its
+    /// acceleration tangent `lin.output` (the caller checked the stage's forces). The stages of
+    /// 1 or 2 sub-steps are those [`OutputModel::substepped`] recorded just before.
     fn tangent_rk4_substeps(
         &mut self,
         x: &StateVec,
@@ -365,10 +475,7 @@ impl OutputModel {
         let mut tau = [0.0; MAX_DOF];
         let mut qdd = [0.0; MAX_DOF];
         let mut x0 = *x;
-        self.lin.tangent.fill(0.0);
-        for i in 0..nx {
-            self.lin.tangent[(i, i)] = 1.0;
-        }
+        let recorded = count <= RECORDED_SUBSTEPS;
         // (time offset, weight in the sum, step to the next stage's state)
         let stages = [
             (0.0, 1.0, 0.5 * h),
@@ -383,12 +490,15 @@ impl OutputModel {
             self.lin.stage.copy_from(&self.lin.tangent);
             for (s, &(dt, weight, ahead)) in stages.iter().enumerate() {
                 seg.at(t + dt, n, &mut tau);
-                self.linearise(&xs, &tau, theta, &mut qdd)?;
+                let record = recorded.then_some((count, 4 * sub + s));
+                self.linearise(&xs, &tau, theta, &mut qdd, record)?;
+                let mut first_output = false;
                 if s == 0 {
                     if let Some(out) = output.take() {
                         *out = qdd;
                         self.a.copy_from(&self.lin.a);
                         self.b.copy_from(&self.lin.b);
+                        first_output = true;
                     }
                 }
                 let lin = &mut self.lin;
@@ -404,13 +514,18 @@ impl OutputModel {
                             *o = lin.b[(r, c - nx)];
                         }
                     }
-                    for i in 0..nx {
+                    for i in BASE_POSITION..nx {
                         let ti = t[i];
                         if ti != 0.0 {
                             let a_i = &lin.a.as_slice()[i * MAX_DOF..i * MAX_DOF + n];
                             for (o, &air) in acc.iter_mut().zip(a_i) {
                                 *o += air * ti;
                             }
+                        }
+                    }
+                    if first_output {
+                        for (r, &v) in acc.iter().enumerate() {
+                            lin.output[(r, c)] = v;
                         }
                     }
                     for (r, &kv) in kc.iter().enumerate().take(nx) {
@@ -446,17 +561,6 @@ impl OutputModel {
             }
         }
         *next = x0;
-        let lin = &self.lin;
-        for r in 0..nx {
-            for c in 0..nz {
-                let v = lin.tangent[(r, c)];
-                if c < nx {
-                    self.phi[(r, c)] = v;
-                } else {
-                    self.gamma[(r, c - nx)] = v;
-                }
-            }
-        }
         Ok(())
     }
 }
@@ -465,7 +569,6 @@ impl OutputModel {
 #[derive(Debug, Clone)]
 pub struct Sensitivity {
     s: SMatrix<f64, MAX_STATE, MAX_Z>,
-    work: SMatrix<f64, MAX_STATE, MAX_Z>,
 }
 
 impl Default for Sensitivity {
@@ -478,7 +581,6 @@ impl Sensitivity {
     pub fn new() -> Sensitivity {
         Sensitivity {
             s: SMatrix::zeros(),
-            work: SMatrix::zeros(),
         }
     }
 
@@ -494,36 +596,20 @@ impl Sensitivity {
         self.s[(i, j)]
     }
 
-    /// `S <- Phi S + [0 | Gamma]` with the model's last step Jacobian.
+    /// `S <- S_(k+1) = Phi S + [0 | Gamma]`: the model's last [`OutputModel::step_sensitivity`]
+    /// from this `S`.
     pub fn advance(&mut self, m: &OutputModel) {
         let (nx, nz) = (m.nx(), m.nz());
         for c in 0..nz {
-            let mut v = [0.0; MAX_STATE];
-            if c >= nx {
-                for (r, o) in v.iter_mut().enumerate().take(nx) {
-                    *o = m.gamma[(r, c - nx)];
-                }
-            }
-            for i in 0..nx {
-                let sic = self.s[(i, c)];
-                if sic != 0.0 {
-                    let phi_i = &m.phi.as_slice()[i * MAX_STATE..i * MAX_STATE + nx];
-                    for (o, &p) in v[..nx].iter_mut().zip(phi_i) {
-                        *o += p * sic;
-                    }
-                }
-            }
-            for (r, &vr) in v.iter().enumerate().take(nx) {
-                self.work[(r, c)] = vr;
-            }
-        }
-        for r in 0..nx {
-            for c in 0..nz {
-                self.s[(r, c)] = self.work[(r, c)];
+            for r in 0..nx {
+                self.s[(r, c)] = m.lin.tangent[(r, c)];
             }
         }
     }
 }
+
+/// Most residual rows of one sample (`3 n`).
+const SAMPLE_ROWS: usize = 3 * MAX_DOF;
 
 /// One Gauss-Newton linearisation of the output-error fit, sample by sample: from a start
 /// state and parameters, the predicted trajectory, its whitened residuals and their
@@ -538,7 +624,9 @@ pub struct Pass {
     pub taken: usize,
     /// sum of the whitened squared residuals at the linearisation point (data only)
     pub cost: f64,
-    row: [f64; MAX_Z],
+    /// a sample's whitened rows (column-major) and residuals, taken in one block
+    rows: SMatrix<f64, SAMPLE_ROWS, MAX_Z>,
+    rhs: [f64; SAMPLE_ROWS],
 }
 
 impl Default for Pass {
@@ -555,7 +643,8 @@ impl Pass {
             x: [0.0; MAX_STATE],
             taken: 0,
             cost: 0.0,
-            row: [0.0; MAX_Z],
+            rows: SMatrix::zeros(),
+            rhs: [0.0; SAMPLE_ROWS],
         }
     }
 
@@ -569,8 +658,8 @@ impl Pass {
     }
 
     /// Takes the measured sample `s = samples[k]` (predicted state `self.x`): its 3 n whitened
-    /// residual rows; then, with `step`, steps the prediction and its sensitivity to
-    /// `samples[k + 1]` (a step that fails leaves the sample untaken).
+    /// residual rows (one block, `SqrtInfo::add_rows`); then, with `step`, steps the prediction
+    /// and its sensitivity to `samples[k + 1]` (a step that fails leaves the sample untaken).
     pub fn take(
         &mut self,
         m: &mut OutputModel,
@@ -581,15 +670,6 @@ impl Pass {
     ) -> Result<(), DynamicsError> {
         let s = &samples[k];
         let (n, nx, nz) = (m.n_dof(), m.nx(), m.nz());
-        let mut qdd = [0.0; MAX_DOF];
-        let stepping = step && k + 1 < samples.len();
-        let mut next = self.x;
-        if stepping {
-            let seg = m.force_segment(samples, k);
-            m.step_with_output(&self.x, &seg, &s.tau, theta, &mut next, &mut qdd)?;
-        } else {
-            m.output_jacobian(&self.x, &s.tau, theta, &mut qdd)?;
-        }
         let noise = *m.noise();
         for i in 0..nx {
             let (meas, sd) = if i < n {
@@ -598,24 +678,42 @@ impl Pass {
                 (s.dq[i - n], noise.dq)
             };
             for c in 0..nz {
-                self.row[c] = self.sens.get(i, c) / sd;
+                self.rows[(i, c)] = self.sens.get(i, c) / sd;
             }
-            let r = (meas - self.x[i]) / sd;
-            self.cost += r * r;
-            self.info.add_row(&self.row, r);
+            self.rhs[i] = (meas - self.x[i]) / sd;
         }
+        let mut qdd = [0.0; MAX_DOF];
+        let stepping = step && k + 1 < samples.len();
+        let mut next = self.x;
+        let first_stage = if stepping {
+            let seg = m.force_segment(samples, k);
+            m.step_sensitivity(
+                &self.x, &seg, &s.tau, theta, &self.sens, &mut next, &mut qdd,
+            )?
+        } else {
+            m.output_jacobian(&self.x, &s.tau, theta, &mut qdd)?;
+            false
+        };
         for i in 0..n {
             for c in 0..nz {
-                let mut v = if c >= nx { m.b[(i, c - nx)] } else { 0.0 };
-                for j in 0..nx {
-                    v += m.a[(i, j)] * self.sens.get(j, c);
-                }
-                self.row[c] = v / noise.ddq;
+                let v = if first_stage {
+                    m.lin.output[(i, c)]
+                } else {
+                    let mut v = if c >= nx { m.b[(i, c - nx)] } else { 0.0 };
+                    for j in 0..nx {
+                        v += m.a[(i, j)] * self.sens.get(j, c);
+                    }
+                    v
+                };
+                self.rows[(nx + i, c)] = v / noise.ddq;
             }
-            let r = (s.ddq[i] - qdd[i]) / noise.ddq;
-            self.cost += r * r;
-            self.info.add_row(&self.row, r);
+            self.rhs[nx + i] = (s.ddq[i] - qdd[i]) / noise.ddq;
         }
+        for r in &self.rhs[..3 * n] {
+            self.cost += r * r;
+        }
+        self.info
+            .add_rows(self.rows.as_mut_slice(), SAMPLE_ROWS, 3 * n, &mut self.rhs);
         self.taken += 1;
         if stepping {
             self.x = next;

@@ -125,38 +125,70 @@ impl Regressor {
     }
 
     /// `Y(q, qdot, qddot) theta` of sample `s` straight from its kinematics, without forming Y
-    /// (the forward dynamics' bias forces, `dynamics`): the sums of [`Regressor::build`] then
-    /// [`Regressor::generalized_forces`] in the same order, without their terms that are exact
-    /// zeros (body k's columns on the dofs beyond its own joint, k + 2; a parameter that is 0,
-    /// e.g. a first moment with the CoM known), so the same value up to the sign of a zero.
+    /// (the forward dynamics' bias forces, `dynamics`): [`Regressor::build`] then
+    /// [`Regressor::generalized_forces`] up to rounding, by the bodies' forces summed outboard
+    /// (`sum_forces`), without the terms of a parameter that is 0 (a first moment with the CoM
+    /// known).
     pub fn forces(&mut self, g: &Geometry, s: &Sample, theta: &[f64], out: &mut [f64]) {
         self.kinematics.update(g, s);
+        self.sum_forces(g, theta, out);
+    }
+
+    /// [`Regressor::forces`] of a sample at the positions of the last `forces` or `build` (its
+    /// rates or accelerations differ): the positions' kinematics kept
+    /// (`KinematicsData::update_motion`), the same bits.
+    pub fn forces_same_positions(
+        &mut self,
+        g: &Geometry,
+        s: &Sample,
+        theta: &[f64],
+        out: &mut [f64],
+    ) {
+        self.kinematics.update_motion(g, s);
+        self.sum_forces(g, theta, out);
+    }
+
+    /// `Y theta` from the kinematics in place ([`Regressor::forces`]), as Newton-Euler's
+    /// backward pass: each body's resultant force and moment about its reference point (the
+    /// regressor's entries per unit of Jacobian: `F_k = m_k a_k + sum_e h_e (alpha z x e - w^2
+    /// e)`, `N_k = izz_k alpha_k + sum_e h_e (e x a_k)`), summed outboard. The base's x, y
+    /// forces are `S_0 = sum_k F_k`; dof `p + 2` (the base angle, then joint p) is the moment
+    /// about the pivot `o_p` of the bodies from p on, `M_p = M_(p+1) + (o_(p+1) - o_p) x
+    /// S_(p+1) + (r_p - o_p) x F_p + N_p`: O(bodies) instead of O(bodies x dofs), the value of
+    /// [`Regressor::build`] then [`Regressor::generalized_forces`] up to rounding.
+    fn sum_forces(&mut self, g: &Geometry, theta: &[f64], out: &mut [f64]) {
         self.n_dof = g.n_dof();
         self.n_params = g.n_bodies() * PARAMS_PER_BODY;
-        for (dof, o) in out.iter_mut().enumerate().take(self.n_dof) {
-            let mut sum = -0.0;
-            for k in dof.saturating_sub(2)..g.n_bodies() {
-                let c = ParamId::new(k, BodyParam::Mass).index();
-                let th = &theta[c..c + PARAMS_PER_BODY];
-                // the entries of `build`, in its column order
-                if th[0] != 0.0 {
-                    sum += self.mass_column_entry(k, dof) * th[0];
-                }
-                if th[1] != 0.0 {
-                    sum += self.inertia_column_entry(k, dof) * th[1];
-                }
-                if th[2] != 0.0 || th[3] != 0.0 {
-                    let [cs, sn] = self.kinematics.cos_sin[k];
-                    if th[2] != 0.0 {
-                        sum += self.first_moment_column_entry(k, dof, [cs, sn]) * th[2];
-                    }
-                    if th[3] != 0.0 {
-                        sum += self.first_moment_column_entry(k, dof, [-sn, cs]) * th[3];
-                    }
+        let kin = &self.kinematics;
+        let bodies = g.n_bodies();
+        let (mut sum, mut moment) = ([0.0f64; 2], 0.0f64);
+        for k in (0..bodies).rev() {
+            let c = ParamId::new(k, BodyParam::Mass).index();
+            let th = &theta[c..c + PARAMS_PER_BODY];
+            let (w, al, a) = (kin.omega[k], kin.alpha[k], kin.com_acc[k]);
+            let mut f = [th[0] * a[0], th[0] * a[1]];
+            let mut n = th[1] * al;
+            if th[2] != 0.0 || th[3] != 0.0 {
+                let [cs, sn] = kin.cos_sin[k];
+                for (e, h) in [([cs, sn], th[2]), ([-sn, cs], th[3])] {
+                    f[0] += h * (-al * e[1] - w * w * e[0]);
+                    f[1] += h * (al * e[0] - w * w * e[1]);
+                    n += h * (e[0] * a[1] - e[1] * a[0]);
                 }
             }
-            *o = sum;
+            let o = kin.origin[k];
+            if k + 1 < bodies {
+                let o1 = kin.origin[k + 1];
+                moment += (o1[0] - o[0]) * sum[1] - (o1[1] - o[1]) * sum[0];
+            }
+            let r = [kin.com[k][0] - o[0], kin.com[k][1] - o[1]];
+            moment += r[0] * f[1] - r[1] * f[0] + n;
+            sum[0] += f[0];
+            sum[1] += f[1];
+            out[k + 2] = moment;
         }
+        out[0] = sum[0];
+        out[1] = sum[1];
     }
 
     /// `Y theta` for the generalized forces the parameters theta imply (paper eq. 26).

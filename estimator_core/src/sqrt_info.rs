@@ -96,6 +96,56 @@ impl<const Z: usize> SqrtInfoN<Z> {
         self.rows += 1;
     }
 
+    /// Adds the `m` rows `A z = b` at once (already whitened), `A` column-major in `a` (entry
+    /// `(k, j)` at `a[j * stride + k]`, columns `j < n`), `b` in `b[..m]`; both are overwritten
+    /// (workspace). One Householder reflection per column of `R` eliminates the block's column
+    /// (`[R; A]` and `[d; b]` reflected, `R`'s diagonal kept non-negative): the triangle of `m`
+    /// calls of [`SqrtInfoN::add_row`] up to rounding, with one square root per column instead
+    /// of one per row and column; what is left of `b` is the rows' part of `chi2`.
+    pub fn add_rows(&mut self, a: &mut [f64], stride: usize, m: usize, b: &mut [f64]) {
+        let n = self.n;
+        let b = &mut b[..m];
+        for i in 0..n {
+            let (head, tail) = a.split_at_mut((i + 1) * stride);
+            let v = &mut head[i * stride..i * stride + m];
+            let sigma = dot(v, v);
+            if sigma == 0.0 {
+                continue;
+            }
+            // x = [r_ii; v] -> [|x|; 0]: the reflection I - beta u u' with u = [1; v / u0]
+            let rii = self.r[(i, i)];
+            let norm = (rii * rii + sigma).sqrt();
+            let u0 = if rii <= 0.0 {
+                rii - norm
+            } else {
+                -sigma / (rii + norm)
+            };
+            let beta = 2.0 * u0 * u0 / (sigma + u0 * u0);
+            let inv = 1.0 / u0;
+            for x in v.iter_mut() {
+                *x *= inv;
+            }
+            self.r[(i, i)] = norm;
+            for j in i + 1..n {
+                let col = &mut tail[(j - i - 1) * stride..(j - i - 1) * stride + m];
+                let rij = self.r[(i, j)];
+                let w = beta * (rij + dot(v, col));
+                self.r[(i, j)] = rij - w;
+                for (c, &u) in col.iter_mut().zip(v.iter()) {
+                    *c -= w * u;
+                }
+            }
+            let di = self.d[i];
+            let w = beta * (di + dot(v, b));
+            self.d[i] = di - w;
+            for (c, &u) in b.iter_mut().zip(v.iter()) {
+                *c -= w * u;
+            }
+        }
+        self.chi2 += dot(b, b);
+        self.rows += m;
+    }
+
     /// Adds every row of another accumulator over the same unknowns (its `R z = d`) and its chi2.
     pub fn absorb(&mut self, other: &Self) {
         let mut row = [0.0; Z];
@@ -213,6 +263,26 @@ impl<const Z: usize> SqrtInfoN<Z> {
     }
 }
 
+/// `x' y` over the shorter, in four independent sums (they vectorise; a fold would not).
+#[inline]
+fn dot(x: &[f64], y: &[f64]) -> f64 {
+    let m = x.len().min(y.len());
+    let (x, y) = (&x[..m], &y[..m]);
+    let mut s = [0.0; 4];
+    let (xc, yc) = (x.chunks_exact(4), y.chunks_exact(4));
+    let (xr, yr) = (xc.remainder(), yc.remainder());
+    for (a, b) in xc.zip(yc) {
+        for l in 0..4 {
+            s[l] += a[l] * b[l];
+        }
+    }
+    let mut t = (s[0] + s[1]) + (s[2] + s[3]);
+    for (a, b) in xr.iter().zip(yr) {
+        t += a * b;
+    }
+    t
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -319,6 +389,48 @@ mod tests {
         }
         assert!((a.chi2() - all.chi2()).abs() < 1e-9 * all.chi2());
         assert_eq!(a.rows(), all.rows());
+    }
+
+    /// A block of rows by Householder reflections is the triangle of the rows one by one (up to
+    /// rounding), from no information (R = 0: the first block has fewer rows than unknowns) and
+    /// on top of it, with zero columns skipped; the same chi2 and row count.
+    #[test]
+    fn a_block_of_rows_equals_the_rows_one_by_one() {
+        const STRIDE: usize = 8;
+        let rows = design();
+        let (mut one, mut block) = (SqrtInfo::new(5), SqrtInfo::new(5));
+        for chunk in [&rows[..3], &rows[3..10], &rows[10..11], &rows[11..]] {
+            for part in chunk.chunks(STRIDE) {
+                let mut a = [0.0; STRIDE * 5];
+                let mut b = [0.0; STRIDE];
+                for (k, (row, rhs)) in part.iter().enumerate() {
+                    // the fifth unknown is never informed: its column stays zero
+                    let mut full = [0.0; 5];
+                    full[..4].copy_from_slice(row);
+                    one.add_row(&full, *rhs);
+                    for (j, &v) in full.iter().enumerate() {
+                        a[j * STRIDE + k] = v;
+                    }
+                    b[k] = *rhs;
+                }
+                block.add_rows(&mut a, STRIDE, part.len(), &mut b);
+            }
+        }
+        assert_eq!(block.rows(), one.rows());
+        for i in 0..5 {
+            for j in 0..5 {
+                let scale = one.r(j, j).abs().max(one.r(i, i).abs()).max(1e-300);
+                assert!(
+                    (block.r(i, j) - one.r(i, j)).abs() <= 1e-12 * scale,
+                    "R({i}, {j}): {} {}",
+                    block.r(i, j),
+                    one.r(i, j)
+                );
+            }
+            assert!((block.d(i) - one.d(i)).abs() <= 1e-12 * one.d(i).abs().max(1.0));
+        }
+        assert!((block.chi2() - one.chi2()).abs() < 1e-10 * one.chi2());
+        assert_eq!(block.r(4, 4), 0.0);
     }
 
     #[test]

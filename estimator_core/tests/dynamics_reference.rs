@@ -111,19 +111,42 @@ fn accelerations_equal_the_replaced_formulation_up_to_rounding() {
     }
 }
 
+/// `Regressor::forces` (the bodies' forces summed outboard, Newton-Euler's backward pass) is
+/// the full regressor times theta to rounding: within 1e-12 of the sum of the dof's terms'
+/// magnitudes (the lever arms are differences of positions metres from the origin), at zero
+/// acceleration (the bias forces) and with accelerations (the inverse dynamics).
 #[test]
-fn bias_forces_equal_the_full_regressor_times_theta() {
+fn forces_equal_the_full_regressor_times_theta() {
     for links in 1..=8 {
         for first_moments in [false, true] {
             for (g, theta, mut s) in cases(links, first_moments) {
-                s.ddq = [0.0; MAX_DOF];
-                let mut reg = Regressor::new();
-                reg.build(&g, &s);
-                let mut want = [0.0; MAX_DOF];
-                reg.generalized_forces(&theta, &mut want);
-                let mut got = [0.0; MAX_DOF];
-                Regressor::new().forces(&g, &s, &theta, &mut got);
-                assert_eq!(got, want, "{links} links, t = {}", s.t);
+                for bias in [true, false] {
+                    if bias {
+                        s.ddq = [0.0; MAX_DOF];
+                    } else {
+                        for i in 0..g.n_dof() {
+                            s.ddq[i] = 0.3 * (i as f64 + s.t).sin();
+                        }
+                    }
+                    let mut reg = Regressor::new();
+                    reg.build(&g, &s);
+                    let mut want = [0.0; MAX_DOF];
+                    reg.generalized_forces(&theta, &mut want);
+                    let mut got = [0.0; MAX_DOF];
+                    Regressor::new().forces(&g, &s, &theta, &mut got);
+                    for dof in 0..g.n_dof() {
+                        let scale: f64 = (0..reg.n_params())
+                            .map(|c| (reg.y[(dof, c)] * theta[c]).abs())
+                            .sum();
+                        assert!(
+                            (got[dof] - want[dof]).abs() <= 1e-12 * scale,
+                            "{links} links, bias {bias}, t = {}, dof {dof}: {} {}",
+                            s.t,
+                            got[dof],
+                            want[dof]
+                        );
+                    }
+                }
             }
         }
     }
