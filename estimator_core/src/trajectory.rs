@@ -30,8 +30,9 @@
 //!   weighs it, eq. 33): with
 //!   `lambda < 1` parameters that change (a fuel burn) are tracked and the weak start prior
 //!   fades; `lambda = 1` keeps every sample (parameters constant, the bound's assumption).
-//! - Bounded work: a pass takes [`SAMPLES_PER_TICK`] samples per tick; every buffer is sized in
-//!   `new`; a tick never allocates.
+//! - Bounded work: a pass takes a budget of samples per tick chosen in `new` from the model's
+//!   size ([`SAMPLES_PER_TICK`] up to the paper robot's, fewer for larger models, at least
+//!   [`MIN_SAMPLES_PER_TICK`]); every buffer is sized in `new`; a tick never allocates.
 //! - Sigmas: from the pass's whole information (arrival + window), marginal over the state:
 //!   the covariance of the coordinates mapped to theta first-order (`Chart::covariance`),
 //!   [`TrajectoryEstimator::covariance`]; `phases` maps it on to mass, CoM and izz about the
@@ -56,21 +57,37 @@ use crate::sqrt_info::{SqrtInfo, MAX_Z};
 use nalgebra::SMatrix;
 use shared_types::{Geometry, NoiseConfig, Sample, MAX_PARAMS};
 
-/// Samples of work per tick (each: the one-step and output Jacobians and 3 n QR rows).
+/// Samples of work per tick (each: the sensitivity step and 3 n QR rows) up to the paper
+/// robot's size (7 dof, 10 unknowns); a larger model takes fewer ([`samples_per_tick`]).
 pub const SAMPLES_PER_TICK: usize = 6;
+/// Fewest samples of work per tick: the window's capacity holds a pass's length at this rate.
+pub const MIN_SAMPLES_PER_TICK: usize = 3;
 /// Length of the sliding window once the fit matches the data (3 s at 100 Hz).
 pub const WINDOW_SAMPLES: usize = 300;
 /// Longest bootstrap window (10 s at 100 Hz); beyond it the window slides even unconverged.
 pub const BOOT_SAMPLES: usize = 1000;
 /// Fewest samples a pass runs over.
 pub const MIN_PASS_SAMPLES: usize = 50;
-/// Capacity of the sample window. Sliding unconverged at [`BOOT_SAMPLES`], a pass begins
-/// over `L` samples and lets `L / SAMPLES_PER_TICK` arrive before it drops `L - BOOT_SAMPLES`,
-/// so `L` settles at `BOOT_SAMPLES / (1 - 1 / SAMPLES_PER_TICK)` (1200) and the window holds up
-/// to `L (1 + 1 / SAMPLES_PER_TICK)` (1400) at a pass's end. (A capacity of
-/// `BOOT_SAMPLES + BOOT_SAMPLES / SAMPLES_PER_TICK` overflowed there and restarted an
-/// unconverged fit every ~10 s, so its arrival cost never held anything.)
-pub const WINDOW_CAPACITY: usize = BOOT_SAMPLES + 2 * BOOT_SAMPLES / (SAMPLES_PER_TICK - 1) + 8;
+/// Capacity of the sample window. Sliding unconverged at [`BOOT_SAMPLES`], a pass at `S`
+/// samples per tick begins over `L` samples and lets `L / S` arrive before it drops
+/// `L - BOOT_SAMPLES`, so `L` settles at `BOOT_SAMPLES / (1 - 1 / S)` (1200 at 6, 1500 at 3) and
+/// the window holds up to `L (1 + 1 / S)` (1400, 2000) at a pass's end: sized for the fewest,
+/// [`MIN_SAMPLES_PER_TICK`]. (A capacity of `BOOT_SAMPLES + BOOT_SAMPLES / S` overflowed there
+/// and restarted an unconverged fit every ~10 s, so its arrival cost never held anything.)
+pub const WINDOW_CAPACITY: usize = BOOT_SAMPLES + 2 * BOOT_SAMPLES / (MIN_SAMPLES_PER_TICK - 1) + 8;
+
+/// The samples of work per tick for a model of `n_dof` dofs and `nz` unknowns of a fit (state
+/// and parameters): [`SAMPLES_PER_TICK`] scaled by the paper robot's cost of a sample over the
+/// model's, at least [`MIN_SAMPLES_PER_TICK`], so a tick's work stays near the paper robot's. A
+/// sample's cost grows as `n_dof^2 nz`: the tangent's products `[[0, I], [A]] T` (`n x 2n x
+/// nz` per stage) and its inverse-dynamics differences (`2 (2n - 2)` evaluations of `O(n)`),
+/// 85 % of it (BENCHMARKS.md section 5).
+pub fn samples_per_tick(n_dof: usize, nz: usize) -> usize {
+    // the paper robot: 7 dof, 14 states and 10 unknowns
+    const PAPER: usize = 7 * 7 * (14 + 10);
+    let cost = (n_dof * n_dof * nz).max(1);
+    (SAMPLES_PER_TICK * PAPER / cost).clamp(MIN_SAMPLES_PER_TICK, SAMPLES_PER_TICK)
+}
 /// Prior 1-sigma of each parameter coordinate at the start (a weak prior: the guesses may be
 /// off by 170x; ln m and ln izz: a factor e^10; a CoM offset: 10 m).
 pub const PRIOR_LOG_SIGMA: f64 = 10.0;
@@ -166,6 +183,8 @@ pub struct TrajectoryEstimator {
     ls: SqrtInfo,
     /// forgetting factor per sample of the arrival cost (`[estimator] forgetting`)
     forgetting: f64,
+    /// samples of a pass per tick ([`samples_per_tick`] of the model at `new`)
+    samples_per_tick: usize,
 }
 
 /// What one tick did.
@@ -223,6 +242,7 @@ impl TrajectoryEstimator {
             regressor: Regressor::new(),
             ls: SqrtInfo::new(0),
             forgetting: 1.0,
+            samples_per_tick: samples_per_tick(model.n_dof(), model.nz()),
             model,
         }
     }
@@ -236,6 +256,11 @@ impl TrajectoryEstimator {
 
     pub fn forgetting(&self) -> f64 {
         self.forgetting
+    }
+
+    /// Samples of a pass per tick, chosen in `new` from the model's size ([`samples_per_tick`]).
+    pub fn samples_per_tick(&self) -> usize {
+        self.samples_per_tick
     }
 
     /// Every parameter's value in use (column order).
@@ -331,7 +356,8 @@ impl TrajectoryEstimator {
         }
     }
 
-    /// Takes one (validated) sample and does at most [`SAMPLES_PER_TICK`] samples of work.
+    /// Takes one (validated) sample and does at most [`TrajectoryEstimator::samples_per_tick`]
+    /// samples of work.
     pub fn step(&mut self, s: &Sample) -> TrajectoryTick {
         let mut tick = TrajectoryTick::default();
         if self.window.len() == self.window.capacity() {
@@ -559,9 +585,10 @@ impl TrajectoryEstimator {
         self.active = true;
     }
 
-    /// Up to [`SAMPLES_PER_TICK`] samples of the pass; true when the pass is complete.
+    /// Up to [`TrajectoryEstimator::samples_per_tick`] samples of the pass; true when the pass
+    /// is complete.
     fn work(&mut self) -> Result<bool, DynamicsError> {
-        for _ in 0..SAMPLES_PER_TICK {
+        for _ in 0..self.samples_per_tick {
             let k = self.pass.taken;
             let window = &self.window[..self.pass_len];
             self.pass.take(

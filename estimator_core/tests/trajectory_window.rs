@@ -4,6 +4,9 @@
 
 mod common;
 
+#[path = "../benches/support/baselines.rs"]
+mod baselines;
+
 use estimator_core::Estimator;
 use sensor_sim::sensors::Sensors;
 use shared_types::NoiseConfig;
@@ -40,5 +43,53 @@ fn an_unconverged_fit_slides_at_its_bootstrap_length_without_restarting() {
     );
     assert!(!t.converged(), "health {:?}", t.health());
     assert!(t.passes() > 15, "passes {}", t.passes());
+    assert_eq!(t.restarts(), 0);
+}
+
+/// The work per tick is a budget of samples chosen from the model's size: the paper robot
+/// keeps [`SAMPLES_PER_TICK`], the 8-link benchmark robot (11 dof, 10 unknowns) takes the
+/// fewest, and at that rate the window still slides unconverged at its bootstrap length
+/// without outgrowing its capacity (no restart).
+#[test]
+fn a_large_model_takes_fewer_samples_per_tick_and_still_slides_without_restarting() {
+    use estimator_core::trajectory::{samples_per_tick, MIN_SAMPLES_PER_TICK, SAMPLES_PER_TICK};
+    assert_eq!(samples_per_tick(7, 24), SAMPLES_PER_TICK);
+    assert_eq!(samples_per_tick(3, 10), SAMPLES_PER_TICK);
+    assert_eq!(samples_per_tick(11, 32), MIN_SAMPLES_PER_TICK);
+    let mut model = baselines::robot(8, baselines::Unknowns::Ten);
+    model.estimator.method = shared_types::EstimationMethod::Trajectory;
+    let declared = NoiseConfig {
+        q: 1.745e-4,
+        dq: 5.236e-5,
+        ddq: 1.0e-4,
+        attitude: None,
+    };
+    model.estimator.noise = Some(declared);
+    // the sensors 3x noisier than declared: never converged, the window slides at its
+    // bootstrap length; 25 s at 3 samples per tick: passes of 1000-1500 samples
+    let actual = NoiseConfig {
+        q: 3.0 * declared.q,
+        dq: 3.0 * declared.dq,
+        ddq: 3.0 * declared.ddq,
+        attitude: None,
+    };
+    let mut sensors = Sensors::new(common::monte_carlo::uniform_noise(11, &actual));
+    let mut est = Estimator::new(&model).unwrap();
+    assert_eq!(
+        est.trajectory().unwrap().samples_per_tick(),
+        MIN_SAMPLES_PER_TICK
+    );
+    for s in baselines::samples(&model, 2500) {
+        est.step(&sensors.measure(&s)).unwrap();
+    }
+    let t = est.trajectory().unwrap();
+    println!(
+        "passes {}, restarts {}, health {:?}",
+        t.passes(),
+        t.restarts(),
+        t.health()
+    );
+    assert!(!t.converged(), "health {:?}", t.health());
+    assert!(t.passes() > 5, "passes {}", t.passes());
     assert_eq!(t.restarts(), 0);
 }
