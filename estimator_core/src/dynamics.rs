@@ -354,15 +354,14 @@ impl ForwardDynamics {
     }
 
     /// [`ForwardDynamics::acceleration_state_jacobian`] at stage `stage` of the sub-steps in
-    /// `record` (its state `x`): the recorded acceleration and mass factor instead of the forward
+    /// `record` (its state `x`; `(record, stage)`): the recorded acceleration and mass factor instead of the forward
     /// dynamics again (the same bits: the same state, the same evaluation).
     pub fn recorded_state_jacobian(
         &mut self,
         x: &StateVec,
         theta: &[f64],
         steps: &[f64],
-        record: &StageRecord,
-        stage: usize,
+        (record, stage): (&StageRecord, usize),
         qdd: &mut [f64; MAX_DOF],
         a: &mut SMatrix<f64, MAX_DOF, MAX_STATE>,
     ) {

@@ -254,8 +254,7 @@ impl OutputModel {
                     x,
                     theta,
                     &self.lin.steps,
-                    record,
-                    stage,
+                    (record, stage),
                     qdd,
                     &mut self.lin.a,
                 );
@@ -381,22 +380,26 @@ impl OutputModel {
         Ok(())
     }
 
-    /// [`OutputModel::step_with_output`] stepping the sensitivity instead of forming the
-    /// one-step Jacobians: the tangent seeded with `S_k` ends at `S_(k+1) = Phi_k S_k + [0 |
-    /// Gamma_k]` (the chain rule through the same stages; [`Sensitivity::advance`] takes it), and
-    /// its first stage is `d qddot_k / dz = a S_k + [0 | b]`, the sample's output rows. True when
-    /// those rows are in the workspace (no force delay; else `a`, `b` are set on their own).
+    /// Seeds the next [`OutputModel::step_sensitivity`] with the sensitivity `S_k` at its start.
+    pub fn seed_sensitivity(&mut self, sens: &Sensitivity) {
+        self.lin.tangent.copy_from(&sens.s);
+    }
+
+    /// [`OutputModel::step_with_output`] stepping the seeded sensitivity
+    /// ([`OutputModel::seed_sensitivity`]) instead of forming the one-step Jacobians: the
+    /// tangent seeded with `S_k` ends at `S_(k+1) = Phi_k S_k + [0 | Gamma_k]` (the chain rule
+    /// through the same stages; [`Sensitivity::advance`] takes it), and its first stage is
+    /// `d qddot_k / dz = a S_k + [0 | b]`, the sample's output rows. True when those rows are in
+    /// the workspace (no force delay; else `a`, `b` are set on their own).
     pub fn step_sensitivity(
         &mut self,
         x: &StateVec,
         seg: &ForceSegment,
         tau: &[f64],
         theta: &[f64],
-        sens: &Sensitivity,
         next: &mut StateVec,
         qdd: &mut [f64; MAX_DOF],
     ) -> Result<bool, DynamicsError> {
-        self.lin.tangent.copy_from(&sens.s);
         self.tangent_with_output(x, seg, tau, theta, next, qdd)
     }
 
@@ -687,9 +690,8 @@ impl Pass {
         let mut next = self.x;
         let first_stage = if stepping {
             let seg = m.force_segment(samples, k);
-            m.step_sensitivity(
-                &self.x, &seg, &s.tau, theta, &self.sens, &mut next, &mut qdd,
-            )?
+            m.seed_sensitivity(&self.sens);
+            m.step_sensitivity(&self.x, &seg, &s.tau, theta, &mut next, &mut qdd)?
         } else {
             m.output_jacobian(&self.x, &s.tau, theta, &mut qdd)?;
             false
