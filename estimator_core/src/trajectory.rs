@@ -78,10 +78,11 @@ pub const WINDOW_CAPACITY: usize = BOOT_SAMPLES + 2 * BOOT_SAMPLES / (MIN_SAMPLE
 
 /// The samples of work per tick for a model of `n_dof` dofs and `nz` unknowns of a fit (state
 /// and parameters): [`SAMPLES_PER_TICK`] scaled by the paper robot's cost of a sample over the
-/// model's, at least [`MIN_SAMPLES_PER_TICK`], so a tick's work stays near the paper robot's. A
+/// model's, at least [`MIN_SAMPLES_PER_TICK`] (8 links: 3, a tick twice the paper robot's). A
 /// sample's cost grows as `n_dof^2 nz`: the tangent's products `[[0, I], [A]] T` (`n x 2n x
 /// nz` per stage) and its inverse-dynamics differences (`2 (2n - 2)` evaluations of `O(n)`),
-/// 85 % of it (BENCHMARKS.md section 5).
+/// 83 % of it on 8 links, where a sample costs 3.9x the paper robot's (`n_dof^2 nz`: 3.3x;
+/// BENCHMARKS.md section 5).
 pub fn samples_per_tick(n_dof: usize, nz: usize) -> usize {
     // the paper robot: 7 dof, 14 states and 10 unknowns
     const PAPER: usize = 7 * 7 * (14 + 10);
