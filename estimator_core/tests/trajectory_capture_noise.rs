@@ -20,8 +20,7 @@ fn the_fit_is_within_one_percent_four_seconds_after_a_heavy_capture() {
         env!("CARGO_MANIFEST_DIR"),
         "/../deploy/scenarios/capture_heavy_noise.toml"
     );
-    let mut sc = Scenario::load(Path::new(path)).unwrap();
-    sc.duration = 5.0;
+    let sc = Scenario::load(Path::new(path)).unwrap();
     let mut model = sc.prior_model();
     model.estimator.method = EstimationMethod::Trajectory;
     model.estimator.noise = Some(common::PAPER_NOISE);
@@ -31,8 +30,12 @@ fn the_fit_is_within_one_percent_four_seconds_after_a_heavy_capture() {
     // window reached the next power of two)
     let mut copy = est.clone();
     let mut last = None;
+    // (the scenario's duration sizes its outputs when it is loaded: the run is cut here)
     for out in Simulator::new(&sc).unwrap() {
         let out = out.unwrap();
+        if out.sample.t > 5.0 + 1e-9 {
+            break;
+        }
         est.step(&out.sample).unwrap();
         copy.step(&out.sample).unwrap();
         last = Some(out.truth);
