@@ -65,7 +65,9 @@
 //!   per pass (12 of 20 draws never converged, 55-4486x the bound at 10 s). A failed
 //!   simulation at the iterate also restarts the bootstrap.
 //! - Capture: the unknown set switches (restart values and CoM applied by `phases`) and the
-//!   fit restarts from the captured sample.
+//!   fit restarts from the captured sample, its bootstrap guided by what the fit before the
+//!   capture knew of the bodies the capture left as they were (`Carried`: the base), until the
+//!   first pass that matches the data.
 
 use crate::dynamics::{DynamicsError, MAX_STATE};
 use crate::noise_floor;
@@ -171,6 +173,40 @@ struct Arrival {
     jinv: SlotMatrix,
 }
 
+/// The guide of the bootstrap after a capture: what the fit before it knew of the bodies the
+/// capture leaves as they were (every parameter and the CoM unchanged, the same unknowns: the
+/// base), their coordinates' joint marginal covariance of the last pass before the capture, as a
+/// prior of the post-capture arrival cost in place of the weak [`PRIOR_LOG_SIGMA`]. While the
+/// debris mass walks in from 170x off, the Gauss-Newton direction is dominated by the base's
+/// barely informed izz, which ran away 20x (NOISE.md's capture, draw 7: 11.5 s to 1 % instead
+/// of 3-5 s); the guide holds the base where the samples before the capture put it. It is a
+/// guide, not information: before convergence the pre-capture covariance need not be honest
+/// (a 4 s fit of NOISE.md's case is up to 12 sigma off), so it is dropped at the first pass
+/// after the capture that matches the data (before any sample is marginalised), and the
+/// estimates and sigmas from then on are the samples' own.
+#[derive(Debug, Clone)]
+struct Carried {
+    /// number of carried coordinates
+    n: usize,
+    /// their slots in the post-capture z, in order
+    slot: [usize; MAX_PARAMS],
+    /// their values (the estimates at the capture), by post-capture slot
+    center: [f64; MAX_PARAMS],
+    /// `L^-1` over the carried coordinates in order, `C = L L^T` their marginal covariance
+    rows: SlotMatrix,
+}
+
+impl Carried {
+    fn none() -> Carried {
+        Carried {
+            n: 0,
+            slot: [0; MAX_PARAMS],
+            center: [0.0; MAX_PARAMS],
+            rows: SlotMatrix::zeros(),
+        }
+    }
+}
+
 /// The moving-horizon estimator; see the module documentation.
 #[derive(Debug, Clone)]
 pub struct TrajectoryEstimator {
@@ -197,6 +233,10 @@ pub struct TrajectoryEstimator {
     /// covariance of the unknowns (theta units, slot order) at the last pass; valid with
     /// finite `sigmas`
     cov: SlotMatrix,
+    /// the same in the chart's coordinates (z, slot order)
+    cov_z: SlotMatrix,
+    /// the pre-capture information on the bodies the capture left as they were
+    carried: Carried,
     health: Option<f64>,
     converged: bool,
     /// every unknown's coordinate sigma has been below [`SLIDE_LOG_SIGMA`] since the last
@@ -283,6 +323,8 @@ impl TrajectoryEstimator {
             snap_s: SMatrix::zeros(),
             sigmas: [f64::INFINITY; MAX_PARAMS],
             cov: SlotMatrix::zeros(),
+            cov_z: SlotMatrix::zeros(),
+            carried: Carried::none(),
             health: None,
             converged: false,
             precise: false,
@@ -366,6 +408,7 @@ impl TrajectoryEstimator {
 
     /// The capture: new unknowns, geometry and values; the fit restarts at the next sample.
     pub fn capture(&mut self, geometry: &Geometry, unknown: &[usize], theta: &[f64; MAX_PARAMS]) {
+        self.carried = self.carry(geometry, unknown, theta);
         self.model.reconfigure(geometry, unknown);
         self.theta = *theta;
         self.theta_start = *theta;
@@ -377,6 +420,66 @@ impl TrajectoryEstimator {
         self.bad_passes = 0;
         self.health = None;
         self.sigmas = [f64::INFINITY; MAX_PARAMS];
+    }
+
+    /// The guide to carry across a capture to `unknown` at `theta` ([`Carried`]): the
+    /// coordinates of every body whose parameters, CoM and unknowns the capture leaves as they
+    /// were, with their joint marginal covariance of the last pass, when that pass matched the
+    /// data (health below [`HEALTH_OK`]). A body's coordinates are functions of its own
+    /// parameters only (`parameterisation`), so they are the same before and after.
+    fn carry(&self, geometry: &Geometry, unknown: &[usize], theta: &[f64; MAX_PARAMS]) -> Carried {
+        let mut carried = Carried::none();
+        let old = self.model.unknown();
+        let matched = self.health.is_some_and(|h| h < HEALTH_OK);
+        if !matched || self.sigmas[..old.len()].iter().any(|s| !s.is_finite()) {
+            return carried;
+        }
+        let old_geometry = self.model.dynamics.geometry();
+        let columns = |unknown: &[usize], body: usize| {
+            unknown.iter().fold(0u8, |set, &c| {
+                let id = shared_types::ParamId::from_index(c);
+                if id.body == body {
+                    set | 1 << id.param.offset()
+                } else {
+                    set
+                }
+            })
+        };
+        let unchanged = |body: usize| {
+            (0..shared_types::PARAMS_PER_BODY).all(|k| {
+                let c = body * shared_types::PARAMS_PER_BODY + k;
+                theta[c].to_bits() == self.theta[c].to_bits()
+            }) && geometry.com[body] == old_geometry.com[body]
+                && columns(unknown, body) == columns(old, body)
+        };
+        let mut zt = [0.0; MAX_PARAMS];
+        if !self.model.chart().to_z(&self.theta, &mut zt) {
+            return carried;
+        }
+        let mut from = [0; MAX_PARAMS];
+        for (j, &c) in unknown.iter().enumerate().take(MAX_PARAMS) {
+            let Some(at) = old.iter().position(|&o| o == c) else {
+                continue;
+            };
+            if unchanged(shared_types::ParamId::from_index(c).body) {
+                carried.slot[carried.n] = j;
+                carried.center[j] = zt[at];
+                from[carried.n] = at;
+                carried.n += 1;
+            }
+        }
+        let n = carried.n;
+        let mut cov = SlotMatrix::identity();
+        for a in 0..n {
+            for b in 0..n {
+                cov[(a, b)] = self.cov_z[(from[a], from[b])];
+            }
+        }
+        match cov.cholesky().and_then(|l| l.l().try_inverse()) {
+            Some(rows) if rows.iter().all(|v| v.is_finite()) => carried.rows = rows,
+            _ => carried.n = 0,
+        }
+        carried
     }
 
     /// Restarts from `theta` (a checkpoint's estimates) with an empty window.
@@ -408,10 +511,23 @@ impl TrajectoryEstimator {
         // start values that are not consistent have no coordinates: the pass does not begin
         // until the equation error gives consistent ones (`step`)
         self.model.chart().to_z(&self.theta, &mut zt);
+        let carried = &self.carried;
         for j in 0..self.model.p() {
+            if carried.slot[..carried.n].contains(&j) {
+                // the pre-capture information, about the estimates at the capture
+                self.arrival.z[nx + j] = carried.center[j];
+                continue;
+            }
             self.arrival.z[nx + j] = zt[j];
             row[..nz].fill(0.0);
             row[nx + j] = 1.0 / PRIOR_LOG_SIGMA;
+            self.arrival.info.add_row(&row, 0.0);
+        }
+        for a in 0..carried.n {
+            row[..nz].fill(0.0);
+            for b in 0..=a {
+                row[nx + carried.slot[b]] = carried.rows[(a, b)];
+            }
             self.arrival.info.add_row(&row, 0.0);
         }
     }
@@ -732,6 +848,13 @@ impl TrajectoryEstimator {
         }
         self.model.chart().to_theta(&zt, &mut self.theta);
         self.update_covariance();
+        if self.carried.n > 0 && health < HEALTH_OK && self.pass_drop == 0 {
+            // the fit matches the data: the guide has done its work; from the next pass on the
+            // estimates and sigmas are the samples' own (none until then)
+            self.carried = Carried::none();
+            self.reset_arrival();
+            self.sigmas[..p].fill(f64::INFINITY);
+        }
         if health < HEALTH_OK && shrink == 1.0 && self.pass_len >= WINDOW_SAMPLES {
             self.converged = true;
             self.bad_passes = 0;
@@ -741,7 +864,9 @@ impl TrajectoryEstimator {
             self.bad_passes += 1;
             if self.bad_passes >= 2 {
                 // the model stopped matching the data: start the fit over from the current
-                // estimates, the window's information only
+                // estimates, the window's information only (not what was carried across a
+                // capture: the mismatch may be that body's change)
+                self.carried = Carried::none();
                 self.converged = false;
                 self.precise = false;
                 self.bad_passes = 0;
@@ -790,6 +915,7 @@ impl TrajectoryEstimator {
             // with forgetting the arrival cost fades, an early linearisation with it: slide
             // as soon as converged (a fuel burn is tracked by the 3 s window)
             self.precise |= self.forgetting < 1.0 || widest.sqrt() < SLIDE_LOG_SIGMA;
+            self.cov_z = cov_z;
             let chart = self.model.chart();
             chart.covariance(&self.theta, &cov_z, &mut jacobian, &mut self.cov);
             for j in 0..p {

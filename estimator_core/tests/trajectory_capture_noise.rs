@@ -58,3 +58,47 @@ fn the_fit_is_within_one_percent_four_seconds_after_a_heavy_capture() {
         );
     }
 }
+
+/// The base is the same body before and after the capture: the fit before it guides the
+/// bootstrap after it (`Carried`) until the fit matches the data. Draw 7 of the campaign
+/// (noise seed 7), where the base's izz drifted 20x while the debris mass walked in from 170x
+/// off (every parameter within 1 % only 11.5-15.4 s after the capture), is now within 1 % of
+/// the truth 4 s after the capture, with the guide gone and honest sigmas.
+#[test]
+fn the_base_guides_the_bootstrap_after_the_capture() {
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../deploy/scenarios/capture_heavy_noise.toml"
+    );
+    let text = std::fs::read_to_string(path).unwrap();
+    assert!(text.contains("[noise]\nseed = 1\n"));
+    let text = text.replace("[noise]\nseed = 1\n", "[noise]\nseed = 7\n");
+    let sc = Scenario::parse(&text, Path::new(path)).unwrap();
+    let mut model = sc.prior_model();
+    model.estimator.method = EstimationMethod::Trajectory;
+    model.estimator.noise = Some(common::PAPER_NOISE);
+    let mut est = Estimator::new(&model).unwrap();
+    let mut last = None;
+    for out in Simulator::new(&sc).unwrap() {
+        let out = out.unwrap();
+        if out.sample.t > 7.0 + 1e-9 {
+            break;
+        }
+        est.step(&out.sample).unwrap();
+        last = Some(out.truth);
+    }
+    let truth = last.unwrap();
+    assert_eq!(est.phase(), Phase::PostCapture);
+    for (j, id) in est.reported_params().to_vec().into_iter().enumerate() {
+        let (e, t, sd) = (est.estimates()[j], truth.value(id), est.sigmas()[j]);
+        let name = model.robot.param_name(id);
+        assert!(
+            (e - t).abs() < 0.01 * t,
+            "{name}: {e} against the truth {t}"
+        );
+        assert!(
+            sd.is_finite() && (e - t).abs() < 4.0 * sd,
+            "{name}: {e} against {t}, sigma {sd}"
+        );
+    }
+}
