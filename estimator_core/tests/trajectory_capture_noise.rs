@@ -12,18 +12,29 @@ mod common;
 use estimator_core::{Estimator, Phase};
 use sensor_sim::{Scenario, Simulator};
 use shared_types::EstimationMethod;
+use shared_types::ModelFile;
 use std::path::Path;
 
-#[test]
-fn the_fit_is_within_one_percent_four_seconds_after_a_heavy_capture() {
+/// `capture_heavy_noise` with the noise of `seed` (a campaign's draw), and its prior model
+/// with `method = "trajectory"` and NOISE.md's noise levels.
+fn capture_heavy_noise(seed: u64) -> (Scenario, ModelFile) {
     let path = concat!(
         env!("CARGO_MANIFEST_DIR"),
         "/../deploy/scenarios/capture_heavy_noise.toml"
     );
-    let sc = Scenario::load(Path::new(path)).unwrap();
+    let text = std::fs::read_to_string(path).unwrap();
+    assert!(text.contains("[noise]\nseed = 1\n"));
+    let text = text.replace("[noise]\nseed = 1\n", &format!("[noise]\nseed = {seed}\n"));
+    let sc = Scenario::parse(&text, Path::new(path)).unwrap();
     let mut model = sc.prior_model();
     model.estimator.method = EstimationMethod::Trajectory;
     model.estimator.noise = Some(common::PAPER_NOISE);
+    (sc, model)
+}
+
+#[test]
+fn the_fit_is_within_one_percent_four_seconds_after_a_heavy_capture() {
+    let (sc, model) = capture_heavy_noise(1);
     let mut est = Estimator::new(&model).unwrap();
     // a clone (as a campaign's draw takes) runs exactly as the original: its window keeps the
     // capacity sized in `new` (a derived clone had none, and the fit restarted whenever the
@@ -66,17 +77,7 @@ fn the_fit_is_within_one_percent_four_seconds_after_a_heavy_capture() {
 /// the truth 4 s after the capture, with the guide gone and honest sigmas.
 #[test]
 fn the_base_guides_the_bootstrap_after_the_capture() {
-    let path = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../deploy/scenarios/capture_heavy_noise.toml"
-    );
-    let text = std::fs::read_to_string(path).unwrap();
-    assert!(text.contains("[noise]\nseed = 1\n"));
-    let text = text.replace("[noise]\nseed = 1\n", "[noise]\nseed = 7\n");
-    let sc = Scenario::parse(&text, Path::new(path)).unwrap();
-    let mut model = sc.prior_model();
-    model.estimator.method = EstimationMethod::Trajectory;
-    model.estimator.noise = Some(common::PAPER_NOISE);
+    let (sc, model) = capture_heavy_noise(7);
     let mut est = Estimator::new(&model).unwrap();
     let mut last = None;
     for out in Simulator::new(&sc).unwrap() {
