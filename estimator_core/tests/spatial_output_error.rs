@@ -16,7 +16,7 @@
 use estimator_core::spatial::crb;
 use estimator_core::spatial::dynamics::SpatialStateVec;
 use estimator_core::spatial::output_error::{
-    difference, fit, measured_state, retract, SpatialOutputModel, SpatialPass, SPATIAL_MAX_ERR,
+    difference, fit, measured_state, retract, SpatialOutputModel, SPATIAL_MAX_ERR,
 };
 use estimator_core::spatial::SpatialGeometry;
 use sensor_sim::spatial::SpatialScenario;
@@ -24,6 +24,7 @@ use shared_types::spatial::{SpatialModelFile, SpatialParamId, SpatialSample};
 
 #[path = "spatial_common/mod.rs"]
 mod spatial_common;
+mod spatial_sensitivity;
 use spatial_common::{simulated, small_scenario, Normal, PAPER_NOISE};
 
 /// The model file of the bound: the true robot, the scenario's unknowns, the noise, and the
@@ -85,44 +86,11 @@ fn sensitivities_match_differences_of_whole_trajectories() {
     let unknown = sc.prior_model.estimator.estimate.clone();
     let geometry = SpatialGeometry::new(&sc.robot);
     let mut m = SpatialOutputModel::new(&geometry, &unknown, reported, &PAPER_NOISE);
-    let (n, nx, nz) = (m.n_links(), m.nx(), m.nz());
-    let x0 = measured_state(&samples[0]);
-    let mut pass = SpatialPass::new(&m);
-    pass.begin(&m, &x0);
-    for k in 0..100 {
-        pass.take(&mut m, reported, samples, k).unwrap();
-    }
-    let nominal = m.simulate(&x0, samples, reported).unwrap();
-    let mut worst = 0.0f64;
-    for c in 0..nz {
-        // central difference of the whole trajectory in z's units
-        let eps = if c < nx { 1.0 } else { 1e-4 };
-        let run = |sign: f64, m: &mut SpatialOutputModel| {
-            if c < nx {
-                let mut dx = [0.0; SPATIAL_MAX_ERR];
-                dx[c] = sign * eps * m.x_scale(c);
-                m.simulate(&retract(&x0, &dx, n), samples, reported)
-                    .unwrap()
-            } else {
-                let mut rep = reported.clone();
-                rep[unknown[c - nx].index()] += sign * eps * m.p_scale(c - nx);
-                m.simulate(&x0, samples, &rep).unwrap()
-            }
-        };
-        let (plus, minus) = (run(1.0, &mut m), run(-1.0, &mut m));
-        let (mut dp, mut dm) = ([0.0; SPATIAL_MAX_ERR], [0.0; SPATIAL_MAX_ERR]);
-        difference(&plus[100], &nominal[100], n, &mut dp);
-        difference(&minus[100], &nominal[100], n, &mut dm);
-        let fd: Vec<f64> = (0..nx).map(|i| (dp[i] - dm[i]) / (2.0 * eps)).collect();
-        let norm = fd.iter().map(|v| v * v).sum::<f64>().sqrt();
-        assert!(norm > 0.0, "column {c} has no effect");
-        let err = (0..nx)
-            .map(|i| (pass.sens.get(i, c) - fd[i]).powi(2))
-            .sum::<f64>()
-            .sqrt();
-        worst = worst.max(err / norm);
-    }
-    println!("worst relative sensitivity error over {nz} columns at t = 1 s: {worst:.2e}");
+    let worst = spatial_sensitivity::worst_sensitivity_error(&mut m, samples, reported);
+    println!(
+        "worst relative sensitivity error over {} columns at t = 1 s: {worst:.2e}",
+        m.nz()
+    );
     assert!(worst < 1e-4, "worst relative sensitivity error {worst:.2e}");
 }
 

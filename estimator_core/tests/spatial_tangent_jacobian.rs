@@ -11,7 +11,7 @@
 
 use estimator_core::spatial::dynamics::SpatialStateVec;
 use estimator_core::spatial::output_error::{
-    difference, measured_state, retract, SpatialOutputModel, SpatialPass, SPATIAL_MAX_ERR,
+    difference, measured_state, retract, SpatialOutputModel, SPATIAL_MAX_ERR,
 };
 use estimator_core::spatial::SpatialGeometry;
 use sensor_sim::spatial::SpatialScenario;
@@ -20,6 +20,7 @@ use std::path::Path;
 
 #[path = "spatial_common/mod.rs"]
 mod spatial_common;
+mod spatial_sensitivity;
 use spatial_common::{simulated, PAPER_NOISE};
 
 /// The replaced central differences' steps: an error coordinate 1e-3 of its noise (at least
@@ -349,42 +350,10 @@ fn arm_sensitivities_match_differences_of_whole_trajectories() {
         samples,
         reported,
     } = case("arm7_capture.toml", 101);
-    let m = &mut model;
-    let (n, nx, nz) = (m.n_links(), m.nx(), m.nz());
-    let x0 = measured_state(&samples[0]);
-    let mut pass = SpatialPass::new(m);
-    pass.begin(m, &x0);
-    for k in 0..100 {
-        pass.take(m, &reported, &samples, k).unwrap();
-    }
-    let nominal = m.simulate(&x0, &samples, &reported).unwrap();
-    let mut worst = 0.0f64;
-    for c in 0..nz {
-        let eps = if c < nx { 1.0 } else { 1e-4 };
-        let mut run = |sign: f64| {
-            if c < nx {
-                let mut dx = [0.0; SPATIAL_MAX_ERR];
-                dx[c] = sign * eps * m.x_scale(c);
-                m.simulate(&retract(&x0, &dx, n), &samples, &reported)
-                    .unwrap()
-            } else {
-                let rep = moved(m, &reported, c - nx, sign * eps);
-                m.simulate(&x0, &samples, &rep).unwrap()
-            }
-        };
-        let (plus, minus) = (run(1.0), run(-1.0));
-        let (mut dp, mut dm) = ([0.0; SPATIAL_MAX_ERR], [0.0; SPATIAL_MAX_ERR]);
-        difference(&plus[100], &nominal[100], n, &mut dp);
-        difference(&minus[100], &nominal[100], n, &mut dm);
-        let fd: Vec<f64> = (0..nx).map(|i| (dp[i] - dm[i]) / (2.0 * eps)).collect();
-        let norm = fd.iter().map(|v| v * v).sum::<f64>().sqrt();
-        assert!(norm > 0.0, "column {c} has no effect");
-        let err = (0..nx)
-            .map(|i| (pass.sens.get(i, c) - fd[i]).powi(2))
-            .sum::<f64>()
-            .sqrt();
-        worst = worst.max(err / norm);
-    }
-    eprintln!("arm: worst relative sensitivity error over {nz} columns at t = 1 s: {worst:.2e}");
+    let worst = spatial_sensitivity::worst_sensitivity_error(&mut model, &samples, &reported);
+    eprintln!(
+        "arm: worst relative sensitivity error over {} columns at t = 1 s: {worst:.2e}",
+        model.nz()
+    );
     assert!(worst < 1e-4, "worst relative sensitivity error {worst:.2e}");
 }

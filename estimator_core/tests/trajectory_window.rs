@@ -7,9 +7,33 @@ mod common;
 #[path = "../benches/support/baselines.rs"]
 mod baselines;
 
+use estimator_core::trajectory::TrajectoryEstimator;
 use estimator_core::Estimator;
 use sensor_sim::sensors::Sensors;
 use shared_types::NoiseConfig;
+
+/// Sensors 3x noisier than `declared`: chi^2 / N ~ 9, never below `HEALTH_OK`.
+fn three_times(declared: &NoiseConfig) -> NoiseConfig {
+    NoiseConfig {
+        q: 3.0 * declared.q,
+        dq: 3.0 * declared.dq,
+        ddq: 3.0 * declared.ddq,
+        attitude: None,
+    }
+}
+
+/// The fit never converged, made more than `passes` passes and never restarted.
+fn assert_slid_unconverged(t: &TrajectoryEstimator, passes: u64) {
+    println!(
+        "passes {}, restarts {}, health {:?}",
+        t.passes(),
+        t.restarts(),
+        t.health()
+    );
+    assert!(!t.converged(), "health {:?}", t.health());
+    assert!(t.passes() > passes, "passes {}", t.passes());
+    assert_eq!(t.restarts(), 0);
+}
 
 #[test]
 fn an_unconverged_fit_slides_at_its_bootstrap_length_without_restarting() {
@@ -19,31 +43,18 @@ fn an_unconverged_fit_slides_at_its_bootstrap_length_without_restarting() {
         .iter()
         .map(|t| t.sample)
         .collect();
-    let mut model = sc.prior_model();
+    let model = sc.prior_model();
     let declared = model.estimator.noise.unwrap();
     // the sensors are 3x noisier than declared: chi^2 / N ~ 9, never below HEALTH_OK
-    let actual = NoiseConfig {
-        q: 3.0 * declared.q,
-        dq: 3.0 * declared.dq,
-        ddq: 3.0 * declared.ddq,
-        attitude: None,
-    };
-    model.estimator.noise = Some(declared);
-    let mut sensors = Sensors::new(common::monte_carlo::uniform_noise(7, &actual));
+    let mut sensors = Sensors::new(common::monte_carlo::uniform_noise(
+        7,
+        &three_times(&declared),
+    ));
     let mut est = Estimator::new(&model).unwrap();
     for s in &clean {
         est.step(&sensors.measure(s)).unwrap();
     }
-    let t = est.trajectory().unwrap();
-    println!(
-        "passes {}, restarts {}, health {:?}",
-        t.passes(),
-        t.restarts(),
-        t.health()
-    );
-    assert!(!t.converged(), "health {:?}", t.health());
-    assert!(t.passes() > 15, "passes {}", t.passes());
-    assert_eq!(t.restarts(), 0);
+    assert_slid_unconverged(est.trajectory().unwrap(), 15);
 }
 
 /// The work per tick is a budget of samples chosen from the model's size: the paper robot
@@ -58,21 +69,10 @@ fn a_large_model_takes_fewer_samples_per_tick_and_still_slides_without_restartin
     assert_eq!(samples_per_tick(11, 32), MIN_SAMPLES_PER_TICK);
     let mut model = baselines::robot(8, baselines::Unknowns::Ten);
     model.estimator.method = shared_types::EstimationMethod::Trajectory;
-    let declared = NoiseConfig {
-        q: 1.745e-4,
-        dq: 5.236e-5,
-        ddq: 1.0e-4,
-        attitude: None,
-    };
-    model.estimator.noise = Some(declared);
+    model.estimator.noise = Some(common::PAPER_NOISE);
     // the sensors 3x noisier than declared: never converged, the window slides at its
     // bootstrap length; 25 s at 3 samples per tick: passes of 1000-1500 samples
-    let actual = NoiseConfig {
-        q: 3.0 * declared.q,
-        dq: 3.0 * declared.dq,
-        ddq: 3.0 * declared.ddq,
-        attitude: None,
-    };
+    let actual = three_times(&common::PAPER_NOISE);
     let mut sensors = Sensors::new(common::monte_carlo::uniform_noise(11, &actual));
     let mut est = Estimator::new(&model).unwrap();
     assert_eq!(
@@ -82,14 +82,5 @@ fn a_large_model_takes_fewer_samples_per_tick_and_still_slides_without_restartin
     for s in baselines::samples(&model, 2500) {
         est.step(&sensors.measure(&s)).unwrap();
     }
-    let t = est.trajectory().unwrap();
-    println!(
-        "passes {}, restarts {}, health {:?}",
-        t.passes(),
-        t.restarts(),
-        t.health()
-    );
-    assert!(!t.converged(), "health {:?}", t.health());
-    assert!(t.passes() > 5, "passes {}", t.passes());
-    assert_eq!(t.restarts(), 0);
+    assert_slid_unconverged(est.trajectory().unwrap(), 5);
 }
