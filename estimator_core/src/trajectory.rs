@@ -183,7 +183,9 @@ struct Arrival {
 /// guide, not information: before convergence the pre-capture covariance need not be honest
 /// (a 4 s fit of NOISE.md's case is up to 12 sigma off), so it is dropped at the first pass
 /// after the capture that matches the data (before any sample is marginalised), and the
-/// estimates and sigmas from then on are the samples' own.
+/// estimates and sigmas from then on are the samples' own. (A fit that matches no pass before
+/// its window first slides, after [`BOOT_SAMPLES`], marginalises the guide with its samples:
+/// it is then forgotten only as the arrival cost is, by lambda.)
 #[derive(Debug, Clone)]
 struct Carried {
     /// number of carried coordinates
