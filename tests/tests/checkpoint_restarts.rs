@@ -23,7 +23,8 @@ fn csv_line(r: &ground_monitor::record::Row) -> String {
 /// The spatial small scenario (801 ticks) replayed at 100 Hz; the estimator and the simulator
 /// SIGKILLed after tick 300 (the estimator checkpoints every 50 ticks; 5 s of margin before the
 /// end however late this thread gets to the kill); the estimator restarted from its checkpoint
-/// of tick C and the log replayed in lockstep from tick C + 1 (what a resend gives): every tick
+/// of tick C and the log replayed in lockstep (acknowledged by the estimator and the monitor)
+/// from tick C + 1 (what a resend gives): every tick
 /// is estimated once in the monitor's record, and every row equals `estimator offline` on the
 /// whole log (the uninterrupted run), byte for byte.
 #[test]
@@ -67,7 +68,14 @@ fn a_killed_spatial_estimator_resumes_from_its_checkpoint_to_the_uninterrupted_e
     let resumed = wait_status(&mut st, "the resumed instance", |s| s.resumed == 1).resume_tick;
     // the last checkpoint: every 50 ticks from tick 49 on, at or after tick 299
     assert!(resumed >= 299 && (resumed + 1) % 50 == 0, "{resumed}");
-    let mut second_sim = replay(resumed + 1, &["--mode", "lockstep"], "sensor_sim2");
+    // lockstep paced by the monitor's acknowledgements too: the resumed run publishes as fast
+    // as the estimator takes it, and a monitor that a loaded machine schedules late would
+    // otherwise lose (and count) the oldest estimates of that burst
+    let mut second_sim = replay(
+        resumed + 1,
+        &["--mode", "lockstep", "--ack-monitor"],
+        "sensor_sim2",
+    );
     wait_all_ok(
         &mut [
             (&mut second_sim, "sensor_sim 2"),
