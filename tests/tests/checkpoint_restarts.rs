@@ -155,7 +155,8 @@ fn a_corrupted_checkpoint_is_moved_aside_counted_and_the_estimator_starts_from_t
     assert_eq!(status.checkpoints_set_aside, 1);
     assert_eq!(status.resumed, 0);
     let mut sim_proc = spawn_logged(
-        sensor_sim_replay(&p, &samples).args(["--mode", "lockstep"]),
+        // paced by the monitor too: its record is compared with offline's
+        sensor_sim_replay(&p, &samples).args(["--mode", "lockstep", "--ack-monitor"]),
         &dir,
         "sensor_sim",
     );
