@@ -375,7 +375,7 @@ impl OutputModel {
         qdd: &mut [f64; MAX_DOF],
     ) -> Result<(), DynamicsError> {
         self.seed_unit_tangent();
-        self.tangent_with_output(x, seg, tau, theta, next, qdd)?;
+        self.step_sensitivity(x, seg, tau, theta, next, qdd)?;
         self.store_step_jacobian();
         Ok(())
     }
@@ -392,20 +392,6 @@ impl OutputModel {
     /// `d qddot_k / dz = a S_k + [0 | b]`, the sample's output rows. True when those rows are in
     /// the workspace (no force delay; else `a`, `b` are set on their own).
     pub fn step_sensitivity(
-        &mut self,
-        x: &StateVec,
-        seg: &ForceSegment,
-        tau: &[f64],
-        theta: &[f64],
-        next: &mut StateVec,
-        qdd: &mut [f64; MAX_DOF],
-    ) -> Result<bool, DynamicsError> {
-        self.tangent_with_output(x, seg, tau, theta, next, qdd)
-    }
-
-    /// The step and the tangent of its sub-steps from the seeded tangent, with the output
-    /// Jacobian: the first stage's when its forces are `tau` (then true), else its own.
-    fn tangent_with_output(
         &mut self,
         x: &StateVec,
         seg: &ForceSegment,
