@@ -41,6 +41,10 @@ pub const STEP_TOL: f64 = 1e-12;
 /// Most RK4 sub-steps per sample (the work of a sample's Jacobian is at most this many times
 /// that of one step).
 pub const MAX_SUBSTEPS: usize = 8;
+/// The sub-steps per sample a tick's work is budgeted at (`trajectory`: samples per tick times
+/// this): a sample of 1 or 2 sub-steps is nominal (its tangent takes the error estimate's
+/// recorded stages), one of more costs its count in tangent steps (a snap, a fit far off).
+pub const NOMINAL_SUBSTEPS: usize = 2;
 
 /// The model of the measurements: dynamics, which parameters are unknown, noise, input timing;
 /// and the one-step and output Jacobians at the last linearisation.

@@ -32,7 +32,9 @@
 //!   fades; `lambda = 1` keeps every sample (parameters constant, the bound's assumption).
 //! - Bounded work: a pass takes a budget of samples per tick chosen in `new` from the model's
 //!   size ([`SAMPLES_PER_TICK`] up to the paper robot's, fewer for larger models, at least
-//!   [`MIN_SAMPLES_PER_TICK`]); every buffer is sized in `new`; a tick never allocates.
+//!   [`MIN_SAMPLES_PER_TICK`]), fewer (at least [`FLOOR_SAMPLES_PER_TICK`]) when its samples'
+//!   RK4 sub-steps spend the tick's budget of sub-steps early; every buffer is sized in `new`;
+//!   a tick never allocates.
 //! - Sigmas: from the pass's whole information (arrival + window), marginal over the state:
 //!   the covariance of the coordinates mapped to theta first-order (`Chart::covariance`),
 //!   [`TrajectoryEstimator::covariance`]; `phases` maps it on to mass, CoM and izz about the
@@ -71,7 +73,7 @@
 
 use crate::dynamics::{DynamicsError, MAX_STATE};
 use crate::noise_floor;
-use crate::output_error::{measured_state, OutputModel, Pass};
+use crate::output_error::{measured_state, OutputModel, Pass, NOMINAL_SUBSTEPS};
 use crate::parameterisation::SlotMatrix;
 use crate::regressor::Regressor;
 use crate::sample_window::SampleWindow;
@@ -82,8 +84,11 @@ use shared_types::{Geometry, NoiseConfig, Sample, MAX_PARAMS};
 /// Samples of work per tick (each: the sensitivity step and 3 n QR rows) up to the paper
 /// robot's size (7 dof, 10 unknowns); a larger model takes fewer ([`samples_per_tick`]).
 pub const SAMPLES_PER_TICK: usize = 6;
-/// Fewest samples of work per tick: the window's capacity holds a pass's length at this rate.
+/// Fewest samples of work per tick a model's size chooses ([`samples_per_tick`]).
 pub const MIN_SAMPLES_PER_TICK: usize = 3;
+/// Fewest samples a tick takes when its sub-step budget is spent early (samples of more than
+/// [`NOMINAL_SUBSTEPS`] sub-steps): the window's capacity holds a pass's length at this rate.
+pub const FLOOR_SAMPLES_PER_TICK: usize = 2;
 /// Length of the sliding window once the fit matches the data (3 s at 100 Hz).
 pub const WINDOW_SAMPLES: usize = 300;
 /// Longest bootstrap window (10 s at 100 Hz); beyond it the window slides even unconverged.
@@ -93,10 +98,13 @@ pub const MIN_PASS_SAMPLES: usize = 50;
 /// Capacity of the sample window. Sliding unconverged at [`BOOT_SAMPLES`], a pass at `S`
 /// samples per tick begins over `L` samples and lets `L / S` arrive before it drops
 /// `L - BOOT_SAMPLES`, so `L` settles at `BOOT_SAMPLES / (1 - 1 / S)` (1200 at 6, 1500 at 3) and
-/// the window holds up to `L (1 + 1 / S)` (1400, 2000) at a pass's end: sized for the fewest,
-/// [`MIN_SAMPLES_PER_TICK`]. (A capacity of `BOOT_SAMPLES + BOOT_SAMPLES / S` overflowed there
-/// and restarted an unconverged fit every ~10 s, so its arrival cost never held anything.)
-pub const WINDOW_CAPACITY: usize = BOOT_SAMPLES + 2 * BOOT_SAMPLES / (MIN_SAMPLES_PER_TICK - 1) + 8;
+/// the window holds up to `L (1 + 1 / S)` (1400, 2000; 3000 at 2) at a pass's end: sized for
+/// the fewest a tick takes, [`FLOOR_SAMPLES_PER_TICK`] (every sample of a pass at
+/// [`MAX_SUBSTEPS`](crate::output_error::MAX_SUBSTEPS) sub-steps: the worst case; a rate between the floor and `S` ends the pass
+/// sooner). (A capacity of `BOOT_SAMPLES + BOOT_SAMPLES / S` overflowed there and restarted an
+/// unconverged fit every ~10 s, so its arrival cost never held anything.)
+pub const WINDOW_CAPACITY: usize =
+    BOOT_SAMPLES + 2 * BOOT_SAMPLES / (FLOOR_SAMPLES_PER_TICK - 1) + 8;
 
 /// The samples of work per tick for a model of `n_dof` dofs and `nz` unknowns of a fit (state
 /// and parameters): [`SAMPLES_PER_TICK`] scaled by the paper robot's cost of a sample over the
@@ -289,6 +297,10 @@ pub struct TrajectoryTick {
     pub pass_done: bool,
     /// the fit restarted (health, a failed simulation, or a full window)
     pub restarted: bool,
+    /// samples of a pass taken and their RK4 sub-steps (the work of the tick's pass; planar
+    /// `trajectory` only: the spatial fit has no sub-steps and leaves both 0)
+    pub samples: usize,
+    pub substeps: usize,
 }
 
 impl TrajectoryEstimator {
@@ -402,6 +414,12 @@ impl TrajectoryEstimator {
 
     pub fn restarts(&self) -> u64 {
         self.restarts
+    }
+
+    /// Samples stepped and the RK4 sub-steps taken for them so far, by the passes and the
+    /// start's simulations (`OutputModel::substep_counts`).
+    pub fn substep_counts(&self) -> (u64, u64) {
+        self.model.substep_counts()
     }
 
     pub fn unknown(&self) -> &[usize] {
@@ -562,7 +580,7 @@ impl TrajectoryEstimator {
             }
         }
         if self.active {
-            match self.work() {
+            match self.work(&mut tick) {
                 Ok(true) => {
                     tick.pass_done = true;
                     tick.restarted |= self.finish_pass();
@@ -763,11 +781,18 @@ impl TrajectoryEstimator {
         self.active = true;
     }
 
-    /// Up to [`TrajectoryEstimator::samples_per_tick`] samples of the pass; true when the pass
-    /// is complete.
-    fn work(&mut self) -> Result<bool, DynamicsError> {
-        for _ in 0..self.samples_per_tick {
+    /// Up to [`TrajectoryEstimator::samples_per_tick`] samples of the pass, fewer once their
+    /// sub-steps reach the budget `samples_per_tick` x [`NOMINAL_SUBSTEPS`] (a sample's cost is
+    /// its count of tangent steps, up to [`crate::output_error::MAX_SUBSTEPS`]), at least [`FLOOR_SAMPLES_PER_TICK`]
+    /// (the window's capacity); counted in `tick`. The same arithmetic whatever the split:
+    /// only the tick a pass ends in moves. True when the pass is complete.
+    fn work(&mut self, tick: &mut TrajectoryTick) -> Result<bool, DynamicsError> {
+        let budget = self.samples_per_tick * NOMINAL_SUBSTEPS;
+        while tick.samples < self.samples_per_tick
+            && (tick.samples < FLOOR_SAMPLES_PER_TICK || tick.substeps < budget)
+        {
             let k = self.pass.taken;
+            let before = self.model.substep_counts().1;
             let window = &self.window[..self.pass_len];
             self.pass.take(
                 &mut self.model,
@@ -776,6 +801,8 @@ impl TrajectoryEstimator {
                 k,
                 k + 1 < self.pass_len,
             )?;
+            tick.samples += 1;
+            tick.substeps += (self.model.substep_counts().1 - before) as usize;
             if self.last.is_some_and(|l| l.len == self.pass.taken) {
                 self.same_cost = self.pass.cost;
             }
