@@ -2,7 +2,8 @@
 //! - `campaign.csv`: one row per method, evaluation time and parameter, the columns `plot table`
 //!   reads by name (`method, parameter, t, rms_error, mean_error, bound, ratio, consistency`,
 //!   parameter units) and the same in % of the true value (`*_pct`), the number of draws and
-//!   the estimator's mean own sigma;
+//!   the estimator's mean own sigma, and (last) `withheld`: of the draws, those whose
+//!   estimator reported no sigma (infinite: not yet known), left out of `consistency`;
 //! - `campaign.md`: the same as a markdown table (methods side by side), with the settings,
 //!   and with `--settle-pct` the times to the accuracy;
 //! - `settle.csv` (with `--settle-pct`): per method and parameter of the last phase the
@@ -47,7 +48,7 @@ impl ReportError {
 
 /// The header of `campaign.csv`.
 pub const CSV_HEADER: &str = "method,parameter,t,draws,non_finite,truth,mean_error,rms_error,\
-mean_error_pct,rms_error_pct,bound,bound_pct,ratio,consistency,mean_sigma,mean_sigma_pct";
+mean_error_pct,rms_error_pct,bound,bound_pct,ratio,consistency,mean_sigma,mean_sigma_pct,withheld";
 
 fn field(v: Option<f64>) -> String {
     v.map_or_else(String::new, |v| format!("{v}"))
@@ -76,6 +77,7 @@ pub fn csv(rows: &[Row]) -> String {
             field(a.anees()),
             field(a.mean_sigma()),
             field(r.pct(a.mean_sigma())),
+            a.withheld.to_string(),
         ];
         s.push_str(&fields.join(","));
         s.push('\n');
@@ -130,6 +132,15 @@ pub fn short(v: Option<f64>) -> String {
     }
 }
 
+/// The ANEES and, when some draws withheld their sigma, how many reported one: `35.2 (12/20)`.
+fn anees_cell(a: &crate::stats::Accumulator) -> String {
+    if a.withheld == 0 {
+        short(a.anees())
+    } else {
+        format!("{} ({}/{})", short(a.anees()), a.with_sigma(), a.draws)
+    }
+}
+
 /// `campaign.md` as text.
 pub fn markdown(res: &CampaignResult) -> String {
     let mut s = String::new();
@@ -156,6 +167,11 @@ pub fn markdown(res: &CampaignResult) -> String {
     for note in &res.notes {
         let _ = writeln!(s, "- {note}");
     }
+    let _ = writeln!(
+        s,
+        "- ANEES over the draws that report a sigma; \"(k/N)\": only k of the N draws did (the \
+         others withheld it: not yet known); RMS and mean over all N"
+    );
     let _ = writeln!(s);
     let methods: Vec<&str> = res.methods.iter().map(|m| m.name()).collect();
     let _ = write!(s, "| t (s) | parameter | bound % |");
@@ -201,7 +217,7 @@ pub fn markdown(res: &CampaignResult) -> String {
                         short(r.pct(a.rms_error())),
                         short(r.pct(a.mean_error())),
                         short(r.rms_over_bound()),
-                        short(a.anees())
+                        anees_cell(a)
                     );
                 }
             }

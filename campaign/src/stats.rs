@@ -4,7 +4,9 @@
 //!   the true value);
 //! - the sigma-consistency figure ANEES = mean((e / s)^2), the average normalised squared error
 //!   per parameter: 1 for an honest sigma, above for an over-confident one (issue 10 asks for
-//!   [0.5, 2] over the draws);
+//!   [0.5, 2] over the draws), over the draws that report a sigma; a draw whose estimator
+//!   withholds its sigma (infinite, or NaN: "none", the `--sigmas` convention) is counted
+//!   (`withheld`) and its error still enters the mean and RMS;
 //! - with the Cramer-Rao bound b at that time, RMS / b (>= 1 for an unbiased estimator, up to
 //!   the spread of the sample RMS over the draws).
 //!
@@ -21,10 +23,13 @@ pub struct DrawError {
 /// Running sums over the draws.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Accumulator {
-    /// draws with a finite estimate and sigma
+    /// draws with a finite estimate (the mean and RMS error are over them)
     pub draws: usize,
-    /// draws whose estimate or sigma was not finite (left out of every figure)
+    /// draws whose estimate was not finite (left out of every figure)
     pub non_finite: usize,
+    /// of `draws`, those whose estimator withheld the sigma (infinite or NaN: no ANEES term,
+    /// not in the mean sigma)
+    pub withheld: usize,
     sum_e: f64,
     sum_e2: f64,
     sum_nees: f64,
@@ -35,13 +40,17 @@ pub struct Accumulator {
 
 impl Accumulator {
     pub fn add(&mut self, d: DrawError) {
-        if !d.error.is_finite() || !d.sigma.is_finite() {
+        if !d.error.is_finite() {
             self.non_finite += 1;
             return;
         }
         self.draws += 1;
         self.sum_e += d.error;
         self.sum_e2 += d.error * d.error;
+        if !d.sigma.is_finite() {
+            self.withheld += 1;
+            return;
+        }
         self.sum_sigma += d.sigma;
         if d.sigma > 0.0 {
             self.sum_nees += (d.error / d.sigma).powi(2);
@@ -64,17 +73,28 @@ impl Accumulator {
         self.mean_of(self.sum_e2).map(f64::sqrt)
     }
 
-    /// mean of the estimator's own sigma
-    pub fn mean_sigma(&self) -> Option<f64> {
-        self.mean_of(self.sum_sigma)
+    /// draws with a finite estimate that report a sigma
+    pub fn with_sigma(&self) -> usize {
+        self.draws - self.withheld
     }
 
-    /// mean((e / sigma)^2); None if any draw claimed a zero sigma (infinitely over-confident)
+    fn mean_over_sigmas(&self, sum: f64) -> Option<f64> {
+        let n = self.with_sigma();
+        (n > 0).then(|| sum / n as f64)
+    }
+
+    /// mean of the estimator's own sigma over the draws that report one
+    pub fn mean_sigma(&self) -> Option<f64> {
+        self.mean_over_sigmas(self.sum_sigma)
+    }
+
+    /// mean((e / sigma)^2) over the draws that report a sigma; None if none does, or if any
+    /// draw claimed a zero sigma (infinitely over-confident)
     pub fn anees(&self) -> Option<f64> {
         if self.zero_sigma > 0 {
             return None;
         }
-        self.mean_of(self.sum_nees)
+        self.mean_over_sigmas(self.sum_nees)
     }
 }
 

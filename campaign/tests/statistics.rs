@@ -72,8 +72,59 @@ fn no_draw_zero_sigma_and_non_finite_draws_are_said() {
         error: 2.0,
         sigma: 0.0,
     });
-    assert_eq!((a.draws, a.non_finite), (1, 1));
+    assert_eq!((a.draws, a.non_finite, a.withheld), (1, 1, 0));
     assert_eq!(a.rms_error(), Some(2.0));
     // a zero sigma with a non-zero error is infinitely over-confident: no ANEES figure
     assert_eq!(a.anees(), None);
+}
+
+/// A draw whose estimator withholds its sigma (infinite: not yet known; NaN: none) is counted,
+/// its error still enters the mean and RMS, and the ANEES is over the draws with a sigma;
+/// `campaign.csv` says how many withheld it.
+#[test]
+fn withheld_sigmas_are_counted_not_dropped() {
+    let mut a = Accumulator::default();
+    for (error, sigma) in [
+        (1.0, 1.0),
+        (3.0, f64::INFINITY),
+        (-2.0, 4.0),
+        (5.0, f64::NAN),
+    ] {
+        a.add(DrawError { error, sigma });
+    }
+    assert_eq!(
+        (a.draws, a.non_finite, a.withheld, a.with_sigma()),
+        (4, 0, 2, 2)
+    );
+    assert_eq!(a.mean_error(), Some(7.0 / 4.0));
+    assert_eq!(a.rms_error(), Some((39.0_f64 / 4.0).sqrt()));
+    // (1 + 0.25) / 2, over the two draws with a sigma
+    assert_eq!(a.anees(), Some(0.625));
+    assert_eq!(a.mean_sigma(), Some(2.5));
+
+    // every draw withheld: no ANEES figure, the errors still count
+    let mut none = Accumulator::default();
+    none.add(DrawError {
+        error: 2.0,
+        sigma: f64::INFINITY,
+    });
+    assert_eq!((none.draws, none.withheld), (1, 1));
+    assert_eq!(none.rms_error(), Some(2.0));
+    assert_eq!((none.anees(), none.mean_sigma()), (None, None));
+
+    let row = Row {
+        method: "trajectory".into(),
+        parameter: "link4.mass".into(),
+        t: 2.0,
+        truth: 100.0,
+        stats: a,
+        bound: Some(1.0),
+    };
+    let csv = campaign::report::csv(&[row]);
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let fields: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = |name: &str| fields[header.iter().position(|h| *h == name).unwrap()];
+    assert_eq!((col("draws"), col("withheld")), ("4", "2"));
+    assert_eq!(col("consistency"), "0.625");
 }
