@@ -1,7 +1,8 @@
 //! The trajectory estimator against the Cramer-Rao bound over noise draws (issue 10's goal):
 //! per parameter, its RMS error over the draws, the bound (`estimator_core::crb`, on the
-//! noise-free run at the true values), their ratio and the ANEES of its own sigma, at the
-//! given times. Prints a markdown table (docs/RESULTS.md).
+//! noise-free run at the true values), their ratio and the ANEES of its own sigma (over the
+//! draws that report one; "(k/N)": only k of the N did, the others withheld it), at the given
+//! times. Prints a markdown table (docs/RESULTS.md).
 //!
 //! `cargo run --release -p estimator_core --example trajectory_campaign -- [--draws N]
 //!   [--ddq SD] [--at T1,T2,..] scenario.toml`
@@ -169,17 +170,27 @@ fn main() {
             let rms = (results.iter().map(|d| d[r][i].0.powi(2)).sum::<f64>()
                 / results.len() as f64)
                 .sqrt();
-            let anees = results
+            // over the draws that report a sigma (a withheld one is infinite: counted, "(k/N)")
+            let known: Vec<f64> = results
                 .iter()
+                .filter(|d| d[r][i].1.is_finite())
                 .map(|d| (d[r][i].0 / d[r][i].1).powi(2))
-                .sum::<f64>()
-                / results.len() as f64;
+                .collect();
+            let anees = if known.is_empty() {
+                "-".to_string()
+            } else {
+                format!("{:.2}", known.iter().sum::<f64>() / known.len() as f64)
+            };
+            let count = if known.len() < results.len() {
+                format!(" ({}/{})", known.len(), results.len())
+            } else {
+                String::new()
+            };
             print!(
-                " {:.4} | {:.4} | {:.2} | {:.2} |",
+                " {:.4} | {:.4} | {:.2} | {anees}{count} |",
                 100.0 * rms / truth,
                 100.0 * b / truth,
                 rms / b,
-                anees
             );
         }
         println!();

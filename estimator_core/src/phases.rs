@@ -349,7 +349,7 @@ impl Estimator {
     pub fn prior_share(&self, reported: usize) -> Option<f64> {
         let j = self.reported_slot[reported]?;
         if let Some(t) = &self.trajectory {
-            return Some(t.sigma(j).powi(2) / self.p0);
+            return Some(t.information_sigma(j).powi(2) / self.p0);
         }
         let (g, len) = self.gradient_slots(reported);
         let p = self.rls.covariance();
@@ -756,7 +756,7 @@ impl Estimator {
     /// Covariance of the current unknowns `a` and `b` (slots).
     fn covariance(&self, a: usize, b: usize) -> f64 {
         match (&self.trajectory, self.noise.as_deref()) {
-            (Some(t), _) => t.covariance(a, b),
+            (Some(t), _) => t.information_covariance(a, b),
             (None, None) => self.rls.scaled_covariance(a, b),
             (None, Some((_, bc))) => bc.covariance()[(a, b)],
         }
@@ -765,7 +765,7 @@ impl Estimator {
     /// 1-sigma of the unknown `j` from whichever estimator runs.
     fn sigma_of(&self, j: usize) -> f64 {
         match (&self.trajectory, self.noise.as_deref()) {
-            (Some(t), _) => t.sigma(j),
+            (Some(t), _) => t.information_sigma(j),
             (None, None) => self.rls.sigma(j),
             (None, Some((_, bc))) => bc.sigma(j),
         }
@@ -801,7 +801,15 @@ impl Estimator {
                 }
             };
         }
+        // the excitation test reads the information the data hold, withheld or not
         self.update_excitation();
+        if self.trajectory.as_ref().is_some_and(|t| !t.sigma_known()) {
+            for i in 0..self.reported.len() {
+                if self.reported_slot[i].is_some() {
+                    self.sigmas[i] = f64::INFINITY;
+                }
+            }
+        }
     }
 
     /// The excitation test of every reported parameter (`identifiability`), after `publish`
@@ -829,7 +837,7 @@ impl Estimator {
                 continue;
             };
             let share = match &self.trajectory {
-                Some(t) => t.sigma(j).powi(2) / self.p0,
+                Some(t) => t.information_sigma(j).powi(2) / self.p0,
                 None if exact => {
                     let (g, len) = self.gradient_slots(i);
                     let prior = &self.prior_variances[..n];

@@ -36,7 +36,14 @@
 //! - Sigmas: from the pass's whole information (arrival + window), marginal over the state:
 //!   the covariance of the coordinates mapped to theta first-order (`Chart::covariance`),
 //!   [`TrajectoryEstimator::covariance`]; `phases` maps it on to mass, CoM and izz about the
-//!   CoM as it does RLS's.
+//!   CoM as it does RLS's. Reported only from a pass that matches the data (health below
+//!   [`HEALTH_OK`]) with a full Gauss-Newton step (not cut by the trust region): the
+//!   covariance of an estimate near the maximum-likelihood solution. Otherwise withheld
+//!   (infinite, [`TrajectoryEstimator::sigma_known`]): during the bootstrap's walk from guesses
+//!   170x off the curvature at the iterate said nothing of its error (`capture_heavy_noise`
+//!   1-2.5 s after the capture: ANEES 35 to 5e8; scaled by sqrt(chi^2 / N), the textbook
+//!   inflation, still 2e4-5e4 on the debris mass and 1e-3 on the base's izz: the error is the
+//!   walk's, not the noise's; docs/RESULTS.md).
 //! - Noise: `[estimator.noise]`, each level at least the model's integration error
 //!   (`noise_floor`).
 //! - Health: chi^2 / N of the pass's whitened residuals against `[estimator.noise]` (1 when the
@@ -231,7 +238,11 @@ pub struct TrajectoryEstimator {
     snapshot: SqrtInfo,
     snap_x: [f64; MAX_STATE],
     snap_s: SMatrix<f64, MAX_STATE, MAX_Z>,
+    /// from the last pass's information (`update_covariance`), whether or not reported
     sigmas: [f64; MAX_PARAMS],
+    /// the last pass's sigmas are reported ([`TrajectoryEstimator::sigma`]; withheld:
+    /// infinite)
+    sigma_known: bool,
     /// covariance of the unknowns (theta units, slot order) at the last pass; valid with
     /// finite `sigmas`
     cov: SlotMatrix,
@@ -324,6 +335,7 @@ impl TrajectoryEstimator {
             snap_x: [0.0; MAX_STATE],
             snap_s: SMatrix::zeros(),
             sigmas: [f64::INFINITY; MAX_PARAMS],
+            sigma_known: false,
             cov: SlotMatrix::zeros(),
             cov_z: SlotMatrix::zeros(),
             carried: Carried::none(),
@@ -369,14 +381,44 @@ impl TrajectoryEstimator {
         &self.theta
     }
 
-    /// 1-sigma of the unknown `j` (in the order of `unknown`), parameter units.
+    /// 1-sigma of the unknown `j` (in the order of `unknown`), parameter units: infinite while
+    /// withheld ([`TrajectoryEstimator::sigma_known`]).
     pub fn sigma(&self, j: usize) -> f64 {
+        if self.sigma_known {
+            self.sigmas[j]
+        } else {
+            f64::INFINITY
+        }
+    }
+
+    /// The last pass's sigmas are reported: it matched the data (health below [`HEALTH_OK`])
+    /// and its step was a full Gauss-Newton step (not cut by the trust region), so the
+    /// linearisation's covariance is that of an estimate near the maximum-likelihood solution.
+    /// Otherwise (before the first such pass, during the bootstrap's walk, at the pass that
+    /// drops a capture's guide, after a restart) they are withheld: [`TrajectoryEstimator::sigma`]
+    /// is infinite.
+    pub fn sigma_known(&self) -> bool {
+        self.sigma_known
+    }
+
+    /// 1-sigma of the unknown `j` from the last pass's information whether or not reported
+    /// (the information the data hold, for the excitation test; infinite before the first pass).
+    pub fn information_sigma(&self, j: usize) -> f64 {
         self.sigmas[j]
     }
 
     /// Covariance of the unknowns `a` and `b` (order of `unknown`), theta units (barycentric:
-    /// kg, kg m^2 about the reference point, kg m); infinite variances before the first pass.
+    /// kg, kg m^2 about the reference point, kg m); infinite variances while the sigmas are
+    /// withheld.
     pub fn covariance(&self, a: usize, b: usize) -> f64 {
+        if !self.sigma_known {
+            return if a == b { f64::INFINITY } else { 0.0 };
+        }
+        self.information_covariance(a, b)
+    }
+
+    /// The same from the last pass's information whether or not reported.
+    pub fn information_covariance(&self, a: usize, b: usize) -> f64 {
         if self.sigmas[a].is_finite() && self.sigmas[b].is_finite() {
             self.cov[(a, b)]
         } else if a == b {
@@ -422,6 +464,7 @@ impl TrajectoryEstimator {
         self.bad_passes = 0;
         self.health = None;
         self.sigmas = [f64::INFINITY; MAX_PARAMS];
+        self.sigma_known = false;
     }
 
     /// The guide to carry across a capture to `unknown` at `theta` ([`Carried`]): the
@@ -592,6 +635,8 @@ impl TrajectoryEstimator {
         self.bad_passes = 0;
         self.fresh = true;
         self.restarts += 1;
+        // the last pass's sigmas are not those of the fit that starts over
+        self.sigma_known = false;
         if let Some(first) = self.window.first() {
             self.x_start = measured_state(first);
         }
@@ -815,6 +860,8 @@ impl TrajectoryEstimator {
                 if self.pass_drop == 0 {
                     self.theta = last.theta;
                     self.x_start = last.x;
+                    // (no pass's sigma is that of the undone step's start)
+                    self.sigma_known = false;
                     return false;
                 }
             } else if health > HEALTH_DIVERGED && self.same_cost > STALL_RATIO * last.cost {
@@ -850,12 +897,17 @@ impl TrajectoryEstimator {
         }
         self.model.chart().to_theta(&zt, &mut self.theta);
         self.update_covariance();
+        // a sigma only from a pass that matches the data with a full Gauss-Newton step: during
+        // the bootstrap's walk the linearisation's covariance is the curvature at an iterate far
+        // from the data's solution, and says nothing of its error (`sigma_known`)
+        self.sigma_known = health < HEALTH_OK && shrink == 1.0;
         if self.carried.n > 0 && health < HEALTH_OK && self.pass_drop == 0 {
             // the fit matches the data: the guide has done its work; from the next pass on the
             // estimates and sigmas are the samples' own (none until then)
             self.carried = Carried::none();
             self.reset_arrival();
             self.sigmas[..p].fill(f64::INFINITY);
+            self.sigma_known = false;
         }
         if health < HEALTH_OK && shrink == 1.0 && self.pass_len >= WINDOW_SAMPLES {
             self.converged = true;
@@ -876,6 +928,7 @@ impl TrajectoryEstimator {
                 self.reset_arrival();
                 self.fresh = true;
                 self.restarts += 1;
+                self.sigma_known = false;
                 return true;
             }
         }

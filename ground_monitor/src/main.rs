@@ -436,10 +436,20 @@ impl Monitor {
                 None => write!(s, "{:>10} ", "-"),
             };
             let excited = last.not_excited >> j & 1 == 0;
+            let sigma = last.sigmas[j];
+            let _ = if sigma.is_finite() {
+                write!(s, "{sigma:>14.4e}")
+            } else {
+                // infinite: the estimator withholds it (not yet known); NaN: it has none
+                write!(
+                    s,
+                    "{:>14}",
+                    if sigma.is_nan() { "none" } else { "withheld" }
+                )
+            };
             let _ = writeln!(
                 s,
-                "{:>14.4e}{}",
-                last.sigmas[j],
+                "{}",
                 if excited {
                     ""
                 } else {
@@ -450,7 +460,8 @@ impl Monitor {
         s.push_str(
             "sigma: the estimator's own 1-sigma; with [estimator.noise] from the sensor noise, \
              bias-compensated; without, from the force residuals only (blind to the noise \
-             bias: optimistic on noisy data)\n",
+             bias: optimistic on noisy data); withheld: not yet known (the trajectory fit \
+             reports one only from a pass that matches the data)\n",
         );
         s
     }

@@ -573,7 +573,9 @@ pub struct Estimates {
     /// excited ([`Estimates::is_not_excited`]).
     pub not_excited: [u64; NOT_EXCITED_WORDS],
     pub value: [f64; WIRE_MAX_PARAMS],
-    /// 1-sigma of each value from P; NaN where the estimator has none (spatial RLS).
+    /// 1-sigma of each value from P; NaN where the estimator has none (spatial RLS); infinite
+    /// while the estimator withholds it (not yet known: `method = "trajectory"` before a pass
+    /// matches the data); 0 for a parameter held known.
     pub sigma: [f64; WIRE_MAX_PARAMS],
     /// Norm of the prediction residual of this tick (tau - Y theta).
     pub residual_norm: f64,
