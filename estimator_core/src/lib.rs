@@ -89,6 +89,7 @@ pub mod rls;
 pub mod sample_window;
 pub mod spatial;
 pub mod sqrt_info;
+pub mod start_scan;
 pub mod state;
 pub mod trajectory;
 

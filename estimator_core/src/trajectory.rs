@@ -67,7 +67,12 @@
 //! - Capture: the unknown set switches (restart values and CoM applied by `phases`) and the
 //!   fit restarts from the captured sample, its bootstrap guided by what the fit before the
 //!   capture knew of the bodies the capture left as they were (`Carried`: the base), until the
-//!   first pass that matches the data.
+//!   first pass that matches the data. Its start: after the equation error (above), the
+//!   unknowns the capture restarted (those not carried) are scanned one coordinate at a time
+//!   by the trajectory cost of the first samples, the carried bodies at their guide's centre
+//!   (`start_scan`: a restarted mass 170x off is found in one scan instead of walked in at the
+//!   trust radius over ~10 passes); again at every start of the phase on a fresh window (a
+//!   divergence restart).
 
 use crate::dynamics::{DynamicsError, MAX_STATE};
 use crate::noise_floor;
@@ -76,6 +81,7 @@ use crate::parameterisation::SlotMatrix;
 use crate::regressor::Regressor;
 use crate::sample_window::SampleWindow;
 use crate::sqrt_info::{SqrtInfo, MAX_Z};
+use crate::start_scan::{scan_samples_per_tick, CostRun, StartScan};
 use nalgebra::SMatrix;
 use shared_types::{Geometry, NoiseConfig, Sample, MAX_PARAMS};
 
@@ -267,6 +273,10 @@ pub struct TrajectoryEstimator {
     forgetting: f64,
     /// samples of a pass per tick ([`samples_per_tick`] of the model at `new`)
     samples_per_tick: usize,
+    /// the start search of the unknowns a capture restarted (`start_scan`)
+    scan: StartScan,
+    /// simulated samples of the scan per tick ([`scan_samples_per_tick`] of the model at `new`)
+    scan_per_tick: usize,
 }
 
 /// A pass's Gauss-Newton step awaiting its check by the next pass.
@@ -344,6 +354,8 @@ impl TrajectoryEstimator {
             ls: SqrtInfo::new(0),
             forgetting: 1.0,
             samples_per_tick: samples_per_tick(model.n_dof(), model.nz()),
+            scan: StartScan::new(),
+            scan_per_tick: scan_samples_per_tick(model.n_dof(), model.nz()),
             model,
         }
     }
@@ -412,6 +424,15 @@ impl TrajectoryEstimator {
     pub fn capture(&mut self, geometry: &Geometry, unknown: &[usize], theta: &[f64; MAX_PARAMS]) {
         self.carried = self.carry(geometry, unknown, theta);
         self.model.reconfigure(geometry, unknown);
+        // the unknowns the capture restarted (not carried): scanned at the starts of the phase
+        let (mut slots, mut n) = ([0; MAX_PARAMS], 0);
+        for j in 0..self.model.p() {
+            if !self.carried.slot[..self.carried.n].contains(&j) {
+                slots[n] = j;
+                n += 1;
+            }
+        }
+        self.scan.set_slots(&slots[..n]);
         self.theta = *theta;
         self.theta_start = *theta;
         self.window.clear();
@@ -488,6 +509,8 @@ impl TrajectoryEstimator {
     pub fn restart_from(&mut self, theta: &[f64; MAX_PARAMS]) {
         let (g, unknown) = (*self.model.dynamics.geometry(), self.unknown_copy());
         self.capture(&g, &unknown[..self.model.p()], theta);
+        // the estimates of a checkpoint: nothing restarted to scan
+        self.scan.set_slots(&[]);
     }
 
     fn unknown_copy(&self) -> [usize; MAX_PARAMS] {
@@ -552,6 +575,19 @@ impl TrajectoryEstimator {
             if self.fresh {
                 self.choose_start();
                 self.fresh = false;
+                if self.begin_scan() {
+                    // the scan's simulations from the next tick on
+                    return tick;
+                }
+            }
+            if self.scan.running() {
+                let window = &self.window[..];
+                if self.scan.work(&mut self.model, window, self.scan_per_tick) {
+                    self.theta = *self.scan.theta();
+                    self.reset_arrival();
+                }
+                // the pass begins at the next tick
+                return tick;
             }
             if self.start_consistent() {
                 self.begin_pass();
@@ -592,6 +628,7 @@ impl TrajectoryEstimator {
         self.bad_passes = 0;
         self.fresh = true;
         self.restarts += 1;
+        self.scan.stop();
         if let Some(first) = self.window.first() {
             self.x_start = measured_state(first);
         }
@@ -654,48 +691,53 @@ impl TrajectoryEstimator {
         }
     }
 
+    /// The start search ([`StartScan`]) from the chosen start, the carried bodies at their
+    /// guide's centre, over the window's first [`MIN_PASS_SAMPLES`] samples: at a start on a
+    /// fresh window (the capture's, a divergence restart's or a failed simulation's, on the
+    /// last samples), not at a restart on the long window (health), whose estimates that window
+    /// has fitted. True when the scan began.
+    fn begin_scan(&mut self) -> bool {
+        if self.scan.slots().is_empty() || self.window.len() != MIN_PASS_SAMPLES {
+            return false;
+        }
+        let chart = self.model.chart();
+        let mut zt = [0.0; MAX_PARAMS];
+        if !chart.to_z(&self.theta, &mut zt) {
+            return false;
+        }
+        for a in 0..self.carried.n {
+            let j = self.carried.slot[a];
+            zt[j] = self.carried.center[j];
+        }
+        let mut theta = self.theta;
+        chart.to_theta(&zt, &mut theta);
+        self.scan
+            .begin(&self.model, &theta, &self.x_start, MIN_PASS_SAMPLES)
+    }
+
+    /// Simulations of the last start search and their simulated samples (0: none at the last
+    /// start).
+    pub fn scan_evaluations(&self) -> (usize, usize) {
+        self.scan.evaluations()
+    }
+
+    /// A start search is under way (the fit's first pass waits for it).
+    pub fn scanning(&self) -> bool {
+        self.scan.running()
+    }
+
+    /// Start searches begun (`start_scan`).
+    pub fn scans(&self) -> u64 {
+        self.scan.scans()
+    }
+
     /// Whitened squared residuals of the window's samples against the trajectory simulated
     /// with `theta` from the window's first state (infinite when the simulation fails).
     fn trajectory_cost(&mut self, theta: &[f64; MAX_PARAMS]) -> f64 {
-        let (n, nx) = (self.model.n_dof(), self.model.nx());
-        let noise = *self.model.noise();
-        let mut x = self.x_start;
-        let mut cost = 0.0;
-        for k in 0..self.window.len() {
-            let s = self.window[k];
-            let mut qdd = [0.0; shared_types::MAX_DOF];
-            if self
-                .model
-                .accelerations(&x, &s.tau, theta, &mut qdd)
-                .is_err()
-            {
-                return f64::INFINITY;
-            }
-            for i in 0..nx {
-                let (meas, sd) = if i < n {
-                    (s.q[i], noise.q)
-                } else {
-                    (s.dq[i - n], noise.dq)
-                };
-                cost += ((meas - x[i]) / sd).powi(2);
-            }
-            for i in 0..n {
-                cost += ((s.ddq[i] - qdd[i]) / noise.ddq).powi(2);
-            }
-            if k + 1 < self.window.len() {
-                let seg = self.model.force_segment(&self.window, k);
-                let mut next = [0.0; MAX_STATE];
-                if self.model.step(&x, &seg, theta, &mut next, false).is_err() {
-                    return f64::INFINITY;
-                }
-                x = next;
-            }
-        }
-        if cost.is_finite() {
-            cost
-        } else {
-            f64::INFINITY
-        }
+        let (mut run, mut budget) = (CostRun::new(&self.x_start), usize::MAX);
+        let window = &self.window[..];
+        run.advance(&mut self.model, window, theta, f64::INFINITY, &mut budget)
+            .unwrap_or(f64::INFINITY)
     }
 
     fn begin_pass(&mut self) {

@@ -37,7 +37,8 @@ fn step_with_an_unknown_com_allocates_nothing_over_thousands_of_samples() {
 
 #[test]
 fn trajectory_step_allocates_nothing_over_thousands_of_samples() {
-    // the moving-horizon fit: bootstrap passes, window slides, the capture restart
+    // the moving-horizon fit: bootstrap passes, window slides, the capture restart and its
+    // start search (`start_scan`)
     allocates_nothing(&common::model_with_trajectory());
 }
 
@@ -103,6 +104,10 @@ fn allocates_nothing(model: &ModelFile) {
     assert!(checkpoint_bytes > 100);
     assert_eq!(rejected, samples.len());
     assert_eq!(est.phase(), estimator_core::Phase::PostCapture);
+    if let Some(fit) = est.trajectory() {
+        // the start search of the unknowns the capture restarted ran on the counted path
+        assert!(fit.scans() >= 1, "no start search after the capture");
+    }
 }
 
 /// The counter is the binary's allocator and sees an allocation of the counting thread: the

@@ -103,3 +103,41 @@ fn the_base_guides_the_bootstrap_after_the_capture() {
         );
     }
 }
+
+/// After the capture the equation error leaves arm 4 + debris' mass undetermined (it comes out
+/// non-physical or 30-130 kg for 3822 kg), so it kept its restart value (22.45 kg, 170x low)
+/// and walked in at the trust radius, ~10 passes. The start search (`start_scan`) scans the
+/// unknowns the capture restarted by the trajectory cost of the first samples: the first pass
+/// after the capture already fits from within 10 % of the truth (without the scan: 37 kg, one
+/// trust-radius step from 22.45), on the campaign's slowest draws.
+#[test]
+fn the_start_search_finds_the_restarted_mass_after_the_capture() {
+    use shared_types::{BodyParam, ParamId};
+    let mass = ParamId::new(4, BodyParam::Mass);
+    for seed in [10, 15, 17] {
+        let (sc, model) = capture_heavy_noise(seed);
+        let mut est = Estimator::new(&model).unwrap();
+        let mut passes_at_capture = None;
+        let mut first_pass = None;
+        for out in Simulator::new(&sc).unwrap() {
+            let out = out.unwrap();
+            est.step(&out.sample).unwrap();
+            let fit = est.trajectory().unwrap();
+            if est.phase() == Phase::PostCapture {
+                let at = *passes_at_capture.get_or_insert(fit.passes());
+                if fit.passes() > at {
+                    first_pass = Some((fit.theta()[mass.index()], out.truth.value(mass)));
+                    break;
+                }
+            }
+            assert!(out.sample.t < 3.0, "seed {seed}: no pass after the capture");
+        }
+        let fit = est.trajectory().unwrap();
+        assert!(fit.scans() >= 1, "seed {seed}: no start search");
+        let (m, truth) = first_pass.unwrap();
+        assert!(
+            (m - truth).abs() < 0.1 * truth,
+            "seed {seed}: link4.mass {m} after the first pass, truth {truth}"
+        );
+    }
+}
