@@ -19,11 +19,14 @@
 //! the ones in which the data determine the parameter non-linearly over a wide range (a mass
 //! 170x off changes the whole trajectory), every point a consistent body; the carried bodies
 //! sit at their guide's centre (what the fit before the capture put them at), the other
-//! unknowns at the start's values. Coordinate-wise descent over [`SCAN_SWEEPS`] sweeps (each
-//! coordinate once per sweep, the others at their best so far) handles their coupling (arm 4's
-//! mass against its izz about the CoM); it can only lower the cost of the start (the start
-//! point is one of the grid's points). It starts the fit; the fit's information is the
-//! samples' own (the scan adds none), so the estimates and sigmas are the fit's.
+//! unknowns at the start's values. Coordinate-wise descent (each coordinate in turn, the others
+//! at their best so far; [`SCAN_SWEEPS`] sweeps) follows their coupling (arm 4's mass against
+//! its izz about the CoM) as far as one sweep does; it can only lower the cost of the start
+//! (the start point is one of the grid's points). It only starts the fit: the Gauss-Newton
+//! passes move every unknown together from there, and the fit's information is the samples'
+//! own (the scan adds none), so the estimates and sigmas are the fit's. (`capture_heavy_noise`,
+//! 20 draws: link4.mass from 170x low to -16..+70 % after the scan, -6..+3 % after the first
+//! pass; docs/RESULTS.md, "After a capture".)
 //!
 //! Per coordinate: a grid of factors `e^k`, `k` in [`GRID_LOW`]..=[`GRID_HIGH`] about its
 //! start value, then a golden-section search in the bracket one grid step either side of the
@@ -41,10 +44,12 @@ pub const GRID_LOW: i32 = -7;
 pub const GRID_HIGH: i32 = 7;
 /// Grid step in the coordinate (a factor e on m or izz; 1 m on a CoM offset).
 pub const GRID_STEP: f64 = 1.0;
-/// Width of the golden-section bracket at which a coordinate's search ends (0.02: 2 % on m or
-/// izz, well inside the Gauss-Newton basin that the fit then converges in).
+/// Width of the golden-section bracket at which a coordinate's search ends (0.1: 10 % on m or
+/// izz, inside the Gauss-Newton basin the fit then converges in; 0.02 with two sweeps took
+/// 2.5x the simulations, and the first pass came 0.6 s later for no faster convergence).
 pub const SCAN_TOL: f64 = 0.1;
-/// Sweeps over the scanned coordinates (coordinate-wise descent).
+/// Sweeps over the scanned coordinates (coordinate-wise descent; one: the scan's length delays
+/// the first pass, and the fit moves every unknown together from there).
 pub const SCAN_SWEEPS: usize = 1;
 
 const GRID_N: usize = (GRID_HIGH - GRID_LOW + 1) as usize;
