@@ -71,6 +71,7 @@
 //! - [`crb`]: the Cramer-Rao bound as a function of time; [`crb_run`]: `estimator crb`.
 
 pub mod barycentric;
+mod bootstrap;
 pub mod checkpoint;
 pub mod crb;
 pub mod crb_run;

@@ -69,6 +69,7 @@
 //!   capture knew of the bodies the capture left as they were (`Carried`: the base), until the
 //!   first pass that matches the data.
 
+use crate::bootstrap::{Carried, DivergenceCheck, Verdict};
 use crate::dynamics::{DynamicsError, MAX_STATE};
 use crate::noise_floor;
 use crate::output_error::{measured_state, OutputModel, Pass};
@@ -173,42 +174,6 @@ struct Arrival {
     jinv: SlotMatrix,
 }
 
-/// The guide of the bootstrap after a capture: what the fit before it knew of the bodies the
-/// capture leaves as they were (every parameter and the CoM unchanged, the same unknowns: the
-/// base), their coordinates' joint marginal covariance of the last pass before the capture, as a
-/// prior of the post-capture arrival cost in place of the weak [`PRIOR_LOG_SIGMA`]. While the
-/// debris mass walks in from 170x off, the Gauss-Newton direction is dominated by the base's
-/// barely informed izz, which ran away 20x (NOISE.md's capture, draw 7: 11.5 s to 1 % instead
-/// of 3-5 s); the guide holds the base where the samples before the capture put it. It is a
-/// guide, not information: before convergence the pre-capture covariance need not be honest
-/// (a 4 s fit of NOISE.md's case is up to 12 sigma off), so it is dropped at the first pass
-/// after the capture that matches the data (before any sample is marginalised), and the
-/// estimates and sigmas from then on are the samples' own. (A fit that matches no pass before
-/// its window first slides, after [`BOOT_SAMPLES`], marginalises the guide with its samples:
-/// it is then forgotten only as the arrival cost is, by lambda.)
-#[derive(Debug, Clone)]
-struct Carried {
-    /// number of carried coordinates
-    n: usize,
-    /// their slots in the post-capture z, in order
-    slot: [usize; MAX_PARAMS],
-    /// their values (the estimates at the capture), by post-capture slot
-    center: [f64; MAX_PARAMS],
-    /// `L^-1` over the carried coordinates in order, `C = L L^T` their marginal covariance
-    rows: SlotMatrix,
-}
-
-impl Carried {
-    fn none() -> Carried {
-        Carried {
-            n: 0,
-            slot: [0; MAX_PARAMS],
-            center: [0.0; MAX_PARAMS],
-            rows: SlotMatrix::zeros(),
-        }
-    }
-}
-
 /// The moving-horizon estimator; see the module documentation.
 #[derive(Debug, Clone)]
 pub struct TrajectoryEstimator {
@@ -238,22 +203,15 @@ pub struct TrajectoryEstimator {
     /// the same in the chart's coordinates (z, slot order)
     cov_z: SlotMatrix,
     /// the pre-capture information on the bodies the capture left as they were
-    carried: Carried,
+    carried: Carried<MAX_PARAMS>,
     health: Option<f64>,
     converged: bool,
     /// every unknown's coordinate sigma has been below [`SLIDE_LOG_SIGMA`] since the last
     /// start: the window may slide at [`WINDOW_SAMPLES`]
     precise: bool,
     bad_passes: usize,
-    /// the trust radius of the parameter coordinates (at most [`MAX_LOG_STEP`])
-    radius: f64,
-    /// the last pass's step, checked by this pass on the last pass's samples
-    last: Option<LastStep>,
-    /// this pass's data cost over its first `last.len` samples (the last pass's), recorded
-    /// as it takes them
-    same_cost: f64,
-    /// this pass's data cost over the samples it drops
-    drop_cost: f64,
+    /// the trust region and the last pass's step, checked by this pass on the same samples
+    divergence: DivergenceCheck<[f64; MAX_PARAMS], [f64; MAX_STATE]>,
     passes: u64,
     restarts: u64,
     dz: [f64; MAX_Z],
@@ -267,19 +225,6 @@ pub struct TrajectoryEstimator {
     forgetting: f64,
     /// samples of a pass per tick ([`samples_per_tick`] of the model at `new`)
     samples_per_tick: usize,
-}
-
-/// A pass's Gauss-Newton step awaiting its check by the next pass.
-#[derive(Debug, Clone, Copy)]
-struct LastStep {
-    /// the pass's samples still in the window (the first `len` of the next pass)
-    len: usize,
-    /// the pass's data cost over them, at its linearisation
-    cost: f64,
-    /// the pass's linearisation (the point the step left) and the state there at the next
-    /// pass's first sample
-    theta: [f64; MAX_PARAMS],
-    x: [f64; MAX_STATE],
 }
 
 /// What one tick did.
@@ -331,10 +276,7 @@ impl TrajectoryEstimator {
             converged: false,
             precise: false,
             bad_passes: 0,
-            radius: MAX_LOG_STEP,
-            last: None,
-            same_cost: 0.0,
-            drop_cost: 0.0,
+            divergence: DivergenceCheck::new(),
             passes: 0,
             restarts: 0,
             dz: [0.0; MAX_Z],
@@ -429,12 +371,16 @@ impl TrajectoryEstimator {
     /// were, with their joint marginal covariance of the last pass, when that pass matched the
     /// data (health below [`HEALTH_OK`]). A body's coordinates are functions of its own
     /// parameters only (`parameterisation`), so they are the same before and after.
-    fn carry(&self, geometry: &Geometry, unknown: &[usize], theta: &[f64; MAX_PARAMS]) -> Carried {
-        let mut carried = Carried::none();
+    fn carry(
+        &self,
+        geometry: &Geometry,
+        unknown: &[usize],
+        theta: &[f64; MAX_PARAMS],
+    ) -> Carried<MAX_PARAMS> {
         let old = self.model.unknown();
         let matched = self.health.is_some_and(|h| h < HEALTH_OK);
         if !matched || self.sigmas[..old.len()].iter().any(|s| !s.is_finite()) {
-            return carried;
+            return Carried::none();
         }
         let old_geometry = self.model.dynamics.geometry();
         let columns = |unknown: &[usize], body: usize| {
@@ -456,32 +402,17 @@ impl TrajectoryEstimator {
         };
         let mut zt = [0.0; MAX_PARAMS];
         if !self.model.chart().to_z(&self.theta, &mut zt) {
-            return carried;
+            return Carried::none();
         }
-        let mut from = [0; MAX_PARAMS];
-        for (j, &c) in unknown.iter().enumerate().take(MAX_PARAMS) {
-            let Some(at) = old.iter().position(|&o| o == c) else {
-                continue;
-            };
-            if unchanged(shared_types::ParamId::from_index(c).body) {
-                carried.slot[carried.n] = j;
-                carried.center[j] = zt[at];
-                from[carried.n] = at;
-                carried.n += 1;
-            }
-        }
-        let n = carried.n;
-        let mut cov = SlotMatrix::identity();
-        for a in 0..n {
-            for b in 0..n {
-                cov[(a, b)] = self.cov_z[(from[a], from[b])];
-            }
-        }
-        match cov.cholesky().and_then(|l| l.l().try_inverse()) {
-            Some(rows) if rows.iter().all(|v| v.is_finite()) => carried.rows = rows,
-            _ => carried.n = 0,
-        }
-        carried
+        let pairs = unknown
+            .iter()
+            .enumerate()
+            .take(MAX_PARAMS)
+            .filter_map(|(j, &c)| {
+                let at = old.iter().position(|&o| o == c)?;
+                unchanged(shared_types::ParamId::from_index(c).body).then_some((j, at))
+            });
+        Carried::across(pairs, &zt, &self.cov_z)
     }
 
     /// Restarts from `theta` (a checkpoint's estimates) with an empty window.
@@ -500,38 +431,25 @@ impl TrajectoryEstimator {
     fn reset_arrival(&mut self) {
         let (nx, nz) = (self.model.nx(), self.model.nz());
         // a new start: no step to check
-        self.last = None;
-        self.radius = MAX_LOG_STEP;
+        self.divergence.reset();
         self.arrival.info.reset(nz);
         self.arrival.z = [0.0; MAX_Z];
         self.arrival.in_theta = false;
         for i in 0..nx {
             self.arrival.z[i] = self.x_start[i] / self.model.x_scale(i);
         }
-        let mut row = [0.0; MAX_Z];
         let mut zt = [0.0; MAX_PARAMS];
         // start values that are not consistent have no coordinates: the pass does not begin
         // until the equation error gives consistent ones (`step`)
         self.model.chart().to_z(&self.theta, &mut zt);
-        let carried = &self.carried;
-        for j in 0..self.model.p() {
-            if carried.slot[..carried.n].contains(&j) {
-                // the pre-capture information, about the estimates at the capture
-                self.arrival.z[nx + j] = carried.center[j];
-                continue;
-            }
-            self.arrival.z[nx + j] = zt[j];
-            row[..nz].fill(0.0);
-            row[nx + j] = 1.0 / PRIOR_LOG_SIGMA;
-            self.arrival.info.add_row(&row, 0.0);
-        }
-        for a in 0..carried.n {
-            row[..nz].fill(0.0);
-            for b in 0..=a {
-                row[nx + carried.slot[b]] = carried.rows[(a, b)];
-            }
-            self.arrival.info.add_row(&row, 0.0);
-        }
+        self.carried.prior(
+            &mut self.arrival.info,
+            nx,
+            self.model.p(),
+            PRIOR_LOG_SIGMA,
+            &zt,
+            &mut self.arrival.z[nx..nz],
+        );
     }
 
     /// Takes one (validated) sample and does at most [`TrajectoryEstimator::samples_per_tick`]
@@ -776,11 +694,9 @@ impl TrajectoryEstimator {
                 k,
                 k + 1 < self.pass_len,
             )?;
-            if self.last.is_some_and(|l| l.len == self.pass.taken) {
-                self.same_cost = self.pass.cost;
-            }
+            self.divergence.taken(self.pass.taken, self.pass.cost);
             if self.pass_drop > 0 && self.pass.taken == self.pass_drop {
-                self.drop_cost = self.pass.cost;
+                self.divergence.dropped(self.pass.cost);
                 self.snapshot.clone_from(&self.pass.info);
                 self.snap_x = self.pass.x;
                 for r in 0..self.model.nx() {
@@ -804,26 +720,14 @@ impl TrajectoryEstimator {
         let rows = (3 * self.model.n_dof() * self.pass_len) as f64;
         let health = self.pass.cost / rows;
         self.health = Some(health);
-        if let Some(last) = self.last.take().filter(|_| !self.converged) {
-            if health > HEALTH_DIVERGED && self.same_cost > last.cost {
-                // the step raised the cost over the samples it was computed from: the
-                // linearisation does not hold that far; undo it and shrink the trust region
-                self.radius *= 0.25;
-                if self.radius < MIN_TRUST_RADIUS {
-                    return self.diverged();
-                }
-                if self.pass_drop == 0 {
-                    self.theta = last.theta;
-                    self.x_start = last.x;
-                    return false;
-                }
-            } else if health > HEALTH_DIVERGED && self.same_cost > STALL_RATIO * last.cost {
-                // the step hardly lowered a cost 1000x the noise's over its own samples: the
-                // iterate is in no basin of the data
-                return self.diverged();
-            } else if self.same_cost <= last.cost {
-                self.radius = (2.0 * self.radius).min(MAX_LOG_STEP);
+        match self.divergence.judge(health, self.converged) {
+            Verdict::Diverged => return self.diverged(),
+            Verdict::Undo(theta, x) if self.pass_drop == 0 => {
+                self.theta = theta;
+                self.x_start = x;
+                return false;
             }
+            _ => {}
         }
         if !self.pass.info.solve(&mut self.dz) {
             self.restart_recent();
@@ -832,8 +736,9 @@ impl TrajectoryEstimator {
         let biggest = self.dz[nx..nx + p]
             .iter()
             .fold(0.0f64, |a, v| a.max(v.abs()));
-        let shrink = if biggest > self.radius {
-            self.radius / biggest
+        let radius = self.divergence.radius();
+        let shrink = if biggest > radius {
+            radius / biggest
         } else {
             1.0
         };
@@ -850,7 +755,7 @@ impl TrajectoryEstimator {
         }
         self.model.chart().to_theta(&zt, &mut self.theta);
         self.update_covariance();
-        if self.carried.n > 0 && health < HEALTH_OK && self.pass_drop == 0 {
+        if self.carried.any() && health < HEALTH_OK && self.pass_drop == 0 {
             // the fit matches the data: the guide has done its work; from the next pass on the
             // estimates and sigmas are the samples' own (none until then)
             self.carried = Carried::none();
@@ -879,21 +784,14 @@ impl TrajectoryEstimator {
                 return true;
             }
         }
-        self.last = Some(LastStep {
-            len: self.pass_len - self.pass_drop,
-            cost: self.pass.cost
-                - if self.pass_drop > 0 {
-                    self.drop_cost
-                } else {
-                    0.0
-                },
-            theta: self.pass_theta,
-            x: if self.pass_drop > 0 {
-                self.snap_x
-            } else {
-                self.pass_x
-            },
-        });
+        self.divergence.remember(
+            self.pass_len,
+            self.pass_drop,
+            self.pass.cost,
+            self.pass_theta,
+            self.pass_x,
+            self.snap_x,
+        );
         if self.pass_drop > 0 {
             self.slide();
         }
