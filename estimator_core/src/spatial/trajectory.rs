@@ -18,17 +18,26 @@
 //!   moments, so every iterate is realisable by a mass distribution. An inertia only partly
 //!   unknown (some entries held known) moves in `ln` of its moments and its products as they
 //!   are, the Gauss-Newton step halved until `Sigma > 0` holds.
-//! - Bootstrap up to [`BOOT_SAMPLES`] with a trust region ([`MAX_LOG_STEP`] per coordinate),
-//!   then sliding at [`WINDOW_SAMPLES`] once chi^2 / N is below [`HEALTH_OK`].
+//! - Bootstrap up to [`BOOT_SAMPLES`] with a trust region (at most [`MAX_LOG_STEP`] per
+//!   coordinate), then sliding at [`WINDOW_SAMPLES`] once chi^2 / N is below [`HEALTH_OK`].
 //! - Sliding: the dropped samples are marginalised into the arrival cost at the pass's
 //!   linearisation, carried to the new start state by the sensitivity, and forgotten by the
 //!   model's lambda per dropped sample (with an information floor of [`FLOOR_LOG_SIGMA`] per
 //!   coordinate when `lambda < 1`).
 //! - Health chi^2 / N against `[estimator.noise]`; above [`HEALTH_BAD`] twice after convergence
-//!   the fit restarts from the current estimates; before convergence a growing chi^2 / N above
-//!   [`HEALTH_DIVERGED`] restarts from the start values.
+//!   the fit restarts from the current estimates.
+//! - Divergence, judged before convergence on the SAME samples (the planar test, shared:
+//!   `crate::bootstrap::DivergenceCheck`): each pass records its cost after the last pass's
+//!   samples as it walks them; with chi^2 / N above [`HEALTH_DIVERGED`] a step that raised
+//!   that cost is undone and the trust region quartered (below [`MIN_TRUST_RADIUS`] the
+//!   bootstrap restarts), one that left more than [`STALL_RATIO`] of it restarts the bootstrap
+//!   from the start values; the first pass after a start is not judged. The test it replaces
+//!   (chi^2 / N above [`HEALTH_DIVERGED`] and above the last pass's, over a longer window)
+//!   compared passes over different samples (`tests/spatial_divergence.rs`).
 //! - Capture: the post-capture model (built in `new`) takes over, the fit restarts from the
-//!   captured sample with the capture's restart values.
+//!   captured sample with the capture's restart values, its bootstrap guided by what the fit
+//!   before the capture knew of the bodies the capture left as they were (the planar guide,
+//!   shared: `crate::bootstrap::Carried`), until the first pass that matches the data.
 //! - Bounded work: [`SAMPLES_PER_TICK`] samples of a pass per tick (each: the one-step and output
 //!   Jacobians, `3 n_dof` QR rows); every buffer is sized in `new`; a tick never allocates.
 //! - Sigmas: the pass's information (arrival + window) marginal over the start state, the
@@ -40,11 +49,12 @@ use super::output_error::{
     difference, measured_state, retract, SpatialOutputModel, SpatialSqrtInfo, SPATIAL_MAX_ERR,
     SPATIAL_MAX_Z,
 };
+use crate::bootstrap::{Carried, DivergenceCheck, Verdict};
 use crate::dynamics::DynamicsError;
 use crate::sample_window::SampleWindowN;
 pub use crate::trajectory::{
     TrajectoryTick, FLOOR_LOG_SIGMA, HEALTH_BAD, HEALTH_DIVERGED, HEALTH_OK, MAX_LOG_STEP,
-    MIN_PASS_SAMPLES, PRIOR_LOG_SIGMA, WINDOW_SAMPLES,
+    MIN_PASS_SAMPLES, MIN_TRUST_RADIUS, PRIOR_LOG_SIGMA, STALL_RATIO, WINDOW_SAMPLES,
 };
 use nalgebra::SMatrix;
 use shared_types::spatial::{
@@ -371,9 +381,13 @@ pub struct SpatialTrajectory {
     cov: ParamMatrix,
     cov_c: ParamMatrix,
     cov_valid: bool,
+    /// the pre-capture information on the bodies the capture left as they were
+    carried: Carried<SPATIAL_MAX_PARAMS>,
     health: Option<f64>,
     converged: bool,
     bad_passes: usize,
+    /// the trust region and the last pass's step, checked by this pass on the same samples
+    divergence: DivergenceCheck<[f64; SPATIAL_MAX_PARAMS], SpatialStateVec>,
     passes: u64,
     restarts: u64,
     fresh: bool,
@@ -433,9 +447,11 @@ impl SpatialTrajectory {
             cov: ParamMatrix::zeros(),
             cov_c: ParamMatrix::zeros(),
             cov_valid: false,
+            carried: Carried::none(),
             health: None,
             converged: false,
             bad_passes: 0,
+            divergence: DivergenceCheck::new(),
             passes: 0,
             restarts: 0,
             fresh: true,
@@ -499,6 +515,15 @@ impl SpatialTrajectory {
     /// held estimates and the restart values); the fit restarts at the next sample.
     pub fn capture(&mut self, reported: &[f64]) {
         if let Some(post) = &mut self.post {
+            self.carried = carry(
+                &self.phase.chart,
+                &post.chart,
+                self.phase.model.n_links(),
+                &self.reported,
+                reported,
+                self.health.is_some_and(|h| h < HEALTH_OK) && self.cov_valid,
+                &self.cov_c,
+            );
             std::mem::swap(&mut self.phase, post);
             self.post = None;
         }
@@ -534,20 +559,23 @@ impl SpatialTrajectory {
 
     /// Weak prior at the current estimates, the state of `window[0]` as measured.
     fn reset_arrival(&mut self) {
-        let (nx, nz) = (self.nx(), self.nz());
+        let (nx, nz, p) = (self.nx(), self.nz(), self.p());
+        // a new start: no step to check
+        self.divergence.reset();
         self.arrival.info.reset(nz);
         self.arrival.x = self.x_start;
         // a start that is not consistent has no coordinates: the pass does not begin until
         // the equation error gives consistent ones (`step`)
         let mut c = [0.0; SPATIAL_MAX_PARAMS];
         self.phase.chart.to_c(&self.reported, &mut c);
-        self.arrival.c = c;
-        let mut row = [0.0; SPATIAL_MAX_Z];
-        for j in 0..self.p() {
-            row[..nz].fill(0.0);
-            row[nx + j] = 1.0 / PRIOR_LOG_SIGMA;
-            self.arrival.info.add_row(&row, 0.0);
-        }
+        self.carried.prior(
+            &mut self.arrival.info,
+            nx,
+            p,
+            PRIOR_LOG_SIGMA,
+            &c,
+            &mut self.arrival.c[..p],
+        );
     }
 
     /// Takes one (validated) sample and does at most [`SAMPLES_PER_TICK`] samples of work.
@@ -809,7 +837,9 @@ impl SpatialTrajectory {
     fn work(&mut self) -> Result<bool, DynamicsError> {
         for _ in 0..SAMPLES_PER_TICK {
             self.take(self.taken)?;
+            self.divergence.taken(self.taken, self.cost);
             if self.pass_drop > 0 && self.taken == self.pass_drop {
+                self.divergence.dropped(self.cost);
                 self.snapshot.clone_from(&self.info);
                 self.snap_x = self.pass_x_pred;
                 self.snap_s.copy_from(&self.sens);
@@ -828,12 +858,22 @@ impl SpatialTrajectory {
         let (n, nx, p) = (self.phase.model.n_links(), self.nx(), self.p());
         let rows = (3 * self.phase.model.n_dof() * self.pass_len) as f64;
         let health = self.cost / rows;
-        let before = self.health.unwrap_or(f64::INFINITY);
         self.health = Some(health);
-        if !self.converged && health > HEALTH_DIVERGED && health > before {
-            self.reported = self.start;
-            self.restart_recent();
-            return true;
+        match self.divergence.judge(health, self.converged) {
+            Verdict::Diverged => {
+                self.reported = self.start;
+                self.restart_recent();
+                return true;
+            }
+            Verdict::Undo(reported, x) if self.pass_drop == 0 => {
+                // back to the point the step left, which competes again with the equation
+                // error on the grown window before the next pass
+                self.reported = reported;
+                self.x_start = x;
+                self.fresh = true;
+                return false;
+            }
+            _ => {}
         }
         if !self.info.solve(&mut self.dz) {
             self.restart_recent();
@@ -842,8 +882,9 @@ impl SpatialTrajectory {
         let biggest = self.dz[nx..nx + p]
             .iter()
             .fold(0.0f64, |a, v| a.max(v.abs()));
-        let mut shrink = if biggest > MAX_LOG_STEP {
-            MAX_LOG_STEP / biggest
+        let radius = self.divergence.radius();
+        let mut shrink = if biggest > radius {
+            radius / biggest
         } else {
             1.0
         };
@@ -875,12 +916,21 @@ impl SpatialTrajectory {
         self.x_start = retract(&self.pass_x, &dx, n);
         self.reported = candidate;
         self.update_covariance();
+        if self.carried.any() && health < HEALTH_OK && self.pass_drop == 0 {
+            // the fit matches the data: the guide has done its work; from the next pass on the
+            // estimates and sigmas are the samples' own (none until then)
+            self.carried = Carried::none();
+            self.reset_arrival();
+            self.cov_valid = false;
+        }
         if health < HEALTH_OK && shrink == 1.0 {
             self.converged = true;
             self.bad_passes = 0;
         } else if self.converged && health > HEALTH_BAD {
             self.bad_passes += 1;
             if self.bad_passes >= 2 {
+                // not what was carried across a capture: the mismatch may be that body's change
+                self.carried = Carried::none();
                 self.converged = false;
                 self.bad_passes = 0;
                 self.x_start = measured_state(&self.window[0]);
@@ -890,6 +940,14 @@ impl SpatialTrajectory {
                 return true;
             }
         }
+        self.divergence.remember(
+            self.pass_len,
+            self.pass_drop,
+            self.cost,
+            self.pass_reported,
+            self.pass_x,
+            self.snap_x,
+        );
         if self.pass_drop > 0 {
             self.slide();
         }
@@ -1010,6 +1068,48 @@ impl SpatialTrajectory {
         let len = self.window.len() - d;
         self.window.truncate(len);
     }
+}
+
+/// The guide to carry across a capture from the unknowns of `old` at `before` to those of
+/// `new` at `after` (every parameter, reported form; [`Carried`]): the coordinates of every
+/// body whose ten parameters and unknowns the capture leaves as they were, but the end body
+/// `end` (the payload lumps into it, whatever values it restarts from), with their joint
+/// marginal covariance `cov` of the last pass, when that pass matched the data (`matched`:
+/// health below [`HEALTH_OK`], a valid covariance). A body's coordinates are functions of its
+/// own parameters and of which of them are unknown only ([`Chart`]), so they are the same
+/// before and after.
+fn carry(
+    old: &Chart,
+    new: &Chart,
+    end: usize,
+    before: &[f64],
+    after: &[f64],
+    matched: bool,
+    cov: &ParamMatrix,
+) -> Carried<SPATIAL_MAX_PARAMS> {
+    let mut c = [0.0; SPATIAL_MAX_PARAMS];
+    if !matched || !old.to_c(before, &mut c) {
+        return Carried::none();
+    }
+    let unknowns = |chart: &Chart, body: usize| {
+        chart.ids().iter().fold(0u16, |set, id| {
+            if id.body == body {
+                set | 1 << id.param.offset()
+            } else {
+                set
+            }
+        })
+    };
+    let unchanged = |body: usize| {
+        body != end
+            && (10 * body..10 * body + 10).all(|i| before[i].to_bits() == after[i].to_bits())
+            && unknowns(old, body) == unknowns(new, body)
+    };
+    let pairs = new.ids().iter().enumerate().filter_map(|(j, id)| {
+        let at = old.ids().iter().position(|o| o == id)?;
+        unchanged(id.body).then_some((j, at))
+    });
+    Carried::across(pairs, &c, cov)
 }
 
 /// Column `c` of `J S + [0 | G T]` into `out[c * stride..]` for the `nx + p` columns of `S`:
