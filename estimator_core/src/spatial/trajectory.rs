@@ -31,7 +31,10 @@
 //!   samples as it walks them; with chi^2 / N above [`HEALTH_DIVERGED`] a step that raised
 //!   that cost is undone and the trust region quartered (below [`MIN_TRUST_RADIUS`] the
 //!   bootstrap restarts), one that left more than [`STALL_RATIO`] of it restarts the bootstrap
-//!   from the start values; the first pass after a start is not judged. The test it replaces
+//!   from the start values; the first pass after a start is not judged. The point an undone
+//!   step left competes again with the equation error on the grown window (as at a start: a
+//!   50-sample start 10x off on an inertia, its chi^2 / N 10-1000, otherwise walked in over
+//!   more than 4 s with the quartered radius; docs/RESULTS.md). The test it replaces
 //!   (chi^2 / N above [`HEALTH_DIVERGED`] and above the last pass's, over a longer window)
 //!   compared passes over different samples (`tests/spatial_divergence.rs`).
 //! - Capture: the post-capture model (built in `new`) takes over, the fit restarts from the
