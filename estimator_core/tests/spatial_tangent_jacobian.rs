@@ -21,7 +21,11 @@ use std::path::Path;
 #[path = "spatial_common/mod.rs"]
 mod spatial_common;
 mod spatial_sensitivity;
+mod tangent_differences;
 use spatial_common::{simulated, PAPER_NOISE};
+use tangent_differences::{
+    assert_within_and_no_worse, differenced, errors_at, joined, keep_worst, Differences, Errors,
+};
 
 /// The replaced central differences' steps: an error coordinate 1e-3 of its noise (at least
 /// 1e-9), a parameter 1e-6 of its unit.
@@ -34,37 +38,6 @@ fn scenario(file: &str) -> SpatialScenario {
         env!("CARGO_MANIFEST_DIR")
     );
     SpatialScenario::load(Path::new(&path)).unwrap()
-}
-
-/// How a column is differenced: the replaced central differences, or the reference,
-/// Richardson's extrapolation of central differences at steps `h` and `h / 2` (an error
-/// coordinate: 1e-3 and 5e-4 rad, m, rad/s, m/s; a parameter: 1e-3 and 5e-4 of its unit).
-#[derive(Clone, Copy, PartialEq)]
-enum Differences {
-    Replaced,
-    Reference,
-}
-
-fn differenced(
-    how: Differences,
-    replaced_step: f64,
-    reference_step: f64,
-    rows: usize,
-    mut f: impl FnMut(f64) -> Vec<f64>,
-) -> Vec<f64> {
-    let mut central = |h: f64| {
-        let (p, m) = (f(h), f(-h));
-        (0..rows)
-            .map(|r| (p[r] - m[r]) / (2.0 * h))
-            .collect::<Vec<_>>()
-    };
-    match how {
-        Differences::Replaced => central(replaced_step),
-        Differences::Reference => {
-            let (d1, d2) = (central(reference_step), central(0.5 * reference_step));
-            (0..rows).map(|r| (4.0 * d2[r] - d1[r]) / 3.0).collect()
-        }
-    }
 }
 
 /// `reported` with unknown `j` moved by `dz` of its unit.
@@ -88,7 +61,7 @@ fn step_jacobian(
     let mut cols = Vec::new();
     for i in 0..nx {
         let step = (REPLACED_STATE_STEP * m.x_scale(i)).max(1e-9);
-        cols.push(differenced(how, step, 1e-3, nx, |h| {
+        cols.push(differenced(how, step, nx, |h| {
             let mut dx = [0.0; SPATIAL_MAX_ERR];
             dx[i] = h;
             let out = m
@@ -100,7 +73,7 @@ fn step_jacobian(
         }));
     }
     for j in 0..m.p() {
-        cols.push(differenced(how, REPLACED_THETA_STEP, 1e-3, nx, |h| {
+        cols.push(differenced(how, REPLACED_THETA_STEP, nx, |h| {
             let rep = moved(m, reported, j, h);
             let out = m.step(x, samples, k, &rep, false).unwrap();
             let mut d = [0.0; SPATIAL_MAX_ERR];
@@ -123,7 +96,7 @@ fn output_jacobian(
     let mut cols = Vec::new();
     for i in 0..nx {
         let step = (REPLACED_STATE_STEP * m.x_scale(i)).max(1e-9);
-        cols.push(differenced(how, step, 1e-3, nd, |h| {
+        cols.push(differenced(how, step, nd, |h| {
             let mut dx = [0.0; SPATIAL_MAX_ERR];
             dx[i] = h;
             let mut out = [0.0; SPATIAL_MAX_DOF];
@@ -133,7 +106,7 @@ fn output_jacobian(
         }));
     }
     for j in 0..m.p() {
-        cols.push(differenced(how, REPLACED_THETA_STEP, 1e-3, nd, |h| {
+        cols.push(differenced(how, REPLACED_THETA_STEP, nd, |h| {
             let rep = moved(m, reported, j, h);
             let mut out = [0.0; SPATIAL_MAX_DOF];
             m.accelerations(x, tau, &rep, &mut out).unwrap();
@@ -141,39 +114,6 @@ fn output_jacobian(
         }));
     }
     cols
-}
-
-/// The worst difference of `got` from `want` in the fit's units (rows per `row_scale`, state
-/// columns per unit of z), relative to the largest such entry of `want`; and the worst over
-/// the parameter columns relative to each column's largest entry.
-fn worst(
-    got: impl Fn(usize, usize) -> f64,
-    want: &[Vec<f64>],
-    row_scale: impl Fn(usize) -> f64,
-    m: &SpatialOutputModel,
-) -> (f64, f64) {
-    let unit = |r: usize, c: usize, v: f64| {
-        let col = if c < m.nx() { m.x_scale(c) } else { 1.0 };
-        v * col / row_scale(r)
-    };
-    let mut biggest: f64 = 0.0;
-    for (c, col) in want.iter().enumerate() {
-        for (r, &w) in col.iter().enumerate() {
-            biggest = biggest.max(unit(r, c, w).abs());
-        }
-    }
-    let (mut whole, mut per_column): (f64, f64) = (0.0, 0.0);
-    for (c, col) in want.iter().enumerate() {
-        let column = col.iter().fold(0.0f64, |a, v| a.max(v.abs()));
-        for (r, &w) in col.iter().enumerate() {
-            let e = (got(r, c) - w).abs();
-            whole = whole.max(unit(r, c, e) / biggest);
-            if c >= m.nx() {
-                per_column = per_column.max(e / column);
-            }
-        }
-    }
-    (whole, per_column)
 }
 
 /// One case: the model, the samples (the attitude turned, the rates raised), the reported
@@ -231,74 +171,32 @@ fn step_and_output_jacobians_equal_reference_differences() {
             reported,
         } = case(file, 400);
         let (nd, nx) = (model.n_dof(), model.nx());
-        // worst (whole, per parameter column) of [phi | gamma] and [a | b]: new, replaced
-        let mut errors = [[(0.0f64, 0.0f64); 2]; 2];
+        let mut errors: Errors = Default::default();
         for k in (0..samples.len() - 1).step_by(57) {
             let x = measured_state(&samples[k]);
             let tau = samples[k].tau;
-            let want = step_jacobian(
-                Differences::Reference,
-                &mut model,
-                &x,
-                &samples,
-                k,
-                &reported,
-            );
-            let want_out = output_jacobian(Differences::Reference, &mut model, &x, &tau, &reported);
-            let old = step_jacobian(
-                Differences::Replaced,
-                &mut model,
-                &x,
-                &samples,
-                k,
-                &reported,
-            );
-            let old_out = output_jacobian(Differences::Replaced, &mut model, &x, &tau, &reported);
+            let [reference, replaced] =
+                [Differences::Reference, Differences::Replaced].map(|how| {
+                    (
+                        step_jacobian(how, &mut model, &x, &samples, k, &reported),
+                        output_jacobian(how, &mut model, &x, &tau, &reported),
+                    )
+                });
             let mut udot = [0.0; SPATIAL_MAX_DOF];
             model
                 .step_with_output(&x, &samples, k, &reported, &mut udot)
                 .unwrap();
-            let state_row = |r: usize| model.x_scale(r);
-            let got_step = |r: usize, c: usize| {
-                if c < nx {
-                    model.phi[(r, c)]
-                } else {
-                    model.gamma[(r, c - nx)]
-                }
-            };
-            let got_out = |r: usize, c: usize| {
-                if c < nx {
-                    model.a[(r, c)]
-                } else {
-                    model.b[(r, c - nx)]
-                }
-            };
+            let got = (
+                joined(&model.phi, &model.gamma, nx),
+                joined(&model.a, &model.b, nx),
+            );
             let ddq = |_: usize| PAPER_NOISE.ddq;
-            let found = [
-                [
-                    worst(got_step, &want, state_row, &model),
-                    worst(|r, c| old[c][r], &want, state_row, &model),
-                ],
-                [
-                    worst(got_out, &want_out, ddq, &model),
-                    worst(|r, c| old_out[c][r], &want_out, ddq, &model),
-                ],
-            ];
-            for (e, f) in errors.iter_mut().flatten().zip(found.iter().flatten()) {
-                *e = (e.0.max(f.0), e.1.max(f.1));
-            }
-        }
-        eprintln!(
-            "{file} ({nd} dof): [phi | gamma], [a | b] (whole, per parameter column) new, \
-             replaced: {errors:?}"
-        );
-        for (what, [new, replaced]) in ["[phi | gamma]", "[a | b]"].iter().zip(errors) {
-            assert!(new.0 < 1e-8 && new.1 < 1e-5, "{file}: {what} {new:?}");
-            assert!(
-                new.0 <= replaced.0 && new.1 <= replaced.1,
-                "{file}: {what} new {new:?}, replaced {replaced:?}"
+            keep_worst(
+                &mut errors,
+                errors_at(&model, got, ddq, &reference, &replaced),
             );
         }
+        assert_within_and_no_worse(&format!("{file} ({nd} dof)"), errors, 1e-8, 1e-5);
     }
 }
 

@@ -6,14 +6,18 @@
 
 #[path = "../benches/support/baselines.rs"]
 mod baselines;
+mod tangent_differences;
 
 use estimator_core::barycentric;
 use estimator_core::dynamics::{ForceSegment, StateVec, MAX_STATE};
 use estimator_core::output_error::{measured_state, OutputModel};
 use shared_types::{BodyParam, NoiseConfig, ParamId, Sample, MAX_DOF, MAX_PARAMS};
+use tangent_differences::{
+    assert_within_and_no_worse, differenced, errors_at, joined, keep_worst, Differences, Errors,
+};
 
-/// The replaced central differences' step on a chart coordinate (log: relative 1e-6; offset:
-/// 1 um).
+/// The replaced central differences' steps: a state coordinate 1e-3 of its noise (at least
+/// 1e-9), a chart coordinate `Z_STEP` (log: relative 1e-6; offset: 1 um).
 const Z_STEP: f64 = 1e-6;
 
 fn noise() -> NoiseConfig {
@@ -35,34 +39,6 @@ fn moved(m: &OutputModel, theta: &[f64; MAX_PARAMS], j: usize, h: f64) -> [f64; 
     out
 }
 
-/// How a column is differenced: the replaced central differences (state step 1e-3 of the
-/// coordinate's noise, `Z_STEP` on a chart coordinate), or the reference, Richardson's
-/// extrapolation of central differences at steps 1e-3 and 5e-4 (rad, rad/s, ln or m: error
-/// O(h^4) ~ 1e-12 and rounding ~ 1e-13, far below either Jacobian's).
-#[derive(Clone, Copy, PartialEq)]
-enum Differences {
-    Replaced,
-    Reference,
-}
-
-fn differenced<const R: usize>(
-    how: Differences,
-    replaced_step: f64,
-    mut f: impl FnMut(f64) -> [f64; R],
-) -> [f64; R] {
-    let mut central = |h: f64| {
-        let (p, m) = (f(h), f(-h));
-        std::array::from_fn(|r| (p[r] - m[r]) / (2.0 * h))
-    };
-    match how {
-        Differences::Replaced => central(replaced_step),
-        Differences::Reference => {
-            let (d1, d2): ([f64; R], [f64; R]) = (central(1e-3), central(5e-4));
-            std::array::from_fn(|r| (4.0 * d2[r] - d1[r]) / 3.0)
-        }
-    }
-}
-
 /// `[Phi | Gamma]` of `substeps` RK4 sub-steps by differences, a vector per column.
 fn step_jacobian(
     how: Differences,
@@ -71,27 +47,28 @@ fn step_jacobian(
     seg: &ForceSegment,
     theta: &[f64; MAX_PARAMS],
     substeps: usize,
-) -> Vec<[f64; MAX_STATE]> {
+) -> Vec<Vec<f64>> {
+    let nx = m.nx();
     let mut cols = Vec::new();
-    for i in 0..m.nx() {
+    for i in 0..nx {
         let step = (1e-3 * m.x_scale(i)).max(1e-9);
-        cols.push(differenced(how, step, |h| {
+        cols.push(differenced(how, step, nx, |h| {
             let (mut xh, mut out) = (*x, [0.0; MAX_STATE]);
             xh[i] += h;
             m.dynamics
                 .rk4_substeps(&xh, seg, theta, substeps, &mut out)
                 .unwrap();
-            out
+            out.to_vec()
         }));
     }
     for j in 0..m.p() {
-        cols.push(differenced(how, Z_STEP, |h| {
+        cols.push(differenced(how, Z_STEP, nx, |h| {
             let mut out = [0.0; MAX_STATE];
             let th = moved(m, theta, j, h);
             m.dynamics
                 .rk4_substeps(x, seg, &th, substeps, &mut out)
                 .unwrap();
-            out
+            out.to_vec()
         }));
     }
     cols
@@ -104,23 +81,24 @@ fn output_jacobian(
     x: &StateVec,
     tau: &[f64],
     theta: &[f64; MAX_PARAMS],
-) -> Vec<[f64; MAX_DOF]> {
+) -> Vec<Vec<f64>> {
+    let n = m.n_dof();
     let mut cols = Vec::new();
     for i in 0..m.nx() {
         let step = (1e-3 * m.x_scale(i)).max(1e-9);
-        cols.push(differenced(how, step, |h| {
+        cols.push(differenced(how, step, n, |h| {
             let (mut xh, mut out) = (*x, [0.0; MAX_DOF]);
             xh[i] += h;
             m.accelerations(&xh, tau, theta, &mut out).unwrap();
-            out
+            out.to_vec()
         }));
     }
     for j in 0..m.p() {
-        cols.push(differenced(how, Z_STEP, |h| {
+        cols.push(differenced(how, Z_STEP, n, |h| {
             let mut out = [0.0; MAX_DOF];
             let th = moved(m, theta, j, h);
             m.accelerations(x, tau, &th, &mut out).unwrap();
-            out
+            out.to_vec()
         }));
     }
     cols
@@ -172,40 +150,6 @@ fn case(links: usize, com: bool, hold: Option<f64>) -> Case {
     }
 }
 
-/// The worst difference of `got` from `want` in the fit's units (state rows per their noise,
-/// state columns per unit of z, `row_scale` and `x_scale`), relative to the largest such entry
-/// of `want`; and the worst over the parameter columns relative to each column's largest entry.
-fn worst<const R: usize>(
-    got: impl Fn(usize, usize) -> f64,
-    want: &[[f64; R]],
-    rows: usize,
-    row_scale: impl Fn(usize) -> f64,
-    m: &OutputModel,
-) -> (f64, f64) {
-    let unit = |r: usize, c: usize, v: f64| {
-        let col = if c < m.nx() { m.x_scale(c) } else { 1.0 };
-        v * col / row_scale(r)
-    };
-    let mut biggest: f64 = 0.0;
-    for (c, col) in want.iter().enumerate() {
-        for (r, &w) in col[..rows].iter().enumerate() {
-            biggest = biggest.max(unit(r, c, w).abs());
-        }
-    }
-    let (mut whole, mut per_column): (f64, f64) = (0.0, 0.0);
-    for (c, col) in want.iter().enumerate() {
-        let column = col[..rows].iter().fold(0.0f64, |a, v| a.max(v.abs()));
-        for (r, &w) in col[..rows].iter().enumerate() {
-            let e = (got(r, c) - w).abs();
-            whole = whole.max(unit(r, c, e) / biggest);
-            if c >= m.nx() {
-                per_column = per_column.max(e / column);
-            }
-        }
-    }
-    (whole, per_column)
-}
-
 /// The new Jacobians are at least as accurate as the replaced central differences against
 /// the reference differences, and agree with the reference to 2e-8 (whole Jacobian, fit units)
 /// and 1e-6 per parameter column, on 1 to 8 links with and without CoM unknowns.
@@ -218,9 +162,8 @@ fn step_and_output_jacobians_equal_reference_differences() {
                 theta,
                 samples,
             } = case(links, com, None);
-            let (n, nx) = (model.n_dof(), model.nx());
-            // worst (whole, per parameter column) of [phi | gamma] and [a | b]: new, replaced
-            let mut errors = [[(0.0f64, 0.0f64); 2]; 2];
+            let nx = model.nx();
+            let mut errors: Errors = Default::default();
             for k in (0..samples.len() - 1).step_by(41) {
                 let x = measured_state(&samples[k]);
                 let tau = samples[k].tau;
@@ -231,67 +174,28 @@ fn step_and_output_jacobians_equal_reference_differences() {
                     .step(&x, &seg, &theta, &mut [0.0; MAX_STATE], false)
                     .unwrap();
                 let substeps = (model.substep_counts().1 - before) as usize;
-                let want = step_jacobian(
-                    Differences::Reference,
-                    &mut model,
-                    &x,
-                    &seg,
-                    &theta,
-                    substeps,
-                );
-                let want_out =
-                    output_jacobian(Differences::Reference, &mut model, &x, &tau, &theta);
-                let old = step_jacobian(
-                    Differences::Replaced,
-                    &mut model,
-                    &x,
-                    &seg,
-                    &theta,
-                    substeps,
-                );
-                let old_out = output_jacobian(Differences::Replaced, &mut model, &x, &tau, &theta);
+                let [reference, replaced] =
+                    [Differences::Reference, Differences::Replaced].map(|how| {
+                        (
+                            step_jacobian(how, &mut model, &x, &seg, &theta, substeps),
+                            output_jacobian(how, &mut model, &x, &tau, &theta),
+                        )
+                    });
                 let (mut next, mut qdd) = ([0.0; MAX_STATE], [0.0; MAX_DOF]);
                 model
                     .step_with_output(&x, &seg, &tau, &theta, &mut next, &mut qdd)
                     .unwrap();
-                let state_row = |r: usize| model.x_scale(r);
-                let got_step = |r: usize, c: usize| {
-                    if c < nx {
-                        model.phi[(r, c)]
-                    } else {
-                        model.gamma[(r, c - nx)]
-                    }
-                };
-                let got_out = |r: usize, c: usize| {
-                    if c < nx {
-                        model.a[(r, c)]
-                    } else {
-                        model.b[(r, c - nx)]
-                    }
-                };
-                let found = [
-                    [
-                        worst(got_step, &want, nx, state_row, &model),
-                        worst(|r, c| old[c][r], &want, nx, state_row, &model),
-                    ],
-                    [
-                        worst(got_out, &want_out, n, |_| 1.0, &model),
-                        worst(|r, c| old_out[c][r], &want_out, n, |_| 1.0, &model),
-                    ],
-                ];
-                for (e, f) in errors.iter_mut().flatten().zip(found.iter().flatten()) {
-                    *e = (e.0.max(f.0), e.1.max(f.1));
-                }
-            }
-            let label = format!("{links} links, CoM unknown {com}");
-            eprintln!("{label}: [phi | gamma], [a | b] (whole, per parameter column) new, replaced: {errors:?}");
-            for (what, [new, replaced]) in ["[phi | gamma]", "[a | b]"].iter().zip(errors) {
-                assert!(new.0 < 2e-8 && new.1 < 1e-6, "{label}: {what} {new:?}");
-                assert!(
-                    new.0 <= replaced.0 && new.1 <= replaced.1,
-                    "{label}: {what} new {new:?}, replaced {replaced:?}"
+                let got = (
+                    joined(&model.phi, &model.gamma, nx),
+                    joined(&model.a, &model.b, nx),
+                );
+                keep_worst(
+                    &mut errors,
+                    errors_at(&model, got, |_| 1.0, &reference, &replaced),
                 );
             }
+            let label = format!("{links} links, CoM unknown {com}");
+            assert_within_and_no_worse(&label, errors, 2e-8, 1e-6);
         }
     }
 }
