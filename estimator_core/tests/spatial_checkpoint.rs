@@ -3,6 +3,7 @@
 //! `[estimator.noise]`, in the middle of a run of the gripper bit); a checkpoint of the other
 //! robot kind, another model or corrupted bytes is refused; a bouncing gripper gives one capture.
 
+mod common;
 mod spatial_common;
 
 use estimator_core::checkpoint::{self, model_fingerprint, CheckpointError, CHECKPOINT_CAPACITY};
@@ -81,7 +82,8 @@ fn a_checkpoint_of_the_other_robot_kind_is_refused_naming_the_file() {
     let mut spatial = SpatialEstimator::new(&model).unwrap();
     spatial.step(&samples[0]).unwrap();
     let spatial_bytes = encode(&spatial, &model, 0, samples[0].t);
-    let planar_model = common_planar_model();
+    // the planar tests' model (any planar model does)
+    let planar_model = common::model();
     let planar = Estimator::new(&planar_model).unwrap();
     let mut buf = [0u8; CHECKPOINT_CAPACITY];
     let planar_bytes = planar
@@ -119,35 +121,6 @@ fn a_checkpoint_of_the_other_robot_kind_is_refused_naming_the_file() {
         matches!(err, CheckpointError::WrongModel { .. }) && !err.is_defect(),
         "{err}"
     );
-}
-
-/// The planar two-link model of the planar tests (any planar model does).
-fn common_planar_model() -> shared_types::ModelFile {
-    let text = r#"
-name = "two_link"
-[[bodies]]
-name = "base"
-mass = 100.0
-izz = 20.0
-com = [0.0, 0.0]
-joint = [0.5, 0.0]
-[[bodies]]
-name = "link1"
-mass = 5.0
-izz = 0.5
-com = [0.4, 0.0]
-joint = [0.8, 0.0]
-[[bodies]]
-name = "link2"
-mass = 3.0
-izz = 0.3
-com = [0.3, 0.0]
-[estimator]
-estimate = ["link2.mass", "link2.izz"]
-p0 = 1.0e4
-forgetting = 0.99
-"#;
-    shared_types::ModelFile::parse(text, Path::new("two_link.toml")).unwrap()
 }
 
 #[test]
