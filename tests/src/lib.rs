@@ -218,16 +218,100 @@ pub fn sensor_sim_run(prefix: &str, scenario: &Path) -> Command {
     c
 }
 
+/// `sensor_sim replay --iox-prefix PREFIX --input SAMPLES` with `options`, from tick `from`.
+pub fn replay_from(prefix: &str, samples: &Path, from: u64, options: &[&str]) -> Command {
+    let mut c = sensor_sim_replay(prefix, samples);
+    c.args(options).args(["--from-tick", &from.to_string()]);
+    c
+}
+
+/// `estimator run` checkpointing every 50 ticks to `ckpt` (and resuming from it at start-up).
+pub fn checkpointing_estimator(prefix: &str, model: &Path, ckpt: &Path) -> Command {
+    let mut c = estimator_run(prefix, model);
+    c.args(["--checkpoint-every", "50", "--checkpoint"])
+        .arg(ckpt);
+    c
+}
+
+/// `sensor_sim simulate` of `scenario` into `dir/sim`: (model.toml, samples.csv) there.
+pub fn simulated(scenario: &Path, dir: &Path) -> (PathBuf, PathBuf) {
+    let sim = dir.join("sim");
+    simulate(scenario, &sim);
+    (sim.join("model.toml"), sim.join("samples.csv"))
+}
+
+/// A run-record row in the `estimates.csv` form (`t,values...`).
+pub fn csv_line(r: &ground_monitor::record::Row) -> String {
+    let mut s = r.t.to_string();
+    for v in &r.values {
+        s.push_str(&format!(",{v}"));
+    }
+    s
+}
+
+/// The kill-and-resume flow of the checkpoint tests, in `dir` under `prefix`: the plain
+/// monitor (`dir/monitor`), a [`checkpointing_estimator`] to `dir/estimator.ckpt` (log
+/// `estimator`) and a replay of `samples` (of `model`) in realtime at `rate` Hz (log `sensor_sim`); both
+/// SIGKILLed once the status shows tick `kill_after` and a checkpoint written; a second
+/// estimator (log `estimator2`) waited for until its status says it resumed from the
+/// checkpoint of tick C; then a second replay (log `sensor_sim2`) from tick `from(C)` with
+/// `options`; the three processes end with 0. Returns C (the status's `resume_tick`).
+pub fn kill_and_resume(
+    dir: &Path,
+    prefix: &str,
+    (model, samples): (&Path, &Path),
+    rate: &str,
+    kill_after: u64,
+    from: impl FnOnce(u64) -> u64,
+    options: &[&str],
+) -> u64 {
+    let ckpt = dir.join("estimator.ckpt");
+    let estimator =
+        |log: &str| spawn_logged(&mut checkpointing_estimator(prefix, model, &ckpt), dir, log);
+    let mut monitor = spawn_plain_monitor(dir, prefix);
+    let mut first_est = estimator("estimator");
+    let mut first_sim = spawn_logged(
+        &mut replay_from(prefix, samples, 0, &["--mode", "realtime", "--rate", rate]),
+        dir,
+        "sensor_sim",
+    );
+    let (_node, mut st) = status_reader(prefix);
+    wait_status(
+        &mut st,
+        &format!("{kill_after} ticks and a checkpoint"),
+        |s| s.last() >= Some(kill_after) && s.checkpoints_written > 0,
+    );
+    signal(&first_est, libc::SIGKILL);
+    signal(&first_sim, libc::SIGKILL);
+    let _ = (first_est.wait(), first_sim.wait());
+
+    let mut second_est = estimator("estimator2");
+    // the new instance is up and subscribed before the new source publishes its first tick
+    let resumed = wait_status(&mut st, "the resumed instance", |s| s.resumed == 1).resume_tick;
+    let mut second_sim = spawn_logged(
+        &mut replay_from(prefix, samples, from(resumed), options),
+        dir,
+        "sensor_sim2",
+    );
+    wait_run_ok(&mut second_sim, &mut second_est, &mut monitor);
+    resumed
+}
+
 /// Spawns `cmd` with its stderr in `dir/<log>.log`.
 pub fn spawn_logged(cmd: &mut Command, dir: &Path, log: &str) -> Child {
     let f = std::fs::File::create(dir.join(format!("{log}.log"))).expect("create log file");
     cmd.stderr(f).spawn().expect("spawn")
 }
 
-/// Waits for every child (each at most `timeout`) and asserts it exited 0.
-pub fn wait_all_ok(children: &mut [(&mut Child, &str)], timeout: Duration) {
-    for (c, what) in children.iter_mut() {
-        let s = wait_for(c, what, timeout);
+/// Waits for a run's simulator, estimator and monitor (each at most [`WAIT_CAP`]) and
+/// asserts each exited 0.
+pub fn wait_run_ok(sensor_sim: &mut Child, estimator: &mut Child, monitor: &mut Child) {
+    for (c, what) in [
+        (sensor_sim, "sensor_sim"),
+        (estimator, "estimator"),
+        (monitor, "monitor"),
+    ] {
+        let s = wait_for(c, what, WAIT_CAP);
         assert!(s.success(), "{what}: {s}");
     }
 }

@@ -6,19 +6,10 @@
 
 use shared_types::messages::{estimate_flags, ProcessState};
 use system_tests::{
-    estimator_run, offline, prefix, read, read_run_record, scenario, scenario_with_duration,
-    scratch, sensor_sim_replay, signal, simulate, spawn_logged, spawn_plain_monitor, status_reader,
-    wait_all_ok, wait_status,
+    checkpointing_estimator, csv_line, estimator_run, kill_and_resume, offline, prefix, read,
+    read_run_record, scenario, scenario_with_duration, scratch, sensor_sim_replay, simulated,
+    spawn_logged, spawn_plain_monitor, status_reader, wait_run_ok, wait_status,
 };
-
-/// A run-record row in the estimates.csv form.
-fn csv_line(r: &ground_monitor::record::Row) -> String {
-    let mut s = r.t.to_string();
-    for v in &r.values {
-        s.push_str(&format!(",{v}"));
-    }
-    s
-}
 
 /// The spatial small scenario (801 ticks) replayed at 100 Hz; the estimator and the simulator
 /// SIGKILLed after tick 300 (the estimator checkpoints every 50 ticks; 5 s of margin before the
@@ -30,60 +21,21 @@ fn csv_line(r: &ground_monitor::record::Row) -> String {
 #[test]
 fn a_killed_spatial_estimator_resumes_from_its_checkpoint_to_the_uninterrupted_estimates() {
     let dir = scratch("sp_ckpt");
-    let sim = dir.join("sim");
-    simulate(&scenario("spatial/small"), &sim);
-    let (model, samples) = (sim.join("model.toml"), sim.join("samples.csv"));
-    let p = prefix("sp_ckpt");
-    let ckpt = dir.join("estimator.ckpt");
-    let estimator = |logname: &str| {
-        spawn_logged(
-            estimator_run(&p, &model)
-                .args(["--checkpoint-every", "50", "--checkpoint"])
-                .arg(&ckpt),
-            &dir,
-            logname,
-        )
-    };
-    let replay = |from: u64, mode: &[&str], logname: &str| {
-        spawn_logged(
-            sensor_sim_replay(&p, &samples)
-                .args(mode)
-                .args(["--from-tick", &from.to_string()]),
-            &dir,
-            logname,
-        )
-    };
-    let mut monitor = spawn_plain_monitor(&dir, &p);
-    let mut first_est = estimator("estimator");
-    let mut first_sim = replay(0, &["--mode", "realtime", "--rate", "100"], "sensor_sim");
-    let (_node, mut st) = status_reader(&p);
-    wait_status(&mut st, "300 ticks and a checkpoint", |s| {
-        s.last() >= Some(300) && s.checkpoints_written > 0
-    });
-    signal(&first_est, libc::SIGKILL);
-    signal(&first_sim, libc::SIGKILL);
-    let _ = (first_est.wait(), first_sim.wait());
-
-    let mut second_est = estimator("estimator2");
-    let resumed = wait_status(&mut st, "the resumed instance", |s| s.resumed == 1).resume_tick;
+    let (model, samples) = simulated(&scenario("spatial/small"), &dir);
+    // the resumed replay in lockstep paced by the monitor's acknowledgements too: it publishes
+    // as fast as the estimator takes it, and a monitor that a loaded machine schedules late
+    // would otherwise lose (and count) the oldest estimates of that burst
+    let resumed = kill_and_resume(
+        &dir,
+        &prefix("sp_ckpt"),
+        (&model, &samples),
+        "100",
+        300,
+        |c| c + 1,
+        &["--mode", "lockstep", "--ack-monitor"],
+    );
     // the last checkpoint: every 50 ticks from tick 49 on, at or after tick 299
     assert!(resumed >= 299 && (resumed + 1) % 50 == 0, "{resumed}");
-    // lockstep paced by the monitor's acknowledgements too: the resumed run publishes as fast
-    // as the estimator takes it, and a monitor that a loaded machine schedules late would
-    // otherwise lose (and count) the oldest estimates of that burst
-    let mut second_sim = replay(
-        resumed + 1,
-        &["--mode", "lockstep", "--ack-monitor"],
-        "sensor_sim2",
-    );
-    wait_all_ok(
-        &mut [
-            (&mut second_sim, "sensor_sim 2"),
-            (&mut second_est, "estimator 2"),
-            (&mut monitor, "monitor"),
-        ],
-        system_tests::WAIT_CAP,
-    );
     let elog = read(&dir.join("estimator2.log"));
     assert!(
         elog.contains(&format!("resumed from checkpoint at tick {resumed} ")),
@@ -127,12 +79,10 @@ fn a_killed_spatial_estimator_resumes_from_its_checkpoint_to_the_uninterrupted_e
 #[test]
 fn a_corrupted_checkpoint_is_moved_aside_counted_and_the_estimator_starts_from_the_priors() {
     let dir = scratch("ckpt_corrupt");
-    let sim = dir.join("sim");
-    simulate(
+    let (model, samples) = simulated(
         &scenario_with_duration("case2_postcapture_medium", 3.0, &dir),
-        &sim,
+        &dir,
     );
-    let (model, samples) = (sim.join("model.toml"), sim.join("samples.csv"));
     let p = prefix("ckpt_corrupt");
     let ckpt = dir.join("estimator.ckpt");
     let garbage = b"\x07\x00half a checkpoint, then the power went";
@@ -142,9 +92,7 @@ fn a_corrupted_checkpoint_is_moved_aside_counted_and_the_estimator_starts_from_t
 
     let mut monitor = spawn_plain_monitor(&dir, &p);
     let mut est = spawn_logged(
-        estimator_run(&p, &model)
-            .args(["--checkpoint-every", "50", "--checkpoint"])
-            .arg(&ckpt),
+        &mut checkpointing_estimator(&p, &model, &ckpt),
         &dir,
         "estimator",
     );
@@ -160,14 +108,7 @@ fn a_corrupted_checkpoint_is_moved_aside_counted_and_the_estimator_starts_from_t
         &dir,
         "sensor_sim",
     );
-    wait_all_ok(
-        &mut [
-            (&mut sim_proc, "sensor_sim"),
-            (&mut est, "estimator"),
-            (&mut monitor, "monitor"),
-        ],
-        system_tests::WAIT_CAP,
-    );
+    wait_run_ok(&mut sim_proc, &mut est, &mut monitor);
     let elog = read(&dir.join("estimator.log"));
     let moved = dir.join("estimator.ckpt.corrupt-2");
     assert!(

@@ -7,7 +7,7 @@
 
 use system_tests::{
     estimator_run, prefix, read, scenario_with_duration, scratch, sensor_sim_run, simulate,
-    spawn_logged, spawn_plain_monitor, wait_all_ok,
+    spawn_logged, spawn_plain_monitor, wait_run_ok,
 };
 
 const TICKS: u64 = 101; // 1 s at the scenario's 100 Hz output
@@ -38,14 +38,7 @@ fn run(tag: &str, mode: &str) -> (String, String, String) {
         &dir,
         "sensor_sim",
     );
-    wait_all_ok(
-        &mut [
-            (&mut simp, "sensor_sim"),
-            (&mut estimator, "estimator"),
-            (&mut monitor, "ground_monitor"),
-        ],
-        system_tests::WAIT_CAP,
-    );
+    wait_run_ok(&mut simp, &mut estimator, &mut monitor);
     (
         read(&dir.join("estimator.log")),
         read(&dir.join("sensor_sim.log")),

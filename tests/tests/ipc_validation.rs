@@ -9,7 +9,7 @@
 use std::path::{Path, PathBuf};
 use system_tests::{
     estimator_run, log_with_rows, offline, prefix, read, read_run_record, scenario, scratch,
-    sensor_sim_replay, simulate, spawn_logged, spawn_plain_monitor, wait_all_ok,
+    sensor_sim_replay, simulate, spawn_logged, spawn_plain_monitor, wait_run_ok,
 };
 
 /// `case2_postcapture_medium` simulated into `dir/sim`: (model, samples).
@@ -38,14 +38,7 @@ fn lockstep_replay(dir: &Path, tag: &str, model: &Path, samples: &Path, sim_args
         dir,
         "sensor_sim",
     );
-    wait_all_ok(
-        &mut [
-            (&mut simp, "sensor_sim"),
-            (&mut estimator, "estimator"),
-            (&mut monitor, "ground_monitor"),
-        ],
-        system_tests::WAIT_CAP,
-    );
+    wait_run_ok(&mut simp, &mut estimator, &mut monitor);
 }
 
 #[test]

@@ -12,24 +12,23 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 use system_tests::{
-    bin, config, estimator_run, log_with_rows, offline, prefix, read, read_run_record,
-    scenario_with_duration, scratch, sensor_sim_replay, sensor_sim_run, signal, simulate,
-    spawn_logged, spawn_plain_monitor, status_reader, wait_all_ok, wait_for, wait_status,
+    bin, config, csv_line, estimator_run, kill_and_resume, log_with_rows, offline, prefix, read,
+    read_run_record, replay_from, scenario_with_duration, scratch, sensor_sim_replay,
+    sensor_sim_run, signal, simulate, simulated, spawn_logged, spawn_plain_monitor, status_reader,
+    wait_for, wait_run_ok, wait_status, WAIT_CAP,
 };
 
 /// `case2_postcapture_medium` cut to `seconds`, simulated into `dir/sim`: (model, samples).
-fn simulated(dir: &Path, seconds: f64) -> (PathBuf, PathBuf) {
-    let sim = dir.join("sim");
-    simulate(
+fn case2(dir: &Path, seconds: f64) -> (PathBuf, PathBuf) {
+    simulated(
         &scenario_with_duration("case2_postcapture_medium", seconds, dir),
-        &sim,
-    );
-    (sim.join("model.toml"), sim.join("samples.csv"))
+        dir,
+    )
 }
 
 /// Pid of the launcher's child process named `name` (from /proc), waiting up to `WAIT_CAP`.
 fn child_pid(parent: u32, name: &str) -> i32 {
-    let until = Instant::now() + system_tests::WAIT_CAP;
+    let until = Instant::now() + WAIT_CAP;
     loop {
         let children = std::fs::read_dir(format!("/proc/{parent}/task"))
             .into_iter()
@@ -52,11 +51,8 @@ fn child_pid(parent: u32, name: &str) -> i32 {
     }
 }
 
-fn launcher(out: &Path, p: &str, sc: &Path, mode: &str) -> Child {
-    launcher_with(out, p, sc, mode, &[])
-}
-
-fn launcher_with(out: &Path, p: &str, sc: &Path, mode: &str, extra: &[&str]) -> Child {
+/// `launcher --plain` of `sc` in `out` under `p`, in `mode`, with `extra` options.
+fn launcher(out: &Path, p: &str, sc: &Path, mode: &str, extra: &[&str]) -> Child {
     Command::new(bin("launcher"))
         .arg("--out")
         .arg(out)
@@ -74,7 +70,7 @@ fn launcher_with(out: &Path, p: &str, sc: &Path, mode: &str, extra: &[&str]) -> 
 /// Kills the estimator once it has written `ckpt` and `extra` more has passed.
 fn kill_estimator_after_checkpoint(launcher: &Child, ckpt: &Path, extra: Duration) {
     let pid = child_pid(launcher.id(), "estimator");
-    let until = Instant::now() + system_tests::WAIT_CAP;
+    let until = Instant::now() + WAIT_CAP;
     while !ckpt.is_file() {
         assert!(Instant::now() < until, "no checkpoint written");
         std::thread::sleep(Duration::from_millis(5));
@@ -84,14 +80,29 @@ fn kill_estimator_after_checkpoint(launcher: &Child, ckpt: &Path, extra: Duratio
     unsafe { libc::kill(pid, libc::SIGKILL) };
 }
 
-fn restarted_run(tag: &str, mode: &str, duration: f64, extra: Duration) -> (PathBuf, String) {
-    let dir = scratch(tag);
-    let sc = scenario_with_duration("case2_postcapture_medium", duration, &dir);
-    let out = dir.join("run");
-    let p = prefix(tag);
-    let mut l = launcher(&out, &p, &sc, mode);
-    kill_estimator_after_checkpoint(&l, &out.join("estimator.ckpt"), extra);
-    let s = wait_for(&mut l, "launcher", system_tests::WAIT_CAP);
+/// What a run under the launcher with its estimator restarted once left in `out`.
+struct Restarted {
+    /// The estimator's log (both instances: it is appended).
+    elog: String,
+    /// The simulator's log.
+    slog: String,
+}
+
+/// The launcher's run of `sc` in `out` under `p` (`mode`, `extra` options), its estimator
+/// SIGKILLed `after` its first checkpoint: the launcher ends with 0 within `timeout`, restarted
+/// the estimator once and left no service; the estimator resumed from its checkpoint, and the
+/// simulator logged the restart.
+fn restarted_run(
+    out: &Path,
+    p: &str,
+    sc: &Path,
+    (mode, extra): (&str, &[&str]),
+    after: Duration,
+    timeout: Duration,
+) -> Restarted {
+    let mut l = launcher(out, p, sc, mode, extra);
+    kill_estimator_after_checkpoint(&l, &out.join("estimator.ckpt"), after);
+    let s = wait_for(&mut l, "launcher", timeout);
     let mut err = String::new();
     use std::io::Read;
     l.stderr.take().unwrap().read_to_string(&mut err).unwrap();
@@ -104,24 +115,33 @@ fn restarted_run(tag: &str, mode: &str, duration: f64, extra: Duration) -> (Path
     let slog = read(&out.join("sensor_sim.log"));
     assert!(slog.contains("estimator restarted"), "{slog}");
     eprintln!("{launch}");
+    Restarted { elog, slog }
+}
+
+/// `case2_postcapture_medium` cut to `duration` under the launcher in `mode` (scratch and
+/// prefix `tag`), its estimator restarted as [`restarted_run`] says: (out, summary.txt).
+fn restarted_case2(tag: &str, mode: &str, duration: f64, after: Duration) -> (PathBuf, String) {
+    let dir = scratch(tag);
+    let sc = scenario_with_duration("case2_postcapture_medium", duration, &dir);
+    let out = dir.join("run");
+    restarted_run(&out, &prefix(tag), &sc, (mode, &[]), after, WAIT_CAP);
     let summary = read(&out.join("summary.txt"));
     (out, summary)
 }
 
-#[test]
-fn a_killed_estimator_is_restarted_and_resumes_losslessly_in_lockstep() {
-    // 600 s simulated (60 001 ticks): still running when the estimator is killed
-    let (out, summary) = restarted_run("rs_ls", "lockstep", 600.0, Duration::from_millis(200));
-    // nothing lost: the resumed estimator re-processed from its checkpoint what the simulator
-    // sent again, so the estimates are still byte-identical to offline
+/// Nothing lost in a restarted lockstep run in `out`: the resumed estimator re-processed from
+/// its checkpoint what the simulator sent again, so the monitor's `rows` lines (header
+/// included) are byte-identical to offline, and the summary says so.
+fn assert_lossless(out: &Path, rows: usize) {
     let off = offline(
         &out.join("model.toml"),
         &out.join("samples.csv"),
         &out.join("offline.csv"),
     );
     let live = read(&out.join("estimates.csv"));
-    assert_eq!(live.lines().count(), 60_002);
+    assert_eq!(live.lines().count(), rows);
     assert!(live == off, "estimates differ from offline after a restart");
+    let summary = read(&out.join("summary.txt"));
     assert!(
         summary.contains("estimator resumed from a checkpoint at ticks"),
         "{summary}"
@@ -130,9 +150,16 @@ fn a_killed_estimator_is_restarted_and_resumes_losslessly_in_lockstep() {
 }
 
 #[test]
+fn a_killed_estimator_is_restarted_and_resumes_losslessly_in_lockstep() {
+    // 600 s simulated (60 001 ticks): still running when the estimator is killed
+    let (out, _) = restarted_case2("rs_ls", "lockstep", 600.0, Duration::from_millis(200));
+    assert_lossless(&out, 60_002);
+}
+
+#[test]
 fn a_killed_estimator_is_restarted_in_realtime_and_the_gap_is_listed() {
     // 8 s at 100 Hz; killed about 1 s in
-    let (out, summary) = restarted_run("rs_rt", "realtime", 8.0, Duration::from_millis(500));
+    let (out, summary) = restarted_case2("rs_rt", "realtime", 8.0, Duration::from_millis(500));
     let off = offline(
         &out.join("model.toml"),
         &out.join("samples.csv"),
@@ -179,25 +206,14 @@ fn a_killed_spatial_estimator_is_restarted_and_resumes_losslessly_in_lockstep() 
     let sc = dir.join("small_60s.toml");
     std::fs::write(&sc, text.replace("duration = 8.0", "duration = 60.0")).unwrap();
     let out = dir.join("run");
-    let p = prefix("rs_sp");
-    let mut l = launcher_with(
+    let Restarted { elog, slog } = restarted_run(
         &out,
-        &p,
+        &prefix("rs_sp"),
         &sc,
-        "lockstep",
-        &["--no-figures", "--checkpoint-every", "50"],
+        ("lockstep", &["--no-figures", "--checkpoint-every", "50"]),
+        Duration::from_millis(200),
+        Duration::from_secs(1800),
     );
-    kill_estimator_after_checkpoint(&l, &out.join("estimator.ckpt"), Duration::from_millis(200));
-    let s = wait_for(&mut l, "launcher", Duration::from_secs(1800));
-    let mut err = String::new();
-    use std::io::Read;
-    l.stderr.take().unwrap().read_to_string(&mut err).unwrap();
-    assert!(s.success(), "launcher: {s}\n{err}");
-    let launch = read(&out.join("launch.toml"));
-    assert!(launch.contains("estimator_restarts = 1"), "{launch}");
-    assert!(launch.contains("services_left = []"), "{launch}");
-
-    let elog = read(&out.join("estimator.log"));
     let c = number_after(&elog, "resumed from checkpoint at tick ");
     assert!((c + 1) % 50 == 0 && c < 6000, "checkpoint tick {c}\n{elog}");
     // the second instance's end line (the log is appended): the ticks after C, each once
@@ -211,7 +227,6 @@ fn a_killed_spatial_estimator_is_restarted_and_resumes_losslessly_in_lockstep() 
     );
     assert!(end.contains(" 0 gaps, 0 invalid"), "{end}");
     // the simulator's resend: from C + 1, everything still retained
-    let slog = read(&out.join("sensor_sim.log"));
     let resend = format!(
         "estimator restarted, resumed after tick {c}: sent ticks {}..=",
         c + 1
@@ -224,21 +239,7 @@ fn a_killed_spatial_estimator_is_restarted_and_resumes_losslessly_in_lockstep() 
         )),
         "{slog}"
     );
-
-    let off = offline(
-        &out.join("model.toml"),
-        &out.join("samples.csv"),
-        &out.join("offline.csv"),
-    );
-    let live = read(&out.join("estimates.csv"));
-    assert_eq!(live.lines().count(), 6_002);
-    assert!(live == off, "estimates differ from offline after a restart");
-    let summary = read(&out.join("summary.txt"));
-    assert!(
-        summary.contains("estimator resumed from a checkpoint at ticks"),
-        "{summary}"
-    );
-    assert!(summary.contains(" 0 missing (monitor)"), "{summary}");
+    assert_lossless(&out, 6_002);
 }
 
 #[test]
@@ -246,7 +247,7 @@ fn a_killed_sensor_sim_is_reported_silent_and_a_replay_of_the_remainder_resumes(
     let dir = scratch("simkill");
     // 1201 ticks, 6 s at 200 Hz: the first simulator is killed after tick 200, whenever this
     // thread gets to it, long before the end
-    let (model, samples) = simulated(&dir, 12.0);
+    let (model, samples) = case2(&dir, 12.0);
     let p = prefix("simkill");
     let mon_dir = dir.join("monitor");
     let mut monitor = spawn_plain_monitor(&dir, &p);
@@ -257,9 +258,7 @@ fn a_killed_sensor_sim_is_reported_silent_and_a_replay_of_the_remainder_resumes(
     );
     let replay = |from: u64, logname: &str| {
         spawn_logged(
-            sensor_sim_replay(&p, &samples)
-                .args(["--mode", "realtime", "--rate", "200"])
-                .args(["--from-tick", &from.to_string()]),
+            &mut replay_from(&p, &samples, from, &["--mode", "realtime", "--rate", "200"]),
             &dir,
             logname,
         )
@@ -280,14 +279,7 @@ fn a_killed_sensor_sim_is_reported_silent_and_a_replay_of_the_remainder_resumes(
         s.silent_sensors == 0 && s.last() > Some(k + 50)
     });
     assert!(back.deadline_misses >= 5, "{back:?}");
-    wait_all_ok(
-        &mut [
-            (&mut second, "sensor_sim 2"),
-            (&mut estimator, "estimator"),
-            (&mut monitor, "monitor"),
-        ],
-        system_tests::WAIT_CAP,
-    );
+    wait_run_ok(&mut second, &mut estimator, &mut monitor);
     // nothing lost: ticks 0..=k from the first simulator, k+1.. from the second
     let elog = read(&dir.join("estimator.log"));
     assert!(
@@ -334,14 +326,7 @@ fn a_monitor_stopped_for_10_s_does_not_affect_the_estimator() {
         resumed_at - stopped_at > 2 * ring,
         "{stopped_at} -> {resumed_at}"
     );
-    wait_all_ok(
-        &mut [
-            (&mut simp, "sensor_sim"),
-            (&mut estimator, "estimator"),
-            (&mut monitor, "monitor"),
-        ],
-        system_tests::WAIT_CAP,
-    );
+    wait_run_ok(&mut simp, &mut estimator, &mut monitor);
     let elog = read(&dir.join("estimator.log"));
     assert!(
         elog.contains("1301 ticks processed, 0 incomplete, 0 duplicates, 0 gaps, 0 invalid"),
@@ -411,8 +396,8 @@ fn stale_resources_of_three_killed_processes_are_cleaned_before_the_next_run() {
     assert_eq!(robot_ipc::cleanup::count_nodes(&cfg).unwrap(), 4);
     assert!(!robot_ipc::cleanup::list_services(&cfg).unwrap().is_empty());
     let out = dir.join("run");
-    let mut l = launcher(&out, &p, &short, "lockstep");
-    let s = wait_for(&mut l, "launcher", system_tests::WAIT_CAP);
+    let mut l = launcher(&out, &p, &short, "lockstep", &[]);
+    let s = wait_for(&mut l, "launcher", WAIT_CAP);
     assert!(s.success(), "{s}");
     let launch = read(&out.join("launch.toml"));
     assert!(
@@ -434,52 +419,20 @@ fn stale_resources_of_three_killed_processes_are_cleaned_before_the_next_run() {
 fn a_resumed_estimator_without_a_resend_takes_the_stream_after_waiting() {
     use estimator::assembler::RESUME_WAIT_TICKS;
     let dir = scratch("noresend");
-    let (model, samples) = simulated(&dir, 20.0);
-    let p = prefix("noresend");
-    let ckpt = dir.join("estimator.ckpt");
-    let estimator = |logname: &str| {
-        spawn_logged(
-            estimator_run(&p, &model)
-                .args(["--checkpoint-every", "50", "--checkpoint"])
-                .arg(&ckpt),
-            &dir,
-            logname,
-        )
-    };
-    let replay = |from: u64, rate: &str, logname: &str| {
-        spawn_logged(
-            sensor_sim_replay(&p, &samples)
-                .args(["--mode", "realtime", "--rate", rate])
-                .args(["--from-tick", &from.to_string()]),
-            &dir,
-            logname,
-        )
-    };
-    let mon_dir = dir.join("monitor");
-    let mut monitor = spawn_plain_monitor(&dir, &p);
-    let mut first_est = estimator("estimator");
+    let (model, samples) = case2(&dir, 20.0);
+    let restart_at = 800u64;
     // 100 Hz: from tick 300 to the new source's first tick (800) is 5 s, however late this
     // thread gets to the kill
-    let mut first_sim = replay(0, "100", "sensor_sim");
-    let (_node, mut st) = status_reader(&p);
-    wait_status(&mut st, "300 ticks", |s| s.last() >= Some(300));
-    signal(&first_est, libc::SIGKILL);
-    signal(&first_sim, libc::SIGKILL);
-    let _ = (first_est.wait(), first_sim.wait());
-
-    let restart_at = 800u64;
-    let mut second_est = estimator("estimator2");
-    // the new instance is up and subscribed before the new source publishes its first tick
-    wait_status(&mut st, "the resumed instance", |s| s.resumed == 1);
-    let mut second_sim = replay(restart_at, "400", "sensor_sim2");
-    wait_all_ok(
-        &mut [
-            (&mut second_sim, "sensor_sim 2"),
-            (&mut second_est, "estimator 2"),
-            (&mut monitor, "monitor"),
-        ],
-        system_tests::WAIT_CAP,
+    kill_and_resume(
+        &dir,
+        &prefix("noresend"),
+        (&model, &samples),
+        "100",
+        300,
+        |_| restart_at,
+        &["--mode", "realtime", "--rate", "400"],
     );
+    let mon_dir = dir.join("monitor");
     let elog = read(&dir.join("estimator2.log"));
     let resumed: u64 = elog
         .split("resumed from checkpoint at tick ")
@@ -516,13 +469,6 @@ fn a_resumed_estimator_without_a_resend_takes_the_stream_after_waiting() {
     let full: Vec<&str> = full.lines().skip(1).collect();
     let pruned_off: Vec<&str> = pruned_off.lines().skip(1).collect();
     let rec = read_run_record(&mon_dir.join("run_record.postcard"));
-    let csv_line = |r: &ground_monitor::record::Row| {
-        let mut s = r.t.to_string();
-        for v in &r.values {
-            s.push_str(&format!(",{v}"));
-        }
-        s
-    };
     let after: Vec<_> = rec.rows.iter().filter(|r| r.tick >= taken_from).collect();
     assert_eq!(after.len() as u64, 2001 - taken_from, "rows after the wait");
     for r in &rec.rows {
@@ -543,7 +489,7 @@ fn a_resumed_estimator_without_a_resend_takes_the_stream_after_waiting() {
 
 /// Waits until process `pid` is stopped (state `T` in /proc): a SIGSTOP has taken effect.
 fn wait_stopped(pid: u32) {
-    let until = Instant::now() + system_tests::WAIT_CAP;
+    let until = Instant::now() + WAIT_CAP;
     loop {
         let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
         let state = stat
@@ -579,7 +525,7 @@ fn latest_tick(rx: &Receiver<Resolver>, latest: &mut Option<u64>) {
 #[test]
 fn messages_older_than_the_maximum_age_are_refused_as_stale() {
     let dir = scratch("maxage");
-    let (model, samples) = simulated(&dir, 6.0);
+    let (model, samples) = case2(&dir, 6.0);
     let p = prefix("maxage");
     let mon_dir = dir.join("monitor");
     let mut monitor = spawn_plain_monitor(&dir, &p);
@@ -602,7 +548,7 @@ fn messages_older_than_the_maximum_age_are_refused_as_stale() {
     signal(&estimator, libc::SIGSTOP);
     wait_stopped(estimator.id());
     // the estimator may have read messages of ticks up to a + 1 before it stopped
-    let until = Instant::now() + system_tests::WAIT_CAP;
+    let until = Instant::now() + WAIT_CAP;
     while seen.is_none() {
         latest_tick(&resolver, &mut seen);
         assert!(Instant::now() < until, "no resolver message seen");
@@ -632,14 +578,7 @@ fn messages_older_than_the_maximum_age_are_refused_as_stale() {
         s.stale >= 5 * queued
     });
     signal(&simp, libc::SIGCONT);
-    wait_all_ok(
-        &mut [
-            (&mut simp, "sensor_sim"),
-            (&mut estimator, "estimator"),
-            (&mut monitor, "monitor"),
-        ],
-        system_tests::WAIT_CAP,
-    );
+    wait_run_ok(&mut simp, &mut estimator, &mut monitor);
     let elog = read(&dir.join("estimator.log"));
     let stale: u64 = elog
         .rsplit(" stale, ")
