@@ -235,23 +235,10 @@ pub struct Assembler<S = Sample> {
     counters: AssemblerCounters,
 }
 
-impl Assembler {
-    /// Planar samples of a robot of `n_links` links; the only allocation happens here.
-    pub fn new(n_links: usize) -> Assembler {
-        Assembler::with_samples(n_links)
-    }
-}
-
-impl Assembler<SpatialSample> {
-    /// Spatial samples of a chain of `n_links` joints.
-    pub fn new_spatial(n_links: usize) -> Assembler<SpatialSample> {
-        Assembler::with_samples(n_links)
-    }
-}
-
 impl<S: AssembledSample> Assembler<S> {
-    /// Samples of type `S` for `n_links` links; the only allocation happens here.
-    pub fn with_samples(n_links: usize) -> Assembler<S> {
+    /// Samples of type `S` (planar [`Sample`] or [`SpatialSample`]) for `n_links` links; the
+    /// only allocation happens here.
+    pub fn new(n_links: usize) -> Assembler<S> {
         let empty = Slot {
             tick: u64::MAX,
             mask: 0,
@@ -674,7 +661,7 @@ mod tests {
 
     #[test]
     fn bad_messages_are_refused_with_tick_and_sensor() {
-        let mut a = Assembler::new(2);
+        let mut a = Assembler::<Sample>::new(2);
         let mut m = msgs(0);
         if let SensorMsg::Tachometer(t) = &mut m[1] {
             t.rate[1] = f64::NAN;
@@ -719,7 +706,7 @@ mod tests {
 
     #[test]
     fn header_layout_version_and_send_age_are_checked() {
-        let mut a = Assembler::new(2);
+        let mut a = Assembler::<Sample>::new(2);
         let m = msgs(0);
         let h = MsgHeader {
             layout_version: LAYOUT_VERSION + 1,
@@ -952,7 +939,7 @@ mod tests {
 
     #[test]
     fn spatial_ticks_come_out_bit_exact_and_planar_messages_are_refused() {
-        let mut a = Assembler::new_spatial(7);
+        let mut a = Assembler::<SpatialSample>::new(7);
         for tick in 0..4 {
             let (s, m) = spatial_msgs(tick, 7);
             let mut out = None;
@@ -967,7 +954,7 @@ mod tests {
         let (_, m6) = spatial_msgs(4, 6);
         let e = a.accept(4, 0.04, &m6[0]).unwrap_err().to_string();
         assert!(e.contains("n_links = 6"), "{e}");
-        let mut planar = Assembler::new(7);
+        let mut planar = Assembler::<Sample>::new(7);
         let (_, m) = spatial_msgs(0, 7);
         assert!(planar.accept(0, 0.0, &m[4]).is_err());
         assert_eq!((a.counters().invalid, planar.counters().invalid), (2, 1));
@@ -987,7 +974,7 @@ mod tests {
                     1..120,
                 ),
             ) {
-                let mut a = Assembler::new_spatial(7);
+                let mut a = Assembler::<SpatialSample>::new(7);
                 for (k, (tick, sensor, n, kind)) in msgs.iter().enumerate() {
                     let (s, mut m) = spatial_msgs(*tick % 40, *n);
                     if kind % 4 == 0 {
@@ -1022,7 +1009,7 @@ mod tests {
                 ticks in prop::collection::vec((any_tick(), 0usize..5), 1..60),
                 last in any::<u64>(),
             ) {
-                let mut a = Assembler::new(2);
+                let mut a = Assembler::<Sample>::new(2);
                 let mut calls = 0u64;
                 for (k, (tick, sensor)) in ticks.iter().enumerate() {
                     let _ = a.accept(*tick, 0.01 * (k + 1) as f64, &msgs(k as u64)[*sensor]);

@@ -367,7 +367,7 @@ impl<C: FlightCore> Runtime<C> {
             .notify_from(handle(names::ESTIMATOR_INFO_SERVICE));
         let mut estimates = Estimates::zeroed();
         estimates.n_params = info.n_params;
-        let mut assembler = Assembler::with_samples(info.n_links as usize);
+        let mut assembler = Assembler::new(info.n_links as usize);
         let mut status = Status::new(ProcessKind::Estimator);
         status.checkpoints_set_aside = set_aside;
         if let Some(r) = resumed {
