@@ -31,6 +31,20 @@ fn text<'a>(r: &'a toml::Table, key: &str) -> &'a str {
         .unwrap_or_else(|| panic!("{key} missing in {r:#?}"))
 }
 
+/// The run in `out` interrupted by SIGHUP (`launch.toml`), each of its processes exited 0.
+fn assert_stopped_cleanly_by_sighup(out: &Path) {
+    let r = record(out);
+    assert_eq!(text(&r, "state"), "interrupted", "{r:#?}");
+    assert_eq!(text(&r, "signal"), "SIGHUP", "{r:#?}");
+    for name in ["ground_monitor", "estimator", "sensor_sim"] {
+        assert_eq!(
+            text(&r, &format!("{name}_status")),
+            "exit status 0",
+            "{r:#?}"
+        );
+    }
+}
+
 fn assert_nothing_left(p: &str, out: &Path) {
     assert_eq!(
         iceoryx2_files(p),
@@ -377,16 +391,7 @@ fn sighup_to_the_launcher_stops_the_run_cleanly_and_leaves_nothing() {
     let s = wait_for(&mut child, "launcher after SIGHUP", system_tests::WAIT_CAP);
     assert_eq!(s.code(), Some(129), "{s}");
     let out = dir.join("run");
-    let r = record(&out);
-    assert_eq!(text(&r, "state"), "interrupted", "{r:#?}");
-    assert_eq!(text(&r, "signal"), "SIGHUP", "{r:#?}");
-    for name in ["ground_monitor", "estimator", "sensor_sim"] {
-        assert_eq!(
-            text(&r, &format!("{name}_status")),
-            "exit status 0",
-            "{r:#?}"
-        );
-    }
+    assert_stopped_cleanly_by_sighup(&out);
     assert!(out.join("summary.txt").is_file());
     assert_nothing_left(&p, &out);
 }
@@ -482,16 +487,7 @@ fn closing_the_terminal_stops_the_run_cleanly_and_leaves_nothing() {
     );
     assert_eq!(s.code(), Some(129), "{s}");
     let out = dir.join("run");
-    let r = record(&out);
-    assert_eq!(text(&r, "state"), "interrupted", "{r:#?}");
-    assert_eq!(text(&r, "signal"), "SIGHUP", "{r:#?}");
-    for name in ["ground_monitor", "estimator", "sensor_sim"] {
-        assert_eq!(
-            text(&r, &format!("{name}_status")),
-            "exit status 0",
-            "{r:#?}"
-        );
-    }
+    assert_stopped_cleanly_by_sighup(&out);
     // the monitor wrote its files although its console was gone
     assert!(out.join("summary.txt").is_file());
     let rec = system_tests::read_run_record(&out.join("run_record.postcard"));
