@@ -5,17 +5,11 @@
 
 mod common;
 
+use common::two_link::truth_model;
 use estimator_core::crb;
 use estimator_core::output_error::{self, OutputModel};
 use sensor_sim::sensors::Sensors;
-use shared_types::{ModelFile, MAX_PARAMS};
-
-fn truth_model() -> ModelFile {
-    let sc = common::two_link::scenario();
-    let mut m = sc.prior_model();
-    m.robot = sc.robot.clone();
-    m
-}
+use shared_types::MAX_PARAMS;
 
 #[test]
 fn bound_matches_the_spread_of_maximum_likelihood_fits() {

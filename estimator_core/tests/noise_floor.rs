@@ -6,6 +6,7 @@
 
 mod common;
 
+use common::two_link::truth_model;
 use estimator_core::noise_floor::{DDQ_FLOOR, DQ_FLOOR, Q_FLOOR};
 use estimator_core::trajectory::HEALTH_OK;
 use estimator_core::{crb, Estimator};
@@ -25,13 +26,6 @@ fn with_noise(mut m: ModelFile, q: f64, dq: f64, ddq: f64) -> ModelFile {
         ddq,
         attitude: None,
     });
-    m
-}
-
-fn truth_model() -> ModelFile {
-    let sc = common::two_link::scenario();
-    let mut m = sc.prior_model();
-    m.robot = sc.robot.clone();
     m
 }
 

@@ -5,9 +5,10 @@
 
 mod common;
 
+use common::two_link::truth_model;
 use estimator_core::{crb, Estimator, Phase};
 use sensor_sim::sensors::Sensors;
-use shared_types::{BodyParam, ModelFile, ParamId, MAX_PARAMS};
+use shared_types::{BodyParam, ParamId, MAX_PARAMS};
 
 fn rel(a: f64, b: f64) -> f64 {
     (a - b).abs() / b.abs()
@@ -73,13 +74,6 @@ fn a_robot_changed_unseen_restarts_the_fit() {
         }
     }
     assert!(est.trajectory().unwrap().restarts() >= 1);
-}
-
-fn truth_model() -> ModelFile {
-    let sc = common::two_link::scenario();
-    let mut m = sc.prior_model();
-    m.robot = sc.robot.clone();
-    m
 }
 
 #[test]

@@ -49,3 +49,11 @@ noise = { q = 1.0e-4, dq = 5.0e-5, ddq = 1.0e-3 }
 pub fn scenario() -> Scenario {
     Scenario::parse(SCENARIO, Path::new("two_link.toml")).unwrap()
 }
+
+/// The scenario's prior model with the true robot (the model the bound is computed for).
+pub fn truth_model() -> shared_types::ModelFile {
+    let sc = scenario();
+    let mut m = sc.prior_model();
+    m.robot = sc.robot.clone();
+    m
+}
