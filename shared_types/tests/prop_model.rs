@@ -395,18 +395,9 @@ proptest! {
     #[test]
     fn edited_valid_file_never_panics(
         m in raw_model(),
-        edits in prop::collection::vec((any::<prop::sample::Index>(), any::<u8>(), 0..3u8), 1..8),
+        edits in common::byte_edits(),
     ) {
-        let mut bytes = toml::to_string(&m).unwrap().into_bytes();
-        for (at, b, op) in edits {
-            let i = at.index(bytes.len() + 1);
-            match op {
-                0 => bytes.insert(i, b),
-                1 if i < bytes.len() => { bytes.remove(i); }
-                _ if i < bytes.len() => bytes[i] = b,
-                _ => {}
-            }
-        }
+        let bytes = common::edited(toml::to_string(&m).unwrap().into_bytes(), &edits);
         if let Err(e) = parse(&String::from_utf8_lossy(&bytes)) {
             prop_assert!(e.contains(PATH), "{e}");
         }

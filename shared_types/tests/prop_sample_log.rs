@@ -165,18 +165,9 @@ proptest! {
     #[test]
     fn edited_valid_log_never_panics(
         (n, grip, s) in samples(),
-        edits in prop::collection::vec((any::<prop::sample::Index>(), any::<u8>(), 0..3u8), 1..8),
+        edits in common::byte_edits(),
     ) {
-        let mut bytes = write(n, grip, &s).into_bytes();
-        for (at, b, op) in edits {
-            let i = at.index(bytes.len() + 1);
-            match op {
-                0 => bytes.insert(i, b),
-                1 if i < bytes.len() => { bytes.remove(i); }
-                _ if i < bytes.len() => bytes[i] = b,
-                _ => {}
-            }
-        }
+        let bytes = common::edited(write(n, grip, &s).into_bytes(), &edits);
         if let Err(e) = read(&bytes, n) {
             let e = e.to_string();
             prop_assert!(e.contains(PATH), "{e}");

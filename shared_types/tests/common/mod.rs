@@ -51,3 +51,26 @@ pub fn cases() -> ProptestConfig {
         ..ProptestConfig::default()
     }
 }
+
+/// A valid file's random byte edits for the never-panics tests: 1 to 7 of (where, byte, what:
+/// 0 insert, 1 remove, else replace).
+pub fn byte_edits() -> impl Strategy<Value = Vec<(prop::sample::Index, u8, u8)>> {
+    prop::collection::vec((any::<prop::sample::Index>(), any::<u8>(), 0..3u8), 1..8)
+}
+
+/// `bytes` with `edits` ([`byte_edits`]) applied in order; a removal or replacement past the
+/// end does nothing.
+pub fn edited(mut bytes: Vec<u8>, edits: &[(prop::sample::Index, u8, u8)]) -> Vec<u8> {
+    for &(at, b, op) in edits {
+        let i = at.index(bytes.len() + 1);
+        match op {
+            0 => bytes.insert(i, b),
+            1 if i < bytes.len() => {
+                bytes.remove(i);
+            }
+            _ if i < bytes.len() => bytes[i] = b,
+            _ => {}
+        }
+    }
+    bytes
+}
