@@ -18,6 +18,20 @@ fn launcher(prefix: &str) -> Command {
     c
 }
 
+/// [`launcher`] replaying the simulation in `sim` (samples.csv, model.toml) in lockstep into
+/// `out`.
+fn launcher_replay(prefix: &str, sim: &Path, out: &Path) -> Command {
+    let mut c = launcher(prefix);
+    c.arg("--replay")
+        .arg(sim.join("samples.csv"))
+        .arg("--model")
+        .arg(sim.join("model.toml"))
+        .arg("--output-dir")
+        .arg(out)
+        .args(["--mode", "lockstep"]);
+    c
+}
+
 /// `launch.toml` of a run, parsed.
 fn record(out: &Path) -> toml::Table {
     let text = read(&out.join("launch.toml"));
@@ -348,16 +362,7 @@ fn a_run_leaves_nothing_in_the_iceoryx2_folder_or_dev_shm() {
     );
     let p = prefix("leftover");
     let out = dir.join("run");
-    let o = launcher(&p)
-        .arg("--replay")
-        .arg(sim.join("samples.csv"))
-        .arg("--model")
-        .arg(sim.join("model.toml"))
-        .arg("--output-dir")
-        .arg(&out)
-        .args(["--mode", "lockstep"])
-        .output()
-        .unwrap();
+    let o = launcher_replay(&p, &sim, &out).output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert_eq!(text(&record(&out), "state"), "finished");
     assert_nothing_left(&p, &out);
@@ -519,16 +524,9 @@ exec "$REAL" "${args[@]}""#,
     );
     let p = prefix("devfull");
     let out = dir.join("run");
-    let o = launcher(&p)
+    let o = launcher_replay(&p, &sim, &out)
         .arg("--bin-dir")
         .arg(&bins)
-        .arg("--replay")
-        .arg(sim.join("samples.csv"))
-        .arg("--model")
-        .arg(sim.join("model.toml"))
-        .arg("--output-dir")
-        .arg(&out)
-        .args(["--mode", "lockstep"])
         .output()
         .unwrap();
     assert_eq!(o.status.code(), Some(1));
@@ -582,16 +580,7 @@ fn a_full_disk_fails_the_run_with_the_error_and_a_complete_record() {
     let _unmount = Mount(fs.clone());
     let p = prefix("fulldisk");
     let out = fs.join("run");
-    let o = launcher(&p)
-        .arg("--replay")
-        .arg(sim.join("samples.csv"))
-        .arg("--model")
-        .arg(sim.join("model.toml"))
-        .arg("--output-dir")
-        .arg(&out)
-        .args(["--mode", "lockstep"])
-        .output()
-        .unwrap();
+    let o = launcher_replay(&p, &sim, &out).output().unwrap();
     assert_eq!(
         o.status.code(),
         Some(1),
