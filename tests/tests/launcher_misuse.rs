@@ -18,6 +18,20 @@ fn launcher(prefix: &str) -> Command {
     c
 }
 
+/// [`launcher`] replaying the simulation in `sim` (samples.csv, model.toml) in lockstep into
+/// `out`.
+fn launcher_replay(prefix: &str, sim: &Path, out: &Path) -> Command {
+    let mut c = launcher(prefix);
+    c.arg("--replay")
+        .arg(sim.join("samples.csv"))
+        .arg("--model")
+        .arg(sim.join("model.toml"))
+        .arg("--output-dir")
+        .arg(out)
+        .args(["--mode", "lockstep"]);
+    c
+}
+
 /// `launch.toml` of a run, parsed.
 fn record(out: &Path) -> toml::Table {
     let text = read(&out.join("launch.toml"));
@@ -29,6 +43,20 @@ fn text<'a>(r: &'a toml::Table, key: &str) -> &'a str {
     r.get(key)
         .and_then(|v| v.as_str())
         .unwrap_or_else(|| panic!("{key} missing in {r:#?}"))
+}
+
+/// The run in `out` interrupted by SIGHUP (`launch.toml`), each of its processes exited 0.
+fn assert_stopped_cleanly_by_sighup(out: &Path) {
+    let r = record(out);
+    assert_eq!(text(&r, "state"), "interrupted", "{r:#?}");
+    assert_eq!(text(&r, "signal"), "SIGHUP", "{r:#?}");
+    for name in ["ground_monitor", "estimator", "sensor_sim"] {
+        assert_eq!(
+            text(&r, &format!("{name}_status")),
+            "exit status 0",
+            "{r:#?}"
+        );
+    }
 }
 
 fn assert_nothing_left(p: &str, out: &Path) {
@@ -334,16 +362,7 @@ fn a_run_leaves_nothing_in_the_iceoryx2_folder_or_dev_shm() {
     );
     let p = prefix("leftover");
     let out = dir.join("run");
-    let o = launcher(&p)
-        .arg("--replay")
-        .arg(sim.join("samples.csv"))
-        .arg("--model")
-        .arg(sim.join("model.toml"))
-        .arg("--output-dir")
-        .arg(&out)
-        .args(["--mode", "lockstep"])
-        .output()
-        .unwrap();
+    let o = launcher_replay(&p, &sim, &out).output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert_eq!(text(&record(&out), "state"), "finished");
     assert_nothing_left(&p, &out);
@@ -377,16 +396,7 @@ fn sighup_to_the_launcher_stops_the_run_cleanly_and_leaves_nothing() {
     let s = wait_for(&mut child, "launcher after SIGHUP", system_tests::WAIT_CAP);
     assert_eq!(s.code(), Some(129), "{s}");
     let out = dir.join("run");
-    let r = record(&out);
-    assert_eq!(text(&r, "state"), "interrupted", "{r:#?}");
-    assert_eq!(text(&r, "signal"), "SIGHUP", "{r:#?}");
-    for name in ["ground_monitor", "estimator", "sensor_sim"] {
-        assert_eq!(
-            text(&r, &format!("{name}_status")),
-            "exit status 0",
-            "{r:#?}"
-        );
-    }
+    assert_stopped_cleanly_by_sighup(&out);
     assert!(out.join("summary.txt").is_file());
     assert_nothing_left(&p, &out);
 }
@@ -482,16 +492,7 @@ fn closing_the_terminal_stops_the_run_cleanly_and_leaves_nothing() {
     );
     assert_eq!(s.code(), Some(129), "{s}");
     let out = dir.join("run");
-    let r = record(&out);
-    assert_eq!(text(&r, "state"), "interrupted", "{r:#?}");
-    assert_eq!(text(&r, "signal"), "SIGHUP", "{r:#?}");
-    for name in ["ground_monitor", "estimator", "sensor_sim"] {
-        assert_eq!(
-            text(&r, &format!("{name}_status")),
-            "exit status 0",
-            "{r:#?}"
-        );
-    }
+    assert_stopped_cleanly_by_sighup(&out);
     // the monitor wrote its files although its console was gone
     assert!(out.join("summary.txt").is_file());
     let rec = system_tests::read_run_record(&out.join("run_record.postcard"));
@@ -523,16 +524,9 @@ exec "$REAL" "${args[@]}""#,
     );
     let p = prefix("devfull");
     let out = dir.join("run");
-    let o = launcher(&p)
+    let o = launcher_replay(&p, &sim, &out)
         .arg("--bin-dir")
         .arg(&bins)
-        .arg("--replay")
-        .arg(sim.join("samples.csv"))
-        .arg("--model")
-        .arg(sim.join("model.toml"))
-        .arg("--output-dir")
-        .arg(&out)
-        .args(["--mode", "lockstep"])
         .output()
         .unwrap();
     assert_eq!(o.status.code(), Some(1));
@@ -586,16 +580,7 @@ fn a_full_disk_fails_the_run_with_the_error_and_a_complete_record() {
     let _unmount = Mount(fs.clone());
     let p = prefix("fulldisk");
     let out = fs.join("run");
-    let o = launcher(&p)
-        .arg("--replay")
-        .arg(sim.join("samples.csv"))
-        .arg("--model")
-        .arg(sim.join("model.toml"))
-        .arg("--output-dir")
-        .arg(&out)
-        .args(["--mode", "lockstep"])
-        .output()
-        .unwrap();
+    let o = launcher_replay(&p, &sim, &out).output().unwrap();
     assert_eq!(
         o.status.code(),
         Some(1),
