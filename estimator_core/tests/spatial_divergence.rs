@@ -24,9 +24,12 @@ use shared_types::spatial::{SpatialModelFile, SpatialParam, SpatialParamId, Spat
 use shared_types::EstimationMethod;
 use std::sync::OnceLock;
 
+#[path = "spatial_common/model_log.rs"]
+mod model_log;
 #[path = "spatial_common/mod.rs"]
 mod spatial_common;
-use spatial_common::{model_log, simulated, small_scenario, Normal, PAPER_NOISE};
+use model_log::model_log;
+use spatial_common::{simulated, small_scenario, Normal, PAPER_NOISE};
 
 const SEEDS: [u64; 4] = [1, 2, 3, 4];
 

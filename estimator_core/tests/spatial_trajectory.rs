@@ -26,9 +26,12 @@ use shared_types::spatial::{
 use shared_types::EstimationMethod;
 use std::path::Path;
 
+#[path = "spatial_common/model_log.rs"]
+mod model_log;
 #[path = "spatial_common/mod.rs"]
 mod spatial_common;
-use spatial_common::{model_log, simulated, small_scenario, Normal, PAPER_NOISE};
+use model_log::model_log;
+use spatial_common::{simulated, small_scenario, Normal, PAPER_NOISE};
 
 fn trajectory_model(sc: &SpatialScenario) -> SpatialModelFile {
     let mut m = sc.prior_model.clone();
