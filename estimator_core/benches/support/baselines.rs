@@ -130,9 +130,13 @@ pub fn truth(n_links: usize) -> [f64; MAX_PARAMS] {
 /// Sample `i` (every 10 ms) of a sum-of-sines trajectory in every generalized coordinate,
 /// with the generalized forces of the true robot (`reg` is a reusable workspace).
 pub fn sample(model: &ModelFile, reg: &mut Regressor, i: usize) -> Sample {
+    sample_at(model, reg, i as f64 * 0.01)
+}
+
+/// The same trajectory and forces at any time `t` (a finer stream of the same motion).
+pub fn sample_at(model: &ModelFile, reg: &mut Regressor, t: f64) -> Sample {
     let n = model.robot.n_links();
     let g = model.robot.geometry();
-    let t = i as f64 * 0.01;
     let mut s = Sample::zeroed(n);
     s.t = t;
     for d in 0..BASE_DOF + n {
