@@ -7,30 +7,12 @@
 //! pass that matches the data with a full Gauss-Newton step (`TrajectoryEstimator::
 //! sigma_known`), and withheld (infinite) otherwise.
 
+mod capture_common;
 mod common;
 
+use capture_common::capture_heavy_noise;
 use estimator_core::{Estimator, Phase};
-use sensor_sim::{Scenario, Simulator};
-use shared_types::EstimationMethod;
-use shared_types::ModelFile;
-use std::path::Path;
-
-/// `capture_heavy_noise` with the noise of `seed` (a campaign's draw), and its prior model
-/// with `method = "trajectory"` and NOISE.md's noise levels.
-fn capture_heavy_noise(seed: u64) -> (Scenario, ModelFile) {
-    let path = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../deploy/scenarios/capture_heavy_noise.toml"
-    );
-    let text = std::fs::read_to_string(path).unwrap();
-    assert!(text.contains("[noise]\nseed = 1\n"));
-    let text = text.replace("[noise]\nseed = 1\n", &format!("[noise]\nseed = {seed}\n"));
-    let sc = Scenario::parse(&text, Path::new(path)).unwrap();
-    let mut model = sc.prior_model();
-    model.estimator.method = EstimationMethod::Trajectory;
-    model.estimator.noise = Some(common::PAPER_NOISE);
-    (sc, model)
-}
+use sensor_sim::Simulator;
 
 /// After every pass of seeds 1-5 up to 4 s after the capture, each estimated parameter's
 /// reported sigma is either withheld (infinite) or covers its error within 5 sigma (a normal

@@ -7,30 +7,12 @@
 //! restart values (which took until 5 s after the capture, with 35 restarts). A clone of the
 //! estimator runs exactly as the original.
 
+mod capture_common;
 mod common;
 
+use capture_common::capture_heavy_noise;
 use estimator_core::{Estimator, Phase};
-use sensor_sim::{Scenario, Simulator};
-use shared_types::EstimationMethod;
-use shared_types::ModelFile;
-use std::path::Path;
-
-/// `capture_heavy_noise` with the noise of `seed` (a campaign's draw), and its prior model
-/// with `method = "trajectory"` and NOISE.md's noise levels.
-fn capture_heavy_noise(seed: u64) -> (Scenario, ModelFile) {
-    let path = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../deploy/scenarios/capture_heavy_noise.toml"
-    );
-    let text = std::fs::read_to_string(path).unwrap();
-    assert!(text.contains("[noise]\nseed = 1\n"));
-    let text = text.replace("[noise]\nseed = 1\n", &format!("[noise]\nseed = {seed}\n"));
-    let sc = Scenario::parse(&text, Path::new(path)).unwrap();
-    let mut model = sc.prior_model();
-    model.estimator.method = EstimationMethod::Trajectory;
-    model.estimator.noise = Some(common::PAPER_NOISE);
-    (sc, model)
-}
+use sensor_sim::Simulator;
 
 /// (Checked 5 s after the capture, 1.3x the time at which the bound of base.izz, the last to get
 /// there, reaches 1 %: 3.84 s. It was 4 s, before the start search: with it this draw's base.izz
