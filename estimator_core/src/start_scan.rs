@@ -1,5 +1,5 @@
 //! The start search of the trajectory fit (`trajectory`) after a capture: the unknowns the
-//! capture restarted (those not carried across it, `trajectory::Carried`) are scanned one
+//! capture restarted (those not carried across it, `bootstrap::Carried`) are scanned one
 //! coordinate at a time by the trajectory cost of the window's first samples, and the best
 //! point starts the Gauss-Newton fit.
 //!
